@@ -1,0 +1,169 @@
+"""Uniform B-spline basis of order 3 or 4, evaluated with the tensor-product structure.
+
+A uniform knot vector ``t_0 < t_1 < ... < t_{n+K-1}`` with spacing ``h`` carries
+``n`` basis functions ``N_0 .. N_{n-1}`` of order ``K`` (degree ``K - 1``).  On the
+*domain* ``[t_{K-1}, t_n]`` exactly ``K`` of them are non-zero at every point and
+they sum to one.  In knot units ``u = (x - t_0) / h`` a point of the domain lies in
+the knot interval ``i = floor(u)`` (``K - 1 <= i <= n - 1``); the non-zero functions
+there are ``N_{i-K+1} .. N_i`` and their values are fixed polynomials of the local
+parameter ``u - i`` (the rows of :data:`UNIFORM_BASIS`).
+
+Everything here works on plain arrays and is shared by the curve object, the
+fitting methods and the measures.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = [
+    "SUPPORTED_ORDERS",
+    "UNIFORM_BASIS",
+    "local_basis",
+    "knot_spans",
+    "collocation_matrix",
+    "greville_abscissae",
+    "uniform_knots",
+    "gram_matrix",
+]
+
+SUPPORTED_ORDERS = (3, 4)
+
+#: ``UNIFORM_BASIS[K][p, j]`` is the coefficient of ``tau**p`` in the value of the
+#: ``j``-th non-zero basis function (``N_{i-K+1+j}``) at local parameter ``tau``.
+UNIFORM_BASIS = {
+    3: np.array([[0.5, 0.5, 0.0], [-1.0, 1.0, 0.0], [0.5, -1.0, 0.5]]),
+    4: np.array(
+        [[1.0, 4.0, 1.0, 0.0], [-3.0, 0.0, 3.0, 0.0], [3.0, -6.0, 3.0, 0.0], [-1.0, 3.0, -3.0, 1.0]]
+    )
+    / 6.0,
+}
+
+
+def uniform_knots(lower: float, upper: float, count: int, order: int) -> np.ndarray:
+    """Uniform knots whose domain ``[t_{K-1}, t_n]`` is ``[lower, upper]``.
+
+    Parameters
+    ----------
+    lower, upper : float
+        Ends of the domain.
+    count : int
+        Number of basis functions ``n`` (so ``n + order`` knots).
+    order : int
+        B-spline order ``K``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The ``n + K`` knots.
+
+    Examples
+    --------
+    >>> uniform_knots(0.0, 1.0, 4, 3)
+    array([-1. , -0.5,  0. ,  0.5,  1. ,  1.5,  2. ])
+    """
+    intervals = count - order + 1
+    h = (upper - lower) / intervals
+    return lower + h * (np.arange(count + order, dtype=float) - (order - 1))
+
+
+def knot_spans(
+    x: np.ndarray, origin: float, spacing: float, count: int, order: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """First non-zero basis index and local parameter of each abscissa.
+
+    Points outside the domain are attributed to the nearest boundary interval,
+    so the boundary polynomial pieces are extended (extrapolation).
+
+    Returns
+    -------
+    first : numpy.ndarray of int
+        Index ``i - K + 1`` of the first non-zero basis function.
+    tau : numpy.ndarray of float
+        Local parameter in the knot interval (in ``[0, 1]`` inside the domain).
+    """
+    u = (np.asarray(x, dtype=float) - origin) / spacing
+    span = np.clip(np.floor(u), order - 1, count - 1)
+    return (span - (order - 1)).astype(np.intp), u - span
+
+
+def local_basis(tau: np.ndarray, order: int, derivative: int = 0) -> np.ndarray:
+    """Values (or derivatives with respect to ``tau``) of the ``K`` non-zero functions.
+
+    Parameters
+    ----------
+    tau : array_like
+        Local parameters, any shape.
+    order : int
+        3 or 4.
+    derivative : int
+        0, 1 or 2; divide by ``h**derivative`` for derivatives in ``x``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``tau.shape + (order,)``.
+
+    Examples
+    --------
+    >>> local_basis(0.5, 3)
+    array([0.125, 0.75 , 0.125])
+    """
+    tau = np.asarray(tau, dtype=float)
+    powers = np.arange(order)
+    coeff = UNIFORM_BASIS[order]
+    if derivative:
+        # d^k/dtau^k of tau**p = p!/(p-k)! tau**(p-k)
+        factor = np.ones(order)
+        for k in range(derivative):
+            factor = factor * np.maximum(powers - k, 0)
+        shifted = np.maximum(powers - derivative, 0)
+        monomials = factor * tau[..., None] ** shifted
+    else:
+        monomials = tau[..., None] ** powers
+    return monomials @ coeff
+
+
+def collocation_matrix(
+    x: np.ndarray, knots: np.ndarray, order: int, derivative: int = 0
+) -> sp.csr_matrix:
+    """Sparse matrix ``A[j, t] = N_t^{(derivative)}(x_j)`` on uniform knots."""
+    x = np.asarray(x, dtype=float)
+    count = knots.size - order
+    spacing = (knots[-1] - knots[0]) / (knots.size - 1)
+    first, tau = knot_spans(x, knots[0], spacing, count, order)
+    values = local_basis(tau, order, derivative) / spacing**derivative
+    rows = np.repeat(np.arange(x.size), order)
+    cols = (first[:, None] + np.arange(order)).ravel()
+    return sp.csr_matrix((values.ravel(), (rows, cols)), shape=(x.size, count))
+
+
+def greville_abscissae(knots: np.ndarray, order: int) -> np.ndarray:
+    """Centres of the supports of the basis functions (their Greville abscissae).
+
+    Examples
+    --------
+    >>> greville_abscissae(uniform_knots(0.0, 1.0, 4, 3), 3)
+    array([-0.25,  0.25,  0.75,  1.25])
+    """
+    count = knots.size - order
+    return 0.5 * (knots[:count] + knots[order:])
+
+
+def gram_matrix(knots: np.ndarray, order: int, derivative: int) -> np.ndarray:
+    """``G[t, t'] = integral over the domain of N_t^{(d)} N_{t'}^{(d)}``, exactly.
+
+    Computed with Gauss–Legendre quadrature on every knot interval of the domain
+    (exact for polynomial integrands of this degree).
+    """
+    count = knots.size - order
+    spacing = (knots[-1] - knots[0]) / (knots.size - 1)
+    nodes, weights = np.polynomial.legendre.leggauss(order)
+    tau = 0.5 * (nodes + 1.0)
+    values = local_basis(tau, order, derivative) / spacing**derivative  # (q, K)
+    local = (values.T * (0.5 * spacing * weights)) @ values  # (K, K)
+    gram = np.zeros((count, count))
+    for first in range(count - order + 1):
+        gram[first : first + order, first : first + order] += local
+    return gram

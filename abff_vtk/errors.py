@@ -1,0 +1,42 @@
+"""Exception types of abff-vtk.
+
+Every error the toolkit raises on purpose derives from :class:`AbffError`, so a
+caller can catch the whole family with one ``except`` clause.  The specific
+subclasses also derive from the matching built-in type (``ValueError``,
+``OSError``) so that generic code keeps working.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "AbffError",
+    "InputError",
+    "CurveFormatError",
+    "FitError",
+    "ExtractionError",
+    "PointsFileError",
+]
+
+
+class AbffError(Exception):
+    """Base class of all errors raised by abff-vtk."""
+
+
+class InputError(AbffError, ValueError):
+    """Invalid input values: points, options, sizes, orders."""
+
+
+class CurveFormatError(AbffError, ValueError):
+    """A curve JSON document is malformed or inconsistent."""
+
+
+class PointsFileError(AbffError, OSError):
+    """A point file cannot be read or does not hold an (N, 2) point list."""
+
+
+class FitError(AbffError, RuntimeError):
+    """A fit could not produce a valid curve."""
+
+
+class ExtractionError(AbffError, ValueError):
+    """No usable contour could be extracted from an image or a volume slice."""
