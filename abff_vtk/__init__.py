@@ -1,4 +1,9 @@
-"""abff-vtk: additional-branch-free algebraic B-spline curve fitting."""
+"""abff-vtk: additional-branch-free algebraic B-spline curve fitting.
+
+The public API: :func:`fit` turns closed contour points into an
+:class:`ImplicitBSpline` curve plus a report; :func:`geometric_error` and
+:func:`branch_report` measure any curve against points.
+"""
 
 from .errors import (
     AbffError,
@@ -8,7 +13,21 @@ from .errors import (
     InputError,
     PointsFileError,
 )
+from .fitting import (
+    GEOMETRIC_STRATEGY,
+    PAPER_STRATEGY,
+    STRATEGIES,
+    FitReport,
+    FitResult,
+    RoundReport,
+    Strategy,
+    fit,
+)
+from .measures import BranchReport, GeometricError, branch_report, geometric_error
+from .points import load_points
+from .shapes import load_shape, shape_suite
 from .spline import ImplicitBSpline
+from .zeroset import ZeroSet, zero_set
 
 __all__ = [
     "AbffError",
@@ -18,5 +37,22 @@ __all__ = [
     "InputError",
     "PointsFileError",
     "ImplicitBSpline",
+    "fit",
+    "FitResult",
+    "FitReport",
+    "RoundReport",
+    "Strategy",
+    "PAPER_STRATEGY",
+    "GEOMETRIC_STRATEGY",
+    "STRATEGIES",
+    "geometric_error",
+    "branch_report",
+    "GeometricError",
+    "BranchReport",
+    "zero_set",
+    "ZeroSet",
+    "load_points",
+    "load_shape",
+    "shape_suite",
 ]
 __version__ = "0.1.0"

@@ -15,6 +15,7 @@ __all__ = [
     "FitError",
     "ExtractionError",
     "PointsFileError",
+    "ImageFileError",
 ]
 
 
@@ -32,6 +33,10 @@ class CurveFormatError(AbffError, ValueError):
 
 class PointsFileError(AbffError, OSError):
     """A point file cannot be read or does not hold an (N, 2) point list."""
+
+
+class ImageFileError(AbffError, OSError):
+    """An image or volume file cannot be read, or does not hold a usable picture."""
 
 
 class FitError(AbffError, RuntimeError):

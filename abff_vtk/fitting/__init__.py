@@ -1,0 +1,17 @@
+"""Fitting methods: ABFF (DFF + calibration), AF and DFF."""
+
+from .api import METHODS, FitReport, FitResult, fit
+from .calibration import RoundReport
+from .strategy import GEOMETRIC_STRATEGY, PAPER_STRATEGY, STRATEGIES, Strategy
+
+__all__ = [
+    "fit",
+    "FitResult",
+    "FitReport",
+    "RoundReport",
+    "METHODS",
+    "Strategy",
+    "PAPER_STRATEGY",
+    "GEOMETRIC_STRATEGY",
+    "STRATEGIES",
+]

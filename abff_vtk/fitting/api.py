@@ -1,0 +1,319 @@
+"""``fit``: points in, implicit B-spline curve and report out."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..basis import SUPPORTED_ORDERS
+from ..errors import FitError, InputError
+from ..measures import BranchReport, GeometricError, branch_report, geometric_error
+from ..points import Frame, as_contours
+from ..spline import ImplicitBSpline
+from ..zeroset import zero_set
+from .af import fit_algebraic
+from .calibration import RoundReport, calibrate
+from .dff import field_sampling, fit_distance_field
+from .layout import GridLayout
+from .strategy import Strategy, get_strategy
+
+__all__ = ["fit", "FitResult", "FitReport", "METHODS", "parse_size"]
+
+METHODS = ("abff", "af", "dff")
+#: Default margin around the points' bounding box (fraction of its larger side).
+DEFAULT_MARGIN = 0.1
+
+
+@dataclass(frozen=True)
+class FitReport:
+    """Everything a fit measured and decided.
+
+    Attributes
+    ----------
+    method, order, size : the fit's settings (``size`` is ``(m, n)``).
+    strategy : Strategy or None
+        The calibration strategy (ABFF only).
+    rounds : tuple of RoundReport
+        Per calibration round: counts of accepted/discarded/modified steps and
+        errors (ABFF only).
+    stop_reason : str or None
+        ``"converged"`` (a cycle improved less than the strategy's
+        ``stop_ratio``), ``"max_rounds"``, or ``"topology"`` (rounds were rolled
+        back because they would have added a branch).
+    error : GeometricError or None
+        Geometric error of the raw points, in input units.
+    branches : BranchReport or None
+        Branch count of the returned curve.
+    initial_branches : int or None
+        Components of the DFF start (ABFF and DFF).
+    max_abs_coefficient : float
+        Largest ``|c|`` of the returned curve (normalised frame).
+    timings : dict
+        Seconds per stage.
+    sizes_tried : tuple
+        ``(m, n)`` sizes tried by ``size="auto"``.
+    notes : tuple of str
+        Warnings for the user, e.g. a grid too coarse for the shape.
+    """
+
+    method: str
+    order: int
+    size: tuple[int, int]
+    strategy: Strategy | None
+    rounds: tuple[RoundReport, ...]
+    stop_reason: str | None
+    error: GeometricError | None
+    branches: BranchReport | None
+    initial_branches: int | None
+    max_abs_coefficient: float
+    timings: dict = field(default_factory=dict)
+    sizes_tried: tuple = ()
+    notes: tuple[str, ...] = ()
+    rolled_back_rounds: int = 0
+
+    @property
+    def has_additional_branches(self) -> bool:
+        return bool(self.branches is not None and self.branches.additional > 0)
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """A fitted curve (in the input's coordinates) and its :class:`FitReport`."""
+
+    curve: ImplicitBSpline
+    report: FitReport
+
+    def __iter__(self):  # allows ``curve, report = fit(...)``
+        yield self.curve
+        yield self.report
+
+
+def parse_size(size) -> tuple[int, int] | str:
+    """``17`` -> ``(17, 17)``; ``"17x21"`` -> ``(17, 21)`` (m rows/y, n columns/x); ``"auto"``."""
+    if isinstance(size, str):
+        text = size.strip().lower()
+        if text == "auto":
+            return "auto"
+        parts = text.split("x")
+        try:
+            values = [int(p) for p in parts]
+        except ValueError:
+            raise InputError(f"size must be N, MxN or 'auto', got {size!r}") from None
+        size = values[0] if len(values) == 1 else tuple(values)
+    if isinstance(size, (int, np.integer)) and not isinstance(size, bool):
+        return (int(size), int(size))
+    try:
+        m, n = (int(v) for v in size)
+    except (TypeError, ValueError):
+        raise InputError(f"size must be an int, an (m, n) pair, 'MxN' or 'auto'; got {size!r}") from None
+    return (m, n)
+
+
+def _check_options(method, order, size):
+    if method not in METHODS:
+        raise InputError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    if isinstance(order, bool) or order not in SUPPORTED_ORDERS:
+        raise InputError(f"order must be 3 (quadratic) or 4 (cubic); got {order!r}")
+    if size != "auto":
+        m, n = size
+        least = 2 * order - 1
+        if m < least or n < least:
+            raise InputError(
+                f"a {m} x {n} grid is too small for order {order}: use at least "
+                f"{least} x {least} coefficients"
+            )
+        if m * n > 512 * 512:
+            raise InputError(f"a {m} x {n} grid is too large (more than 512 x 512 coefficients)")
+
+
+def _to_input(curve_coef: np.ndarray, layout: GridLayout, frame: Frame, metadata=None) -> ImplicitBSpline:
+    kx = layout.knots_x * frame.scale + frame.centre[0]
+    ky = layout.knots_y * frame.scale + frame.centre[1]
+    return ImplicitBSpline(layout.order, kx, ky, curve_coef * frame.scale, metadata or {})
+
+
+def _count(coef: np.ndarray, layout: GridLayout) -> int:
+    return zero_set(ImplicitBSpline(layout.order, layout.knots_x, layout.knots_y, coef)).count
+
+
+def fit(
+    points,
+    *,
+    method: str = "abff",
+    order: int = 3,
+    size=(17, 17),
+    strategy: Strategy | str | None = None,
+    omega1: float = 1e-4,
+    omega2: float = 1e-6,
+    normalize_sums: bool = False,
+    margin: float = DEFAULT_MARGIN,
+    seed: int = 0,
+    tolerance: float | None = None,
+    max_size: int = 65,
+    track_error: bool = False,
+    measure: bool = True,
+    check_order: bool = True,
+    metadata: dict | None = None,
+) -> FitResult:
+    """Fit an algebraic B-spline curve ``f(x, y) = 0`` to closed contour points.
+
+    Parameters
+    ----------
+    points : array_like or list of array_like
+        ``(N, 2)`` points ordered along a closed outline, or a list of such
+        contours to be fitted by one curve (an outline with holes); any units.
+    method : {"abff", "af", "dff"}
+        ABFF (DFF start + topology-preserving calibration), Jüttler's AF, or
+        the distance-field fit alone.
+    order : {3, 4}
+        B-spline order ``K``.
+    size : int, (m, n), "MxN" or "auto"
+        Coefficient grid: ``m`` rows (y) by ``n`` columns (x).  ``"auto"`` picks
+        the size from the shape (see :func:`abff_vtk.fitting.autosize.fit_auto`).
+    strategy : Strategy or str, optional
+        ABFF calibration strategy (default ``"geometric"``; ``"paper"``
+        reproduces the paper).
+    omega1, omega2 : float
+        AF weights of the normal and thin-plate terms (normalised frame).
+    normalize_sums : bool
+        AF: divide the point sums of eq. (5) by ``N``.
+    margin : float
+        Domain margin around the bounding box, as a fraction of its larger side.
+    seed : int
+        Seed of random choices (the ``1R`` selection).
+    tolerance : float, optional
+        With ``size="auto"``: target RMS distance in input units.
+    max_size : int
+        With ``size="auto"``: largest ``m`` or ``n`` tried.
+    track_error : bool
+        Record the true geometric error after every calibration round (slow).
+    measure : bool
+        Compute the geometric error and branch report of the result.
+    check_order : bool
+        Refuse point lists that do not look ordered along an outline.
+    metadata : dict, optional
+        Stored in the curve (for example the coordinate system).
+
+    Returns
+    -------
+    FitResult
+        ``result.curve`` (in the input's coordinates; ``f`` approximates the
+        signed distance, negative inside) and ``result.report``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from abff_vtk import fit
+    >>> t = np.linspace(0, 2 * np.pi, 100, endpoint=False)
+    >>> result = fit(np.c_[3 + 2 * np.cos(t), 1 + np.sin(t)], size=(13, 13))
+    >>> result.report.branches.count, result.report.error.rms < 1e-3
+    (1, True)
+    """
+    contours = as_contours(points, check_order=check_order)
+    method = str(method).lower()
+    size = parse_size(size)
+    _check_options(method, order, size)
+    if not (np.isfinite(margin) and 0.0 < margin <= 1.0):
+        raise InputError(f"margin must be in (0, 1], got {margin!r}")
+    if size == "auto":
+        from .autosize import fit_auto
+
+        return fit_auto(
+            contours, method=method, order=order, strategy=strategy, omega1=omega1,
+            omega2=omega2, normalize_sums=normalize_sums, margin=margin, seed=seed,
+            tolerance=tolerance, max_size=max_size, track_error=track_error,
+            measure=measure, metadata=metadata,
+        )  # fmt: skip
+    return _fit_fixed(
+        contours, method=method, order=order, size=size, strategy=strategy, omega1=omega1,
+        omega2=omega2, normalize_sums=normalize_sums, margin=margin, seed=seed,
+        track_error=track_error, measure=measure, metadata=metadata,
+    )  # fmt: skip
+
+
+def _fit_fixed(
+    contours, *, method, order, size, strategy, omega1, omega2, normalize_sums, margin, seed,
+    track_error, measure, metadata, sizes_tried=(), extra_notes=(),
+) -> FitResult:  # fmt: skip
+    timings: dict[str, float] = {}
+    frame = Frame.of(contours)
+    local = [frame.to_normalised(c) for c in contours]
+    allpts = np.concatenate(local)
+    layout = GridLayout.around(local, order=order, size=size, margin=margin)
+    rounds: tuple[RoundReport, ...] = ()
+    stop_reason = None
+    initial = None
+    notes = list(extra_notes)
+    rolled_back = 0
+    strat = None
+    t0 = time.perf_counter()
+    if method == "af":
+        coef = fit_algebraic(local, layout, omega1=omega1, omega2=omega2, normalize_sums=normalize_sums)
+        timings["af"] = time.perf_counter() - t0
+    else:
+        coef = fit_distance_field(local, layout, field_sampling(local, layout))
+        timings["dff"] = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        initial = _count(coef, layout)
+        timings["initial_branches"] = time.perf_counter() - t1
+        if initial != len(contours):
+            notes.append(
+                f"the {size[0]} x {size[1]} grid is too coarse for this shape: its distance-field "
+                f"fit already has {initial} zero-set component(s) where {len(contours)} "
+                "expected; use a larger size or size='auto'"
+            )
+        if method == "abff":
+            strat = get_strategy(strategy)
+            track = None
+            if track_error:
+                def track(c):
+                    return geometric_error(
+                        ImplicitBSpline(order, layout.knots_x, layout.knots_y, c), allpts
+                    ).G * frame.scale**2
+
+            t1 = time.perf_counter()
+            cal = calibrate(coef, layout, allpts, strat, seed=seed, track=track)
+            timings["calibration"] = time.perf_counter() - t1
+            rounds, stop_reason = cal.rounds, cal.stop_reason
+            t1 = time.perf_counter()
+            target = max(initial, len(contours))
+            if _count(cal.coefficients, layout) <= target:
+                coef = cal.coefficients
+            else:
+                # walk back to the last round that kept the topology
+                stop_reason = "topology"
+                coef_found = None
+                for back, snap in enumerate(reversed(cal.snapshots), start=1):
+                    if _count(snap, layout) <= target:
+                        coef_found, rolled_back = snap, back
+                        break
+                coef = coef_found if coef_found is not None else coef
+                if coef_found is None:
+                    rolled_back = len(cal.snapshots)
+                notes.append(f"{rolled_back} calibration round(s) rolled back to keep the topology")
+            timings["topology_check"] = time.perf_counter() - t1
+    if not np.all(np.isfinite(coef)):
+        raise FitError(f"the {method} fit produced non-finite coefficients; try another size or method")
+    curve = _to_input(coef, layout, frame, metadata)
+    error = branches = None
+    if measure:
+        t1 = time.perf_counter()
+        zeros = zero_set(curve)
+        timings["zero_set"] = time.perf_counter() - t1
+        allin = np.concatenate(contours)
+        t1 = time.perf_counter()
+        branches = branch_report(curve, expected=len(contours), points=allin, zeros=zeros)
+        if zeros.count:
+            error = geometric_error(curve, allin, zeros=zeros)
+        timings["measure"] = time.perf_counter() - t1
+        if branches.additional:
+            notes.append(f"the curve has {branches.additional} additional branch(es)")
+        if zeros.count == 0:
+            notes.append("the curve has no zero set in its domain")
+    report = FitReport(
+        method, order, tuple(size), strat, rounds, stop_reason, error, branches, initial,
+        float(np.max(np.abs(coef))), timings, tuple(sizes_tried), tuple(notes), rolled_back,
+    )  # fmt: skip
+    return FitResult(curve, report)

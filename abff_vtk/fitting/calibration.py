@@ -1,0 +1,203 @@
+"""Local topology-preserving calibration (sections 3.2 to 3.4 of the paper).
+
+Starting from the DFF coefficients, every round visits the raw points in the
+round's order; for each it selects a few coefficients, computes a damped
+Gauss–Newton step of the local least-squares problem (normal equation (11)),
+and keeps, modifies or discards the step depending on whether a coefficient
+would change sign.  Signs are judged against the *reference sign*, the sign of
+each coefficient when calibration starts, so a coefficient that "modify" set
+to zero can later grow back only with its original sign.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..basis import greville_abscissae, knot_spans, local_basis
+from . import engine
+from .layout import GridLayout
+from .selection import SELECTION_METHODS
+from .strategy import Strategy
+
+__all__ = ["RoundReport", "CalibrationResult", "calibrate"]
+
+#: |grad f| below this (normalised frame) is floored in geometric residuals.
+GRADIENT_FLOOR = 1e-2
+
+
+@dataclass(frozen=True)
+class RoundReport:
+    """What one calibration round did.
+
+    ``first_order_error`` is the mean of ``(f / |grad f|)^2`` over the raw
+    points (normalised frame), a cheap stand-in for the geometric error that is
+    exact to first order; ``geometric_error`` is the true ``G`` when the fit was
+    asked to track it, else ``None``.
+    """
+
+    index: int
+    selection: str
+    decision: str
+    attempted: int
+    accepted: int
+    discarded: int
+    modified: int
+    skipped: int
+    algebraic_error: float
+    first_order_error: float
+    geometric_error: float | None
+    seconds: float
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    coefficients: np.ndarray
+    rounds: tuple[RoundReport, ...]
+    snapshots: tuple[np.ndarray, ...]
+    stop_reason: str
+
+
+class _PointTable:
+    """Per-point basis data and the coefficient -> points incidence (CSR)."""
+
+    def __init__(self, points: np.ndarray, layout: GridLayout):
+        m, n = layout.size
+        k = layout.order
+        kx, ky = layout.knots_x, layout.knots_y
+        hx, hy = layout.spacing
+        self.px = np.ascontiguousarray(points[:, 0])
+        self.py = np.ascontiguousarray(points[:, 1])
+        self.fx0, tx = knot_spans(self.px, kx[0], hx, n, k)
+        self.fy0, ty = knot_spans(self.py, ky[0], hy, m, k)
+        self.ux = (self.px - kx[0]) / hx
+        self.uy = (self.py - ky[0]) / hy
+        self.bx = np.ascontiguousarray(local_basis(tx, k))
+        self.by = np.ascontiguousarray(local_basis(ty, k))
+        self.dbx = np.ascontiguousarray(local_basis(tx, k, 1) / hx)
+        self.dby = np.ascontiguousarray(local_basis(ty, k, 1) / hy)
+        npts = len(points)
+        a = np.repeat(np.arange(k), k)
+        b = np.tile(np.arange(k), k)
+        j = ((self.fy0[:, None] + a) * n + self.fx0[:, None] + b).ravel()
+        p = np.repeat(np.arange(npts), k * k)
+        order = np.argsort(j, kind="stable")
+        self.cp_pt = p[order].astype(np.int64)
+        self.cp_a = np.tile(a, npts)[order].astype(np.int64)
+        self.cp_b = np.tile(b, npts)[order].astype(np.int64)
+        self.cp_ptr = np.r_[0, np.cumsum(np.bincount(j, minlength=m * n))].astype(np.int64)
+        self.gvx = greville_abscissae(kx, k)
+        self.gvy = greville_abscissae(ky, k)
+        self.fx0 = self.fx0.astype(np.int64)
+        self.fy0 = self.fy0.astype(np.int64)
+
+    def jet(self, coef: np.ndarray, m: int, n: int, k: int):
+        offs = np.arange(k)
+        block = coef.reshape(m, n)[
+            self.fy0[:, None, None] + offs[None, :, None], self.fx0[:, None, None] + offs[None, None, :]
+        ]
+        f = np.einsum("na,nab,nb->n", self.by, block, self.bx)
+        gx = np.einsum("na,nab,nb->n", self.by, block, self.dbx)
+        gy = np.einsum("na,nab,nb->n", self.dby, block, self.bx)
+        return f, gx, gy
+
+
+def _errors(f, gx, gy) -> tuple[float, float]:
+    g = np.maximum(np.hypot(gx, gy), GRADIENT_FLOOR)
+    return float(np.mean(f * f)), float(np.mean((f / g) ** 2))
+
+
+def calibrate(
+    coefficients: np.ndarray,
+    layout: GridLayout,
+    points: np.ndarray,
+    strategy: Strategy,
+    *,
+    seed: int = 0,
+    track: Callable[[np.ndarray], float] | None = None,
+) -> CalibrationResult:
+    """Run a calibration strategy on a coefficient grid (normalised frame).
+
+    Parameters
+    ----------
+    coefficients : numpy.ndarray
+        ``(m, n)`` starting grid (DFF); not modified.
+    layout : GridLayout
+        Knots of the grid.
+    points : numpy.ndarray
+        ``(N, 2)`` raw points, all contours together.
+    strategy : Strategy
+        What to run.
+    seed : int
+        Seed of the random selection method (``1R``).
+    track : callable, optional
+        ``track(coefficients) -> G`` evaluated after every round, recorded as
+        :attr:`RoundReport.geometric_error` (costly; for studies).
+
+    Returns
+    -------
+    CalibrationResult
+        Final coefficients (the round with the smallest first-order error),
+        per-round reports, per-round coefficient snapshots and why it stopped.
+    """
+    m, n = layout.size
+    k = layout.order
+    table = _PointTable(points, layout)
+    coef = np.ascontiguousarray(coefficients, dtype=float).ravel().copy()
+    ref_sign = np.sign(coef)
+    f, gx, gy = table.jet(coef, m, n, k)
+    rng = np.array([np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(1)], dtype=np.uint64)
+    rounds: list[RoundReport] = []
+    snapshots: list[np.ndarray] = []
+    _, start_error = _errors(f, gx, gy)
+    best_error, best_coef = start_error, coef.copy()
+    cycle_start_error = start_error
+    stop_reason = "max_rounds"
+    geometric = strategy.distance == "geometric"
+    index = 0
+    for cycle in range(int(strategy.cycles)):
+        for r in range(strategy.rounds):
+            t0 = time.perf_counter()
+            stats = np.zeros(5, dtype=np.int64)
+            engine.calibrate_round(
+                coef, ref_sign, m, n, k,
+                table.px, table.py, table.ux, table.uy, table.fy0, table.fx0,
+                table.by, table.bx, table.dby, table.dbx,
+                f, gx, gy,
+                table.cp_ptr, table.cp_pt, table.cp_a, table.cp_b,
+                table.gvx, table.gvy,
+                SELECTION_METHODS[strategy.selection[r]],
+                strategy.objective[r] == "influenced",
+                geometric,
+                strategy.decision[r] == "modify",
+                strategy.order[r] == "dynamic",
+                strategy.skip == "accepted",
+                float(strategy.damping), GRADIENT_FLOOR, rng, stats,
+            )  # fmt: skip
+            # re-evaluate from the coefficients: no drift from incremental updates
+            f, gx, gy = table.jet(coef, m, n, k)
+            algebraic, first_order = _errors(f, gx, gy)
+            seconds = time.perf_counter() - t0
+            tracked = track(coef.reshape(m, n).copy()) if track is not None else None
+            rounds.append(
+                RoundReport(
+                    index, strategy.selection[r], strategy.decision[r],
+                    int(stats[engine.ATTEMPTED]), int(stats[engine.ACCEPTED]),
+                    int(stats[engine.DISCARDED]), int(stats[engine.MODIFIED]),
+                    int(stats[engine.SKIPPED]), algebraic, first_order, tracked, seconds,
+                )  # fmt: skip
+            )
+            snapshots.append(coef.reshape(m, n).copy())
+            if first_order < best_error:
+                best_error, best_coef = first_order, coef.copy()
+            index += 1
+        cycle_error = rounds[-1].first_order_error
+        if strategy.stop_ratio is not None and cycle < strategy.cycles - 1:
+            if cycle_error <= 0 or cycle_start_error / max(cycle_error, 1e-300) < strategy.stop_ratio:
+                stop_reason = "converged"
+                break
+        cycle_start_error = min(cycle_start_error, cycle_error)
+    return CalibrationResult(best_coef.reshape(m, n), tuple(rounds), tuple(snapshots), stop_reason)

@@ -1,0 +1,263 @@
+"""The compiled calibration loop: one round of local topology-preserving calibration.
+
+Everything here is numba-compiled and works on plain arrays; the public,
+documented side is :mod:`abff_vtk.fitting.calibration`.  Coefficients are
+flattened as ``j = s * n + t`` (``s`` the y index).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .selection import select
+
+# stats slots
+ATTEMPTED, ACCEPTED, DISCARDED, MODIFIED, SKIPPED = range(5)
+
+
+@njit(cache=True, inline="always")
+def _key(f, gx, gy, geometric, floor):
+    if geometric:
+        g = max(np.sqrt(gx * gx + gy * gy), floor)
+        return abs(f) / g
+    return abs(f)
+
+
+# ------------------------------------------------------------ indexed max-heap
+@njit(cache=True)
+def _sift_up(heap, pos, keys, i):
+    item = heap[i]
+    while i > 0:
+        parent = (i - 1) >> 1
+        if keys[heap[parent]] >= keys[item]:
+            break
+        heap[i] = heap[parent]
+        pos[heap[i]] = i
+        i = parent
+    heap[i] = item
+    pos[item] = i
+
+
+@njit(cache=True)
+def _sift_down(heap, pos, keys, i, size):
+    item = heap[i]
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        if child + 1 < size and keys[heap[child + 1]] > keys[heap[child]]:
+            child += 1
+        if keys[heap[child]] <= keys[item]:
+            break
+        heap[i] = heap[child]
+        pos[heap[i]] = i
+        i = child
+    heap[i] = item
+    pos[item] = i
+
+
+@njit(cache=True)
+def _cholesky_solve(a, b, size):
+    """Solve a x = b for a small symmetric positive definite a (in place); False if not SPD."""
+    for j in range(size):
+        d = a[j, j]
+        for k in range(j):
+            d -= a[j, k] * a[j, k]
+        if d <= 0.0:
+            return False
+        d = np.sqrt(d)
+        a[j, j] = d
+        for i in range(j + 1, size):
+            s = a[i, j]
+            for k in range(j):
+                s -= a[i, k] * a[j, k]
+            a[i, j] = s / d
+    for i in range(size):
+        s = b[i]
+        for k in range(i):
+            s -= a[i, k] * b[k]
+        b[i] = s / a[i, i]
+    for i in range(size - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, size):
+            s -= a[k, i] * b[k]
+        b[i] = s / a[i, i]
+    return True
+
+
+@njit(cache=True)
+def calibrate_round(
+    coef, ref_sign, m, n, order,
+    px, py, ux, uy, fy0, fx0, by, bx, dby, dbx,
+    fval, gxv, gyv,
+    cp_ptr, cp_pt, cp_a, cp_b,
+    gvx, gvy,
+    method, influenced, geometric, modify, dynamic, skip_accepted,
+    damping, floor, rng, stats,
+):  # fmt: skip
+    npts = px.shape[0]
+    ncoef = m * n
+    done_coef = np.zeros(ncoef, dtype=np.bool_)
+    stamp = np.zeros(npts, dtype=np.int64)
+    maxc = 0
+    for j in range(ncoef):
+        maxc = max(maxc, cp_ptr[j + 1] - cp_ptr[j])
+    cap = min(npts, 16 * maxc + 1)
+    union = np.empty(cap, dtype=np.int64)
+    jac = np.empty((cap, 16))
+    res = np.empty(cap)
+    sel = np.empty(16, dtype=np.int64)
+    normal = np.empty((16, 16))
+    rhs = np.empty(16)
+    newc = np.empty(16)
+    keys = np.empty(npts)
+    for p in range(npts):
+        keys[p] = _key(fval[p], gxv[p], gyv[p], geometric, floor)
+    # processing order: indexed max-heap (dynamic) or a fixed sort (static)
+    heap = np.empty(npts, dtype=np.int64)
+    pos = np.full(npts, -1, dtype=np.int64)
+    if dynamic:
+        for p in range(npts):
+            heap[p] = p
+            pos[p] = p
+        for i in range(npts // 2 - 1, -1, -1):
+            _sift_down(heap, pos, keys, i, npts)
+    else:
+        order_static = np.argsort(-keys)
+        for i in range(npts):
+            heap[i] = order_static[i]
+    size = npts
+    cursor = 0
+    tick = 0
+    while True:
+        if dynamic:
+            if size == 0:
+                break
+            k = heap[0]
+            size -= 1
+            pos[k] = -1
+            if size > 0:
+                heap[0] = heap[size]
+                pos[heap[0]] = 0
+                _sift_down(heap, pos, keys, 0, size)
+        else:
+            if cursor >= npts:
+                break
+            k = heap[cursor]
+            cursor += 1
+        count = select(
+            method, k, px[k], py[k], gxv[k], gyv[k], fy0[k], fx0[k], by[k], bx[k],
+            coef, m, n, order, gvx, gvy, ux[k], uy[k], rng, sel,
+        )  # fmt: skip
+        all_done = True
+        for q in range(count):
+            if not done_coef[sel[q]]:
+                all_done = False
+        if all_done:
+            stats[SKIPPED] += 1
+            continue
+        stats[ATTEMPTED] += 1
+        # the points entering the local objective
+        tick += 1
+        npt = 0
+        if influenced:
+            for q in range(count):
+                j = sel[q]
+                for e in range(cp_ptr[j], cp_ptr[j + 1]):
+                    p = cp_pt[e]
+                    if stamp[p] != tick:
+                        stamp[p] = tick
+                        union[npt] = p
+                        npt += 1
+        else:
+            union[0] = k
+            npt = 1
+        for r in range(npt):
+            p = union[r]
+            g = 1.0
+            gx, gy = gxv[p], gyv[p]
+            if geometric:
+                g = max(np.sqrt(gx * gx + gy * gy), floor)
+            res[r] = fval[p] / g
+            for q in range(count):
+                j = sel[q]
+                a = j // n - fy0[p]
+                b = j % n - fx0[p]
+                if a < 0 or a >= order or b < 0 or b >= order:
+                    jac[r, q] = 0.0
+                    continue
+                basis = by[p, a] * bx[p, b]
+                if geometric:
+                    dgb = gx * by[p, a] * dbx[p, b] + gy * dby[p, a] * bx[p, b]
+                    jac[r, q] = basis / g - fval[p] * dgb / (g * g * g)
+                else:
+                    jac[r, q] = basis
+        for q1 in range(count):
+            acc = 0.0
+            for r in range(npt):
+                acc += jac[r, q1] * res[r]
+            rhs[q1] = -acc
+            for q2 in range(q1 + 1):
+                acc = 0.0
+                for r in range(npt):
+                    acc += jac[r, q1] * jac[r, q2]
+                normal[q1, q2] = acc
+                normal[q2, q1] = acc
+            normal[q1, q1] += damping
+        if not _cholesky_solve(normal, rhs, count):
+            stats[DISCARDED] += 1
+            if not skip_accepted:
+                for q in range(count):
+                    done_coef[sel[q]] = True
+            continue
+        flipped = 0
+        for q in range(count):
+            j = sel[q]
+            newc[q] = coef[j] + rhs[q]
+            if newc[q] * ref_sign[j] < 0.0:
+                flipped += 1
+        if flipped and not modify:
+            stats[DISCARDED] += 1
+            if not skip_accepted:
+                for q in range(count):
+                    done_coef[sel[q]] = True
+            continue
+        if flipped:
+            stats[MODIFIED] += 1
+        else:
+            stats[ACCEPTED] += 1
+        for q in range(count):
+            j = sel[q]
+            if newc[q] * ref_sign[j] < 0.0:
+                newc[q] = 0.0
+            delta = newc[q] - coef[j]
+            done_coef[j] = True
+            if delta == 0.0:
+                continue
+            coef[j] = newc[q]
+            for e in range(cp_ptr[j], cp_ptr[j + 1]):
+                p = cp_pt[e]
+                a = cp_a[e]
+                b = cp_b[e]
+                fval[p] += delta * by[p, a] * bx[p, b]
+                gxv[p] += delta * by[p, a] * dbx[p, b]
+                gyv[p] += delta * dby[p, a] * bx[p, b]
+        if dynamic:
+            # refresh the keys of every point the change touched
+            tick += 1
+            for q in range(count):
+                j = sel[q]
+                for e in range(cp_ptr[j], cp_ptr[j + 1]):
+                    p = cp_pt[e]
+                    if stamp[p] == tick:
+                        continue
+                    stamp[p] = tick
+                    old = keys[p]
+                    keys[p] = _key(fval[p], gxv[p], gyv[p], geometric, floor)
+                    i = pos[p]
+                    if i >= 0:
+                        if keys[p] > old:
+                            _sift_up(heap, pos, keys, i)
+                        else:
+                            _sift_down(heap, pos, keys, i, size)

@@ -1,0 +1,154 @@
+"""Calibration strategies: the paper's five-tuple <N, R[N], C[N], O[N], D[N]> and ours."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from ..errors import InputError
+from .selection import SELECTION_METHODS
+
+__all__ = ["Strategy", "PAPER_STRATEGY", "GEOMETRIC_STRATEGY", "STRATEGIES", "get_strategy"]
+
+_ORDERS = ("dynamic", "static")
+_OBJECTIVES = ("influenced", "point")
+_DECISIONS = ("discard", "modify")
+_DISTANCES = ("algebraic", "geometric")
+_SKIPS = ("attempted", "accepted")
+
+
+def _tuple(value, length: int, name: str) -> tuple:
+    if isinstance(value, str):
+        return (value,) * length
+    value = tuple(value)
+    if len(value) != length:
+        raise InputError(f"{name} must have one entry per round of the cycle ({length}), got {len(value)}")
+    return value
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """A calibration strategy: a cycle of rounds, repeated until it stops paying.
+
+    The first five fields are the paper's five-tuple (``N`` is the length of
+    ``selection``); a single string for ``order``, ``objective`` or
+    ``decision`` applies to every round.
+
+    Parameters
+    ----------
+    selection : tuple of str
+        ``C[N]``: coefficient-selection method of each round (see
+        :mod:`abff_vtk.fitting.selection`).
+    decision : tuple of str
+        ``D[N]``: ``"discard"`` or ``"modify"`` a calibration that would flip a
+        coefficient's sign.
+    order : tuple of str
+        ``R[N]``: ``"dynamic"`` (always the point of largest current error next)
+        or ``"static"`` (sorted once at the start of the round).
+    objective : tuple of str
+        ``O[N]``: ``"influenced"`` (all raw points influenced by the selected
+        coefficients) or ``"point"`` (the current raw point only).
+    distance : str
+        ``"algebraic"``: the paper's residual ``f(P)``; ``"geometric"``: the
+        first-order geometric distance ``f(P) / |grad f(P)|``, minimised by
+        Gauss–Newton.
+    cycles : int
+        Largest number of repetitions of the cycle.
+    stop_ratio : float or None
+        Stop after a cycle that improved the first-order geometric error by a
+        factor smaller than this (``None``: run all cycles).
+    damping : float
+        Tikhonov damping added to the diagonal of every local normal equation
+        (in the normalised frame, where the points' bounding box has size 1).
+    skip : str
+        The paper's skip rule "all selected coefficients were calibrated in the
+        current round": ``"attempted"`` or ``"accepted"``.
+    name : str
+        Label used in reports.
+
+    Examples
+    --------
+    >>> from abff_vtk.fitting.strategy import PAPER_STRATEGY
+    >>> PAPER_STRATEGY.selection
+    ('4IOLR', '4IIOO', '1R', '4IOLR', '4IIOO', '2IO')
+    >>> PAPER_STRATEGY.rounds
+    6
+    """
+
+    selection: tuple[str, ...]
+    decision: tuple[str, ...] | str = "discard"
+    order: tuple[str, ...] | str = "dynamic"
+    objective: tuple[str, ...] | str = "influenced"
+    distance: str = "algebraic"
+    cycles: int = 1
+    stop_ratio: float | None = None
+    damping: float = 0.0
+    skip: str = "attempted"
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        raw = (self.selection,) if isinstance(self.selection, str) else tuple(self.selection)
+        sel = tuple(str(s).upper() for s in raw)
+        if not sel:
+            raise InputError("a strategy needs at least one round")
+        for s in sel:
+            if s not in SELECTION_METHODS:
+                raise InputError(f"unknown selection method {s!r}; choose from {', '.join(SELECTION_METHODS)}")
+        object.__setattr__(self, "selection", sel)
+        for field, allowed in (("decision", _DECISIONS), ("order", _ORDERS), ("objective", _OBJECTIVES)):
+            values = _tuple(getattr(self, field), len(sel), field)
+            for v in values:
+                if v not in allowed:
+                    raise InputError(f"{field} must be one of {allowed}, got {v!r}")
+            object.__setattr__(self, field, values)
+        if self.distance not in _DISTANCES:
+            raise InputError(f"distance must be one of {_DISTANCES}, got {self.distance!r}")
+        if self.skip not in _SKIPS:
+            raise InputError(f"skip must be one of {_SKIPS}, got {self.skip!r}")
+        if int(self.cycles) < 1:
+            raise InputError(f"cycles must be at least 1, got {self.cycles!r}")
+        if not self.damping >= 0:
+            raise InputError(f"damping must be >= 0, got {self.damping!r}")
+        if self.stop_ratio is not None and not self.stop_ratio >= 1.0:
+            raise InputError(f"stop_ratio must be >= 1 (an improvement factor), got {self.stop_ratio!r}")
+
+    @property
+    def rounds(self) -> int:
+        """``N``: rounds in one cycle."""
+        return len(self.selection)
+
+    def with_(self, **changes) -> Strategy:
+        """A copy with some fields changed."""
+        return replace(self, **changes)
+
+
+#: Exactly the paper's hybrid strategy (section 4): 6 rounds, algebraic residuals.
+PAPER_STRATEGY = Strategy(
+    selection=("4IOLR", "4IIOO", "1R", "4IOLR", "4IIOO", "2IO"),
+    decision=("discard", "discard", "modify", "discard", "discard", "discard"),
+    order="dynamic",
+    objective="influenced",
+    distance="algebraic",
+    cycles=1,
+    damping=0.0,
+    name="paper",
+)
+
+#: Our default: the paper's hybrid cycle on geometric residuals with damping,
+#: repeated until a cycle improves the error by less than 2 %.
+GEOMETRIC_STRATEGY = PAPER_STRATEGY.with_(
+    distance="geometric", cycles=8, stop_ratio=1.02, damping=1e-4, name="geometric"
+)
+
+STRATEGIES = {s.name: s for s in (PAPER_STRATEGY, GEOMETRIC_STRATEGY)}
+
+
+def get_strategy(strategy: Strategy | str | None) -> Strategy:
+    """A strategy by value or by name (``None``: the default, ``"geometric"``)."""
+    if strategy is None:
+        return GEOMETRIC_STRATEGY
+    if isinstance(strategy, Strategy):
+        return strategy
+    try:
+        return STRATEGIES[str(strategy)]
+    except KeyError:
+        raise InputError(f"unknown strategy {strategy!r}; choose from {', '.join(STRATEGIES)}") from None

@@ -1,0 +1,235 @@
+"""Footpoints, the geometric error G of eq. (4), and branch reports.
+
+The footpoint of a raw point ``P`` is the nearest point of the zero set of
+``f``: it is seeded from the nearest chord of the zero-set polylines
+(:func:`abff_vtk.zeroset.zero_set`, vertices exact zeros of ``f``) and then
+refined by Newton's method on the exact conditions ``f(q) = 0`` and
+``(P - q) x grad f(q) = 0`` until the step is at rounding level.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .distance import nearest_on_segments
+from .errors import InputError
+from .spline import ImplicitBSpline, _as_points
+from .zeroset import ZeroSet, zero_set
+
+__all__ = ["GeometricError", "BranchReport", "geometric_error", "branch_report", "footpoints"]
+
+
+@dataclass(frozen=True)
+class GeometricError:
+    """Distances of raw points to a curve.
+
+    Attributes
+    ----------
+    G : float
+        Mean squared distance (eq. (4) of the paper), in squared input units.
+    rms, max : float
+        Root mean square and largest distance.
+    distances : numpy.ndarray
+        Per point.
+    footpoints : numpy.ndarray
+        ``(N, 2)`` nearest points on the zero set.
+    unconverged : int
+        Points whose Newton refinement did not settle (their distance is that of
+        the projected seed, an upper bound).
+    """
+
+    G: float
+    rms: float
+    max: float
+    distances: np.ndarray
+    footpoints: np.ndarray
+    unconverged: int
+
+
+@dataclass(frozen=True)
+class BranchReport:
+    """Branches (connected components of the zero set in the domain).
+
+    Attributes
+    ----------
+    count : int
+        Number of components.
+    expected : int
+        Components the data represent (one per input contour).
+    additional : int
+        ``max(0, count - expected)``.
+    certified : bool
+        Whether the count is certified from the B-spline (see
+        :mod:`abff_vtk.zeroset`), or only sampled.
+    components : tuple of numpy.ndarray
+        Polyline of each component.
+    is_additional : tuple of bool
+        Which components are additional: those with the fewest footpoints of the
+        data (or, without data, the shortest).
+    footpoint_counts : tuple of int
+        Raw points whose footpoint lies on each component (0 without data).
+    """
+
+    count: int
+    expected: int
+    additional: int
+    certified: bool
+    components: tuple[np.ndarray, ...]
+    is_additional: tuple[bool, ...]
+    footpoint_counts: tuple[int, ...]
+    level: int
+
+    @property
+    def ok(self) -> bool:
+        """True when there is no additional branch and no expected one is missing."""
+        return self.count == self.expected
+
+
+def _newton_footpoints(curve: ImplicitBSpline, pts: np.ndarray, seed: np.ndarray, iterations: int = 40):
+    q = seed.copy()
+    scale = max(curve.spacing)
+    done = np.zeros(len(pts), dtype=bool)
+    for _ in range(iterations):
+        act = np.flatnonzero(~done)
+        if act.size == 0:
+            break
+        f, g, h = curve.jet(q[act])
+        fx, fy = g[:, 0], g[:, 1]
+        fxx, fxy, fyy = h[:, 0, 0], h[:, 0, 1], h[:, 1, 1]
+        dx = pts[act, 0] - q[act, 0]
+        dy = pts[act, 1] - q[act, 1]
+        f2 = dx * fy - dy * fx
+        j11, j12 = fx, fy
+        j21 = -fy + dx * fxy - dy * fxx
+        j22 = fx + dx * fyy - dy * fxy
+        det = j11 * j22 - j12 * j21
+        ok = np.abs(det) > 1e-300
+        safe = np.where(ok, det, 1.0)
+        sx = np.where(ok, -(j22 * f - j12 * f2) / safe, 0.0)
+        sy = np.where(ok, -(-j21 * f + j11 * f2) / safe, 0.0)
+        step = np.hypot(sx, sy)
+        limit = 0.5 * scale
+        shrink = np.where(step > limit, limit / np.maximum(step, 1e-300), 1.0)
+        q[act, 0] += sx * shrink
+        q[act, 1] += sy * shrink
+        done[act] = step <= 1e-15 * max(1.0, scale) + 4e-16 * np.hypot(q[act, 0], q[act, 1])
+    return q, done
+
+
+def footpoints(
+    curve: ImplicitBSpline, points, *, zeros: ZeroSet | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest points of the zero set to each point, with distances.
+
+    Returns
+    -------
+    foot : numpy.ndarray
+        ``(N, 2)`` footpoints.
+    distance : numpy.ndarray
+        ``(N,)``.
+    converged : numpy.ndarray of bool
+    """
+    pts = _as_points(points)
+    zeros = zeros if zeros is not None else zero_set(curve)
+    if zeros.count == 0:
+        raise InputError(
+            "the curve has no zero set inside its domain, so no distance can be measured; "
+            "check the fit (or the curve file)"
+        )
+    starts, ends = zeros.segments()
+    d0, seed, _ = nearest_on_segments(pts, starts, ends)
+    q, done = _newton_footpoints(curve, pts, seed)
+    d = np.hypot(pts[:, 0] - q[:, 0], pts[:, 1] - q[:, 1])
+    # Newton converges to the footpoint on the seed's branch; accept it only if
+    # it is on the curve and not further than the seed chord allows.
+    chord = np.max(np.hypot(*(ends - starts).T)) if len(starts) else 0.0
+    fq = np.abs(curve.evaluate(q))
+    gq = np.maximum(np.hypot(*curve.gradient(q).T), 1e-300)
+    good = done & (fq / gq <= 1e-9 * max(curve.spacing)) & (d <= d0 + chord)
+    if not np.all(good):
+        bad = np.flatnonzero(~good)
+        proj = seed[bad].copy()
+        for _ in range(30):  # project the seed onto f = 0 along the gradient
+            f = curve.evaluate(proj)
+            g = curve.gradient(proj)
+            proj -= (f / np.maximum(np.sum(g * g, axis=1), 1e-300))[:, None] * g
+        q[bad] = proj
+        d[bad] = np.hypot(pts[bad, 0] - proj[:, 0], pts[bad, 1] - proj[:, 1])
+    return q, d, good
+
+
+def geometric_error(curve: ImplicitBSpline, points, *, zeros: ZeroSet | None = None) -> GeometricError:
+    """Geometric error of a curve against points: eq. (4) with true footpoints.
+
+    Parameters
+    ----------
+    curve : ImplicitBSpline
+    points : array_like
+        ``(N, 2)`` points (all contours stacked), in the curve's coordinates.
+
+    Returns
+    -------
+    GeometricError
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from abff_vtk import ImplicitBSpline, geometric_error
+    >>> circle = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 1.0, order=3,
+    ...                                        size=(12, 12), domain=(-2, 2, -2, 2))
+    >>> err = geometric_error(circle, [[1.5, 0.0], [0.0, 0.5]])
+    >>> round(err.G, 12)  # distances 0.5 and 0.5
+    0.25
+    """
+    pts = _as_points(points)
+    foot, d, good = footpoints(curve, pts, zeros=zeros)
+    d.setflags(write=False)
+    foot.setflags(write=False)
+    return GeometricError(
+        float(np.mean(d * d)), float(np.sqrt(np.mean(d * d))), float(np.max(d)), d, foot,
+        int(np.sum(~good)),
+    )  # fmt: skip
+
+
+def branch_report(
+    curve: ImplicitBSpline, *, expected: int = 1, points=None, zeros: ZeroSet | None = None,
+) -> BranchReport:
+    """Count the branches of a curve and say which are additional.
+
+    Parameters
+    ----------
+    curve : ImplicitBSpline
+    expected : int
+        Branches the data represent (the number of contours).
+    points : array_like, optional
+        Raw points; with them, a branch is "main" when it holds their footpoints.
+
+    Examples
+    --------
+    >>> from abff_vtk import ImplicitBSpline, branch_report
+    >>> f = lambda x, y: (x**2 + y**2 - 0.25) * ((x - 0.75)**2 + (y - 0.75)**2 - 0.01)
+    >>> curve = ImplicitBSpline.from_function(f, order=4, size=(17, 17), domain=(-1, 1, -1, 1))
+    >>> report = branch_report(curve)
+    >>> report.count, report.additional, report.certified
+    (2, 1, True)
+    """
+    zeros = zeros if zeros is not None else zero_set(curve)
+    counts = np.zeros(zeros.count, dtype=int)
+    if points is not None and zeros.count:
+        pts = _as_points(points)
+        starts, ends = zeros.segments()
+        owner = np.concatenate(
+            [np.full(len(c) if closed else max(len(c) - 1, 1), i) for i, (c, closed) in enumerate(zip(zeros.components, zeros.closed))]
+        )
+        _, _, seg = nearest_on_segments(pts, starts, ends)
+        counts = np.bincount(owner[seg], minlength=zeros.count)
+    lengths = [float(np.sum(np.hypot(*np.diff(c, axis=0).T))) if len(c) > 1 else 0.0 for c in zeros.components]
+    rank = sorted(range(zeros.count), key=lambda i: (-counts[i], -lengths[i]))
+    main = set(rank[:expected])
+    flags = tuple(i not in main for i in range(zeros.count))
+    return BranchReport(
+        zeros.count, expected, max(0, zeros.count - expected), zeros.certified,
+        zeros.components, flags, tuple(int(c) for c in counts), zeros.level,
+    )  # fmt: skip

@@ -1,0 +1,225 @@
+"""Pictures of a fit with PyVista, rendered off-screen.
+
+:func:`plot_fit` draws the data points, the fitted curve (its main branches)
+and any additional branches in another colour, optionally over the field
+``f`` as a coloured image.  The plotter is always created with
+``off_screen=True``; nothing here touches ``pyvista.OFF_SCREEN`` or any other
+global setting.  Rendering needs no display: VTK's wheels fall back to EGL
+(or OSMesa) when there is no X server.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pyvista as pv
+
+from .errors import InputError
+from .vtk_bridge import (
+    DEFAULT_RESOLUTION,
+    _as_point_array,
+    as_curve,
+    contour,
+    to_image_data,
+)
+
+__all__ = ["plot_fit", "MAIN_COLOR", "ADDITIONAL_COLOR", "POINT_COLOR", "FIELD_CMAP"]
+
+#: Colour of the main branches (the fitted curve).
+MAIN_COLOR = "#1f5fbf"
+#: Colour of additional branches.
+ADDITIONAL_COLOR = "#e41a1c"
+#: Colour of the data points.
+POINT_COLOR = "#202020"
+#: Diverging colour map of the field (white at ``f = 0``; no pure red or blue).
+FIELD_CMAP = "PRGn"
+
+
+def _window_size(window_size) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in window_size)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"window_size must be a pair of integers, got {window_size!r}") from exc
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise InputError(f"window_size must be between 16 and 8192 pixels, got {window_size!r}")
+    return w, h
+
+
+def plot_fit(
+    curve,
+    points=None,
+    *,
+    filename: str | os.PathLike | None = None,
+    show_field: bool = False,
+    resolution=DEFAULT_RESOLUTION,
+    expected: int = 1,
+    window_size=(800, 800),
+    line_width: float = 3.0,
+    point_size: float = 6.0,
+    title: str | None = None,
+    legend: bool = True,
+) -> np.ndarray:
+    """Render the fit off-screen and return (and optionally save) the picture.
+
+    Parameters
+    ----------
+    curve : ImplicitBSpline
+        The fitted curve (or anything :func:`~abff_vtk.vtk_bridge.as_curve`
+        accepts).
+    points : array_like, optional
+        The data points ``(N, 2)``, or a list of contours; drawn as dots and
+        used to decide which branches are the main ones.
+    filename : path-like, optional
+        Write the picture there as PNG (the name must end in ``.png``).
+    show_field : bool
+        Draw ``f`` as a coloured image under the curve (colour map
+        :data:`FIELD_CMAP`, symmetric about 0, so ``f = 0`` is white).
+    resolution : int or (int, int)
+        Samples per axis of the field and of the contour extraction.
+    expected : int
+        Number of main branches (see :func:`~abff_vtk.vtk_bridge.contour`).
+    window_size : (int, int)
+        Picture size in pixels ``(width, height)``.
+    line_width, point_size : float
+        Sizes in pixels.
+    title : str, optional
+        Text in the upper left corner.
+    legend : bool
+        Draw a legend (data points, fitted curve, additional branches) in the
+        lower left corner.
+
+    Returns
+    -------
+    numpy.ndarray
+        The picture, ``(height, width, 3)`` ``uint8`` RGB.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from abff_vtk import ImplicitBSpline
+    >>> from abff_vtk.plotting import plot_fit
+    >>> curve = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
+    ...                                       size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
+    >>> picture = plot_fit(curve, window_size=(120, 100), resolution=64)
+    >>> picture.shape
+    (100, 120, 3)
+    """
+    curve = as_curve(curve)
+    size = _window_size(window_size)
+    data = None if points is None else _as_point_array(points)
+    out = None
+    if filename is not None:
+        out = Path(os.fspath(filename))
+        if out.suffix.lower() != ".png":
+            raise InputError(f"{os.fspath(filename)!r}: the picture file name must end in .png")
+        if not out.parent.is_dir():
+            raise FileNotFoundError(
+                f"cannot write {os.fspath(filename)!r}: no directory {out.parent}"
+            )
+    lines = contour(curve, resolution=resolution, points=data, expected=expected)
+
+    xmin, xmax, ymin, ymax = curve.domain
+    lift = 1e-3 * max(xmax - xmin, ymax - ymin)  # draw order: field < curve < points
+    plotter = pv.Plotter(off_screen=True, window_size=size)
+    try:
+        plotter.set_background("white")
+        if show_field:
+            image = to_image_data(curve, resolution)
+            bound = float(np.percentile(np.abs(image["f"]), 98)) or 1.0
+            plotter.add_mesh(
+                image,
+                scalars="f",
+                cmap=FIELD_CMAP,
+                clim=(-bound, bound),
+                lighting=False,
+                scalar_bar_args={
+                    "title": "f",
+                    "color": "black",
+                    "vertical": False,
+                    "position_x": 0.55,
+                    "position_y": 0.02,
+                    "width": 0.4,
+                    "height": 0.07,
+                    "fmt": "%.2g",
+                },
+            )
+        if lines.n_cells:
+            extra = np.asarray(lines["additional"]) == 1
+            if np.any(~extra):
+                main = lines.extract_cells(np.flatnonzero(~extra)).translate((0, 0, lift))
+                plotter.add_mesh(
+                    main,
+                    color=MAIN_COLOR,
+                    line_width=line_width,
+                    render_lines_as_tubes=True,
+                    lighting=False,
+                    label="fitted curve",
+                )
+            if np.any(extra):
+                add = lines.extract_cells(np.flatnonzero(extra)).translate((0, 0, lift))
+                plotter.add_mesh(
+                    add,
+                    color=ADDITIONAL_COLOR,
+                    line_width=line_width,
+                    render_lines_as_tubes=True,
+                    lighting=False,
+                    label="additional branches",
+                )
+        if data is not None:
+            cloud = pv.PolyData(np.column_stack([data, np.full(len(data), 2 * lift)]))
+            plotter.add_mesh(
+                cloud,
+                color=POINT_COLOR,
+                point_size=point_size,
+                render_points_as_spheres=True,
+                lighting=False,
+                label="data points",
+            )
+        if legend and (lines.n_cells or data is not None):
+            plotter.add_legend(
+                bcolor="white", border=True, loc="lower left", face="rectangle", size=(0.34, 0.12)
+            )
+        if title:
+            plotter.add_text(title, position="upper_left", font_size=10, color="black")
+        plotter.view_xy()
+        plotter.enable_parallel_projection()
+        bounds = [xmin, xmax, ymin, ymax, 0.0, 0.0]
+        if data is not None:
+            bounds = [
+                min(xmin, data[:, 0].min()),
+                max(xmax, data[:, 0].max()),
+                min(ymin, data[:, 1].min()),
+                max(ymax, data[:, 1].max()),
+                0.0,
+                0.0,
+            ]
+        plotter.reset_camera(bounds=bounds)
+        picture = plotter.screenshot(None, return_img=True)
+    finally:
+        plotter.close()
+    picture = np.asarray(picture)[..., :3].astype(np.uint8)
+    if out is not None:
+        _save_png(picture, out)
+    return picture
+
+
+def _save_png(picture: np.ndarray, path: Path) -> None:
+    """Write an RGB array as PNG with VTK's writer (no extra dependency)."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkCommonDataModel import vtkImageData
+    from vtkmodules.vtkIOImage import vtkPNGWriter
+
+    height, width, _ = picture.shape
+    image = vtkImageData()
+    image.SetDimensions(width, height, 1)
+    # VTK images start at the bottom row
+    flat = np.ascontiguousarray(picture[::-1]).reshape(-1, 3)
+    image.GetPointData().SetScalars(numpy_to_vtk(flat, deep=True))
+    writer = vtkPNGWriter()
+    writer.SetFileName(os.fspath(path))
+    writer.SetInputData(image)
+    writer.Write()
+    if not path.is_file() or path.stat().st_size == 0:
+        raise OSError(f"VTK could not write {os.fspath(path)!r}")

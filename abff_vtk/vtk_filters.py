@@ -1,0 +1,460 @@
+"""VTK pipeline algorithms: fit a curve inside a VTK pipeline, or read a fitted curve.
+
+Both algorithms are ``VTKPythonAlgorithmBase`` subclasses with two outputs:
+
+* port 0, ``vtkImageData``: the field ``f`` sampled on the curve's domain
+  (point data ``"f"`` and ``"grad"``, see :func:`abff_vtk.vtk_bridge.to_image_data`);
+* port 1, ``vtkPolyData``: the curve's branches as labelled polylines
+  (cell data ``"branch_id"``, ``"additional"``, ``"closed"``, see
+  :func:`abff_vtk.vtk_bridge.contour`).
+
+Both outputs carry the curve's JSON in the field data ``"abff_curve"``.
+
+:class:`FitFilter` takes ``vtkPolyData`` (its polylines, or else its points in
+order, are the contours) or ``vtkImageData`` (contours are extracted at an
+iso-level by :func:`abff_vtk.extract.extract_contours`) and runs
+:func:`abff_vtk.fit`.  :class:`CurveSource` reads a curve JSON file (or takes a
+curve object).  Parameters are set with ``SetXxx`` methods that call
+``Modified()`` only when the value changes, so the pipeline re-executes exactly
+when something changed; a change of the sampling (resolution, expected
+branches) re-samples without fitting again.
+
+Failures inside a pipeline never raise into the host: ``RequestData`` reports
+the reason through VTK's error mechanism (an ``ErrorEvent`` on the algorithm,
+or VTK's output window when nobody observes it), keeps it in
+:attr:`~FitFilter.last_error`, and returns 0.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+from vtkmodules.util.numpy_support import vtk_to_numpy
+from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
+from vtkmodules.vtkCommonCore import vtkOutputWindow
+from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData, vtkPolyData
+from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandDrivenPipeline
+
+from .errors import AbffError, InputError
+from .spline import ImplicitBSpline
+from .vtk_bridge import (
+    DEFAULT_RESOLUTION,
+    _check_int,
+    _resolution,
+    as_curve,
+    contour,
+    to_image_data,
+    to_implicit_function,
+)
+
+__all__ = ["FitFilter", "CurveSource", "contours_from_polydata"]
+
+_SDDP = vtkStreamingDemandDrivenPipeline
+_METHODS = ("abff", "af", "dff")
+
+
+def contours_from_polydata(polydata: vtkPolyData) -> list[np.ndarray]:
+    """Ordered ``(N, 2)`` contours of a ``vtkPolyData``.
+
+    Every line or polyline cell is one contour (a closing repeat of the first
+    point is dropped); without lines, all points in their stored order are one
+    contour.  The ``z`` coordinate is ignored.
+
+    Raises
+    ------
+    InputError
+        The data set has no points.
+
+    Examples
+    --------
+    >>> import pyvista as pv
+    >>> from abff_vtk.vtk_filters import contours_from_polydata
+    >>> ring = pv.Circle(radius=1.0, resolution=12)     # one closed polygon, no lines
+    >>> [c.shape for c in contours_from_polydata(ring)]
+    [(12, 2)]
+    """
+    if polydata is None or polydata.GetNumberOfPoints() == 0:
+        raise InputError("the input vtkPolyData has no points")
+    xy = vtk_to_numpy(polydata.GetPoints().GetData())[:, :2].astype(float)
+    lines = polydata.GetLines()
+    if lines is None or lines.GetNumberOfCells() == 0:
+        return [xy]
+    offsets = vtk_to_numpy(lines.GetOffsetsArray()).astype(np.int64)
+    ids = vtk_to_numpy(lines.GetConnectivityArray()).astype(np.int64)
+    out = []
+    for a, b in zip(offsets[:-1], offsets[1:], strict=True):
+        cell = ids[a:b]
+        if len(cell) > 1 and cell[0] == cell[-1]:
+            cell = cell[:-1]
+        out.append(xy[cell])
+    return out
+
+
+def _fit_function():
+    import abff_vtk
+
+    fit = getattr(abff_vtk, "fit", None)
+    if fit is None:
+        raise AbffError("abff_vtk.fit is not available in this installation")
+    return fit
+
+
+class _CurveOutputs(VTKPythonAlgorithmBase):
+    """Shared machinery: two outputs (field image, curve polylines) and error reporting."""
+
+    def __init__(self, n_inputs: int) -> None:
+        VTKPythonAlgorithmBase.__init__(
+            self, nInputPorts=n_inputs, inputType="vtkDataObject", nOutputPorts=2
+        )
+        self._resolution = _resolution(DEFAULT_RESOLUTION)
+        self._expected = 1
+        self._curve: ImplicitBSpline | None = None
+        #: Message of the last failure, ``None`` after a successful run.
+        self.last_error: str | None = None
+        #: Number of times ``RequestData`` ran (for checking pipeline behaviour).
+        self.execution_count = 0
+
+    # -- ports ---------------------------------------------------------------
+    def FillOutputPortInformation(self, port, info):  # noqa: N802 - VTK API
+        info.Set(vtkDataObject.DATA_TYPE_NAME(), "vtkImageData" if port == 0 else "vtkPolyData")
+        return 1
+
+    def RequestInformation(self, request, inInfo, outInfo):  # noqa: N802
+        nx, ny = self._resolution
+        outInfo.GetInformationObject(0).Set(_SDDP.WHOLE_EXTENT(), (0, nx - 1, 0, ny - 1, 0, 0), 6)
+        return 1
+
+    # -- parameters ------------------------------------------------------------
+    def SetResolution(self, nx, ny=None) -> None:  # noqa: N802
+        """Samples per axis of the output field and of the contour extraction."""
+        value = _resolution(nx if ny is None else (nx, ny))
+        if value != self._resolution:
+            self._resolution = value
+            self.Modified()
+
+    def GetResolution(self) -> tuple[int, int]:  # noqa: N802
+        return self._resolution
+
+    def SetExpectedBranches(self, expected: int) -> None:  # noqa: N802
+        """Number of main branches; further ones are flagged ``additional``."""
+        expected = _check_int(expected, "expected branches", 0)
+        if expected != self._expected:
+            self._expected = expected
+            self.Modified()
+
+    def GetExpectedBranches(self) -> int:  # noqa: N802
+        return self._expected
+
+    # -- results ---------------------------------------------------------------
+    def GetCurve(self) -> ImplicitBSpline | None:  # noqa: N802
+        """The curve of the last successful execution (``None`` before)."""
+        return self._curve
+
+    def GetImplicitFunction(self):  # noqa: N802
+        """The last curve as a ``vtkImplicitFunction`` (see ``to_implicit_function``)."""
+        if self._curve is None:
+            raise AbffError("the algorithm has not produced a curve yet; call Update() first")
+        return to_implicit_function(self._curve)
+
+    # -- helpers ---------------------------------------------------------------
+    def _report_error(self, message: str) -> None:
+        """Report like ``vtkErrorMacro``: ErrorEvent if observed, else the output window."""
+        self.last_error = message
+        if self.HasObserver("ErrorEvent"):
+            self.InvokeEvent("ErrorEvent", message)
+        else:
+            vtkOutputWindow.GetInstance().DisplayErrorText(
+                f"ERROR: In {type(self).__name__}: {message}\n"
+            )
+
+    def _write_outputs(self, curve: ImplicitBSpline, outInfo, points) -> None:
+        image = to_image_data(curve, self._resolution, gradient=True)
+        lines = contour(curve, resolution=self._resolution, points=points, expected=self._expected)
+        vtkImageData.GetData(outInfo, 0).ShallowCopy(image)
+        vtkPolyData.GetData(outInfo, 1).ShallowCopy(lines)
+        self._curve = curve
+
+    def RequestData(self, request, inInfo, outInfo):  # noqa: N802
+        self.execution_count += 1
+        try:
+            self._execute(inInfo, outInfo)
+        except AbffError as exc:
+            self._report_error(str(exc))
+            return 0
+        except Exception as exc:  # a bug must not kill the host application
+            self._report_error(f"unexpected {type(exc).__name__}: {exc}")
+            return 0
+        self.last_error = None
+        return 1
+
+    def _execute(self, inInfo, outInfo) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class FitFilter(_CurveOutputs):
+    """Fit an algebraic B-spline curve to the contours of the input, in a VTK pipeline.
+
+    Input port 0: ``vtkPolyData`` (contours as polylines, or ordered points)
+    or ``vtkImageData`` (contours extracted at :meth:`SetLevel`).  Output port
+    0: the fitted field as ``vtkImageData``; output port 1: the fitted curve as
+    ``vtkPolyData`` (see the module docstring).
+
+    Parameters are those of :func:`abff_vtk.fit` (``SetMethod``, ``SetOrder``,
+    ``SetSize``, ``SetStrategy``, ``SetSeed``) plus the sampling of the outputs
+    (``SetResolution``, ``SetExpectedBranches``) and the iso-level for images
+    (``SetLevel``).
+
+    Examples
+    --------
+    >>> from abff_vtk.vtk_filters import FitFilter
+    >>> fit_filter = FitFilter()
+    >>> fit_filter.SetMethod("dff")
+    >>> fit_filter.SetOrder(3)
+    >>> fit_filter.GetMethod(), fit_filter.GetOrder(), fit_filter.GetSize()
+    ('dff', 3, (17, 17))
+    >>> fit_filter.GetNumberOfInputPorts(), fit_filter.GetNumberOfOutputPorts()
+    (1, 2)
+    """
+
+    def __init__(self) -> None:
+        super().__init__(n_inputs=1)
+        self._method = "abff"
+        self._order = 3
+        self._size = (17, 17)
+        self._strategy: Any = None
+        self._seed = 0
+        self._level: float | None = None
+        self._contour_mode = "largest"
+        self._cache_key: tuple | None = None
+        self._result: Any = None
+        self._points: list[np.ndarray] | None = None
+        #: Number of fits actually computed (re-sampling alone does not fit again).
+        self.fit_count = 0
+
+    def FillInputPortInformation(self, port, info):  # noqa: N802
+        info.Remove(vtkAlgorithm.INPUT_REQUIRED_DATA_TYPE())
+        info.Append(vtkAlgorithm.INPUT_REQUIRED_DATA_TYPE(), "vtkPolyData")
+        info.Append(vtkAlgorithm.INPUT_REQUIRED_DATA_TYPE(), "vtkImageData")
+        return 1
+
+    def SetInputData(self, data) -> None:  # noqa: N802
+        """Connect a data object directly (like ``vtkPolyDataAlgorithm.SetInputData``)."""
+        self.SetInputDataObject(0, data)
+
+    def RequestUpdateExtent(self, request, inInfo, outInfo):  # noqa: N802
+        # an image input is needed whole, whatever part of the field is asked for
+        info = inInfo[0].GetInformationObject(0)
+        if info is not None and info.Has(_SDDP.WHOLE_EXTENT()):
+            info.Set(_SDDP.UPDATE_EXTENT(), info.Get(_SDDP.WHOLE_EXTENT()), 6)
+        return 1
+
+    # -- parameters ------------------------------------------------------------
+    def _set(self, name: str, value) -> None:
+        if getattr(self, name) != value:
+            setattr(self, name, value)
+            self.Modified()
+
+    def SetMethod(self, method: str) -> None:  # noqa: N802
+        """``"abff"`` (default), ``"af"`` or ``"dff"``."""
+        if method not in _METHODS:
+            raise InputError(f"method must be one of {', '.join(_METHODS)}, got {method!r}")
+        self._set("_method", method)
+
+    def GetMethod(self) -> str:  # noqa: N802
+        return self._method
+
+    def SetOrder(self, order: int) -> None:  # noqa: N802
+        """B-spline order, 3 (quadratic) or 4 (cubic)."""
+        if isinstance(order, bool) or order not in (3, 4):
+            raise InputError(f"order must be 3 or 4, got {order!r}")
+        self._set("_order", int(order))
+
+    def GetOrder(self) -> int:  # noqa: N802
+        return self._order
+
+    def SetSize(self, rows, columns=None) -> None:  # noqa: N802
+        """Coefficient grid size, as passed to ``fit(size=...)``."""
+        size = (rows, rows) if columns is None and np.ndim(rows) == 0 else rows
+        if columns is not None:
+            size = (rows, columns)
+        size = tuple(size)
+        if len(size) != 2:
+            raise InputError(f"size must be a pair of integers, got {size!r}")
+        size = tuple(_check_int(v, "size", 3) for v in size)
+        self._set("_size", size)
+
+    def GetSize(self) -> tuple[int, int]:  # noqa: N802
+        return self._size
+
+    def SetStrategy(self, strategy) -> None:  # noqa: N802
+        """A strategy object (or name) passed to ``fit(strategy=...)``; ``None``: default."""
+        if strategy == "":
+            strategy = None
+        self._set("_strategy", strategy)
+
+    def GetStrategy(self):  # noqa: N802
+        return self._strategy
+
+    def SetSeed(self, seed: int) -> None:  # noqa: N802
+        """Seed of the random selection methods."""
+        self._set("_seed", _check_int(seed, "seed", 0))
+
+    def GetSeed(self) -> int:  # noqa: N802
+        return self._seed
+
+    def SetLevel(self, level: float | None) -> None:  # noqa: N802
+        """Iso-level for image input (``None``: the extractor's default)."""
+        if level is not None:
+            level = float(level)
+            if not np.isfinite(level):
+                raise InputError(f"level must be finite, got {level!r}")
+        self._set("_level", level)
+
+    def GetLevel(self) -> float | None:  # noqa: N802
+        return self._level
+
+    def SetContours(self, mode: str) -> None:  # noqa: N802
+        """For image input: ``"largest"`` object (default) or ``"all"`` objects."""
+        if mode not in ("largest", "all"):
+            raise InputError(f'contours must be "largest" or "all", got {mode!r}')
+        self._set("_contour_mode", mode)
+
+    def GetContours(self) -> str:  # noqa: N802
+        return self._contour_mode
+
+    # -- results ---------------------------------------------------------------
+    def GetResult(self):  # noqa: N802
+        """The :class:`FitResult` of the last fit (curve and report), or ``None``."""
+        return self._result
+
+    # -- execution -------------------------------------------------------------
+    def _contours(self, data) -> list[np.ndarray]:
+        if isinstance(data, vtkPolyData):
+            return contours_from_polydata(data)
+        if isinstance(data, vtkImageData):
+            return _image_contours(data, self._level, self._contour_mode)
+        raise InputError(
+            f"FitFilter needs vtkPolyData or vtkImageData input, got {type(data).__name__}"
+        )
+
+    def _execute(self, inInfo, outInfo) -> None:
+        data = vtkDataObject.GetData(inInfo[0], 0)
+        if data is None:
+            raise InputError("FitFilter has no input; connect a vtkPolyData or vtkImageData")
+        key = (
+            id(data),
+            data.GetMTime(),
+            self._method,
+            self._order,
+            self._size,
+            repr(self._strategy),
+            self._seed,
+            self._level,
+            self._contour_mode,
+        )
+        if key != self._cache_key or self._result is None:
+            contours = self._contours(data)
+            fit = _fit_function()
+            self._result = None
+            self._cache_key = None
+            result = fit(
+                contours if len(contours) > 1 else contours[0],
+                method=self._method,
+                order=self._order,
+                size=self._size,
+                strategy=self._strategy,
+                seed=self._seed,
+            )
+            self.fit_count += 1
+            self._result, self._cache_key, self._points = result, key, contours
+        self._write_outputs(self._result.curve, outInfo, self._points)
+
+
+def _image_contours(image: vtkImageData, level: float | None, mode: str) -> list[np.ndarray]:
+    """Contours of a 2-D image in its world coordinates, via :mod:`abff_vtk.extract`.
+
+    VTK stores point ``(i, j)`` at ``origin + (i sx, j sy)``, x fastest, so the
+    scalars reshaped to ``(ny, nx)`` have row ``j``; passing the image's
+    origin and spacing makes the extractor return VTK's world coordinates.
+    """
+    from .extract import extract_contours
+
+    scalars = image.GetPointData().GetScalars()
+    if image.GetNumberOfPoints() == 0 or scalars is None:
+        raise InputError("the input vtkImageData has no point scalars")
+    nx, ny, nz = image.GetDimensions()
+    if nz != 1 or nx < 2 or ny < 2:
+        raise InputError(
+            f"FitFilter needs a 2-D image (nx, ny, 1); got dimensions {(nx, ny, nz)} - "
+            "extract a slice first"
+        )
+    if scalars.GetNumberOfComponents() != 1:
+        raise InputError(
+            f"FitFilter needs single-component image scalars, got "
+            f"{scalars.GetNumberOfComponents()} components"
+        )
+    values = vtk_to_numpy(scalars).reshape(ny, nx)
+    ox, oy, _ = image.GetOrigin()
+    sx, sy, _ = image.GetSpacing()
+    found = extract_contours(
+        values,
+        level=level,
+        contours=mode,
+        pixel_spacing=(sx, sy),
+        origin=(ox, oy),
+        source="the input vtkImageData",
+    )
+    return [np.asarray(c.points, dtype=float) for c in found]
+
+
+class CurveSource(_CurveOutputs):
+    """A fitted curve (JSON file or object) as a VTK source: field image and polylines.
+
+    Examples
+    --------
+    >>> from abff_vtk import ImplicitBSpline
+    >>> from abff_vtk.vtk_filters import CurveSource
+    >>> source = CurveSource()
+    >>> source.SetCurve(ImplicitBSpline.from_function(
+    ...     lambda x, y: (x - 0.5) ** 2 + (y - 0.5) ** 2 - 0.09, order=3, size=(8, 8)))
+    >>> source.SetResolution(64)
+    >>> source.Update()   # True: VTK 9.4+ returns whether the update succeeded
+    True
+    >>> source.GetOutputDataObject(0).GetDimensions()
+    (64, 64, 1)
+    >>> source.GetOutputDataObject(1).GetNumberOfCells()    # one closed branch
+    1
+    """
+
+    def __init__(self) -> None:
+        super().__init__(n_inputs=0)
+        self._filename: str | None = None
+        self._given: ImplicitBSpline | None = None
+
+    def SetFileName(self, filename) -> None:  # noqa: N802
+        """Read the curve from this JSON file (replaces a curve set with ``SetCurve``)."""
+        name = None if filename in (None, "") else os.fspath(filename)
+        if name != self._filename or self._given is not None:
+            self._filename, self._given = name, None
+            self.Modified()
+
+    def GetFileName(self) -> str | None:  # noqa: N802
+        return self._filename
+
+    def SetCurve(self, curve) -> None:  # noqa: N802
+        """Use this curve (anything :func:`~abff_vtk.vtk_bridge.as_curve` accepts)."""
+        curve = as_curve(curve)
+        if curve is not self._given:
+            self._given, self._filename = curve, None
+            self.Modified()
+
+    def _execute(self, inInfo, outInfo) -> None:
+        if self._given is not None:
+            curve = self._given
+        elif self._filename is not None:
+            curve = ImplicitBSpline.load(self._filename)
+        else:
+            raise InputError("CurveSource has neither a file name nor a curve")
+        self._write_outputs(curve, outInfo, None)

@@ -1,0 +1,110 @@
+"""Tests of abff_vtk.plotting: off-screen pictures checked pixel by pixel on known geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import pyvista as pv
+from vtkmodules.util.numpy_support import vtk_to_numpy
+from vtkmodules.vtkIOImage import vtkPNGReader
+
+from abff_vtk import ImplicitBSpline, InputError
+from abff_vtk.plotting import ADDITIONAL_COLOR, MAIN_COLOR, POINT_COLOR, plot_fit
+
+
+def _disc(cx, cy, r):
+    return lambda x, y: np.hypot(x - cx, y - cy) - r
+
+
+def ovals(extra: int) -> ImplicitBSpline:
+    """Circle of radius 0.3 at the domain centre plus ``extra`` small ovals in corners."""
+    pieces = [_disc(0.5, 0.5, 0.3), _disc(0.13, 0.13, 0.07), _disc(0.87, 0.87, 0.07)]
+    pieces = pieces[: extra + 1]
+    return ImplicitBSpline.from_function(
+        lambda x, y: np.minimum.reduce([p(x, y) for p in pieces]), order=4, size=(17, 17)
+    )
+
+
+def _mask(picture: np.ndarray, color: str, tol: int = 40) -> np.ndarray:
+    rgb = np.array(pv.Color(color).int_rgb)
+    return np.all(np.abs(picture.astype(int) - rgb) <= tol, axis=-1)
+
+
+SIZE = (300, 300)
+
+
+@pytest.fixture(scope="module")
+def circle_points():
+    angle = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+    return np.column_stack([0.5 + 0.3 * np.cos(angle), 0.5 + 0.3 * np.sin(angle)])
+
+
+def test_main_curve_is_a_centred_ring():
+    picture = plot_fit(ovals(0), window_size=SIZE, resolution=128, legend=False)
+    assert picture.shape == (SIZE[1], SIZE[0], 3) and picture.dtype == np.uint8
+    main = _mask(picture, MAIN_COLOR)
+    assert main.sum() > 200
+    assert not _mask(picture, ADDITIONAL_COLOR).any()
+    rows, cols = np.nonzero(main)
+    # the circle is centred in the domain, which the camera centres in the window
+    assert abs(rows.mean() - SIZE[1] / 2) < 3 and abs(cols.mean() - SIZE[0] / 2) < 3
+    radius = np.hypot(rows - rows.mean(), cols - cols.mean())
+    assert radius.std() < 0.05 * radius.mean()  # a ring, not a blob
+
+
+def test_additional_branches_in_their_own_colour(circle_points):
+    picture = plot_fit(ovals(2), circle_points, window_size=SIZE, resolution=128, legend=False)
+    extra = _mask(picture, ADDITIONAL_COLOR)
+    rows, cols = np.nonzero(extra)
+    assert extra.sum() > 50
+    h, w = SIZE[1], SIZE[0]
+    # ovals at (0.13, 0.13) and (0.87, 0.87): lower left and upper right (image rows run down)
+    lower_left = (rows > h / 2) & (cols < w / 2)
+    upper_right = (rows < h / 2) & (cols > w / 2)
+    assert lower_left.sum() > 20 and upper_right.sum() > 20
+    assert np.all(lower_left | upper_right)
+    assert _mask(picture, POINT_COLOR).sum() > 60  # the data points are drawn
+    assert _mask(picture, MAIN_COLOR).sum() > 100
+
+
+def test_field_is_coloured_by_sign(tmp_path):
+    out = tmp_path / "fit.png"
+    picture = plot_fit(
+        ovals(0), filename=out, show_field=True, window_size=SIZE, resolution=128, legend=False
+    )
+    r, g, b = (int(v) for v in picture[SIZE[1] // 2, SIZE[0] // 2])
+    assert r > g + 30 and b > g + 30  # inside (f < 0): purple
+    green = (picture[..., 1].astype(int) > picture[..., 0] + 30) & (
+        picture[..., 1].astype(int) > picture[..., 2] + 30
+    )
+    assert green.sum() > 0.05 * green.size  # outside (f > 0): green
+    reader = vtkPNGReader()
+    reader.SetFileName(str(out))
+    reader.Update()
+    image = reader.GetOutput()
+    assert image.GetDimensions()[:2] == SIZE
+    saved = vtk_to_numpy(image.GetPointData().GetScalars()).reshape(SIZE[1], SIZE[0], -1)
+    assert np.array_equal(saved[::-1, :, :3], picture)
+
+
+def test_no_global_state_and_headless(tmp_path):
+    before = pv.OFF_SCREEN
+    plot_fit(ovals(0), filename=tmp_path / "a.png", window_size=(64, 64), resolution=32)
+    assert pv.OFF_SCREEN == before
+    assert (tmp_path / "a.png").stat().st_size > 0
+
+
+def test_bad_input(tmp_path):
+    curve = ovals(0)
+    with pytest.raises(InputError, match=".png"):
+        plot_fit(curve, filename=tmp_path / "fit.jpg")
+    with pytest.raises(FileNotFoundError):
+        plot_fit(curve, filename=tmp_path / "missing" / "fit.png")
+    with pytest.raises(InputError, match="window_size"):
+        plot_fit(curve, window_size=(0, 10))
+    with pytest.raises(InputError, match="window_size"):
+        plot_fit(curve, window_size="big")
+    with pytest.raises(InputError):
+        plot_fit(42)
+    with pytest.raises(InputError):
+        plot_fit(curve, points=np.zeros((3, 4)))
