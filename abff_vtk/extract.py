@@ -13,7 +13,8 @@ How a contour is made
    background.
 2. The field is padded by one pixel whose value mirrors the border pixel about
    the level, so an object that touches the image border closes exactly along
-   the image edge (``x = -0.5``, ``x = width - 0.5``, and likewise in y).
+   the image edge (``x = -0.5``, ``x = width - 0.5``, and likewise in y; an
+   object covering an image corner gets a half-pixel diagonal there).
 3. **Topology** comes from OpenCV: ``cv2.findContours`` with ``RETR_TREE`` and
    ``CHAIN_APPROX_NONE`` on the thresholded, padded picture says which
    boundaries exist, which are holes, what encloses what.
@@ -1296,46 +1297,71 @@ def _read_vtk_file(name: str, kind: str) -> Volume:
 def _read_dicom_folder(name: str) -> Volume:
     from vtkmodules.vtkIOImage import vtkDICOMImageReader
 
-    reader = vtkDICOMImageReader()
-    errors = _VtkErrors(reader)
-    reader.SetDirectoryName(name)
-    reader.Update()
-    count = reader.GetNumberOfDICOMFileNames()
-    if count == 0:
+    # Each file is read on its own: vtkDICOMImageReader's directory mode gives
+    # neither the slice positions nor its slice order, and it leaves the origin
+    # at zero.  Slices are then ordered by their position along the normal.
+    slices = []
+    for entry in sorted(os.listdir(name)):
+        path = os.path.join(name, entry)
+        if not os.path.isfile(path):
+            continue
+        reader = vtkDICOMImageReader()
+        errors = _VtkErrors(reader)
+        if not reader.CanReadFile(path):
+            continue
+        errors.messages.clear()
+        reader.SetFileName(path)
+        reader.Update()
+        data = reader.GetOutput()
+        if errors.messages or data is None or data.GetNumberOfPoints() == 0:
+            detail = "; ".join(errors.messages) or "no pixel data"
+            raise ImageFileError(f"cannot read DICOM file {path!r}: {detail}")
+        # VTK stores the bottom row first: flip back to the file's row order.
+        image = _image_data_to_array(data, path)[:, ::-1, :]
+        position = np.array(reader.GetImagePositionPatient()[:3], dtype=float)
+        cosines = np.array(reader.GetImageOrientationPatient()[:6], dtype=float)
+        slices.append((path, image, position, cosines, tuple(data.GetSpacing()[:2])))
+    if not slices:
         raise ImageFileError(
             f"no DICOM image found in folder {name!r}: pass the folder that holds one "
             "series of DICOM slices"
         )
-    data = reader.GetOutput()
-    serious = [m for m in errors.messages if "couldn't" not in m.lower()]
-    if serious or data is None or data.GetNumberOfPoints() == 0:
-        detail = "; ".join(serious) or "no data"
-        raise ImageFileError(f"cannot read the DICOM series in {name!r}: {detail}")
-    dims = data.GetDimensions()
-    if min(dims) < 2:
-        raise _not_3d(name, dims)
-    array = _image_data_to_array(data, name)
-    # vtkDICOMImageReader flips every slice (VTK stores the bottom row first)
-    # and sorts the slices along the normal in an order of its own: restore the
-    # file layout (row 0 on top), slices by increasing position.
-    array = array[:, ::-1, :]
-    positions, normal = [], None
-    for i in range(count):
-        single = vtkDICOMImageReader()
-        _VtkErrors(single)
-        single.SetFileName(reader.GetDICOMFileName(i))
-        single.UpdateInformation()
-        positions.append(np.array(single.GetImagePositionPatient()[:3], dtype=float))
-        if normal is None:
-            cosines = np.array(single.GetImageOrientationPatient()[:6], dtype=float)
-            normal = np.cross(cosines[:3], cosines[3:])
-            if not np.allclose(cosines, [1, 0, 0, 0, 1, 0], atol=1e-6):
-                logger.info("%s: DICOM direction cosines %s are not applied", name, cosines)
-    along = np.array([p @ normal for p in positions]) if normal is not None else np.zeros(count)
-    if count > 1 and along[-1] < along[0]:
-        array = array[::-1]
-        positions = positions[::-1]
-    return Volume(array, spacing=data.GetSpacing(), origin=tuple(positions[0]), source=repr(name))
+    first_path, first_image, _, cosines, pixel_spacing = slices[0]
+    for path, image, _, other, spacing in slices[1:]:
+        if (
+            image.shape != first_image.shape
+            or not np.allclose(other, cosines, atol=1e-4)
+            or (not np.allclose(spacing, pixel_spacing, rtol=1e-4))
+        ):
+            raise ImageFileError(
+                f"DICOM files {first_path!r} and {path!r} differ in size, orientation or pixel "
+                f"spacing: keep one series per folder ({name!r})"
+            )
+    normal = np.cross(cosines[:3], cosines[3:])
+    if np.linalg.norm(normal) < 0.5:
+        normal = np.array([0.0, 0.0, 1.0])
+    elif not np.allclose(cosines, [1, 0, 0, 0, 1, 0], atol=1e-6):
+        logger.info("%s: DICOM direction cosines %s are not applied", name, cosines)
+    along = np.array([item[2] @ normal for item in slices])
+    order = np.argsort(along, kind="stable")
+    steps = np.diff(along[order])
+    if steps.size == 0 or np.any(steps <= 1e-6 * max(1.0, float(np.max(np.abs(along))))):
+        if steps.size == 0:
+            raise _not_3d(name, (first_image.shape[2], first_image.shape[1], 1))
+        raise ImageFileError(
+            f"DICOM folder {name!r} has several slices at the same position: keep one series "
+            "per folder"
+        )
+    if np.max(np.abs(steps - steps.mean())) > 0.01 * steps.mean():
+        raise ImageFileError(
+            f"the slices in DICOM folder {name!r} are not equally spaced (steps "
+            f"{_fmt(float(steps.min()))}..{_fmt(float(steps.max()))}): a volume needs a "
+            "regular grid"
+        )
+    array = np.concatenate([slices[i][1] for i in order], axis=0)
+    spacing = (pixel_spacing[0], pixel_spacing[1], float(steps.mean()))
+    origin = tuple(slices[order[0]][2])
+    return Volume(array, spacing=spacing, origin=origin, source=repr(name))
 
 
 def read_volume(
@@ -1364,11 +1390,13 @@ def read_volume(
     Notes
     -----
     NIfTI: the position VTK stores in the qform (else sform) matrix becomes the
-    origin when that matrix has no rotation.  DICOM: VTK's reader flips the
-    rows and orders slices its own way; both are undone here, so row 0 is the
-    file's top row, slices run by increasing position along the slice normal,
-    and the origin is the first slice's ImagePositionPatient.  Orientation
-    matrices are not applied (see :class:`Volume`).
+    origin when that matrix has no rotation.  DICOM: every file of the folder
+    that ``vtkDICOMImageReader`` can read is one slice; VTK's bottom-row-first
+    flip is undone (row 0 is the file's top row), slices are ordered by
+    increasing ImagePositionPatient along the slice normal and must be equally
+    spaced, and the origin is the first slice's ImagePositionPatient.  One
+    series per folder.  Orientation matrices are not applied (see
+    :class:`Volume`).
 
     Raises
     ------

@@ -32,7 +32,7 @@ MAIN_COLOR = "#1f5fbf"
 #: Colour of additional branches.
 ADDITIONAL_COLOR = "#e41a1c"
 #: Colour of the data points.
-POINT_COLOR = "#202020"
+POINT_COLOR = "#606060"
 #: Diverging colour map of the field (white at ``f = 0``; no pure red or blue).
 FIELD_CMAP = "PRGn"
 
@@ -60,6 +60,7 @@ def plot_fit(
     point_size: float = 6.0,
     title: str | None = None,
     legend: bool = True,
+    y_down: bool = False,
 ) -> np.ndarray:
     """Render the fit off-screen and return (and optionally save) the picture.
 
@@ -89,6 +90,10 @@ def plot_fit(
     legend : bool
         Draw a legend (data points, fitted curve, additional branches) in the
         lower left corner.
+    y_down : bool
+        Draw ``y`` increasing downwards, as image rows run: for curves fitted to
+        contours in pixel coordinates, so the picture has the image's
+        orientation.
 
     Returns
     -------
@@ -121,7 +126,8 @@ def plot_fit(
     lines = contour(curve, resolution=resolution, points=data, expected=expected)
 
     xmin, xmax, ymin, ymax = curve.domain
-    lift = 1e-3 * max(xmax - xmin, ymax - ymin)  # draw order: field < curve < points
+    # draw order towards the camera: field < points < curve
+    lift = (-1.0 if y_down else 1.0) * 0.02 * max(xmax - xmin, ymax - ymin)
     plotter = pv.Plotter(off_screen=True, window_size=size)
     try:
         plotter.set_background("white")
@@ -148,7 +154,7 @@ def plot_fit(
         if lines.n_cells:
             extra = np.asarray(lines["additional"]) == 1
             if np.any(~extra):
-                main = lines.extract_cells(np.flatnonzero(~extra)).translate((0, 0, lift))
+                main = lines.extract_cells(np.flatnonzero(~extra)).translate((0, 0, 2 * lift))
                 plotter.add_mesh(
                     main,
                     color=MAIN_COLOR,
@@ -158,7 +164,7 @@ def plot_fit(
                     label="fitted curve",
                 )
             if np.any(extra):
-                add = lines.extract_cells(np.flatnonzero(extra)).translate((0, 0, lift))
+                add = lines.extract_cells(np.flatnonzero(extra)).translate((0, 0, 2 * lift))
                 plotter.add_mesh(
                     add,
                     color=ADDITIONAL_COLOR,
@@ -168,7 +174,7 @@ def plot_fit(
                     label="additional branches",
                 )
         if data is not None:
-            cloud = pv.PolyData(np.column_stack([data, np.full(len(data), 2 * lift)]))
+            cloud = pv.PolyData(np.column_stack([data, np.full(len(data), lift)]))
             plotter.add_mesh(
                 cloud,
                 color=POINT_COLOR,
@@ -178,12 +184,21 @@ def plot_fit(
                 label="data points",
             )
         if legend and (lines.n_cells or data is not None):
+            entries = int(data is not None) + len(np.unique(lines["additional"]))
             plotter.add_legend(
-                bcolor="white", border=True, loc="lower left", face="rectangle", size=(0.34, 0.12)
+                bcolor="white",
+                border=True,
+                loc="lower left",
+                face="rectangle",
+                size=(0.22, 0.03 * entries + 0.01),
             )
         if title:
             plotter.add_text(title, position="upper_left", font_size=10, color="black")
-        plotter.view_xy()
+        if y_down:  # look from -z with y down: x still runs to the right
+            plotter.view_xy(negative=True)
+            plotter.camera.up = (0.0, -1.0, 0.0)
+        else:
+            plotter.view_xy()
         plotter.enable_parallel_projection()
         bounds = [xmin, xmax, ymin, ymax, 0.0, 0.0]
         if data is not None:

@@ -145,10 +145,10 @@ def _build() -> dict[str, Shape]:
     add("leftcycle", _polar(lambda a: 0.25 + 0 * a, 54, centre=(0.35, 0.5)), "circle of radius 0.25 left of centre, 54 points")
     add("littlecycle", _polar(lambda a: 0.15 + 0 * a, 120), "circle of radius 0.15")
     add("rectangle", _polygon([(0.15, 0.25), (0.85, 0.25), (0.85, 0.75), (0.15, 0.75)], 240), "axis-aligned rectangle 0.7 x 0.5")
-    add("revs", _thick_path(lambda s: np.c_[0.15 + 0.7 * s, 0.5 + 0.2 * np.sin(2 * np.pi * s)], 0.16, 300), "a sine wave thickened to 0.16")
+    add("revs", _thick_path(lambda s: np.c_[0.15 + 0.7 * s, 0.5 + 0.12 * np.sin(2 * np.pi * s)], 0.14, 300), "one period of a sine wave thickened to 0.14")
     add("triangle", _polygon([(0.1, 0.15), (0.9, 0.15), (0.5, 0.85)], 240), "triangle with sharp corners")
     add("vase", _closed_param(_vase, 300), "vase: bulging body, narrow neck, flat top and bottom")
-    add("vers1", _thick_path(lambda s: np.c_[0.5 + 0.25 * np.sin(2 * np.pi * (s - 0.5)) * (1 - 0.2 * s), 0.15 + 0.7 * s], 0.18, 300), "an S thickened to 0.18")
+    add("vers1", _thick_path(lambda s: np.c_[0.5 + 0.15 * np.sin(2 * np.pi * (s - 0.5)) * (1 - 0.2 * s), 0.15 + 0.7 * s], 0.12, 300), "an S thickened to 0.12")
     add("xinzang", _closed_param(_heart, 300), "heart (xinzang) with a cusp at the top")
     # extras (not in the paper)
     legs = [(0.18, 0.1), (0.21, 0.1), (0.21, 0.5)]

@@ -383,6 +383,7 @@ def _zero_lines(image: vtkImageData) -> vtkPolyData:
     stripper = vtkStripper()
     stripper.SetInputConnection(edges.GetOutputPort())
     stripper.JoinContiguousSegmentsOn()
+    stripper.SetMaximumLength(100000)  # VTK's upper clamp; longer strips are joined below
     _run(stripper)
     return stripper.GetOutput()
 
@@ -393,7 +394,31 @@ def _polylines(lines: vtkPolyData) -> list[np.ndarray]:
         return []
     offsets = vtk_to_numpy(cell_array.GetOffsetsArray()).astype(np.int64)
     ids = vtk_to_numpy(cell_array.GetConnectivityArray()).astype(np.int64)
-    return [ids[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+    return _join_polylines([ids[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)])
+
+
+def _join_polylines(polylines: list[np.ndarray]) -> list[np.ndarray]:
+    """Join open polylines that meet end to end at a point no third polyline touches.
+
+    ``vtkStripper`` stops a strip at its maximum length; joining restores one
+    polyline per smooth branch.  Junctions (three or more ends at a point) are
+    left alone.
+    """
+    lines = [p for p in polylines]
+    while True:
+        ends: dict[int, list[tuple[int, bool]]] = {}
+        for i, p in enumerate(lines):
+            if len(p) > 1 and p[0] != p[-1]:
+                ends.setdefault(int(p[0]), []).append((i, True))
+                ends.setdefault(int(p[-1]), []).append((i, False))
+        pair = next((v for v in ends.values() if len(v) == 2 and v[0][0] != v[1][0]), None)
+        if pair is None:
+            return lines
+        (i, i_start), (j, j_start) = pair
+        a = lines[i][::-1] if i_start else lines[i]  # a ends at the shared point
+        b = lines[j] if j_start else lines[j][::-1]  # b starts at it
+        lines[i] = np.concatenate([a, b[1:]])
+        del lines[j]
 
 
 def _refine(curve: ImplicitBSpline, xy: np.ndarray, steps: int, max_step: float) -> np.ndarray:

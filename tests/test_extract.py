@@ -88,8 +88,9 @@ def test_antialiased_disc_reaches_subpixel_accuracy(centre):
     # The same picture through OpenCV alone is what the issue rejects: integer
     # pixel centres, biased inward, several times worse.  This also shows that
     # the threshold above is tight enough to fail a naive extraction.
-    found, _ = cv2.findContours((image > 0.5).astype(np.uint8), cv2.RETR_EXTERNAL,
-                                cv2.CHAIN_APPROX_NONE)
+    found, _ = cv2.findContours(
+        (image > 0.5).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+    )
     naive = radial_error(found[0].reshape(-1, 2).astype(float), cx, cy, 40.3)
     assert rms(naive) > 0.3 and np.mean(naive) < -0.2
 
@@ -98,8 +99,7 @@ def test_eight_bit_png_with_otsu_level(tmp_path, disc_image):
     path = tmp_path / "disc.png"
     assert cv2.imwrite(str(path), np.round(disc_image * 255).astype(np.uint8))
     result = contours_from_file(path)
-    expected_level, _ = cv2.threshold(read_image(path), 0, 255,
-                                      cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    expected_level, _ = cv2.threshold(read_image(path), 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
     assert result.level == expected_level
     error = radial_error(result[0].points, DISC["cx"], DISC["cy"], DISC["r"])
     assert rms(error) <= 0.06
@@ -134,8 +134,12 @@ def test_points_match_vtk_flying_edges(disc_image):
 
 def test_annulus_gives_outer_boundary_and_hole():
     cx, cy, outer, inner = 70.2, 64.6, 40.3, 17.8
-    image = coverage((136, 140), lambda x, y: ((x - cx) ** 2 + (y - cy) ** 2 <= outer**2)
-                     & ((x - cx) ** 2 + (y - cy) ** 2 > inner**2))
+    image = coverage(
+        (136, 140),
+        lambda x, y: (
+            ((x - cx) ** 2 + (y - cy) ** 2 <= outer**2) & ((x - cx) ** 2 + (y - cy) ** 2 > inner**2)
+        ),
+    )
     result = extract_contours(image, level=0.5)
     assert [c.is_hole for c in result] == [False, True]
     assert [c.parent for c in result] == [None, 0]
@@ -144,8 +148,10 @@ def test_annulus_gives_outer_boundary_and_hole():
     assert result[0].area == pytest.approx(np.pi * outer**2, rel=2e-3)
     assert result[1].area == pytest.approx(np.pi * inner**2, rel=5e-3)
     # orientation: foreground on the left, outer boundary positive, hole negative
-    signed = [0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
-              for p in (c.points for c in result)]
+    signed = [
+        0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
+        for p in (c.points for c in result)
+    ]
     assert signed[0] > 0 > signed[1]
 
     no_holes = extract_contours(image, level=0.5, holes=False)
@@ -165,8 +171,9 @@ def flower_mask(shape, cx, cy):
 
 def distance_to_flower(points, cx, cy):
     theta = np.linspace(0, 2 * np.pi, 40000, endpoint=False)
-    curve = np.column_stack([cx + flower_radius(theta) * np.cos(theta),
-                             cy + flower_radius(theta) * np.sin(theta)])
+    curve = np.column_stack(
+        [cx + flower_radius(theta) * np.cos(theta), cy + flower_radius(theta) * np.sin(theta)]
+    )
     distance, _ = cKDTree(curve).query(points)
     return distance
 
@@ -210,9 +217,14 @@ def test_object_touching_the_border_closes_along_the_image_edge():
 
 
 def test_largest_all_and_min_area():
-    image = coverage((100, 160), lambda x, y: ((x - 40) ** 2 + (y - 50) ** 2 <= 20**2)
-                     | ((x - 100) ** 2 + (y - 40) ** 2 <= 10**2)
-                     | ((x - 140) ** 2 + (y - 80) ** 2 <= 3**2))
+    image = coverage(
+        (100, 160),
+        lambda x, y: (
+            ((x - 40) ** 2 + (y - 50) ** 2 <= 20**2)
+            | ((x - 100) ** 2 + (y - 40) ** 2 <= 10**2)
+            | ((x - 140) ** 2 + (y - 80) ** 2 <= 3**2)
+        ),
+    )
     largest = extract_contours(image, level=0.5)
     assert len(largest) == 1
     assert rms(radial_error(largest[0].points, 40, 50, 20)) <= 0.06
@@ -240,11 +252,23 @@ def test_jpeg_and_bmp(tmp_path, disc_image):
     bmp, jpeg = tmp_path / "disc.bmp", tmp_path / "disc.jpg"
     assert cv2.imwrite(str(bmp), grey)
     assert cv2.imwrite(str(jpeg), grey, [cv2.IMWRITE_JPEG_QUALITY, 95])
-    assert rms(radial_error(contours_from_file(bmp, level=127.5)[0].points,
-                            DISC["cx"], DISC["cy"], DISC["r"])) <= 0.06
+    assert (
+        rms(
+            radial_error(
+                contours_from_file(bmp, level=127.5)[0].points, DISC["cx"], DISC["cy"], DISC["r"]
+            )
+        )
+        <= 0.06
+    )
     # JPEG is lossy: its ringing moves the level line a little
-    assert rms(radial_error(contours_from_file(jpeg, level=127.5)[0].points,
-                            DISC["cx"], DISC["cy"], DISC["r"])) <= 0.15
+    assert (
+        rms(
+            radial_error(
+                contours_from_file(jpeg, level=127.5)[0].points, DISC["cx"], DISC["cy"], DISC["r"]
+            )
+        )
+        <= 0.15
+    )
 
 
 def test_colour_channels_and_alpha(tmp_path, disc_image):
@@ -292,7 +316,9 @@ def test_invert_for_dark_objects_on_light_background(disc_image):
     # without invert the light background is the object, with the disc as its hole
     frame = extract_contours(dark, level=0.5)
     assert [c.is_hole for c in frame] == [False, True]
-    assert frame[0].area == pytest.approx(128 * 128)
+    # the frame runs along the image edges; marching squares cuts each of the
+    # four corners with a half-pixel diagonal (1/8 pixel each)
+    assert frame[0].area == pytest.approx(128 * 128 - 0.5)
 
 
 # ------------------------------------------------------- resampling, coordinates
@@ -312,8 +338,12 @@ def test_resampling_to_count_and_spacing(disc_image):
 
 
 def test_too_few_points_after_filtering_is_reported_and_skipped():
-    image = coverage((100, 100), lambda x, y: ((x - 40) ** 2 + (y - 50) ** 2 <= 25**2)
-                     | ((x - 88) ** 2 + (y - 10) ** 2 <= 0.8**2))
+    image = coverage(
+        (100, 100),
+        lambda x, y: (
+            ((x - 40) ** 2 + (y - 50) ** 2 <= 25**2) | ((x - 88) ** 2 + (y - 10) ** 2 <= 0.8**2)
+        ),
+    )
     result = extract_contours(image, level=0.5, contours="all", spacing=5.0)
     assert len(result) == 1 and len(result.skipped) == 1
     assert "fewer than 3" in result.skipped[0].reason
@@ -331,8 +361,9 @@ def test_world_coordinates(disc_image):
     expected = np.array([10, -5]) + np.array([0.5, 0.25]) * pixel[0].points
     assert np.allclose(world[0].points, expected)
     assert world[0].area == pytest.approx(pixel[0].area * 0.125)
-    assert np.allclose(world_to_pixel(world[0].points, pixel_spacing=(0.5, 0.25),
-                                      origin=(10, -5)), pixel[0].points)
+    assert np.allclose(
+        world_to_pixel(world[0].points, pixel_spacing=(0.5, 0.25), origin=(10, -5)), pixel[0].points
+    )
     assert np.allclose(pixel_to_world([[1, 2]], pixel_spacing=2, origin=(1, 1)), [[3, 5]])
     meta = world.metadata()
     assert meta["coordinates"] == "world" and meta["pixel_spacing"] == [0.5, 0.25]
@@ -378,8 +409,7 @@ def test_topology_matches_opencv_on_random_masks():
         result = extract_contours(mask, contours="all", mask_smoothing=0)
         assert len(result) == len(found), trial
         assert sum(c.is_hole for c in result) == sum(d % 2 for d in depth), trial
-        case = (padded[:-1, :-1] + 2 * padded[:-1, 1:] + 4 * padded[1:, 1:]
-                + 8 * padded[1:, :-1])
+        case = padded[:-1, :-1] + 2 * padded[:-1, 1:] + 4 * padded[1:, 1:] + 8 * padded[1:, :-1]
         expected = cell_area[case].sum()
         total = sum(-c.area if c.is_hole else c.area for c in result)
         assert total == pytest.approx(expected, abs=1e-9), trial
@@ -409,7 +439,8 @@ def sphere():
     x, y, z = world_grid()
     cx, cy, cz = SPHERE["centre"]
     return (SPHERE["radius"] - np.sqrt((x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2)).astype(
-        np.float32)
+        np.float32
+    )
 
 
 def to_image_data(array, spacing=SPACING, origin=ORIGIN):
@@ -464,6 +495,20 @@ def middle_indices():
         "y": int(round((cy - ORIGIN[1]) / SPACING[1])) - 3,
         "z": int(round((cz - ORIGIN[2]) / SPACING[2])) + 1,
     }
+
+
+def test_volume_slice_axes_spacing_and_origin():
+    array = np.arange(24).reshape(2, 3, 4)  # z, y, x
+    volume = Volume(array, spacing=(1, 2, 3), origin=(10, 20, 30))
+    assert not volume.array.flags.writeable
+    image, spacing, origin = volume_slice(volume, "z", 1)
+    assert np.array_equal(image, array[1]) and spacing == (1, 2) and origin == (10, 20)
+    image, spacing, origin = volume_slice(volume, "y", 2)
+    assert np.array_equal(image, array[:, 2, :]) and spacing == (1, 3) and origin == (10, 30)
+    image, spacing, origin = volume_slice(volume, "x", 3)
+    assert np.array_equal(image, array[:, :, 3]) and spacing == (2, 3) and origin == (20, 30)
+    with pytest.raises(InputError, match=r"out of range .* \(0\.\.3\)"):
+        volume_slice(volume, "x", 4)
 
 
 def test_sphere_array_sliced_along_each_axis(sphere):
@@ -530,35 +575,43 @@ def write_dicom_slice(path, pixels, k, spacing, origin):
     rows, cols = pixels.shape
     uid = f"1.2.826.0.1.3680043.2.1125.7.{k + 1}"
     us = lambda v: struct.pack("<H", v)  # noqa: E731
-    body = b"".join([
-        _element(0x0008, 0x0016, "UI", "1.2.840.10008.5.1.4.1.1.2"),
-        _element(0x0008, 0x0018, "UI", uid),
-        _element(0x0008, 0x0060, "CS", "CT"),
-        _element(0x0010, 0x0010, "PN", "Phantom^Sphere"),
-        _element(0x0018, 0x0050, "DS", f"{spacing[2]:g}"),
-        _element(0x0020, 0x000D, "UI", "1.2.826.0.1.3680043.2.1125.7.100"),
-        _element(0x0020, 0x000E, "UI", "1.2.826.0.1.3680043.2.1125.7.101"),
-        _element(0x0020, 0x0013, "IS", str(k + 1)),
-        _element(0x0020, 0x0032, "DS",
-                 f"{origin[0]:g}\\{origin[1]:g}\\{origin[2] + k * spacing[2]:g}"),
-        _element(0x0020, 0x0037, "DS", "1\\0\\0\\0\\1\\0"),
-        _element(0x0028, 0x0002, "US", us(1)),
-        _element(0x0028, 0x0004, "CS", "MONOCHROME2"),
-        _element(0x0028, 0x0010, "US", us(rows)),
-        _element(0x0028, 0x0011, "US", us(cols)),
-        _element(0x0028, 0x0030, "DS", f"{spacing[1]:g}\\{spacing[0]:g}"),  # row\column
-        _element(0x0028, 0x0100, "US", us(16)),
-        _element(0x0028, 0x0101, "US", us(16)),
-        _element(0x0028, 0x0102, "US", us(15)),
-        _element(0x0028, 0x0103, "US", us(1)),
-        _element(0x7FE0, 0x0010, "OW", np.ascontiguousarray(pixels, "<i2").tobytes()),
-    ])
-    meta = b"".join([
-        _element(0x0002, 0x0001, "OB", b"\0\1"),
-        _element(0x0002, 0x0002, "UI", "1.2.840.10008.5.1.4.1.1.2"),
-        _element(0x0002, 0x0003, "UI", uid),
-        _element(0x0002, 0x0010, "UI", "1.2.840.10008.1.2.1"),
-    ])
+    body = b"".join(
+        [
+            _element(0x0008, 0x0016, "UI", "1.2.840.10008.5.1.4.1.1.2"),
+            _element(0x0008, 0x0018, "UI", uid),
+            _element(0x0008, 0x0060, "CS", "CT"),
+            _element(0x0010, 0x0010, "PN", "Phantom^Sphere"),
+            _element(0x0018, 0x0050, "DS", f"{spacing[2]:g}"),
+            _element(0x0020, 0x000D, "UI", "1.2.826.0.1.3680043.2.1125.7.100"),
+            _element(0x0020, 0x000E, "UI", "1.2.826.0.1.3680043.2.1125.7.101"),
+            _element(0x0020, 0x0013, "IS", str(k + 1)),
+            _element(
+                0x0020,
+                0x0032,
+                "DS",
+                f"{origin[0]:g}\\{origin[1]:g}\\{origin[2] + k * spacing[2]:g}",
+            ),
+            _element(0x0020, 0x0037, "DS", "1\\0\\0\\0\\1\\0"),
+            _element(0x0028, 0x0002, "US", us(1)),
+            _element(0x0028, 0x0004, "CS", "MONOCHROME2"),
+            _element(0x0028, 0x0010, "US", us(rows)),
+            _element(0x0028, 0x0011, "US", us(cols)),
+            _element(0x0028, 0x0030, "DS", f"{spacing[1]:g}\\{spacing[0]:g}"),  # row\column
+            _element(0x0028, 0x0100, "US", us(16)),
+            _element(0x0028, 0x0101, "US", us(16)),
+            _element(0x0028, 0x0102, "US", us(15)),
+            _element(0x0028, 0x0103, "US", us(1)),
+            _element(0x7FE0, 0x0010, "OW", np.ascontiguousarray(pixels, "<i2").tobytes()),
+        ]
+    )
+    meta = b"".join(
+        [
+            _element(0x0002, 0x0001, "OB", b"\0\1"),
+            _element(0x0002, 0x0002, "UI", "1.2.840.10008.5.1.4.1.1.2"),
+            _element(0x0002, 0x0003, "UI", uid),
+            _element(0x0002, 0x0010, "UI", "1.2.840.10008.1.2.1"),
+        ]
+    )
     meta = _element(0x0002, 0x0000, "UL", struct.pack("<I", len(meta))) + meta
     with open(path, "wb") as stream:
         stream.write(b"\0" * 128 + b"DICM" + meta + body)
@@ -663,9 +716,24 @@ def test_every_error_is_an_abff_error(tmp_path):
 def test_cli_helpers_round_trip(tmp_path, disc_image):
     parser = argparse.ArgumentParser()
     add_extraction_arguments(parser)
-    args = parser.parse_args(["--level", "127.5", "--all-contours", "--min-area", "10",
-                              "--no-holes", "--num-points", "40", "--pixel-spacing", "0.5",
-                              "--origin", "1,2", "--channel", "red"])
+    args = parser.parse_args(
+        [
+            "--level",
+            "127.5",
+            "--all-contours",
+            "--min-area",
+            "10",
+            "--no-holes",
+            "--num-points",
+            "40",
+            "--pixel-spacing",
+            "0.5",
+            "--origin",
+            "1,2",
+            "--channel",
+            "red",
+        ]
+    )
     options = extraction_options(args)
     assert options["contours"] == "all" and options["holes"] is False
     assert options["pixel_spacing"] == (0.5, 0.5) and options["origin"] == (1.0, 2.0)
@@ -673,8 +741,12 @@ def test_cli_helpers_round_trip(tmp_path, disc_image):
     assert options["slice"] is None
     assert parser.parse_args(["--pixel-spacing", "0.5,0.25"]).pixel_spacing == (0.5, 0.25)
     assert parser.parse_args(["--slice", "Y:7"]).slice == ("y", 7)
-    for bad in (["--num-points", "4", "--spacing", "2"], ["--origin", "1"],
-                ["--pixel-spacing", "0"], ["--slice", "q:1"]):
+    for bad in (
+        ["--num-points", "4", "--spacing", "2"],
+        ["--origin", "1"],
+        ["--pixel-spacing", "0"],
+        ["--slice", "q:1"],
+    ):
         with pytest.raises(SystemExit):
             parser.parse_args(bad)
 

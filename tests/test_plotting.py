@@ -108,3 +108,14 @@ def test_bad_input(tmp_path):
         plot_fit(42)
     with pytest.raises(InputError):
         plot_fit(curve, points=np.zeros((3, 4)))
+
+
+def test_y_down_puts_the_image_orientation_on_screen():
+    picture = plot_fit(ovals(2), window_size=SIZE, resolution=128, legend=False, y_down=True)
+    rows, cols = np.nonzero(_mask(picture, ADDITIONAL_COLOR))
+    h, w = SIZE[1], SIZE[0]
+    # y runs down: the oval at (0.13, 0.13) is upper left, (0.87, 0.87) lower right
+    upper_left = (rows < h / 2) & (cols < w / 2)
+    lower_right = (rows > h / 2) & (cols > w / 2)
+    assert upper_left.sum() > 20 and lower_right.sum() > 20
+    assert np.all(upper_left | lower_right)

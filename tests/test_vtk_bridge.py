@@ -20,6 +20,7 @@ from vtkmodules.vtkFiltersGeneral import vtkClipDataSet
 from vtkmodules.vtkImagingHybrid import vtkSampleFunction
 from vtkmodules.vtkIOXML import vtkXMLImageDataReader, vtkXMLPolyDataReader
 
+import abff_vtk
 from abff_vtk import CurveFormatError, ImplicitBSpline, InputError
 from abff_vtk.vtk_bridge import (
     MAX_RESOLUTION,
@@ -504,3 +505,33 @@ def test_vtk_contour_filter_on_image_matches_count():
         contour_filter.Update()
         regions = pv.wrap(contour_filter.GetOutput()).connectivity()
         assert np.unique(regions["RegionId"]).size == extra + 1
+
+
+def test_join_polylines_restores_one_polyline_per_branch():
+    from abff_vtk.vtk_bridge import _join_polylines
+
+    # a closed loop 0..9 cut into three strips, one of them reversed, plus a
+    # junction at point 20 where three open polylines meet (left alone)
+    pieces = [np.array([0, 1, 2, 3]), np.array([6, 5, 4, 3]), np.array([6, 7, 8, 9, 0])]
+    junction = [np.array([20, 21]), np.array([20, 22]), np.array([20, 23])]
+    joined = _join_polylines(pieces + junction)
+    loops = [p for p in joined if p[0] == p[-1]]
+    assert len(loops) == 1 and sorted(loops[0][:-1]) == list(range(10))
+    assert np.all(np.abs(np.diff(loops[0])) % 9 <= 1)  # consecutive around the loop
+    assert len(joined) == 4
+
+
+@pytest.mark.skipif(not hasattr(abff_vtk, "fit"), reason="abff_vtk.fit is not available yet")
+@pytest.mark.parametrize("name", ["fork", "triangle", "table", "circle"])
+def test_counts_agree_with_core_on_real_fits(name):
+    """Plain algebraic fits of the built-in shapes, some with additional branches."""
+    points = abff_vtk.load_shape(name).points
+    curve = abff_vtk.fit(points, method="af").curve
+    core = abff_vtk.branch_report(curve, points=points)
+    assert core.certified
+    lines = contour(curve, points=points)
+    assert count_branches_vtk(curve) == core.count
+    assert len(np.unique(lines["branch_id"])) == core.count
+    assert int(lines["additional"].max(initial=0)) == int(core.additional > 0)
+    extra = np.unique(lines["branch_id"][lines["additional"] == 1])
+    assert extra.size == core.additional

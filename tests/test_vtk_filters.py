@@ -1,0 +1,464 @@
+"""Tests of abff_vtk.vtk_filters, the ParaView plugin module and the entry-point registry.
+
+Pipeline mechanics (MTime, re-execution, error path) are tested with a stand-in
+for ``abff_vtk.fit`` that fits an exact circle by least squares, so they are
+fast and independent of the fitting code; the tests marked ``real_fit`` run
+the toolkit's own ``abff_vtk.fit`` and are skipped while it does not exist.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import textwrap
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+import pyvista as pv
+from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData, vtkUnstructuredGrid
+from vtkmodules.vtkFiltersCore import vtkContourFilter, vtkCutter
+
+import abff_vtk
+from abff_vtk import ImplicitBSpline, InputError
+from abff_vtk.vtk_filters import CurveSource, FitFilter, contours_from_polydata
+
+ROOT = Path(__file__).resolve().parents[1]
+PLUGIN_FILE = ROOT / "plugins" / "paraview" / "abff_vtk_paraview.py"
+EXAMPLE_PLUGIN = ROOT / "plugins" / "example_plugin"
+
+real_fit = pytest.mark.skipif(
+    not hasattr(abff_vtk, "fit"), reason="abff_vtk.fit is not available yet"
+)
+
+
+# ----------------------------------------------------------------- helpers
+class CircleFit:
+    """Stand-in for ``abff_vtk.fit``: the least-squares circle as an exact quadratic spline."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, points, *, method="abff", order=3, size=(17, 17), strategy=None, seed=0):
+        self.calls.append(
+            {"points": points, "method": method, "order": order, "size": size,
+             "strategy": strategy, "seed": seed}
+        )  # fmt: skip
+        pts = np.concatenate(points) if isinstance(points, list) else np.asarray(points)
+        a = np.column_stack([2 * pts, np.ones(len(pts))])
+        (cx, cy, c), *_ = np.linalg.lstsq(a, (pts**2).sum(axis=1), rcond=None)
+        r2 = c + cx**2 + cy**2
+        r = np.sqrt(r2)
+        curve = ImplicitBSpline.from_function(
+            lambda x, y: (x - cx) ** 2 + (y - cy) ** 2 - r2,
+            order=order,
+            size=size,
+            domain=(cx - 2 * r, cx + 2 * r, cy - 2 * r, cy + 2 * r),
+        )
+        return types.SimpleNamespace(curve=curve, report=None)
+
+
+@pytest.fixture
+def circle_fit(monkeypatch):
+    fake = CircleFit()
+    monkeypatch.setattr(abff_vtk, "fit", fake, raising=False)
+    return fake
+
+
+def circle_polydata(radius=2.0, centre=(1.0, -0.5), count=60, closed_line=True) -> pv.PolyData:
+    t = np.linspace(0, 2 * np.pi, count, endpoint=False)
+    pts = np.column_stack(
+        [centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t), np.zeros(count)]
+    )
+    ids = np.r_[np.arange(count), 0] if closed_line else np.arange(count)
+    return pv.PolyData(pts, lines=np.r_[len(ids), ids])
+
+
+def _disc(cx, cy, r):
+    return lambda x, y: np.hypot(x - cx, y - cy) - r
+
+
+def ovals(extra: int) -> ImplicitBSpline:
+    pieces = [_disc(0.5, 0.5, 0.3), _disc(0.13, 0.13, 0.07), _disc(0.87, 0.87, 0.07)]
+    pieces = pieces[: extra + 1]
+    return ImplicitBSpline.from_function(
+        lambda x, y: np.minimum.reduce([p(x, y) for p in pieces]), order=4, size=(17, 17)
+    )
+
+
+class Errors:
+    """Collects VTK ErrorEvents of an algorithm and of its executive."""
+
+    def __init__(self, algorithm):
+        self.messages = []
+        algorithm.AddObserver("ErrorEvent", self)
+        algorithm.GetExecutive().AddObserver("ErrorEvent", self)
+
+    def __call__(self, obj, event, message):
+        self.messages.append(message)
+
+    CallDataType = "string0"
+
+
+# ---------------------------------------------------------------- polydata
+def test_contours_from_polydata():
+    line = circle_polydata(count=30)
+    (contour,) = contours_from_polydata(line)
+    assert contour.shape == (30, 2)  # the closing repeat is dropped
+    two = line.merge(circle_polydata(radius=0.5, count=20, closed_line=False), merge_points=False)
+    shapes = sorted(c.shape for c in contours_from_polydata(two))
+    assert shapes == [(20, 2), (30, 2)]
+    cloud = pv.PolyData(np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]))
+    (only,) = contours_from_polydata(cloud)
+    assert np.array_equal(only, [[0, 0], [1, 0], [1, 1], [0, 1]])
+    with pytest.raises(InputError, match="no points"):
+        contours_from_polydata(vtkPolyData())
+
+
+# ------------------------------------------------------------- mechanics
+def test_pipeline_outputs_and_reexecution(circle_fit):
+    source = circle_polydata()
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(source)
+    fit_filter.SetResolution(96)
+    contour_filter = vtkContourFilter()
+    contour_filter.SetInputConnection(fit_filter.GetOutputPort(0))
+    contour_filter.SetValue(0, 0.0)
+    contour_filter.Update()
+    assert fit_filter.execution_count == 1 and fit_filter.fit_count == 1
+
+    field = fit_filter.GetOutputDataObject(0)
+    assert isinstance(field, vtkImageData) and field.GetDimensions() == (96, 96, 1)
+    lines = pv.wrap(fit_filter.GetOutputDataObject(1))
+    assert lines.n_cells == 1 and int(lines["additional"].sum()) == 0
+    # known geometry: the stand-in fit is the exact circle of radius 2 about (1, -0.5)
+    radius = np.hypot(lines.points[:, 0] - 1.0, lines.points[:, 1] + 0.5)
+    assert np.max(np.abs(radius - 2.0)) < 1e-9
+    iso = pv.wrap(contour_filter.GetOutput())
+    assert np.max(np.abs(np.hypot(iso.points[:, 0] - 1, iso.points[:, 1] + 0.5) - 2)) < 0.01
+
+    # nothing changed: no re-execution
+    contour_filter.Update()
+    fit_filter.SetResolution(96)
+    fit_filter.SetMethod("abff")
+    contour_filter.Update()
+    assert fit_filter.execution_count == 1
+    # a sampling parameter: re-executes, re-samples, does not fit again
+    fit_filter.SetResolution(64, 80)
+    contour_filter.Update()
+    assert (fit_filter.execution_count, fit_filter.fit_count) == (2, 1)
+    assert fit_filter.GetOutputDataObject(0).GetDimensions() == (64, 80, 1)
+    # a fitting parameter: fits again, with the new value
+    fit_filter.SetOrder(4)
+    fit_filter.SetSize(9, 11)
+    fit_filter.SetMethod("dff")
+    fit_filter.SetStrategy("paper")
+    fit_filter.SetSeed(5)
+    contour_filter.Update()
+    assert (fit_filter.execution_count, fit_filter.fit_count) == (3, 2)
+    last = circle_fit.calls[-1]
+    assert (last["method"], last["order"], last["size"], last["strategy"], last["seed"]) == (
+        "dff", 4, (9, 11), "paper", 5,
+    )  # fmt: skip
+    # the input changed upstream: fits again
+    source.points *= 2.0
+    contour_filter.Update()
+    assert fit_filter.fit_count == 3
+    assert fit_filter.GetCurve().order == 4
+    assert fit_filter.GetResult() is not None
+
+
+def test_implicit_function_of_filter_cuts_a_plane(circle_fit):
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(circle_polydata(radius=1.0, centre=(0.0, 0.0)))
+    fit_filter.Update()
+    plane = pv.Plane(i_size=3, j_size=3, i_resolution=150, j_resolution=150)
+    cutter = vtkCutter()
+    cutter.SetInputData(plane)
+    cutter.SetCutFunction(fit_filter.GetImplicitFunction())
+    cutter.Update()
+    cut = pv.wrap(cutter.GetOutput())
+    assert cut.n_points > 100
+    assert np.max(np.abs(np.hypot(cut.points[:, 0], cut.points[:, 1]) - 1.0)) < 1e-3
+
+
+def test_image_input_in_world_coordinates(circle_fit):
+    # an anti-aliased disc of radius 3 world units about (10, 20), spacing 0.25
+    image = pv.ImageData(dimensions=(60, 50, 1), spacing=(0.25, 0.25, 1), origin=(3.0, 14.0, 0))
+    d = np.hypot(image.points[:, 0] - 10.0, image.points[:, 1] - 20.0)
+    image["intensity"] = np.clip((3.0 - d) / 0.25 + 0.5, 0.0, 1.0)
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(image)
+    fit_filter.SetLevel(0.5)
+    fit_filter.Update()
+    assert fit_filter.last_error is None
+    points = circle_fit.calls[-1]["points"]
+    assert np.max(np.abs(np.hypot(points[:, 0] - 10, points[:, 1] - 20) - 3.0)) < 0.02
+    lines = pv.wrap(fit_filter.GetOutputDataObject(1))
+    assert lines.n_cells == 1
+
+
+def test_contour_filter_regions_match_core_count():
+    """vtkContourFilter on the field output: one region per branch of the core count."""
+    zeroset = pytest.importorskip("abff_vtk.zeroset")
+    for extra in range(3):
+        curve = ovals(extra)
+        source = CurveSource()
+        source.SetCurve(curve)
+        source.SetResolution(256)
+        contour_filter = vtkContourFilter()
+        contour_filter.SetInputConnection(source.GetOutputPort(0))
+        contour_filter.SetValue(0, 0.0)
+        contour_filter.Update()
+        regions = pv.wrap(contour_filter.GetOutput()).connectivity()
+        core = zeroset.zero_set(curve)
+        assert np.unique(regions["RegionId"]).size == core.count == extra + 1
+        lines = pv.wrap(source.GetOutputDataObject(1))
+        assert int(lines["additional"].sum()) == extra
+
+
+def test_curve_source_reads_file(tmp_path):
+    curve = ovals(1)
+    path = tmp_path / "curve.json"
+    curve.save(path)
+    source = CurveSource()
+    source.SetFileName(path)
+    source.SetResolution(128)
+    source.SetExpectedBranches(2)
+    source.Update()
+    assert source.GetOutputDataObject(0).GetDimensions() == (128, 128, 1)
+    assert int(pv.wrap(source.GetOutputDataObject(1))["additional"].sum()) == 0
+    assert np.array_equal(source.GetCurve().coefficients, curve.coefficients)
+    count = source.execution_count
+    source.SetFileName(str(path))
+    source.Update()
+    assert source.execution_count == count
+
+
+# ------------------------------------------------------------- error path
+def test_errors_are_reported_through_vtk(circle_fit, tmp_path):
+    empty = FitFilter()
+    empty.SetInputData(pv.PolyData())
+    errors = Errors(empty)
+    assert not empty.Update()  # no Python exception
+    assert any("no points" in m for m in errors.messages)
+    assert "no points" in empty.last_error
+
+    unconnected = FitFilter()
+    errors = Errors(unconnected)
+    unconnected.Update()
+    assert any("0 connections" in m for m in errors.messages)
+
+    wrong_type = FitFilter()
+    wrong_type.SetInputData(vtkUnstructuredGrid())
+    errors = Errors(wrong_type)
+    wrong_type.Update()
+    assert errors.messages and wrong_type.execution_count == 0
+
+    volume = FitFilter()
+    volume.SetInputData(pv.ImageData(dimensions=(5, 5, 5)))
+    volume.GetInputDataObject(0, 0).point_data["v"] = np.arange(125.0)
+    errors = Errors(volume)
+    assert not volume.Update()
+    assert any("2-D image" in m for m in errors.messages)
+
+    bad_file = tmp_path / "not_a_curve.json"
+    bad_file.write_text('{"format": "nope"}')
+    source = CurveSource()
+    source.SetFileName(bad_file)
+    errors = Errors(source)
+    assert not source.Update()
+    assert any('"format"' in m for m in errors.messages)
+    nothing = CurveSource()
+    errors = Errors(nothing)
+    assert not nothing.Update()
+    assert any("neither a file name nor a curve" in m for m in errors.messages)
+
+    with pytest.raises(abff_vtk.AbffError, match="Update"):
+        FitFilter().GetImplicitFunction()
+
+
+def test_fit_failure_goes_through_vtk(monkeypatch):
+    def failing_fit(points, **options):
+        raise abff_vtk.FitError("calibration diverged")
+
+    monkeypatch.setattr(abff_vtk, "fit", failing_fit, raising=False)
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(circle_polydata())
+    errors = Errors(fit_filter)
+    assert not fit_filter.Update()
+    assert "calibration diverged" in errors.messages
+    assert fit_filter.last_error == "calibration diverged"
+
+
+@pytest.mark.parametrize(
+    ("setter", "value"),
+    [
+        ("SetMethod", "magic"),
+        ("SetOrder", 5),
+        ("SetOrder", True),
+        ("SetSize", (2, 17)),
+        ("SetSize", (1, 2, 3)),
+        ("SetSeed", -1),
+        ("SetResolution", 1),
+        ("SetResolution", 9000),
+        ("SetExpectedBranches", -1),
+        ("SetLevel", float("inf")),
+        ("SetContours", "some"),
+    ],
+)
+def test_bad_parameters_raise_in_python(setter, value):
+    with pytest.raises(InputError):
+        getattr(FitFilter(), setter)(value)
+
+
+# ------------------------------------------------------------- real fitting
+@real_fit
+def test_real_fit_in_pipeline():
+    t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    r = 1.0 + 0.2 * np.cos(3 * t)
+    pts = np.column_stack([r * np.cos(t), r * np.sin(t), np.zeros_like(t)])
+    source = pv.PolyData(pts, lines=np.r_[121, np.arange(120), 0])
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(source)
+    fit_filter.SetResolution(256)
+    fit_filter.Update()
+    assert fit_filter.last_error is None, fit_filter.last_error
+    lines = pv.wrap(fit_filter.GetOutputDataObject(1))
+    assert int(lines["additional"].sum()) == 0
+    main = lines.extract_cells(np.flatnonzero(lines["branch_id"] == 0))
+    # the curve follows the trefoil-like outline within a few per cent of its size
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(main.points[:, :2]).query(pts[:, :2])
+    assert np.max(d) < 0.05
+
+
+# ------------------------------------------------------------- ParaView plugin
+def _fake_paraview(monkeypatch):
+    """A stand-in for paraview.util.vtkAlgorithm whose decorators record what they declare.
+
+    Like ParaView's, a vector property must declare as many default values as
+    its setter takes arguments.  ParaView's XML generation and proxy
+    registration are *not* exercised here.
+    """
+    declared = []
+
+    def recorder(kind):
+        def factory(*args, **kwargs):
+            def decorate(obj):
+                declared.append((kind, getattr(obj, "__name__", obj), args, kwargs))
+                if kind.endswith("vector") and "default_values" in kwargs:
+                    n_args = obj.__code__.co_argcount - 1
+                    defaults = kwargs["default_values"]
+                    n_defaults = len(defaults) if isinstance(defaults, list) else 1
+                    assert n_args == n_defaults, (obj.__name__, n_args, n_defaults)
+                return obj
+
+            return decorate
+
+        return factory
+
+    module = types.ModuleType("paraview.util.vtkAlgorithm")
+    for group, kinds in {
+        "smproxy": ["filter", "source", "reader"],
+        "smproperty": ["xml", "input", "intvector", "doublevector", "stringvector"],
+        "smdomain": ["xml", "datatype", "intrange", "doublerange", "filelist"],
+        "smhint": ["xml", "filechooser"],
+    }.items():
+        ns = types.SimpleNamespace(**{k: recorder(f"{group}.{k}") for k in kinds})
+        setattr(module, group, ns)
+    paraview = types.ModuleType("paraview")
+    util = types.ModuleType("paraview.util")
+    paraview.util = util
+    util.vtkAlgorithm = module
+    monkeypatch.setitem(sys.modules, "paraview", paraview)
+    monkeypatch.setitem(sys.modules, "paraview.util", util)
+    monkeypatch.setitem(sys.modules, "paraview.util.vtkAlgorithm", module)
+    return declared
+
+
+def _import_plugin():
+    spec = importlib.util.spec_from_file_location("abff_vtk_paraview_under_test", PLUGIN_FILE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_paraview_plugin_module_without_paraview(monkeypatch, circle_fit):
+    if importlib.util.find_spec("paraview") is not None:
+        pytest.skip("ParaView is installed; see test_paraview_loads_plugin")
+    declared = _fake_paraview(monkeypatch)
+    plugin = _import_plugin()
+    proxies = {(kind, name) for kind, name, _, _ in declared if kind.startswith("smproxy")}
+    assert proxies == {("smproxy.filter", "ABFFCurveFit"), ("smproxy.reader", "ABFFCurveReader")}
+    assert issubclass(plugin.ABFFCurveFit, FitFilter)
+    # every declared property setter accepts its declared defaults, and the filter runs
+    fit_filter = plugin.ABFFCurveFit()
+    for kind, name, _, kwargs in declared:
+        if kind.endswith("vector") and "default_values" in kwargs and hasattr(fit_filter, name):
+            defaults = kwargs["default_values"]
+            getattr(fit_filter, name)(*(defaults if isinstance(defaults, list) else [defaults]))
+    fit_filter.SetInputDataObject(0, circle_polydata())
+    errors = Errors(fit_filter)
+    assert fit_filter.Update(), errors.messages
+    assert circle_fit.calls[-1]["size"] == (17, 17)
+    # a rejected value goes to VTK's error path, not into the host as an exception
+    fit_filter.SetMethod("magic")
+    assert fit_filter.GetMethod() == "abff"
+    assert any("method must be one of" in m for m in errors.messages)
+
+
+def test_paraview_loads_plugin():
+    simple = pytest.importorskip("paraview.simple", reason="ParaView is not installed here")
+    simple.LoadPlugin(str(PLUGIN_FILE), ns=globals())
+    assert "ABFFCurveFit" in dir(simple)
+
+
+# ------------------------------------------------------------- registry
+def _install_example_plugin(target: Path, module_value: str) -> None:
+    """Install the example plugin into ``target`` as pip would: package + dist-info."""
+    import shutil
+
+    package = EXAMPLE_PLUGIN / "abff_vtk_example_plugin"
+    shutil.copytree(package, target / "abff_vtk_example_plugin")
+    info = target / "abff_vtk_example_plugin-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: abff-vtk-example-plugin\nVersion: 0.1.0\n"
+    )
+    (info / "entry_points.txt").write_text(
+        textwrap.dedent(
+            f"""\
+            [abff_vtk.point_sources]
+            example_star = {module_value}
+            broken_source = abff_vtk_no_such_module:nothing
+            """
+        )
+    )
+
+
+def test_registry_finds_an_installed_plugin(tmp_path, monkeypatch):
+    from abff_vtk import registry
+
+    # the example plugin's own pyproject declares exactly the entry point we install
+    assert (
+        'example_star = "abff_vtk_example_plugin:star_points"'
+        in (EXAMPLE_PLUGIN / "pyproject.toml").read_text()
+    )
+    _install_example_plugin(tmp_path, "abff_vtk_example_plugin:star_points")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    found = registry.available(registry.POINT_SOURCES)
+    assert {"example_star", "broken_source"} <= set(found)
+    star = registry.load(registry.POINT_SOURCES, "example_star")
+    points = star(count=100, arms=5, depth=0.2, centre=(0.5, 0.5), radius=0.3)
+    radius = np.hypot(points[:, 0] - 0.5, points[:, 1] - 0.5)
+    assert points.shape == (100, 2)
+    assert radius.max() == pytest.approx(0.36) and radius.min() == pytest.approx(0.24, abs=2e-3)
+    with pytest.raises(registry.PluginError, match="abff-vtk-example-plugin"):
+        registry.load(registry.POINT_SOURCES, "broken_source")
+    with pytest.raises(InputError, match="example_star"):
+        registry.load(registry.POINT_SOURCES, "no_such_source")
+    with pytest.raises(InputError, match="unknown plugin group"):
+        registry.available("abff_vtk.colours")
