@@ -37,7 +37,7 @@ Coordinates
 *Pixel* coordinates (the default): ``x`` is the column, ``y`` is the row, the
 centre of pixel ``[row, col]`` is ``(col, row)`` and y points down (OpenCV's
 convention).  *World* coordinates, when a pixel spacing or an origin is given
-(always for volume slices): ``x_world = ox + sx * x``, ``y_world = oy + sy * y``.
+(the default for volume slices): ``x_world = ox + sx * x``, ``y_world = oy + sy * y``.
 This module is the only place where the two are converted
 (:func:`pixel_to_world`, :func:`world_to_pixel`).
 
@@ -116,7 +116,7 @@ def _readonly_points(points: ArrayLike) -> np.ndarray:
 
 def _signed_area(points: np.ndarray) -> float:
     x, y = points[:, 0], points[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    return 0.5 * float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
 
 
 @dataclass(frozen=True, eq=False)
@@ -518,6 +518,11 @@ def _prepare_field(
         raise InputError(f"{source} contains NaN or infinite values: replace them first")
 
     if label is not None:
+        if image.ndim == 3 and image.shape[2] > 1 and channel is None:
+            raise InputError(
+                f"{source} has {image.shape[2]} channels; a label image must be single-channel: "
+                "choose the channel that holds the labels with --channel"
+            )
         if level is not None:
             raise InputError("give either a label or a level, not both")
         if np.issubdtype(plane.dtype, np.floating) and float(label) != int(label):
@@ -710,25 +715,43 @@ def _clean(points: np.ndarray) -> np.ndarray:
     """Drop consecutive duplicate points (closed polyline)."""
     if points.shape[0] < 2:
         return points
-    step = np.hypot(*(np.roll(points, -1, axis=0) - points).T)
-    scale = max(1.0, float(np.max(np.abs(points))))
-    return points[step > 1e-12 * scale]
+    step = np.abs(np.vstack([points[1:], points[:1]]) - points).max(axis=1)
+    tolerance = 1e-12 * max(1.0, float(np.abs(points).max()))
+    return points if step.min() > tolerance else points[step > tolerance]
 
 
-def _smooth_mask_outline(points: np.ndarray, passes: int) -> np.ndarray:
-    """Taubin lambda|mu smoothing of a closed staircase, area restored."""
-    if passes <= 0 or points.shape[0] < 3:
-        return points
+def _smooth_mask_outlines(outlines: list[np.ndarray], passes: int) -> list[np.ndarray]:
+    """Taubin lambda|mu smoothing of closed staircase outlines, areas restored.
+
+    All outlines are smoothed together (one array, cyclic neighbour indices);
+    each is then scaled about its centroid back to its unsmoothed area.
+    """
+    if passes <= 0 or not outlines:
+        return outlines
+    sizes = np.array([len(p) for p in outlines])
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    lasts = starts + sizes - 1
+    points = np.concatenate(outlines)
+    index = np.arange(points.shape[0])
+    after, before = index + 1, index - 1
+    after[lasts], before[starts] = starts, lasts
     smooth = points.copy()
     for _ in range(passes):
         for factor in (_TAUBIN_LAMBDA, _TAUBIN_MU):
-            neighbours = 0.5 * (np.roll(smooth, 1, axis=0) + np.roll(smooth, -1, axis=0))
-            smooth += factor * (neighbours - smooth)
-    before, after = abs(_signed_area(points)), abs(_signed_area(smooth))
-    if after > 0 and before > 0:
-        centre = smooth.mean(axis=0)
-        smooth = centre + (smooth - centre) * math.sqrt(before / after)
-    return smooth
+            smooth += factor * (0.5 * (smooth[before] + smooth[after]) - smooth)
+
+    def areas(p: np.ndarray) -> np.ndarray:
+        cross = p[:, 0] * p[after, 1] - p[after, 0] * p[:, 1]
+        return np.abs(0.5 * np.add.reduceat(cross, starts))
+
+    old, new = areas(points), areas(smooth)
+    ratio = np.ones_like(old)
+    good = (old > 0) & (new > 0)
+    ratio[good] = np.sqrt(old[good] / new[good])
+    centre = np.add.reduceat(smooth, starts, axis=0) / sizes[:, None]
+    owner = np.repeat(np.arange(sizes.size), sizes)
+    smooth = centre[owner] + (smooth - centre[owner]) * ratio[owner, None]
+    return np.split(smooth, starts[1:])
 
 
 def resample_contour(
@@ -807,15 +830,22 @@ def _hierarchy_depths(parents: np.ndarray) -> np.ndarray:
 
 
 def _hole_background(contour: np.ndarray, inside: np.ndarray, back_labels: np.ndarray) -> int:
-    """Label of the background component enclosed by an OpenCV hole contour."""
+    """Label of the background component enclosed by an OpenCV hole contour.
+
+    It is the label of a background 4-neighbour of the contour that lies inside
+    the contour's polygon.  Suzuki's border following starts a hole border at
+    a pixel whose right neighbour is in the hole, so that candidate is tried
+    first; the others only if it fails.
+    """
+    x0, y0 = (int(v) for v in contour[0, 0])
+    if not inside[y0, x0 + 1] and cv2.pointPolygonTest(contour, (x0 + 1.0, float(y0)), False) > 0:
+        return int(back_labels[y0, x0 + 1])
     xy = contour.reshape(-1, 2)
     x = np.concatenate([xy[:, 0] + 1, xy[:, 0] - 1, xy[:, 0], xy[:, 0]])
     y = np.concatenate([xy[:, 1], xy[:, 1], xy[:, 1] + 1, xy[:, 1] - 1])
     background = ~inside[y, x]
     x, y = x[background], y[background]
     labels, first = np.unique(back_labels[y, x], return_index=True)
-    if labels.size == 1:
-        return int(labels[0])
     for lab, i in zip(labels, first, strict=True):
         if cv2.pointPolygonTest(contour, (float(x[i]), float(y[i])), False) > 0:
             return int(lab)
@@ -1008,52 +1038,46 @@ def extract_contours(
     if contours == "largest":
         kept_outers = kept_outers[:1]
 
-    back_labels = None
     children: dict[int, list[int]] = {}
+    loop_back = np.zeros(0, dtype=np.int64)
+    back_labels = np.zeros((0, 0), dtype=np.int32)
     if holes:
         for k in range(len(found)):
             if depth[k] % 2 == 1:
                 children.setdefault(int(parents[k]), []).append(k)
         if any(k in children for k in kept_outers):
             _, back_labels = cv2.connectedComponents(1 - binary, connectivity=4, ltype=cv2.CV_32S)
+            loop_back = back_labels.ravel()[loops.back]
 
-    # Choose (OpenCV index, loop index) pairs, outer boundaries each followed by its holes.
+    # Choose (OpenCV index, loop index, area), outer boundaries each followed by its holes.
     chosen: list[tuple[int, int, float]] = []
     skipped: list[SkippedContour] = []
     for k in kept_outers:
         comp = component_of(k)
         chosen.append((k, outer_loop[comp], outer_area[k]))
-        hole_items = []
         members = [i for i in by_component[comp] if i != outer_loop[comp]]
+        hole_loop = {int(loop_back[i]): i for i in members} if k in children else {}
+        hole_items = []
         for h in children.get(k, []):
-            if len(members) == 1 and len(children[k]) == 1:
-                loop_index = members[0]
-            else:
-                back = _hole_background(found[h], inside, back_labels)
-                matches = [i for i in members if back_labels.ravel()[loops.back[i]] == back]
-                if len(matches) != 1:
-                    skipped.append(
-                        SkippedContour(
-                            True,
-                            math.nan,
-                            "no sub-pixel outline matched this hole (internal topology mismatch)",
-                        )
-                    )
-                    continue
-                loop_index = matches[0]
-            area = abs(loops.area[loop_index]) * area_factor
+            back = _hole_background(found[h], inside, back_labels)
+            if back not in hole_loop:
+                reason = f"no sub-pixel outline matched a hole in {name} (internal error)"
+                logger.warning("skipped: %s", reason)
+                skipped.append(SkippedContour(True, math.nan, reason))
+                continue
+            area = abs(loops.area[hole_loop[back]]) * area_factor
             if area >= min_area:
-                hole_items.append((h, loop_index, area))
+                hole_items.append((h, hole_loop[back], area))
         hole_items.sort(key=lambda item: -item[2])
         chosen.extend(hole_items)
 
+    outlines = [_clean(loops.loop(i) - 1.0) for _, i, _ in chosen]
+    if prepared.binary:
+        outlines = _smooth_mask_outlines(outlines, int(mask_smoothing))
     coordinates = "world" if world else "pixel"
     result: list[Contour] = []
     final_index: dict[int, int] = {}
-    for k, loop_index, area in chosen:
-        points = _clean(loops.loop(loop_index) - 1.0)
-        if prepared.binary:
-            points = _smooth_mask_outline(points, int(mask_smoothing))
+    for (k, _, area), points in zip(chosen, outlines, strict=True):
         if world:
             points = np.asarray(offset) + np.asarray(scale) * points
         outline_area = abs(_signed_area(points))
@@ -1661,6 +1685,11 @@ def contours_from_file(
         raise InputError(
             f"{name!r} is read as a 2-D image, so --slice does not apply: drop it, or use a "
             "volume (.vti, .mha, .mhd, .nii, .nii.gz, DICOM folder)"
+        )
+    if name.lower().endswith((".dcm", ".dicom")) and os.path.isfile(name):
+        raise ImageFileError(
+            f"{name!r} is a single DICOM file: pass the folder that holds the series, with "
+            "--slice AXIS:INDEX"
         )
     image = read_image(name)
     return extract_contours(image, source=repr(name), **options)

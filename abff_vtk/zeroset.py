@@ -82,7 +82,7 @@ class ZeroSet:
         return np.concatenate(starts), np.concatenate(ends)
 
 
-def _bernstein_maps(order: int, pieces: int) -> np.ndarray:
+def bernstein_maps(order: int, pieces: int) -> np.ndarray:
     """``W[i, j, q]``: Bernstein coefficient q on sub-interval i of local basis j."""
     deg = order - 1
     sigma = (np.arange(order) + 0.5) / order
@@ -215,7 +215,7 @@ def _components_at_level(curve, blocks, undecided, level):
     m, n = curve.shape
     cy, cx = m - k + 1, n - k + 1
     pieces = 1 << level
-    maps = _bernstein_maps(k, pieces)
+    maps = bernstein_maps(k, pieces)
     ci, cj = np.nonzero(undecided)
     if ci.size == 0:
         return [], [], 0

@@ -158,6 +158,19 @@ def test_annulus_gives_outer_boundary_and_hole():
     assert len(no_holes) == 1 and not no_holes[0].is_hole
 
 
+def test_island_inside_a_hole():
+    cx, cy = 60.3, 58.9
+    image = coverage((120, 120), lambda x, y: (np.hypot(x - cx, y - cy) <= 45)
+                     & ((np.hypot(x - cx, y - cy) > 30) | (np.hypot(x - cx, y - cy) <= 12)))
+    every = extract_contours(image, level=0.5, contours="all")
+    assert [(c.is_hole, c.parent) for c in every] == [(False, None), (True, 0), (False, 1)]
+    for contour, radius in zip(every, (45, 30, 12), strict=True):
+        assert rms(radial_error(contour.points, cx, cy, radius)) <= 0.06
+    no_holes = extract_contours(image, level=0.5, contours="all", holes=False)
+    assert [(c.is_hole, c.parent) for c in no_holes] == [(False, None), (False, 0)]
+    assert len(extract_contours(image, level=0.5)) == 2  # largest: the ring and its hole
+
+
 def flower_radius(theta):
     return 30.0 + 8.0 * np.cos(5 * theta)
 
@@ -292,6 +305,8 @@ def test_colour_channels_and_alpha(tmp_path, disc_image):
     assert (x.min(), x.max(), y.min(), y.max()) == (29.5, 99.5, 19.5, 89.5)
     with pytest.raises(InputError, match="purple"):
         contours_from_file(path, channel="purple")
+    with pytest.raises(InputError, match="single-channel"):
+        contours_from_file(path, label=1)
 
 
 def test_label_image():
@@ -337,7 +352,7 @@ def test_resampling_to_count_and_spacing(disc_image):
     assert np.allclose(np.hypot(*np.diff(square, axis=0).T), 1.0)
 
 
-def test_too_few_points_after_filtering_is_reported_and_skipped():
+def test_too_few_points_after_filtering_is_reported_and_skipped(caplog):
     image = coverage(
         (100, 100),
         lambda x, y: (
@@ -348,6 +363,7 @@ def test_too_few_points_after_filtering_is_reported_and_skipped():
     assert len(result) == 1 and len(result.skipped) == 1
     assert "fewer than 3" in result.skipped[0].reason
     assert "--spacing" in result.skipped[0].reason
+    assert any("fewer than 3" in record.getMessage() for record in caplog.records)
     assert rms(radial_error(result[0].points, 40, 50, 25)) <= 0.06
     with pytest.raises(ExtractionError, match="fewer than 3"):
         extract_contours(image[:25, 75:], level=0.5, spacing=5.0)
@@ -517,6 +533,11 @@ def test_sphere_array_sliced_along_each_axis(sphere):
         result = extract_slice_contours(volume, axis, index, level=0.0)
         error_rms, error_max = check_sphere_slice(result, axis, index)
         assert error_rms <= 0.02 and error_max <= 0.05, axis  # observed <= 0.005 world units
+    pixel = extract_slice_contours(volume, "z", 16, level=0.0, world=False)
+    world = extract_slice_contours(volume, "z", 16, level=0.0)
+    assert pixel.coordinates == "pixel"
+    assert np.allclose(world_to_pixel(world[0].points, pixel_spacing=SPACING[:2],
+                                      origin=ORIGIN[:2]), pixel[0].points)
 
 
 @pytest.mark.parametrize("suffix", [".vti", ".mha", ".mhd", ".nii", ".nii.gz"])
@@ -657,6 +678,10 @@ def test_unreadable_and_non_image_files(tmp_path):
         contours_from_file(bad_volume, slice="z:0")
     with pytest.raises(ImageFileError, match="no DICOM image"):
         read_volume(tmp_path)
+    single = tmp_path / "slice.dcm"
+    single.write_bytes(b"\0" * 128 + b"DICM")
+    with pytest.raises(ImageFileError, match="single DICOM file"):
+        contours_from_file(single)
 
 
 def test_empty_mask_and_levels_without_contour(tmp_path):

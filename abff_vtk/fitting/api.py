@@ -138,6 +138,32 @@ def _count(coef: np.ndarray, layout: GridLayout) -> int:
     return zero_set(ImplicitBSpline(layout.order, layout.knots_x, layout.knots_y, coef)).count
 
 
+def _last_good(best, snapshots, start, layout, target) -> tuple[np.ndarray, int]:
+    """The calibrated coefficients if their certified branch count is ``<= target``.
+
+    Otherwise the latest round snapshot that keeps the count (found by
+    galloping back then bisecting, assuming a broken topology stays broken),
+    or the start; also returns how many rounds were given up.
+    """
+    if _count(best, layout) <= target:
+        return best, 0
+    good = lambda i: i < 0 or _count(snapshots[i], layout) <= target  # noqa: E731
+    hi = len(snapshots) - 1  # known bad or unknown
+    step = 1
+    lo = hi - step
+    while lo >= 0 and not good(lo):
+        hi, step = lo, step * 2
+        lo = hi - step
+    lo = max(lo, -1)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if good(mid):
+            lo = mid
+        else:
+            hi = mid
+    return (start if lo < 0 else snapshots[lo]), len(snapshots) - 1 - lo
+
+
 def fit(
     points,
     *,
@@ -274,24 +300,18 @@ def _fit_fixed(
                     ).G * frame.scale**2
 
             t1 = time.perf_counter()
-            cal = calibrate(coef, layout, allpts, strat, seed=seed, track=track)
+            target = max(initial, len(contours))
+
+            def certify(c):
+                return _count(c, layout) <= target
+
+            cal = calibrate(coef, layout, allpts, strat, seed=seed, track=track, certify=certify)
             timings["calibration"] = time.perf_counter() - t1
             rounds, stop_reason = cal.rounds, cal.stop_reason
             t1 = time.perf_counter()
-            target = max(initial, len(contours))
-            if _count(cal.coefficients, layout) <= target:
-                coef = cal.coefficients
-            else:
-                # walk back to the last round that kept the topology
+            coef, rolled_back = _last_good(cal.coefficients, cal.snapshots, coef, layout, target)
+            if rolled_back:
                 stop_reason = "topology"
-                coef_found = None
-                for back, snap in enumerate(reversed(cal.snapshots), start=1):
-                    if _count(snap, layout) <= target:
-                        coef_found, rolled_back = snap, back
-                        break
-                coef = coef_found if coef_found is not None else coef
-                if coef_found is None:
-                    rolled_back = len(cal.snapshots)
                 notes.append(f"{rolled_back} calibration round(s) rolled back to keep the topology")
             timings["topology_check"] = time.perf_counter() - t1
     if not np.all(np.isfinite(coef)):

@@ -16,8 +16,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
-from ..basis import greville_abscissae, knot_spans, local_basis
+from ..basis import collocation_matrix, greville_abscissae, knot_spans, local_basis
 from . import engine
 from .layout import GridLayout
 from .selection import SELECTION_METHODS
@@ -27,6 +28,8 @@ __all__ = ["RoundReport", "CalibrationResult", "calibrate"]
 
 #: |grad f| below this (normalised frame) is floored in geometric residuals.
 GRADIENT_FLOOR = 1e-2
+#: Samples per knot interval of the local topology guard.
+GUARD_SAMPLES = 4
 
 
 @dataclass(frozen=True)
@@ -36,7 +39,8 @@ class RoundReport:
     ``first_order_error`` is the mean of ``(f / |grad f|)^2`` over the raw
     points (normalised frame), a cheap stand-in for the geometric error that is
     exact to first order; ``geometric_error`` is the true ``G`` when the fit was
-    asked to track it, else ``None``.
+    asked to track it, else ``None``.  ``reverted`` says the round was undone
+    because it changed the topology of the zero set.
     """
 
     index: int
@@ -51,6 +55,7 @@ class RoundReport:
     first_order_error: float
     geometric_error: float | None
     seconds: float
+    reverted: bool = False
 
 
 @dataclass(frozen=True)
@@ -105,9 +110,42 @@ class _PointTable:
         return f, gx, gy
 
 
+class _SignRegions:
+    """Cheap topology probe: connected regions of f > 0 and f < 0 on a sampled grid.
+
+    Sampled at ``PROBE_NODES`` nodes per knot interval; a change in either count
+    means the zero set changed topology.  It can miss ovals smaller than the
+    sampling step; the certified count after the fit catches those.
+    """
+
+    PROBE_NODES = 8
+
+    def __init__(self, layout: GridLayout):
+        m, n = layout.size
+        d = layout.domain
+        nx = self.PROBE_NODES * (n - layout.order + 1) + 1
+        ny = self.PROBE_NODES * (m - layout.order + 1) + 1
+        self.ax = collocation_matrix(np.linspace(d[0], d[1], nx), layout.knots_x, layout.order)
+        self.ay = collocation_matrix(np.linspace(d[2], d[3], ny), layout.knots_y, layout.order)
+        self.shape = (m, n)
+
+    def __call__(self, coef: np.ndarray) -> tuple[int, int]:
+        grid = np.asarray(self.ay @ (self.ax @ coef.reshape(self.shape).T).T)
+        return ndimage.label(grid > 0)[1], ndimage.label(grid <= 0)[1]
+
+
 def _errors(f, gx, gy) -> tuple[float, float]:
     g = np.maximum(np.hypot(gx, gy), GRADIENT_FLOOR)
     return float(np.mean(f * f)), float(np.mean((f / g) ** 2))
+
+
+def _best_of(rounds, snapshots, start_error, start):
+    """The kept snapshot with the smallest first-order error (or the start)."""
+    best_error, best = start_error, np.ascontiguousarray(start, dtype=float).ravel().copy()
+    for r, snap in zip(rounds, snapshots):
+        if not r.reverted and r.first_order_error < best_error:
+            best_error, best = r.first_order_error, snap.ravel().copy()
+    return best_error, best
 
 
 def calibrate(
@@ -118,6 +156,7 @@ def calibrate(
     *,
     seed: int = 0,
     track: Callable[[np.ndarray], float] | None = None,
+    certify: Callable[[np.ndarray], bool] | None = None,
 ) -> CalibrationResult:
     """Run a calibration strategy on a coefficient grid (normalised frame).
 
@@ -136,12 +175,28 @@ def calibrate(
     track : callable, optional
         ``track(coefficients) -> G`` evaluated after every round, recorded as
         :attr:`RoundReport.geometric_error` (costly; for studies).
+    certify : callable, optional
+        ``certify(coefficients) -> bool`` run after every cycle (for example a
+        certified branch count); a cycle that fails it is undone and the
+        calibration stops with ``stop_reason="topology"``.
 
     Returns
     -------
     CalibrationResult
         Final coefficients (the round with the smallest first-order error),
         per-round reports, per-round coefficient snapshots and why it stopped.
+
+    Notes
+    -----
+    After every round a sampled probe compares the connected sign regions of
+    ``f`` with those at the start; a round that changed them is undone
+    (reported with ``reverted=True``), and a whole cycle of undone rounds
+    stops the calibration (``stop_reason="topology"``).  With ``certify``, a
+    cycle that fails it is undone and, from then on, every round must pass it.  With
+    ``strategy.guard``, every single step is also checked before it is applied:
+    the connected components of ``f > 0`` and ``f <= 0`` sampled on the knot
+    intervals the step touches (``GUARD_SAMPLES`` per interval) must not change
+    in number, else the step is discarded.
     """
     m, n = layout.size
     k = layout.order
@@ -157,10 +212,17 @@ def calibrate(
     cycle_start_error = start_error
     stop_reason = "max_rounds"
     geometric = strategy.distance == "geometric"
+    probe = _SignRegions(layout)
+    samples = local_basis(np.linspace(0.0, 1.0, GUARD_SAMPLES + 1), k)
+    regions = probe(coef)
+    reverted_in_row = 0
+    careful = False  # certify every round once a cycle has failed certification
     index = 0
     for cycle in range(int(strategy.cycles)):
+        cycle_coef, cycle_rounds = coef.copy(), len(rounds)
         for r in range(strategy.rounds):
             t0 = time.perf_counter()
+            before = coef.copy()
             stats = np.zeros(5, dtype=np.int64)
             engine.calibrate_round(
                 coef, ref_sign, m, n, k,
@@ -176,7 +238,16 @@ def calibrate(
                 strategy.order[r] == "dynamic",
                 strategy.skip == "accepted",
                 float(strategy.damping), GRADIENT_FLOOR, rng, stats,
+                bool(strategy.guard), samples,
             )  # fmt: skip
+            reverted = probe(coef) != regions
+            if not reverted and careful and not certify(coef.reshape(m, n)):
+                reverted = True
+            if reverted:
+                coef[:] = before
+                reverted_in_row += 1
+            else:
+                reverted_in_row = 0
             # re-evaluate from the coefficients: no drift from incremental updates
             f, gx, gy = table.jet(coef, m, n, k)
             algebraic, first_order = _errors(f, gx, gy)
@@ -188,12 +259,31 @@ def calibrate(
                     int(stats[engine.ATTEMPTED]), int(stats[engine.ACCEPTED]),
                     int(stats[engine.DISCARDED]), int(stats[engine.MODIFIED]),
                     int(stats[engine.SKIPPED]), algebraic, first_order, tracked, seconds,
+                    bool(reverted),
                 )  # fmt: skip
             )
             snapshots.append(coef.reshape(m, n).copy())
-            if first_order < best_error:
+            if first_order < best_error and not reverted:
                 best_error, best_coef = first_order, coef.copy()
             index += 1
+            if reverted_in_row >= strategy.rounds:
+                stop_reason = "topology"
+                break
+        if certify is not None and not careful and not certify(coef.reshape(m, n)):
+            # undo the cycle and replay it certifying every round from now on
+            coef[:] = cycle_coef
+            rounds[cycle_rounds:] = [
+                RoundReport(**{**r.__dict__, "reverted": True}) for r in rounds[cycle_rounds:]
+            ]
+            for i in range(cycle_rounds, len(snapshots)):
+                snapshots[i] = cycle_coef.reshape(m, n).copy()
+            best_error, best_coef = _best_of(rounds, snapshots, start_error, coefficients)
+            f, gx, gy = table.jet(coef, m, n, k)
+            careful = True
+            reverted_in_row = 0
+            continue
+        if stop_reason == "topology":
+            break
         cycle_error = rounds[-1].first_order_error
         if strategy.stop_ratio is not None and cycle < strategy.cycles - 1:
             if cycle_error <= 0 or cycle_start_error / max(cycle_error, 1e-300) < strategy.stop_ratio:

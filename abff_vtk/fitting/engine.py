@@ -87,6 +87,56 @@ def _cholesky_solve(a, b, size):
 
 
 @njit(cache=True)
+def _patch_components(coef, m, n, order, iy0, iy1, ix0, ix1, samples, values, stack, label):
+    """Connected components of f > 0 and of f <= 0 on a sampled patch of knot intervals.
+
+    Intervals ``iy0..iy1`` x ``ix0..ix1`` (inclusive), ``S`` samples per interval
+    (``samples`` holds the ``S + 1`` local basis rows).  Returns ``(n_pos, n_neg)``.
+    """
+    per = samples.shape[0] - 1
+    ny = (iy1 - iy0 + 1) * per + 1
+    nx = (ix1 - ix0 + 1) * per + 1
+    for r in range(ny):
+        iy = iy0 + min(r // per, iy1 - iy0)
+        ry = r - (iy - iy0) * per
+        for c in range(nx):
+            ix = ix0 + min(c // per, ix1 - ix0)
+            rx = c - (ix - ix0) * per
+            acc = 0.0
+            for a in range(order):
+                row = (iy + a) * n + ix
+                wa = samples[ry, a]
+                for b in range(order):
+                    acc += coef[row + b] * wa * samples[rx, b]
+            values[r * nx + c] = acc
+            label[r * nx + c] = 0
+    counts = np.zeros(2, dtype=np.int64)
+    for start in range(ny * nx):
+        if label[start]:
+            continue
+        positive = values[start] > 0.0
+        counts[0 if positive else 1] += 1
+        label[start] = 1
+        top = 0
+        stack[top] = start
+        top += 1
+        while top > 0:
+            top -= 1
+            cell = stack[top]
+            r, c = cell // nx, cell % nx
+            for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                rr, cc = r + dr, c + dc
+                if rr < 0 or rr >= ny or cc < 0 or cc >= nx:
+                    continue
+                nb = rr * nx + cc
+                if label[nb] == 0 and (values[nb] > 0.0) == positive:
+                    label[nb] = 1
+                    stack[top] = nb
+                    top += 1
+    return counts[0], counts[1]
+
+
+@njit(cache=True)
 def calibrate_round(
     coef, ref_sign, m, n, order,
     px, py, ux, uy, fy0, fx0, by, bx, dby, dbx,
@@ -94,9 +144,15 @@ def calibrate_round(
     cp_ptr, cp_pt, cp_a, cp_b,
     gvx, gvy,
     method, influenced, geometric, modify, dynamic, skip_accepted,
-    damping, floor, rng, stats,
+    damping, floor, rng, stats, guard, samples,
 ):  # fmt: skip
     npts = px.shape[0]
+    per = samples.shape[0] - 1
+    patch_cap = ((3 * order) * per + 1) ** 2
+    pvalues = np.empty(patch_cap)
+    pstack = np.empty(patch_cap, dtype=np.int64)
+    plabel = np.empty(patch_cap, dtype=np.int8)
+    oldc = np.empty(16)
     ncoef = m * n
     done_coef = np.zeros(ncoef, dtype=np.bool_)
     stamp = np.zeros(npts, dtype=np.int64)
@@ -223,14 +279,38 @@ def calibrate_round(
                 for q in range(count):
                     done_coef[sel[q]] = True
             continue
+        for q in range(count):
+            if newc[q] * ref_sign[sel[q]] < 0.0:
+                newc[q] = 0.0
+        if guard:
+            # local topology guard: sign components on the touched intervals
+            smin, smax, tmin, tmax = m, -1, n, -1
+            for q in range(count):
+                smin = min(smin, sel[q] // n)
+                smax = max(smax, sel[q] // n)
+                tmin = min(tmin, sel[q] % n)
+                tmax = max(tmax, sel[q] % n)
+            iy0, iy1 = max(0, smin - order + 1), min(m - order, smax)
+            ix0, ix1 = max(0, tmin - order + 1), min(n - order, tmax)
+            before = _patch_components(coef, m, n, order, iy0, iy1, ix0, ix1, samples, pvalues, pstack, plabel)
+            for q in range(count):
+                oldc[q] = coef[sel[q]]
+                coef[sel[q]] = newc[q]
+            after = _patch_components(coef, m, n, order, iy0, iy1, ix0, ix1, samples, pvalues, pstack, plabel)
+            for q in range(count):
+                coef[sel[q]] = oldc[q]
+            if before[0] != after[0] or before[1] != after[1]:
+                stats[DISCARDED] += 1
+                if not skip_accepted:
+                    for q in range(count):
+                        done_coef[sel[q]] = True
+                continue
         if flipped:
             stats[MODIFIED] += 1
         else:
             stats[ACCEPTED] += 1
         for q in range(count):
             j = sel[q]
-            if newc[q] * ref_sign[j] < 0.0:
-                newc[q] = 0.0
             delta = newc[q] - coef[j]
             done_coef[j] = True
             if delta == 0.0:

@@ -59,6 +59,9 @@ class Strategy:
     damping : float
         Tikhonov damping added to the diagonal of every local normal equation
         (in the normalised frame, where the points' bounding box has size 1).
+    guard : bool
+        Check every step for a local change of topology before applying it
+        (see :func:`abff_vtk.fitting.calibration.calibrate`); not in the paper.
     skip : str
         The paper's skip rule "all selected coefficients were calibrated in the
         current round": ``"attempted"`` or ``"accepted"``.
@@ -83,6 +86,7 @@ class Strategy:
     stop_ratio: float | None = None
     damping: float = 0.0
     skip: str = "attempted"
+    guard: bool = False
     name: str = "custom"
 
     def __post_init__(self) -> None:
@@ -136,7 +140,7 @@ PAPER_STRATEGY = Strategy(
 #: Our default: the paper's hybrid cycle on geometric residuals with damping,
 #: repeated until a cycle improves the error by less than 2 %.
 GEOMETRIC_STRATEGY = PAPER_STRATEGY.with_(
-    distance="geometric", cycles=8, stop_ratio=1.02, damping=1e-4, name="geometric"
+    distance="geometric", cycles=8, stop_ratio=1.02, damping=1e-4, guard=True, name="geometric"
 )
 
 STRATEGIES = {s.name: s for s in (PAPER_STRATEGY, GEOMETRIC_STRATEGY)}
