@@ -62,6 +62,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .atomic import atomic_path
 from .errors import ExtractionError, ImageFileError, InputError, PointsFileError
 
 __all__ = [
@@ -1864,30 +1865,18 @@ def write_points_csv(path: str | os.PathLike[str], points: ArrayLike) -> None:
     >>> write_points_csv(path, [[0.5, 1.0], [2.0, 3.25]])
     >>> print(open(path).read().strip())
     x,y
-    0.5,1
-    2,3.25
+    0.5,1.0
+    2.0,3.25
     """
     name = os.fspath(path)
     array = np.asarray(points, dtype=float)
     if array.ndim != 2 or array.shape[1] != 2 or not np.all(np.isfinite(array)):
         raise InputError(f"points must be a finite (N, 2) array, got shape {array.shape}")
-    folder = os.path.dirname(os.path.abspath(name))
-    handle, temporary = None, None
     try:
-        handle, temporary = tempfile.mkstemp(
-            prefix=f".{os.path.basename(name)}.", suffix=".tmp", dir=folder
-        )
-        with os.fdopen(handle, "w", encoding="ascii", newline="") as stream:
-            handle = None
-            stream.write("x,y\n")
-            for x, y in array:
-                stream.write(f"{x:.12g},{y:.12g}\n")
-        os.replace(temporary, name)
-        temporary = None
+        with atomic_path(name) as temporary:
+            with open(temporary, "w", encoding="ascii", newline="") as stream:
+                stream.write("x,y\n")
+                # repr: the shortest text that reads back to the same double
+                stream.writelines(f"{float(x)!r},{float(y)!r}\n" for x, y in array)
     except OSError as exc:
         raise PointsFileError(f"cannot write points to {name!r}: {exc}") from exc
-    finally:
-        if handle is not None:
-            os.close(handle)
-        if temporary is not None and os.path.exists(temporary):
-            os.remove(temporary)

@@ -318,12 +318,12 @@ class ImplicitBSpline:
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the curve as JSON (atomically: temporary file, then rename)."""
-        path = os.fspath(path)
-        tmp = f"{path}.tmp-{os.getpid()}"
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(self.to_dict(), fh, indent=1)
-            fh.write("\n")
-        os.replace(tmp, path)
+        from .atomic import atomic_path
+
+        with atomic_path(path) as tmp:
+            with open(tmp, "w", encoding="utf-8") as fh:
+                json.dump(self.to_dict(), fh, indent=1)
+                fh.write("\n")
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> ImplicitBSpline:

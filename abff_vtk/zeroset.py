@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from math import comb
 
 import numpy as np
+from numba import njit
 
 from .basis import local_basis
 from .spline import ImplicitBSpline
@@ -132,7 +133,7 @@ def _critical_points(power: np.ndarray) -> np.ndarray:
     return np.sort(out, axis=1)
 
 
-def _edge_roots(coefs: np.ndarray, pos0: np.ndarray, pos1: np.ndarray) -> list[np.ndarray]:
+def _edge_roots(coefs: np.ndarray, pos0: np.ndarray, pos1: np.ndarray):
     """Roots in (0, 1) of Bernstein polynomials (rows of ``coefs``), robustly.
 
     Each polynomial is split at its critical points into monotone pieces; a
@@ -141,6 +142,9 @@ def _edge_roots(coefs: np.ndarray, pos0: np.ndarray, pos1: np.ndarray) -> list[n
     (``f >= 0``) at the two ends, taken from one shared value per vertex, so
     neighbouring edges agree.  A tangential (double) root is not a crossing
     and is not reported.
+
+    Returns the roots (sorted by edge, then position) and ``start`` with the
+    roots of edge ``e`` at ``roots[start[e]:start[e + 1]]``.
     """
     power = _power_basis(coefs)
     crit = _critical_points(power)
@@ -163,12 +167,11 @@ def _edge_roots(coefs: np.ndarray, pos0: np.ndarray, pos1: np.ndarray) -> list[n
         lo = np.where(same, mid, lo)
         hi = np.where(same, hi, mid)
     roots = 0.5 * (lo + hi)
-    split = np.searchsorted(ei, np.arange(e + 1))
-    return [roots[split[i] : split[i + 1]] for i in range(e)]
+    return roots, np.searchsorted(ei, np.arange(e + 1))
 
 
 def zero_set(
-    curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 6
+    curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7
 ) -> ZeroSet:
     """Components of the zero set of ``curve`` in its domain, certified where possible.
 
@@ -176,8 +179,16 @@ def zero_set(
     ----------
     curve : ImplicitBSpline
     min_level, max_level : int
-        Sub-cells per knot interval are ``2**level``; the level is raised from
-        ``min_level`` while unresolved sub-cells remain, up to ``max_level``.
+        Each knot cell that may hold a zero is split into ``2**level`` sub-cells
+        per side; a cell's level is raised from ``min_level`` while it has
+        unresolved sub-cells, up to ``max_level`` (so the floor is a sub-cell of
+        ``2**-max_level`` knot intervals).
+
+    Notes
+    -----
+    Crossings on knot-cell edges are roots of one polynomial per edge, shared by
+    the two cells whatever their levels, so cells refined to different levels
+    join exactly.
 
     Examples
     --------
@@ -194,158 +205,259 @@ def zero_set(
     m, n = curve.shape
     cy, cx = m - k + 1, n - k + 1
     coef = curve.coefficients
-    # K x K coefficient block of every knot cell
     offs = np.arange(k)
     blocks = coef[
         np.arange(cy)[:, None, None, None] + offs[None, None, :, None],
         np.arange(cx)[None, :, None, None] + offs[None, None, None, :],
-    ]  # (cy, cx, K, K)
+    ]  # (cy, cx, K, K) B-spline coefficients acting on each knot cell
     undecided = ~(np.all(blocks > 0, axis=(2, 3)) | np.all(blocks < 0, axis=(2, 3)))
-    level = min_level
-    while True:
-        result = _components_at_level(curve, blocks, undecided, level)
-        if result[-1] == 0 or level >= max_level:
-            comps, closed, unresolved = result
-            return ZeroSet(tuple(comps), tuple(closed), unresolved == 0, level, unresolved)
-        level += 1
-
-
-def _components_at_level(curve, blocks, undecided, level):
-    k = curve.order
-    m, n = curve.shape
-    cy, cx = m - k + 1, n - k + 1
-    pieces = 1 << level
-    maps = bernstein_maps(k, pieces)
     ci, cj = np.nonzero(undecided)
+    top_level = min_level
     if ci.size == 0:
-        return [], [], 0
-    # control nets of all sub-cells: (U, S, S, K, K) with [iy, ix, qy, qx]
-    nets = np.einsum("yap,uab,xbq->uyxpq", maps, blocks[ci, cj], maps, optimize=True)
-    nets = nets.reshape(ci.size * pieces * pieces, k, k)
-    # global sub-cell indices
-    sy = (ci[:, None, None] * pieces + np.arange(pieces)[None, :, None]) + 0 * np.arange(pieces)[None, None, :]
-    sx = (cj[:, None, None] * pieces + np.arange(pieces)[None, None, :]) + 0 * np.arange(pieces)[None, :, None]
-    sy, sx = sy.ravel(), sx.ravel()
-    empty = np.all(nets > 0, axis=(1, 2)) | np.all(nets < 0, axis=(1, 2))
-    dy = nets[:, 1:, :] - nets[:, :-1, :]
-    dx = nets[:, :, 1:] - nets[:, :, :-1]
-    graph_x = np.all(dy > 0, axis=(1, 2)) | np.all(dy < 0, axis=(1, 2))
-    graph_y = np.all(dx > 0, axis=(1, 2)) | np.all(dx < 0, axis=(1, 2))
-    kind = np.where(empty, _EMPTY, np.where(graph_x, _GRAPH_X, np.where(graph_y, _GRAPH_Y, _UNRESOLVED)))
-    active = kind != _EMPTY
-    unresolved = int(np.sum(kind == _UNRESOLVED))
-    nets, sy, sx, kind = nets[active], sy[active], sx[active], kind[active]
-    if nets.shape[0] == 0:
-        return [], [], unresolved
-    ny_sub, nx_sub = cy * pieces, cx * pieces
+        return ZeroSet((), (), True, top_level, 0)
     x0, _, y0, _ = curve.domain
     hx, hy = curve.spacing
-    wx, wy = hx / pieces, hy / pieces
-    # edges of active cells; horizontal edge (r, c) lies at y-row r between columns c, c+1
-    # vertical edge (r, c) at x-column c between rows r, r+1
-    bottom = sy * nx_sub + sx
-    top = (sy + 1) * nx_sub + sx
-    left = sy * (nx_sub + 1) + sx
-    right = sy * (nx_sub + 1) + sx + 1
-    h_ids = np.concatenate([bottom, top])
-    h_polys = np.concatenate([nets[:, 0, :], nets[:, -1, :]])
-    v_ids = np.concatenate([left, right])
-    v_polys = np.concatenate([nets[:, :, 0], nets[:, :, -1]])
-    h_u, h_first = np.unique(h_ids, return_index=True)
-    v_u, v_first = np.unique(v_ids, return_index=True)
-    # one value per sub-grid vertex, shared by every edge that ends there
-    vid = np.concatenate([
-        sy * (nx_sub + 1) + sx, sy * (nx_sub + 1) + sx + 1,
-        (sy + 1) * (nx_sub + 1) + sx, (sy + 1) * (nx_sub + 1) + sx + 1,
-    ])  # fmt: skip
-    vval = np.concatenate([nets[:, 0, 0], nets[:, 0, -1], nets[:, -1, 0], nets[:, -1, -1]])
-    v_unique, v_pick = np.unique(vid, return_index=True)
-    vertex_positive = vval[v_pick] >= 0
+    # --- knot-edge crossings, shared by the cells on both sides
+    net0 = np.einsum("ap,uab,bq->upq", bernstein_maps(k, 1)[0], blocks[ci, cj], bernstein_maps(k, 1)[0])
+    kv = curve.evaluate_grid(x0 + hx * np.arange(cx + 1), y0 + hy * np.arange(cy + 1)) >= 0
+    h_id = np.concatenate([ci * cx + cj, (ci + 1) * cx + cj])
+    h_poly = np.concatenate([net0[:, 0, :], net0[:, -1, :]])
+    h_u, h_first = np.unique(h_id, return_index=True)
+    hr, hc = np.divmod(h_u, cx)
+    h_root, h_start = _edge_roots(h_poly[h_first], kv[hr, hc], kv[hr, hc + 1])
+    v_id = np.concatenate([ci * (cx + 1) + cj, ci * (cx + 1) + cj + 1])
+    v_poly = np.concatenate([net0[:, :, 0], net0[:, :, -1]])
+    v_u, v_first = np.unique(v_id, return_index=True)
+    vr, vc = np.divmod(v_u, cx + 1)
+    v_root, v_start = _edge_roots(v_poly[v_first], kv[vr, vc], kv[vr + 1, vc])
+    h_edge = np.repeat(np.arange(h_u.size), np.diff(h_start))
+    v_edge = np.repeat(np.arange(v_u.size), np.diff(v_start))
+    h_key = h_edge + h_root  # sorted: edge index + parameter in (0, 1)
+    v_key = v_edge + v_root
+    nodes = [
+        np.c_[x0 + (hc[h_edge] + h_root) * hx, y0 + hr[h_edge] * hy],
+        np.c_[x0 + vc[v_edge] * hx, y0 + (vr[v_edge] + v_root) * hy],
+    ]
+    v_offset = h_root.size
+    total = h_root.size + v_root.size
+    knot_v0 = np.concatenate([kv[hr, hc], kv[vr, vc]])  # sign at each knot edge's start
 
-    def vertex_sign(ids):
-        return vertex_positive[np.searchsorted(v_unique, ids)]
+    def knot_sign(kind_v, edge, t):
+        """Sign (f >= 0) on knot edge ``edge`` at parameter ``t``."""
+        key, start = (v_key, v_start) if kind_v else (h_key, h_start)
+        before = np.searchsorted(key, edge + t, side="left") - start[edge]
+        first = knot_v0[edge + (h_u.size if kind_v else 0)]
+        return first ^ (before % 2 == 1)
 
-    hr, hc = np.divmod(h_u, nx_sub)
-    h_roots = _edge_roots(
-        h_polys[h_first], vertex_sign(hr * (nx_sub + 1) + hc), vertex_sign(hr * (nx_sub + 1) + hc + 1)
-    )
-    vr, vc = np.divmod(v_u, nx_sub + 1)
-    v_roots = _edge_roots(
-        v_polys[v_first], vertex_sign(vr * (nx_sub + 1) + vc), vertex_sign((vr + 1) * (nx_sub + 1) + vc)
-    )
-    # node table: (x, y) of every root, and per edge the node id range
-    pts = []
-    h_start = np.zeros(h_u.size + 1, dtype=np.intp)
-    for e, roots in enumerate(h_roots):
-        h_start[e + 1] = h_start[e] + roots.size
-        if roots.size:
-            r, c = divmod(int(h_u[e]), nx_sub)
-            pts.append(np.c_[x0 + (c + roots) * wx, np.full(roots.size, y0 + r * wy)])
-    nh = int(h_start[-1])
-    v_start = np.zeros(v_u.size + 1, dtype=np.intp)
-    for e, roots in enumerate(v_roots):
-        v_start[e + 1] = v_start[e] + roots.size
-        if roots.size:
-            r, c = divmod(int(v_u[e]), nx_sub + 1)
-            pts.append(np.c_[np.full(roots.size, x0 + c * wx), y0 + (r + roots) * wy])
-    if not pts:
-        return [], [], unresolved
-    xy = np.concatenate(pts)
-    v_start = v_start + nh
-    parent = np.arange(len(xy))
-    adjacency = [[] for _ in range(len(xy))]
+    def knot_range(kind_v, edge, a, b):
+        key, off = (v_key, v_offset) if kind_v else (h_key, 0)
+        return off + np.searchsorted(key, edge + a), off + np.searchsorted(key, edge + b)
 
-    def find(a):
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    h_index = {int(e): i for i, e in enumerate(h_u)}
-    v_index = {int(e): i for i, e in enumerate(v_u)}
-    for c in range(len(nets)):
-        ids = []
-        for eid, table, start in ((bottom[c], h_index, h_start), (top[c], h_index, h_start)):
-            i = table[int(eid)]
-            ids.extend(range(start[i], start[i + 1]))
-        for eid in (left[c], right[c]):
-            i = v_index[int(eid)]
-            ids.extend(range(v_start[i], v_start[i + 1]))
-        if not ids:
+    cell_h = np.searchsorted(h_u, np.stack([ci * cx + cj, (ci + 1) * cx + cj]))  # bottom, top
+    cell_v = np.searchsorted(v_u, np.stack([ci * (cx + 1) + cj, ci * (cx + 1) + cj + 1]))  # left, right
+    # --- refine every undecided knot cell until resolved or at the floor
+    level = np.full(ci.size, min_level)
+    pending = np.arange(ci.size)
+    all_ranges, all_axis = [], []
+    unresolved_total = 0
+    while pending.size:
+        lv = int(level[pending[0]])
+        group = pending[level[pending] == lv]
+        rest = pending[level[pending] != lv]
+        pieces = 1 << lv
+        maps = bernstein_maps(k, pieces)
+        nets = np.einsum("yap,uab,xbq->uyxpq", maps, blocks[ci[group], cj[group]], maps, optimize=True)
+        kind = _classify(nets)
+        bad = np.any(kind == _UNRESOLVED, axis=(1, 2))
+        if lv < max_level and np.any(bad):
+            level[group[bad]] = lv + 1
+            pending = np.concatenate([rest, group[bad]])
+            group, nets, kind = group[~bad], nets[~bad], kind[~bad]
+        else:
+            pending = rest
+            unresolved_total += int(np.sum(kind == _UNRESOLVED))
+        top_level = max(top_level, lv)
+        if group.size == 0:
             continue
-        ids = np.array(ids)
-        axis = 1 if kind[c] == _GRAPH_Y else 0
-        order = ids[np.argsort(xy[ids, axis], kind="stable")]
-        for a, b in zip(order[0::2], order[1::2]):
-            adjacency[a].append(b)
-            adjacency[b].append(a)
-            ra, rb = find(a), find(b)
+        ranges, axis, extra = _cell_ranges(
+            group, nets, kind, pieces, total, cell_h, cell_v, knot_sign, knot_range,
+            x0 + cj[group] * hx, y0 + ci[group] * hy, hx / pieces, hy / pieces,
+        )  # fmt: skip
+        nodes.append(extra)
+        total += extra.shape[0]
+        all_ranges.append(ranges)
+        all_axis.append(axis)
+    xy = np.concatenate(nodes)
+    if xy.shape[0] == 0 or not all_ranges:
+        return ZeroSet((), (), unresolved_total == 0, top_level, unresolved_total)
+    adjacency, labels = _pair_and_join(xy, np.concatenate(all_ranges), np.concatenate(all_axis))
+    comps, closed = _walk_components(xy, adjacency, labels)
+    return ZeroSet(tuple(comps), tuple(closed), unresolved_total == 0, top_level, unresolved_total)
+
+
+def _classify(nets: np.ndarray) -> np.ndarray:
+    """Kind of every sub-cell from its control net: (U, S, S, K, K) -> (U, S, S)."""
+    empty = np.all(nets > 0, axis=(-2, -1)) | np.all(nets < 0, axis=(-2, -1))
+    dy = nets[..., 1:, :] - nets[..., :-1, :]
+    dx = nets[..., :, 1:] - nets[..., :, :-1]
+    graph_x = np.all(dy > 0, axis=(-2, -1)) | np.all(dy < 0, axis=(-2, -1))
+    graph_y = np.all(dx > 0, axis=(-2, -1)) | np.all(dx < 0, axis=(-2, -1))
+    return np.where(empty, _EMPTY, np.where(graph_x, _GRAPH_X, np.where(graph_y, _GRAPH_Y, _UNRESOLVED)))
+
+
+def _cell_ranges(group, nets, kind, pieces, offset, cell_h, cell_v, knot_sign, knot_range, cx0, cy0, wx, wy):
+    """Crossings on the inner sub-edges of a group of knot cells, and node ranges per sub-cell."""
+    g = group.size
+    S = pieces
+    # sub-vertex signs (g, S+1, S+1): inner ones from the nets, boundary ones from knot edges
+    vs = np.empty((g, S + 1, S + 1), dtype=bool)
+    vs[:, 1:S, 1:S] = nets[:, 1:S, 1:S, 0, 0] >= 0
+    t = np.arange(S + 1) / S
+    for side, (kind_v, row) in enumerate(((False, 0), (False, 1))):
+        e = cell_h[row, group]
+        vs[:, 0 if row == 0 else S, :] = knot_sign(kind_v, e[:, None], t[None, :])
+    for row in (0, 1):
+        e = cell_v[row, group]
+        vs[:, :, 0 if row == 0 else S] = knot_sign(True, e[:, None], t[None, :])
+    # inner horizontal sub-edges (r = 1..S-1, column j) and vertical (row i, c = 1..S-1)
+    hpoly = nets[:, 1:S, :, 0, :].reshape(-1, nets.shape[-1])
+    h0 = vs[:, 1:S, 0:S].reshape(-1)
+    h1 = vs[:, 1:S, 1 : S + 1].reshape(-1)
+    vpoly = nets[:, :, 1:S, :, 0].reshape(-1, nets.shape[-1])
+    v0 = vs[:, 0:S, 1:S].reshape(-1)
+    v1 = vs[:, 1 : S + 1, 1:S].reshape(-1)
+    hroot, hstart = _edge_roots(hpoly, h0, h1) if hpoly.size else (np.zeros(0), np.zeros(1, int))
+    vroot, vstart = _edge_roots(vpoly, v0, v1) if vpoly.size else (np.zeros(0), np.zeros(1, int))
+    he = np.repeat(np.arange(hstart.size - 1), np.diff(hstart))
+    ve = np.repeat(np.arange(vstart.size - 1), np.diff(vstart))
+    hu, hr, hj = np.unravel_index(he, (g, S - 1, S))
+    vu, vi, vc = np.unravel_index(ve, (g, S, S - 1))
+    extra = np.concatenate([
+        np.c_[cx0[hu] + (hj + hroot) * wx, cy0[hu] + (hr + 1) * wy],
+        np.c_[cx0[vu] + (vc + 1) * wx, cy0[vu] + (vi + vroot) * wy],
+    ])  # fmt: skip
+    h_off = offset
+    v_off = offset + hroot.size
+    # node ranges of the four edges of every sub-cell (g, S, S, 8)
+    ii, jj = np.meshgrid(np.arange(S), np.arange(S), indexing="ij")
+    ranges = np.empty((g, S, S, 8), dtype=np.int64)
+    uu = np.arange(g)[:, None, None]
+
+    def inner_h(r):  # r in 1..S-1
+        idx = (uu * (S - 1) + (r - 1)) * S + jj
+        return h_off + hstart[idx], h_off + hstart[idx + 1]
+
+    def inner_v(c):  # c in 1..S-1
+        idx = (uu * S + ii) * (S - 1) + (c - 1)
+        return v_off + vstart[idx], v_off + vstart[idx + 1]
+
+    for slot, r in ((0, ii), (1, ii + 1)):  # bottom, top
+        rr = np.clip(r, 1, S - 1)
+        a_in, b_in = inner_h(rr)
+        edge = cell_h[slot, group][:, None, None]
+        a_kn, b_kn = knot_range(False, edge, jj / S, (jj + 1) / S)
+        on_knot = (r == 0) | (r == S)
+        ranges[..., 2 * slot] = np.where(on_knot, a_kn, a_in)
+        ranges[..., 2 * slot + 1] = np.where(on_knot, b_kn, b_in)
+    for slot, c in ((0, jj), (1, jj + 1)):  # left, right
+        cc = np.clip(c, 1, S - 1)
+        a_in, b_in = inner_v(cc)
+        edge = cell_v[slot, group][:, None, None]
+        a_kn, b_kn = knot_range(True, edge, ii / S, (ii + 1) / S)
+        on_knot = (c == 0) | (c == S)
+        ranges[..., 4 + 2 * slot] = np.where(on_knot, a_kn, a_in)
+        ranges[..., 4 + 2 * slot + 1] = np.where(on_knot, b_kn, b_in)
+    active = kind != _EMPTY
+    axis = (kind == _GRAPH_Y).astype(np.int64)
+    return ranges[active], axis[active], extra
+
+
+@njit(cache=True)
+def _pair_and_join(xy, ranges, key_axis):
+    """Pair each cell's crossings along its graph axis; union-find the arcs.
+
+    Returns the adjacency (two slots per node, -1 when unused) and a component
+    label per node.
+    """
+    count = xy.shape[0]
+    parent = np.arange(count)
+    adjacency = np.full((count, 2), -1, dtype=np.int64)
+    ids = np.empty(64, dtype=np.int64)
+    for c in range(ranges.shape[0]):
+        total = 0
+        for e in range(4):
+            for i in range(ranges[c, 2 * e], ranges[c, 2 * e + 1]):
+                if total == ids.size:
+                    bigger = np.empty(2 * ids.size, dtype=np.int64)
+                    bigger[:total] = ids[:total]
+                    ids = bigger
+                ids[total] = i
+                total += 1
+        if total < 2:
+            continue
+        axis = key_axis[c]
+        keys = np.empty(total)
+        for i in range(total):
+            keys[i] = xy[ids[i], axis]
+        order = np.argsort(keys, kind="mergesort")
+        for i in range(0, total - 1, 2):
+            a, b = ids[order[i]], ids[order[i + 1]]
+            slot = 0 if adjacency[a, 0] < 0 else 1
+            adjacency[a, slot] = b
+            slot = 0 if adjacency[b, 0] < 0 else 1
+            adjacency[b, slot] = a
+            ra, rb = a, b
+            while parent[ra] != ra:
+                parent[ra] = parent[parent[ra]]
+                ra = parent[ra]
+            while parent[rb] != rb:
+                parent[rb] = parent[parent[rb]]
+                rb = parent[rb]
             if ra != rb:
                 parent[ra] = rb
-    return _walk_components(xy, adjacency, find) + (unresolved,)
+    labels = np.empty(count, dtype=np.int64)
+    for i in range(count):
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        labels[i] = r
+    return adjacency, labels
 
 
-def _walk_components(xy, adjacency, find):
-    roots = np.array([find(i) for i in range(len(xy))])
-    comps, closed = [], []
-    seen = np.zeros(len(xy), dtype=bool)
-    for label in np.unique(roots):
-        members = np.flatnonzero(roots == label)
-        ends = [i for i in members if len(adjacency[i]) < 2]
-        start = ends[0] if ends else members[0]
-        path = [start]
-        seen[start] = True
-        prev, cur = -1, start
-        while True:
-            nxt = [j for j in adjacency[cur] if j != prev and not seen[j]]
-            if not nxt:
+@njit(cache=True)
+def _walk(adjacency, labels, start, seen, path):
+    """Follow the chain from ``start``; returns its length in ``path``."""
+    length = 0
+    prev, cur = -1, start
+    while True:
+        seen[cur] = True
+        path[length] = cur
+        length += 1
+        nxt = -1
+        for slot in range(2):
+            j = adjacency[cur, slot]
+            if j >= 0 and j != prev and not seen[j]:
+                nxt = j
                 break
-            prev, cur = cur, nxt[0]
-            seen[cur] = True
-            path.append(cur)
-        # members not on the walk (branching from rounding) are appended
-        rest = [i for i in members if not seen[i]]
+        if nxt < 0:
+            return length
+        prev, cur = cur, nxt
+
+
+def _walk_components(xy, adjacency, labels):
+    comps, closed = [], []
+    seen = np.zeros(len(xy), dtype=np.bool_)
+    path = np.empty(len(xy), dtype=np.int64)
+    degree = np.sum(adjacency >= 0, axis=1)
+    order = np.argsort(labels, kind="stable")
+    bounds = np.flatnonzero(np.diff(labels[order])) + 1
+    for members in np.split(order, bounds):
+        ends = members[degree[members] < 2]
+        start = ends[0] if ends.size else members[0]
+        length = _walk(adjacency, labels, start, seen, path)
+        chain = path[:length].copy()
+        rest = members[~seen[members]]  # nodes off the walk (from rounding)
         seen[rest] = True
-        comps.append(xy[np.array(path + rest)])
-        closed.append(not ends)
+        comps.append(xy[np.concatenate([chain, rest])])
+        closed.append(ends.size == 0)
     return comps, closed

@@ -240,9 +240,13 @@ def calibrate(
                 float(strategy.damping), GRADIENT_FLOOR, rng, stats,
                 bool(strategy.guard), samples,
             )  # fmt: skip
-            reverted = probe(coef) != regions
-            if not reverted and careful and not certify(coef.reshape(m, n)):
-                reverted = True
+            changed = probe(coef) != regions
+            if certify is not None and (changed or careful):
+                # the sampled probe can be fooled by slivers thinner than its
+                # step: let the certified count decide
+                reverted = not certify(coef.reshape(m, n))
+            else:
+                reverted = changed
             if reverted:
                 coef[:] = before
                 reverted_in_row += 1

@@ -137,10 +137,12 @@ PAPER_STRATEGY = Strategy(
     name="paper",
 )
 
-#: Our default: the paper's hybrid cycle on geometric residuals with damping,
-#: repeated until a cycle improves the error by less than 2 %.
+#: Our default: the paper's hybrid cycle on geometric residuals (damped
+#: Gauss–Newton), each step checked for a local topology change, repeated for
+#: up to 40 cycles (240 rounds) until a cycle improves the first-order
+#: geometric error by less than 0.2 %.
 GEOMETRIC_STRATEGY = PAPER_STRATEGY.with_(
-    distance="geometric", cycles=8, stop_ratio=1.02, damping=1e-4, guard=True, name="geometric"
+    distance="geometric", cycles=40, stop_ratio=1.002, damping=1e-4, guard=True, name="geometric"
 )
 
 STRATEGIES = {s.name: s for s in (PAPER_STRATEGY, GEOMETRIC_STRATEGY)}
