@@ -151,10 +151,12 @@ def _build() -> dict[str, Shape]:
     add("vers1", _thick_path(lambda s: np.c_[0.5 + 0.15 * np.sin(2 * np.pi * (s - 0.5)) * (1 - 0.2 * s), 0.15 + 0.7 * s], 0.12, 300), "an S thickened to 0.12")
     add("xinzang", _closed_param(_heart, 300), "heart (xinzang) with a cusp at the top")
     # extras (not in the paper)
-    legs = [(0.18, 0.1), (0.21, 0.1), (0.21, 0.5)]
-    legs += [(0.37, 0.5), (0.37, 0.1), (0.40, 0.1), (0.40, 0.5), (0.60, 0.5), (0.60, 0.1), (0.63, 0.1), (0.63, 0.5)]
-    legs += [(0.79, 0.5), (0.79, 0.1), (0.82, 0.1), (0.82, 0.75), (0.18, 0.75)]
-    add("table", _polygon(legs, 400), "table with four legs 0.03 wide (thinner than a 17 x 17 knot interval)")
+    w = 0.02  # leg width: thinner than a knot interval of a 17 x 17 grid
+    legs = [(0.18, 0.1), (0.18 + w, 0.1), (0.18 + w, 0.5)]
+    for x in (0.39, 0.61):
+        legs += [(x - w / 2, 0.5), (x - w / 2, 0.1), (x + w / 2, 0.1), (x + w / 2, 0.5)]
+    legs += [(0.82 - w, 0.5), (0.82 - w, 0.1), (0.82, 0.1), (0.82, 0.75), (0.18, 0.75)]
+    add("table", _polygon(legs, 400), "table with four legs 0.02 wide (thinner than a 17 x 17 knot interval)")
     add("star", _polygon([(0.5 + (0.42 if k % 2 == 0 else 0.17) * np.cos(np.pi * k / 8 + np.pi / 2), 0.5 + (0.42 if k % 2 == 0 else 0.17) * np.sin(np.pi * k / 8 + np.pi / 2)) for k in range(16)], 320), "eight-pointed star with sharp spikes")
     blob = _polar(lambda a: 0.3 * (1 + 0.15 * np.cos(2 * a) + 0.08 * np.sin(3 * a)), 300)
     add("noisy", blob + rng.normal(0.0, 0.002 * float(np.ptp(blob, axis=0).max()), blob.shape), "smooth blob with Gaussian noise of 0.2% of its size (seeded)")

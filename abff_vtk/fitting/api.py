@@ -284,11 +284,15 @@ def _fit_fixed(
         t1 = time.perf_counter()
         initial = _count(coef, layout)
         timings["initial_branches"] = time.perf_counter() - t1
-        if initial != len(contours):
+        if initial != len(contours) and not sizes_tried:
+            from .autosize import representable_size
+
+            better, _ = representable_size(contours, order=order, margin=margin)
+            hint = f"size {better[0]}x{better[1]} would represent it" if better else "no size up to 65 does"
             notes.append(
                 f"the {size[0]} x {size[1]} grid is too coarse for this shape: its distance-field "
                 f"fit already has {initial} zero-set component(s) where {len(contours)} "
-                "expected; use a larger size or size='auto'"
+                f"expected; {hint} (or use size='auto')"
             )
         if method == "abff":
             strat = get_strategy(strategy)
