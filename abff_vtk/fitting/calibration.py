@@ -113,18 +113,22 @@ class _PointTable:
 class _SignRegions:
     """Cheap topology probe: connected regions of f > 0 and f < 0 on a sampled grid.
 
-    Sampled at ``PROBE_NODES`` nodes per knot interval; a change in either count
+    Sampled at ``PROBE_NODES`` nodes per knot interval (fewer on large grids,
+    so that a side has about ``PROBE_MAX`` nodes); a change in either count
     means the zero set changed topology.  It can miss ovals smaller than the
     sampling step; the certified count after the fit catches those.
     """
 
     PROBE_NODES = 8
+    PROBE_MAX = 200
 
     def __init__(self, layout: GridLayout):
         m, n = layout.size
         d = layout.domain
-        nx = self.PROBE_NODES * (n - layout.order + 1) + 1
-        ny = self.PROBE_NODES * (m - layout.order + 1) + 1
+        # at most about PROBE_MAX nodes a side: a large grid is probed more coarsely
+        per = max(2, min(self.PROBE_NODES, self.PROBE_MAX // max(m, n)))
+        nx = per * (n - layout.order + 1) + 1
+        ny = per * (m - layout.order + 1) + 1
         self.ax = collocation_matrix(np.linspace(d[0], d[1], nx), layout.knots_x, layout.order)
         self.ay = collocation_matrix(np.linspace(d[2], d[3], ny), layout.knots_y, layout.order)
         self.shape = (m, n)
@@ -252,8 +256,10 @@ def calibrate(
                 reverted_in_row += 1
             else:
                 reverted_in_row = 0
-            # re-evaluate from the coefficients: no drift from incremental updates
-            f, gx, gy = table.jet(coef, m, n, k)
+            if reverted or r == strategy.rounds - 1:
+                # re-evaluate from the coefficients (the engine updates f and
+                # grad f incrementally; once a cycle this also clears any drift)
+                f, gx, gy = table.jet(coef, m, n, k)
             algebraic, first_order = _errors(f, gx, gy)
             seconds = time.perf_counter() - t0
             tracked = track(coef.reshape(m, n).copy()) if track is not None else None

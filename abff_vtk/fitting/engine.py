@@ -202,6 +202,17 @@ def calibrate_round(
                 break
             k = heap[cursor]
             cursor += 1
+        # every method selects inside the influence block: if the whole block
+        # was calibrated this round, the point is skipped without selecting
+        block_done = True
+        for a in range(order):
+            row = (fy0[k] + a) * n + fx0[k]
+            for b in range(order):
+                if not done_coef[row + b]:
+                    block_done = False
+        if block_done:
+            stats[SKIPPED] += 1
+            continue
         count = select(
             method, k, px[k], py[k], gxv[k], gyv[k], fy0[k], fx0[k], by[k], bx[k],
             coef, m, n, order, gvx, gvy, ux[k], uy[k], rng, sel,

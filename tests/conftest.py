@@ -1,0 +1,111 @@
+"""Shared fixtures of the test suite: seeded generators, simple contours and references.
+
+The references here are deliberately independent of :mod:`abff_vtk`: B-spline
+bases come from :mod:`scipy.interpolate`, distances from brute force, so that a
+test comparing against them can fail when the package is wrong.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.interpolate import BSpline
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A fixed-seed generator (a new one per test, so tests do not depend on order)."""
+    return np.random.default_rng(20240611)
+
+
+@pytest.fixture(scope="session")
+def make_circle():
+    """``make_circle(count=200, radius=0.3, centre=(0.5, 0.5), clockwise=False)``.
+
+    Points evenly spaced on a circle, ordered (counter-clockwise by default).
+    """
+
+    def make(count=200, radius=0.3, centre=(0.5, 0.5), clockwise=False, phase=0.0):
+        t = phase + 2 * np.pi * np.arange(count) / count
+        if clockwise:
+            t = -t
+        return np.c_[centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t)]
+
+    return make
+
+
+@pytest.fixture(scope="session")
+def scipy_basis():
+    """``scipy_basis(x, knots, order, derivative=0)``: all basis functions at x, by SciPy.
+
+    Returns the dense ``(len(x), len(knots) - order)`` matrix of
+    ``N_j^{(derivative)}(x_i)``, with SciPy's extrapolation of the boundary
+    polynomial pieces outside ``[t_{K-1}, t_n]``.
+    """
+
+    def basis(x, knots, order, derivative=0):
+        knots = np.asarray(knots, dtype=float)
+        count = knots.size - order
+        spline = BSpline(knots, np.eye(count), order - 1, extrapolate=True)
+        if derivative:
+            spline = spline.derivative(derivative)
+        return np.asarray(spline(np.asarray(x, dtype=float)))
+
+    return basis
+
+
+@pytest.fixture(scope="session")
+def reference_eval(scipy_basis):
+    """``reference_eval(curve, points, dx=0, dy=0)``: a partial derivative of f, by SciPy.
+
+    ``sum_s sum_t c[s, t] N_s^{(dy)}(y) N_t^{(dx)}(x)``, rows of the grid indexing y.
+    """
+
+    def evaluate(curve, points, dx=0, dy=0):
+        pts = np.asarray(points, dtype=float)
+        bx = scipy_basis(pts[:, 0], curve.knots_x, curve.order, dx)
+        by = scipy_basis(pts[:, 1], curve.knots_y, curve.order, dy)
+        return np.einsum("ns,st,nt->n", by, np.asarray(curve.coefficients), bx)
+
+    return evaluate
+
+
+@pytest.fixture(scope="session")
+def brute_segments():
+    """``brute_segments(queries, starts, ends)``: distance and foot to the nearest segment.
+
+    Plain numpy over all (query, segment) pairs, in chunks.
+    """
+
+    def nearest(queries, starts, ends):
+        queries = np.asarray(queries, dtype=float)
+        a = np.asarray(starts, dtype=float)
+        d = np.asarray(ends, dtype=float) - a
+        dd = np.sum(d * d, axis=1)
+        dist = np.empty(len(queries))
+        foot = np.empty((len(queries), 2))
+        step = max(1, 2_000_000 // max(1, len(a)))
+        for lo in range(0, len(queries), step):
+            q = queries[lo : lo + step, None, :]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.sum((q - a) * d, axis=2) / dd
+            t = np.where(dd > 0, np.clip(t, 0.0, 1.0), 0.0)
+            f = a + t[..., None] * d
+            r = np.hypot(*(q - f).transpose(2, 0, 1))
+            j = np.argmin(r, axis=1)
+            rows = np.arange(len(j))
+            dist[lo : lo + step] = r[rows, j]
+            foot[lo : lo + step] = f[rows, j]
+        return dist, foot
+
+    return nearest
+
+
+@pytest.fixture(scope="session")
+def unit_circle_curve():
+    """``x^2 + y^2 - 1`` held exactly by an order-3 spline on ``[-2, 2]^2`` (12 x 12)."""
+    from abff_vtk import ImplicitBSpline
+
+    return ImplicitBSpline.from_function(
+        lambda x, y: x**2 + y**2 - 1.0, order=3, size=(12, 12), domain=(-2.0, 2.0, -2.0, 2.0)
+    )
