@@ -56,3 +56,30 @@ __all__ = [
     "shape_suite",
 ]
 __version__ = "0.1.0"
+
+#: VTK and PyVista take about a second to import: their parts load on first use.
+_LAZY = {
+    "to_image_data": "vtk_bridge",
+    "to_implicit_function": "vtk_bridge",
+    "count_branches_vtk": "vtk_bridge",
+    "write_vti": "vtk_bridge",
+    "write_vtp": "vtk_bridge",
+    "plot_fit": "plotting",
+    "FitFilter": "vtk_filters",
+    "CurveSource": "vtk_filters",
+    "extract_contours": "extract",
+    "contours_from_file": "extract",
+    "read_image": "extract",
+    "read_volume": "extract",
+    "volume_slice": "extract",
+    "extract_slice_contours": "extract",
+}
+__all__ += list(_LAZY)
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module 'abff_vtk' has no attribute {name!r}")

@@ -15,7 +15,9 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["Shape", "PAPER_SHAPES", "EXTRA_SHAPES", "SHAPE_NAMES", "load_shape", "shape_suite"]
+__all__ = [
+    "Shape", "PAPER_SHAPES", "EXTRA_SHAPES", "SHAPE_NAMES", "load_shape", "shape_points", "shape_suite",
+]
 
 
 @dataclass(frozen=True)
@@ -181,6 +183,17 @@ def load_shape(name: str) -> Shape:
         return _SHAPES[name]
     except KeyError:
         raise InputError(f"unknown shape {name!r}; choose one of {', '.join(SHAPE_NAMES)}") from None
+
+
+def shape_points(*, name: str) -> np.ndarray:
+    """Points of a built-in shape: the ``abff_vtk.point_sources`` entry point ``shape``.
+
+    Examples
+    --------
+    >>> shape_points(name="leftcycle").shape
+    (54, 2)
+    """
+    return load_shape(name).points
 
 
 def shape_suite(names=None) -> list[Shape]:

@@ -96,41 +96,74 @@ def bernstein_maps(order: int, pieces: int) -> np.ndarray:
     return maps
 
 
-def _power_basis(coefs: np.ndarray) -> np.ndarray:
-    """Bernstein coefficients (rows) -> ascending power-basis coefficients."""
-    deg = coefs.shape[1] - 1
+def _power_matrix(deg: int) -> np.ndarray:
+    """``conv[q, p]``: power-basis coefficient ``p`` of the Bernstein polynomial ``q``."""
     conv = np.zeros((deg + 1, deg + 1))
     for q in range(deg + 1):
         for p in range(q, deg + 1):
             conv[q, p] = comb(deg, q) * comb(deg - q, p - q) * (-1) ** (p - q)
-    return coefs @ conv
+    return conv
 
 
-def _horner(power: np.ndarray, t: np.ndarray) -> np.ndarray:
-    out = np.zeros_like(t)
-    for c in range(power.shape[-1] - 1, -1, -1):
-        out = out * t + power[..., c]
+@njit(cache=True, inline="always")
+def _horner1(power, t):
+    out = 0.0
+    for c in range(power.shape[0] - 1, -1, -1):
+        out = out * t + power[c]
     return out
 
 
-def _critical_points(power: np.ndarray) -> np.ndarray:
-    """Up to two roots in (0, 1) of the derivative of each polynomial (NaN if none)."""
+@njit(cache=True)
+def _roots_kernel(power, pos0, pos1, out, start):
+    """Sign-change roots of each polynomial (rows of ``power``, ascending) in (0, 1)."""
     deg = power.shape[1] - 1
-    d = power[:, 1:] * np.arange(1, deg + 1)  # derivative, ascending
-    d = np.pad(d, ((0, 0), (0, 3 - d.shape[1])))
-    c, b, a = d[:, 0], d[:, 1], d[:, 2]
-    out = np.full((len(power), 2), np.nan)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        scale = np.maximum(np.abs(a) + np.abs(b) + np.abs(c), 1e-300)
-        quad = np.abs(a) > 1e-12 * scale
-        disc = b * b - 4 * a * c
-        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
-        qq = -0.5 * (b + np.copysign(sq, b))
-        r1 = np.where(quad, qq / a, np.where(np.abs(b) > 1e-14 * scale, -c / b, np.nan))
-        r2 = np.where(quad, c / qq, np.nan)
-    out[:, 0], out[:, 1] = r1, r2
-    out[~((out > 0) & (out < 1))] = np.nan
-    return np.sort(out, axis=1)
+    brk = np.empty(4)
+    total = 0
+    for e in range(power.shape[0]):
+        start[e] = total
+        c = power[e]
+        # critical points: roots of the derivative (degree <= 2) inside (0, 1)
+        nb = 1
+        brk[0] = 0.0
+        d0 = c[1] if deg >= 1 else 0.0
+        d1 = 2.0 * c[2] if deg >= 2 else 0.0
+        d2 = 3.0 * c[3] if deg >= 3 else 0.0
+        scale = abs(d0) + abs(d1) + abs(d2)
+        if scale > 0.0:
+            if abs(d2) > 1e-12 * scale:
+                disc = d1 * d1 - 4.0 * d2 * d0
+                if disc >= 0.0:
+                    sq = np.sqrt(disc)
+                    qq = -0.5 * (d1 + (sq if d1 >= 0.0 else -sq))
+                    for r in (qq / d2, d0 / qq if qq != 0.0 else -1.0):
+                        if 0.0 < r < 1.0:
+                            brk[nb] = r
+                            nb += 1
+            elif abs(d1) > 1e-14 * scale:
+                r = -d0 / d1
+                if 0.0 < r < 1.0:
+                    brk[nb] = r
+                    nb += 1
+        brk[nb] = 1.0
+        nb += 1
+        if nb == 4 and brk[1] > brk[2]:
+            brk[1], brk[2] = brk[2], brk[1]
+        prev_pos = pos0[e]
+        for i in range(1, nb):
+            cur_pos = pos1[e] if i == nb - 1 else _horner1(c, brk[i]) >= 0.0
+            if cur_pos != prev_pos:
+                lo, hi = brk[i - 1], brk[i]
+                for _ in range(60):
+                    mid = 0.5 * (lo + hi)
+                    if (_horner1(c, mid) >= 0.0) == prev_pos:
+                        lo = mid
+                    else:
+                        hi = mid
+                out[total] = 0.5 * (lo + hi)
+                total += 1
+            prev_pos = cur_pos
+    start[power.shape[0]] = total
+    return total
 
 
 def _edge_roots(coefs: np.ndarray, pos0: np.ndarray, pos1: np.ndarray):
@@ -146,28 +179,12 @@ def _edge_roots(coefs: np.ndarray, pos0: np.ndarray, pos1: np.ndarray):
     Returns the roots (sorted by edge, then position) and ``start`` with the
     roots of edge ``e`` at ``roots[start[e]:start[e + 1]]``.
     """
-    power = _power_basis(coefs)
-    crit = _critical_points(power)
-    e = len(coefs)
-    brk = np.concatenate([np.zeros((e, 1)), crit, np.ones((e, 1))], axis=1)
-    brk = np.where(np.isnan(brk), 1.0, brk)
-    brk.sort(axis=1)
-    val = _horner(power[:, None, :], brk)
-    pos = val >= 0
-    pos[:, 0], pos[:, -1] = pos0, pos1
-    change = pos[:, 1:] != pos[:, :-1]
-    ei, ii = np.nonzero(change)
-    lo, hi = brk[ei, ii].copy(), brk[ei, ii + 1].copy()
-    lo_pos = pos[ei, ii]
-    pw = power[ei]
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        mpos = _horner(pw, mid) >= 0
-        same = mpos == lo_pos
-        lo = np.where(same, mid, lo)
-        hi = np.where(same, hi, mid)
-    roots = 0.5 * (lo + hi)
-    return roots, np.searchsorted(ei, np.arange(e + 1))
+    power = np.ascontiguousarray(coefs @ _power_matrix(coefs.shape[1] - 1))
+    out = np.empty(power.shape[0] * (power.shape[1] - 1))
+    start = np.empty(power.shape[0] + 1, dtype=np.int64)
+    total = _roots_kernel(power, np.ascontiguousarray(pos0, dtype=np.bool_),
+                          np.ascontiguousarray(pos1, dtype=np.bool_), out, start)  # fmt: skip
+    return out[:total], start
 
 
 def zero_set(

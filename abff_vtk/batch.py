@@ -1,0 +1,1604 @@
+"""Batch fitting: many pictures in, one curve JSON per contour and a results table out.
+
+Work model
+----------
+A batch is *planned* into :class:`WorkUnit` s, one per picture: an image file,
+a point file, or one slice of a volume.  Each unit yields *items*, one per
+extracted contour, keyed by :class:`WorkItem` ``(source, slice, contour)``.
+Units are grouped into chunks (several units per task, so that scheduling
+overhead stays small for thousands of tiny fits) and run by an *engine*:
+
+``scheduler=None`` (the default)
+    a local :class:`concurrent.futures.ProcessPoolExecutor` sized to the machine;
+``scheduler="local-dask"``
+    a :class:`dask.distributed.LocalCluster` started for the run;
+``scheduler="tcp://HOST:PORT"`` or a :class:`dask.distributed.Client`
+    an existing Dask cluster;
+``scheduler="serial"``
+    the calling process, one unit after the other (debugging; no isolation).
+
+Where data lives
+----------------
+Workers read image files, point files and ``.npy`` volumes themselves, by path
+(``.npy`` volumes memory-mapped, so a slice costs one slice of I/O), so with a
+multi-machine cluster the inputs must be on storage every worker sees.  VTK
+volumes (``.vti``, ``.mha``, ``.nii``, DICOM folders) and in-memory arrays are
+read once in the calling process and their slices travel with the tasks.
+Workers return the curves and their measures; **only the calling process writes
+files**, each one atomically (temporary file in ``OUTDIR``, then
+:func:`os.replace`), so a crash or Ctrl-C leaves only complete files, and
+workers need no access to ``OUTDIR``.
+
+Outputs
+-------
+``OUTDIR/<name>[_<axis><index>]_c<contour>.json``
+    one curve per contour (the ``abff-vtk.implicit-bspline`` format); its
+    ``metadata`` holds the extraction's coordinate description and a
+    ``"batch"`` record (item key, options fingerprint, measures), which is how
+    ``resume`` recognises a finished item.  ``<name>`` is derived from the
+    input's file name by :func:`sanitize_name` and never leaves ``OUTDIR``.
+``OUTDIR/results.csv`` and ``OUTDIR/results.jsonl``
+    one row per item (:data:`COLUMNS`), in plan order whatever the engine.
+
+Results are identical to the last bit whatever the engine and the number of
+workers: every fit is deterministic for a given ``seed``, and the files are
+written by one process from the workers' values.
+
+Failures
+--------
+An item that cannot be read, has no contour, is refused (too many points or
+pixels) or whose fit raises is recorded with its error and the batch goes on.
+A worker process that dies (killed, out of memory, a crash in compiled code)
+breaks a process pool: the pool is recreated and every unit that was in flight
+is re-run alone, so that the unit that kills its worker again is identified and
+recorded as failed while the others complete.  Dask's ``KilledWorker`` is
+handled the same way.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import csv
+import hashlib
+import inspect
+import io
+import json
+import logging
+import math
+import multiprocessing
+import os
+import re
+import signal
+import struct
+import sys
+import tempfile
+import time
+import unicodedata
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from .errors import AbffError, InputError
+from .extract import (
+    IMAGE_SUFFIXES,
+    VOLUME_SUFFIXES,
+    Volume,
+    VolumeSlice,
+    add_extraction_arguments,
+    extract_contours,
+    extraction_options,
+    read_image,
+    read_volume,
+    volume_slice,
+)
+from .fitting import METHODS, fit
+from .fitting.api import parse_size
+from .fitting.strategy import get_strategy
+from .points import load_points
+
+__all__ = [
+    "COLUMNS",
+    "DEFAULT_MAX_POINTS",
+    "DEFAULT_MAX_PIXELS",
+    "SliceSelection",
+    "WorkItem",
+    "WorkUnit",
+    "BatchPlan",
+    "ItemResult",
+    "BatchSummary",
+    "sanitize_name",
+    "plan_batch",
+    "run_batch",
+    "add_batch_arguments",
+    "batch_options",
+    "main_batch",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Columns of the results table, in order.
+COLUMNS = (
+    "source", "slice", "contour", "is_hole", "points", "G", "rms", "max", "branches",
+    "additional_branches", "certified", "time", "status", "error", "output",
+)  # fmt: skip
+
+#: Contours with more points are refused before fitting.  A fit costs about
+#: 80 microseconds and 1 kB per point (1e6 points: 83 s and 0.9 GB measured on
+#: one core), so the default keeps a single fit under about 10 s.
+DEFAULT_MAX_POINTS = 100_000
+
+#: Pictures with more pixels are refused before extraction, which needs about
+#: 36 bytes per pixel (a 10000 x 10000 mask: 3.5 GB and 11 s measured); the
+#: default keeps one worker under about 1 GB.
+DEFAULT_MAX_PIXELS = 25_000_000
+
+POINT_SUFFIXES = (".csv", ".txt", ".xy", ".npy")
+"""File suffixes read as point lists (``.npy``: when it holds an ``(N, 2)`` array)."""
+
+RESULTS_CSV = "results.csv"
+RESULTS_JSONL = "results.jsonl"
+_STATUSES = ("done", "failed", "skipped")
+_NAME_LIMIT = 80
+_WINDOWS_RESERVED = {"con", "prn", "aux", "nul"} | {f"{p}{i}" for p in ("com", "lpt") for i in range(1, 10)}
+_TMP_PATTERN = re.compile(r"^\..+\.(json|csv|jsonl)\.[A-Za-z0-9_]+\.tmp$")
+_DIED = (
+    "the worker process died while working on this item (killed, out of memory, or a crash "
+    "in compiled code); it was retried alone and died again, so it was left out"
+)
+
+
+# ------------------------------------------------------------------ slices
+@dataclass(frozen=True)
+class SliceSelection:
+    """Which slices of a volume to fit: an axis and a Python-style range.
+
+    Parameters
+    ----------
+    axis : {"x", "y", "z"}
+        The axis the slices are perpendicular to.
+    start, stop, step : int or None
+        As in ``range(start, stop, step)`` over the slice indices (negative
+        values count from the end; None means the whole axis).
+
+    Examples
+    --------
+    >>> from abff_vtk.batch import SliceSelection
+    >>> SliceSelection.parse("z:10:20:5").indices(100)
+    [10, 15]
+    >>> len(SliceSelection.parse("y").indices(64)), SliceSelection.parse("x:3").indices(8)
+    (64, [3])
+    """
+
+    axis: str = "z"
+    start: int | None = None
+    stop: int | None = None
+    step: int | None = None
+
+    def __post_init__(self) -> None:
+        axis = str(self.axis).strip().lower()
+        if axis not in ("x", "y", "z"):
+            raise InputError(f"slice axis must be x, y or z, got {self.axis!r}")
+        for name in ("start", "stop", "step"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))):
+                raise InputError(f"slice {name} must be an integer or None, got {value!r}")
+        if self.step == 0:
+            raise InputError("slice step must not be 0")
+        object.__setattr__(self, "axis", axis)
+
+    @classmethod
+    def parse(cls, spec: str | SliceSelection | Sequence[Any]) -> SliceSelection:
+        """``"AXIS"``, ``"AXIS:INDEX"`` (one slice) or ``"AXIS:START:STOP[:STEP]"``."""
+        if isinstance(spec, SliceSelection):
+            return spec
+        if not isinstance(spec, str):
+            try:
+                return cls(*spec)
+            except TypeError:
+                raise InputError(f"slices must be AXIS[:START:STOP[:STEP]], got {spec!r}") from None
+        parts = [p.strip() for p in spec.split(":")]
+        if not 1 <= len(parts) <= 4:
+            raise InputError(f"slices must be AXIS[:START:STOP[:STEP]] such as z:0:100, got {spec!r}")
+        try:
+            numbers = [int(p) if p else None for p in parts[1:]]
+        except ValueError:
+            raise InputError(f"slice bounds must be integers, got {spec!r}") from None
+        if len(parts) == 2:
+            if numbers[0] is None:
+                return cls(parts[0])
+            index = numbers[0]
+            return cls(parts[0], index, None if index == -1 else index + 1)
+        return cls(parts[0], *numbers)
+
+    def indices(self, size: int) -> list[int]:
+        """The selected indices of an axis with ``size`` samples."""
+        return list(range(*slice(self.start, self.stop, self.step).indices(size)))
+
+    def __str__(self) -> str:
+        bounds = ["" if v is None else str(v) for v in (self.start, self.stop, self.step)]
+        while bounds and not bounds[-1]:
+            bounds.pop()
+        return ":".join([self.axis, *bounds])
+
+
+# -------------------------------------------------------------- work model
+@dataclass(frozen=True)
+class WorkItem:
+    """The key of one batch item: one contour of one picture.
+
+    Attributes
+    ----------
+    source : str
+        The input as given (a path, or ``"array<i>"`` for an in-memory array).
+    slice : str or None
+        ``"AXIS:INDEX"`` for a volume slice.
+    contour : int or None
+        Index of the contour in the picture's extraction (None when the whole
+        picture failed before its contours were known).
+    """
+
+    source: str
+    slice: str | None
+    contour: int | None
+
+
+@dataclass(frozen=True)
+class WorkUnit:
+    """One picture to extract contours from: an image, a point file or a volume slice.
+
+    Attributes
+    ----------
+    position : int
+        Order in the plan; the results table follows it.
+    source : str
+        The input as given, for the table and messages.
+    kind : str
+        ``"image"``, ``"points"``, ``"npy-volume"`` (read by the worker, memory
+        mapped), ``"volume"`` (a slice of a volume held by the caller),
+        ``"image-array"``, ``"points-array"``, or ``"error"``.
+    name : str
+        Sanitised stem of the unit's output files (see :meth:`output_name`).
+    path : str or None
+        The file a worker reads.
+    slice : (str, int) or None
+        ``(axis, index)`` for volume slices.
+    data : int or None
+        Index into :attr:`BatchPlan.data` for data held by the caller.
+    error : str or None
+        Why the unit cannot run (for ``kind == "error"``).
+    """
+
+    position: int
+    source: str
+    kind: str
+    name: str
+    path: str | None = None
+    slice: tuple[str, int] | None = None
+    data: int | None = None
+    error: str | None = None
+
+    @property
+    def slice_label(self) -> str | None:
+        """``"z:12"``, or None for a picture that is not a slice."""
+        return None if self.slice is None else f"{self.slice[0]}:{self.slice[1]}"
+
+    def output_name(self, contour: int) -> str:
+        """File name of contour ``contour``'s curve (inside OUTDIR)."""
+        return f"{self.name}_c{int(contour):02d}.json"
+
+
+@dataclass(frozen=True, eq=False)
+class BatchPlan:
+    """The units of a batch, plus the data the calling process holds for them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from abff_vtk.batch import plan_batch
+    >>> plan = plan_batch([np.zeros((3, 16, 16))], slices="z:1:3")
+    >>> [(u.kind, u.slice_label, u.output_name(0)) for u in plan.units]
+    [('volume', 'z:1', 'array0_z0001_c00.json'), ('volume', 'z:2', 'array0_z0002_c00.json')]
+    """
+
+    units: tuple[WorkUnit, ...]
+    data: tuple[Any, ...] = ()
+
+    def __len__(self) -> int:
+        return len(self.units)
+
+
+@dataclass(frozen=True)
+class ItemResult:
+    """One row of the results table.
+
+    ``status`` is ``"done"`` (fitted and written), ``"failed"`` (``error`` says
+    why) or ``"skipped"`` (``resume`` found a valid output; the measures come
+    from that file).  ``time`` is the seconds spent fitting the item in this
+    run; ``output`` the curve's file name in OUTDIR.
+    """
+
+    source: str
+    slice: str | None
+    contour: int | None
+    status: str
+    is_hole: bool | None = None
+    points: int | None = None
+    G: float | None = None
+    rms: float | None = None
+    max: float | None = None
+    branches: int | None = None
+    additional_branches: int | None = None
+    certified: bool | None = None
+    time: float = 0.0
+    error: str | None = None
+    output: str | None = None
+
+    @property
+    def item(self) -> WorkItem:
+        """The item's key."""
+        return WorkItem(self.source, self.slice, self.contour)
+
+    def to_row(self) -> dict[str, Any]:
+        """The row as a plain dict in :data:`COLUMNS` order."""
+        return {name: getattr(self, name) for name in COLUMNS}
+
+
+@dataclass(frozen=True)
+class BatchSummary:
+    """What a batch did.
+
+    Attributes
+    ----------
+    rows : tuple of ItemResult
+        Every item, in plan order.
+    outdir, table_csv, table_jsonl : str
+        Where the outputs are.
+    engine : str
+        Which engine ran the batch, and its size.
+    workers : int
+        Worker processes (or Dask threads).
+    chunk_size : int
+        Units per task.
+    units : int
+        Pictures planned.
+    total_time : float
+        Wall-clock seconds, planning to table.
+    compute_time : float
+        Seconds the workers spent on units (reading, extraction, fitting).
+    retried : int
+        Units re-run alone after a worker died.
+    restarts : int
+        Times the process pool was recreated.
+    interrupted : bool
+        True when the batch was stopped by Ctrl-C (the table holds the items
+        finished by then).
+    """
+
+    rows: tuple[ItemResult, ...]
+    outdir: str
+    table_csv: str
+    table_jsonl: str
+    engine: str
+    workers: int
+    chunk_size: int
+    units: int
+    total_time: float
+    compute_time: float
+    retried: int = 0
+    restarts: int = 0
+    interrupted: bool = False
+
+    def _count(self, status: str) -> int:
+        return sum(1 for r in self.rows if r.status == status)
+
+    @property
+    def done(self) -> int:
+        """Items fitted in this run."""
+        return self._count("done")
+
+    @property
+    def failed(self) -> int:
+        """Items (or whole pictures) that failed."""
+        return self._count("failed")
+
+    @property
+    def skipped(self) -> int:
+        """Items whose valid output was kept (``resume``)."""
+        return self._count("skipped")
+
+    @property
+    def failures(self) -> tuple[ItemResult, ...]:
+        """The failed rows."""
+        return tuple(r for r in self.rows if r.status == "failed")
+
+    @property
+    def throughput(self) -> float:
+        """Fits per second of wall-clock time."""
+        return self.done / self.total_time if self.total_time > 0 else 0.0
+
+    @property
+    def ok(self) -> bool:
+        """True when nothing failed and the batch was not interrupted."""
+        return self.failed == 0 and not self.interrupted
+
+    @property
+    def exit_code(self) -> int:
+        """0 when everything is done or skipped, 1 when something failed, 130 if interrupted."""
+        return 130 if self.interrupted else (0 if self.failed == 0 else 1)
+
+    def __str__(self) -> str:
+        return (
+            f"{self.done} done, {self.failed} failed, {self.skipped} skipped "
+            f"({self.units} picture(s)) in {self.total_time:.2f} s, "
+            f"{self.throughput:.1f} fits/s on {self.engine}; results in {self.table_csv}"
+            + (" [interrupted]" if self.interrupted else "")
+        )
+
+
+# ------------------------------------------------------------------ naming
+def sanitize_name(text: str) -> str:
+    """A file-name stem made from arbitrary text that stays inside its folder.
+
+    Letters and digits (ASCII, after NFKD folding), ``.``, ``_`` and ``-`` are
+    kept; everything else (path separators included) becomes ``_``.  Leading
+    dots and dashes are dropped (no hidden files, no ``..``, no options),
+    Windows device names are prefixed, and long names are cut and given a short
+    hash so that different long names stay different.
+
+    Examples
+    --------
+    >>> from abff_vtk.batch import sanitize_name
+    >>> sanitize_name("../../etc/passwd"), sanitize_name("scan 01 (µCT).png")
+    ('etc_passwd', 'scan_01_uCT_.png')
+    >>> sanitize_name(""), sanitize_name("NUL")
+    ('input', '_NUL')
+    """
+    folded = unicodedata.normalize("NFKD", str(text)).encode("ascii", "ignore").decode("ascii")
+    name = re.sub(r"[^A-Za-z0-9._-]+", "_", folded)
+    name = re.sub(r"_+", "_", name)
+    name = re.sub(r"^[._-]+", "", name)
+    name = re.sub(r"\.{2,}", ".", name)
+    if not name:
+        name = "input"
+    if name.split(".")[0].lower() in _WINDOWS_RESERVED:
+        name = "_" + name
+    if len(name) > _NAME_LIMIT:
+        digest = hashlib.sha1(str(text).encode("utf-8", "surrogatepass")).hexdigest()[:8]
+        name = f"{name[: _NAME_LIMIT - 9]}-{digest}"
+    return name
+
+
+def _stem(path: str) -> str:
+    base = os.path.basename(os.path.normpath(path))
+    lower = base.lower()
+    for suffix in (".nii.gz", *IMAGE_SUFFIXES, *VOLUME_SUFFIXES, *POINT_SUFFIXES):
+        if lower.endswith(suffix) and len(base) > len(suffix):
+            return base[: -len(suffix)]
+    return base
+
+
+def _inside(outdir: str, filename: str) -> str:
+    """``outdir/filename``, refusing anything that would land elsewhere."""
+    root = os.path.realpath(outdir)
+    target = os.path.realpath(os.path.join(root, filename))
+    if os.sep in filename or (os.altsep and os.altsep in filename) or os.path.dirname(target) != root:
+        raise InputError(f"output name {filename!r} would leave the output folder {outdir!r}")
+    return os.path.join(root, filename)
+
+
+# ---------------------------------------------------------------- planning
+def _suffix_kind(name: str) -> str | None:
+    lower = name.lower()
+    if lower.endswith(IMAGE_SUFFIXES):
+        return "image"
+    if lower.endswith(VOLUME_SUFFIXES):
+        return "volume-file"
+    if lower.endswith(".npy"):
+        return "npy"
+    if lower.endswith(POINT_SUFFIXES):
+        return "points"
+    return None
+
+
+def _expand_folder(folder: str, outdir: str | None) -> list[str] | None:
+    """Supported files of a folder (sorted, not recursive), or None for a DICOM series."""
+    skip = os.path.realpath(outdir) if outdir else None
+    entries = []
+    for entry in sorted(os.listdir(folder)):
+        path = os.path.join(folder, entry)
+        if entry.startswith(".") or not os.path.isfile(path):
+            continue
+        if skip and os.path.dirname(os.path.realpath(path)) == skip:
+            continue
+        if _suffix_kind(entry) is not None:
+            entries.append(path)
+    return entries or None
+
+
+def _npy_header(path: str) -> tuple[tuple[int, ...], np.dtype]:
+    try:
+        array = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise InputError(f"cannot read {path!r} as a .npy array: {exc}") from exc
+    if not isinstance(array, np.ndarray):
+        raise InputError(f"{path!r} is not a .npy array (it looks like an .npz archive)")
+    return array.shape, array.dtype
+
+
+def plan_batch(
+    inputs: Any,
+    *,
+    slices: str | SliceSelection | None = None,
+    outdir: str | os.PathLike[str] | None = None,
+) -> BatchPlan:
+    """Turn inputs into the batch's units (no fitting, no output).
+
+    Parameters
+    ----------
+    inputs : path, array, Volume, or a sequence of them
+        Image files; point files (``.csv``/``.txt``/``.xy``, or ``.npy`` holding
+        ``(N, 2)``); volumes (``.npy`` holding ``[z, y, x]``, ``.vti``,
+        ``.mha``, ``.mhd``, ``.nii``, ``.nii.gz``, a DICOM folder); folders
+        (their supported files, sorted, not recursive; a folder without any is
+        read as a DICOM series); in-memory arrays: ``[z, y, x]`` volumes or
+        :class:`~abff_vtk.extract.Volume` s, ``(N, 2)`` point lists, other
+        2-D arrays as images.
+    slices : str or SliceSelection, optional
+        Which slices of every volume: ``"AXIS"``, ``"AXIS:INDEX"`` or
+        ``"AXIS:START:STOP[:STEP]"``.  Default: every z slice.
+    outdir : path, optional
+        The output folder, so that a folder input does not pick up its files.
+
+    Returns
+    -------
+    BatchPlan
+        Inputs that cannot be planned (missing, unsupported, unreadable
+        volumes) become units of kind ``"error"``, recorded as failures.
+
+    Examples
+    --------
+    >>> from abff_vtk.batch import plan_batch
+    >>> plan = plan_batch(["a/scan.png", "b/scan.png", "notes.doc"])
+    >>> [u.kind for u in plan.units]
+    ['error', 'error', 'error']
+    >>> plan.units[0].name != plan.units[1].name
+    True
+    """
+    if isinstance(inputs, (str, os.PathLike, np.ndarray, Volume)):
+        inputs = [inputs]
+    try:
+        inputs = list(inputs)
+    except TypeError:
+        raise InputError(f"inputs must be paths or arrays, got {type(inputs).__name__}") from None
+    if not inputs:
+        raise InputError("no inputs given: pass image files, folders, point files or volumes")
+    selection = SliceSelection.parse(slices) if slices is not None else SliceSelection("z")
+    raw: list[dict[str, Any]] = []  # kind, source, stem, path, slice, data, error
+    data: list[Any] = []
+    seen: set[str] = set()
+
+    def add(**fields):
+        raw.append(fields)
+
+    def add_volume_slices(source, stem, shape, **extra):
+        axis = selection.axis
+        size = shape[2 - "xyz".index(axis)]
+        chosen = selection.indices(size)
+        if not chosen:
+            add(kind="error", source=source, stem=stem,
+                error=f"slices {selection} select no slice of {source} (shape z, y, x = {shape})")  # fmt: skip
+        for index in chosen:
+            add(source=source, stem=stem, slice=(axis, index), width=len(str(size - 1)), **extra)
+
+    def plan_path(source: str, top: bool) -> None:
+        key = os.path.realpath(source)
+        if key in seen:
+            return
+        seen.add(key)
+        stem = _stem(source)
+        if not os.path.exists(source):
+            add(kind="error", source=source, stem=stem, error=f"{source!r} does not exist: check the path")
+            return
+        if os.path.isdir(source):
+            files = _expand_folder(source, outdir) if top else None
+            if files:
+                for path in files:
+                    plan_path(path, top=False)
+                return
+            try:
+                volume = read_volume(source)
+            except (AbffError, OSError, ValueError) as exc:
+                add(kind="error", source=source, stem=stem,
+                    error=f"{source!r} holds no image, point or volume file and is not a DICOM series: {exc}")  # fmt: skip
+                return
+            data.append(volume)
+            add_volume_slices(source, stem, volume.shape, kind="volume", data=len(data) - 1)
+            return
+        kind = _suffix_kind(source)
+        if kind == "image":
+            add(kind="image", source=source, stem=stem, path=source)
+        elif kind == "points":
+            add(kind="points", source=source, stem=stem, path=source)
+        elif kind == "npy":
+            try:
+                shape, dtype = _npy_header(source)
+            except InputError as exc:
+                add(kind="error", source=source, stem=stem, error=str(exc))
+                return
+            if len(shape) == 3:
+                add_volume_slices(source, stem, shape, kind="npy-volume", path=source)
+            else:
+                add(kind="points", source=source, stem=stem, path=source)
+        elif kind == "volume-file":
+            try:
+                volume = read_volume(source)
+            except (AbffError, OSError, ValueError) as exc:
+                add(kind="error", source=source, stem=stem, error=str(exc))
+                return
+            data.append(volume)
+            add_volume_slices(source, stem, volume.shape, kind="volume", data=len(data) - 1)
+        else:
+            add(kind="error", source=source, stem=stem,
+                error=f"{source!r} is not a supported input: use images ({', '.join(IMAGE_SUFFIXES[:4])}, "
+                      "...), point files (.csv, .txt, .npy), volumes (.npy, .vti, .mha, .nii) or folders")  # fmt: skip
+
+    for i, item in enumerate(inputs):
+        if isinstance(item, (str, os.PathLike)):
+            plan_path(os.fspath(item), top=True)
+            continue
+        source = f"array{i}"
+        if isinstance(item, Volume):
+            volume = item
+        else:
+            try:
+                array = np.asarray(item)
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"input {i} is neither a path nor an array: {exc}") from exc
+            if array.dtype == object or not (np.issubdtype(array.dtype, np.number) or array.dtype == bool):
+                raise InputError(f"input {i} must be a path or a numeric array, got dtype {array.dtype}")
+            if array.ndim == 2:
+                data.append(array)
+                kind = "points-array" if array.shape[1] == 2 else "image-array"
+                add(kind=kind, source=source, stem=source, data=len(data) - 1)
+                continue
+            if array.ndim != 3:
+                raise InputError(f"input {i}: arrays must be (N, 2) points, 2-D images or 3-D volumes, "
+                                 f"got shape {array.shape}")  # fmt: skip
+            volume = Volume(array, source=source)
+        data.append(volume)
+        add_volume_slices(source, source, volume.shape, kind="volume", data=len(data) - 1)
+
+    # Output names: sanitised stems, made unique when different sources share one.
+    stems: dict[str, set[str]] = {}
+    for r in raw:
+        stems.setdefault(sanitize_name(r["stem"]), set()).add(r["source"])
+    units = []
+    for position, r in enumerate(raw):
+        base = sanitize_name(r["stem"])
+        if len(stems[base]) > 1:
+            digest = hashlib.sha1(os.path.abspath(r["source"]).encode("utf-8", "surrogatepass"))
+            base = f"{base}-{digest.hexdigest()[:8]}"
+        sl = r.get("slice")
+        name = base if sl is None else f"{base}_{sl[0]}{sl[1]:0{max(4, r['width'])}d}"
+        units.append(WorkUnit(
+            position, r["source"], r["kind"], name, r.get("path"), sl, r.get("data"), r.get("error"),
+        ))  # fmt: skip
+    return BatchPlan(tuple(units), tuple(data))
+
+
+# ------------------------------------------------------------ worker side
+@dataclass(frozen=True)
+class _Job:
+    """Settings every task carries (small, picklable)."""
+
+    fit_options: dict[str, Any]
+    extraction_options: dict[str, Any]
+    max_points: int
+    max_pixels: int
+    fingerprint: str
+
+
+@dataclass(frozen=True)
+class _Task:
+    unit: WorkUnit
+    payload: Any = None  # VolumeSlice or ndarray for data held by the caller
+    done: frozenset[int] = frozenset()  # contours whose valid output exists (resume)
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    position: int
+    rows: tuple[ItemResult, ...]
+    curves: dict[int, dict[str, Any]]
+    contours: int | None
+    seconds: float
+
+
+def _png_size(path: str) -> tuple[int, int] | None:
+    """``(width, height)`` from a PNG header, read without decoding."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(24)
+    except OSError:
+        return None
+    if len(head) == 24 and head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+        return struct.unpack(">II", head[16:24])
+    return None
+
+
+def _refuse_pixels(rows: int, cols: int, source: str, limit: int) -> None:
+    if rows * cols > limit:
+        raise InputError(
+            f"{source} is {cols} x {rows} = {rows * cols:,} pixels, more than max_pixels={limit:,} "
+            f"(extraction needs about 36 bytes per pixel, {36 * rows * cols / 1e9:.1f} GB here): "
+            "downsample or crop the picture, or raise --max-pixels"
+        )
+
+
+def _plane(array: np.ndarray, axis: str, index: int) -> np.ndarray:
+    """One slice of a ``[z, y, x]`` array, in :func:`abff_vtk.extract.volume_slice`'s layout."""
+    size = array.shape[2 - "xyz".index(axis)]
+    if not 0 <= index < size:
+        raise InputError(f"slice index {index} is out of range for axis {axis} (0..{size - 1})")
+    if axis == "z":
+        return np.array(array[index, :, :])
+    if axis == "y":
+        return np.array(array[:, index, :])
+    return np.array(array[:, :, index])
+
+
+def _pictures(task: _Task, job: _Job) -> tuple[list[tuple[np.ndarray, bool]], dict[str, Any]]:
+    """The contours of a unit (points, is_hole) and the metadata to store with them."""
+    unit = task.unit
+    options = dict(job.extraction_options)
+    if unit.kind in ("points", "points-array"):
+        points = load_points(unit.path) if unit.kind == "points" else np.asarray(task.payload, dtype=float)
+        return [(points, False)], {"source": unit.source, "coordinates": "input"}
+    if unit.kind in ("image", "image-array"):
+        if unit.kind == "image":
+            size = _png_size(unit.path)
+            if size is not None:
+                _refuse_pixels(size[1], size[0], repr(unit.path), job.max_pixels)
+            image = read_image(unit.path)
+        else:
+            image = np.asarray(task.payload)
+        _refuse_pixels(image.shape[0], image.shape[1], repr(unit.source), job.max_pixels)
+        result = extract_contours(image, source=repr(unit.source), **options)
+    elif unit.kind in ("npy-volume", "volume"):
+        for key in ("pixel_spacing", "origin"):
+            if options.pop(key, None) is not None:
+                raise InputError(f"{key} comes from the volume; do not pass it for volume slices")
+        axis, index = unit.slice
+        if unit.kind == "npy-volume":
+            array = np.load(unit.path, mmap_mode="r", allow_pickle=False)
+            picture = VolumeSlice(_plane(array, axis, index), (1.0, 1.0), (0.0, 0.0))
+        else:
+            picture = task.payload
+        image = picture.image
+        _refuse_pixels(image.shape[0], image.shape[1], f"slice {axis}:{index} of {unit.source}",
+                       job.max_pixels)  # fmt: skip
+        result = extract_contours(
+            image, pixel_spacing=picture.pixel_spacing, origin=picture.origin,
+            source=f"{unit.source} slice {axis}:{index}", **options,
+        )  # fmt: skip
+        result = replace(result, slice=(axis, int(index)))
+    else:
+        raise InputError(unit.error or f"cannot process a unit of kind {unit.kind!r}")
+    return [(c.points, c.is_hole) for c in result], result.metadata()
+
+
+def _message(exc: BaseException) -> str:
+    text = str(exc).strip() or "(no message)"
+    return text if isinstance(exc, AbffError) else f"{type(exc).__name__}: {text}"
+
+
+def _fit_item(unit: WorkUnit, k: int, count: int, points, is_hole: bool, meta, job: _Job):
+    """Fit one contour: ``(row, curve dict or None)``."""
+    base = {"source": unit.source, "slice": unit.slice_label, "contour": k, "is_hole": bool(is_hole)}
+    n = int(len(points))
+    if n > job.max_points:
+        return ItemResult(**base, status="failed", points=n, error=(
+            f"the contour has {n:,} points, more than max_points={job.max_points:,} (a fit takes "
+            f"about 80 us and 1 kB per point, {n * 8e-5:.0f} s here): resample it "
+            "(--num-points or --spacing) or raise --max-points"
+        )), None  # fmt: skip
+    t0 = time.perf_counter()
+    try:
+        result = fit(points, metadata=dict(meta), **job.fit_options)
+        report = result.report
+        err, br = report.error, report.branches
+        if err is None or br is None or br.count == 0:
+            raise InputError("the fitted curve has no zero set in its domain; try another size or method")
+        curve = result.curve.to_dict()
+    except Exception as exc:  # noqa: BLE001 - every failure is recorded, the batch goes on
+        return ItemResult(**base, status="failed", points=n, time=time.perf_counter() - t0,
+                          error=_message(exc)), None  # fmt: skip
+    seconds = time.perf_counter() - t0
+    measures = {
+        "G": float(err.G), "rms": float(err.rms), "max": float(err.max), "branches": int(br.count),
+        "additional_branches": int(br.additional), "certified": bool(br.certified),
+    }  # fmt: skip
+    curve.setdefault("metadata", {})["batch"] = {
+        **base, "contours": count, "points": n, "options": job.fingerprint, **measures,
+    }  # fmt: skip
+    row = ItemResult(**base, status="done", points=n, time=seconds,
+                     output=unit.output_name(k), **measures)  # fmt: skip
+    return row, curve
+
+
+def _run_task(task: _Task, job: _Job) -> _Outcome:
+    unit = task.unit
+    t0 = time.perf_counter()
+    try:
+        pictures, meta = _pictures(task, job)
+    except Exception as exc:  # noqa: BLE001 - a picture that fails is recorded
+        row = ItemResult(unit.source, unit.slice_label, None, "failed", error=_message(exc),
+                         time=time.perf_counter() - t0)  # fmt: skip
+        return _Outcome(unit.position, (row,), {}, None, time.perf_counter() - t0)
+    rows, curves = [], {}
+    for k, (points, is_hole) in enumerate(pictures):
+        if k in task.done:
+            continue
+        row, curve = _fit_item(unit, k, len(pictures), points, is_hole, meta, job)
+        rows.append(row)
+        if curve is not None:
+            curves[k] = curve
+    return _Outcome(unit.position, tuple(rows), curves, len(pictures), time.perf_counter() - t0)
+
+
+def _run_chunk(tasks: Sequence[_Task], job: _Job) -> list[_Outcome]:
+    """What a worker runs: every unit of a chunk, each failure caught and recorded."""
+    return [_run_task(task, job) for task in tasks]
+
+
+def _worker_init() -> None:
+    # Ctrl-C is the parent's business: it stops submitting and writes the table.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+# ----------------------------------------------------------------- engines
+class _PoolEngine:
+    """A local process pool; a dead worker breaks it, so it is recreated."""
+
+    breaks_all = True
+
+    def __init__(self, workers: int, mp_context: Any) -> None:
+        if isinstance(mp_context, str) or mp_context is None:
+            mp_context = multiprocessing.get_context(mp_context or "spawn")
+        self.context = mp_context
+        self.capacity = workers
+        self.description = f"process pool ({workers} worker{'s' if workers != 1 else ''})"
+        self.restarts = 0
+        self.pool = self._new()
+
+    def _new(self) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(self.capacity, mp_context=self.context, initializer=_worker_init)
+
+    def submit(self, tasks, job):
+        return self.pool.submit(_run_chunk, tasks, job)
+
+    def wait(self, futures):
+        return cf.wait(futures, timeout=1.0, return_when=cf.FIRST_COMPLETED)[0]
+
+    def wait_all(self, futures) -> None:
+        cf.wait(futures)
+
+    def outcome(self, future) -> tuple[str, Any]:
+        exc = future.exception()
+        if exc is None:
+            return "ok", future.result()
+        if isinstance(exc, cf.process.BrokenProcessPool):
+            return "died", str(exc)
+        return "error", _message(exc)
+
+    def recover(self) -> None:
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        self.pool = self._new()
+        self.restarts += 1
+        logger.warning("a worker process died; the process pool was recreated")
+
+    def close(self, cancel: bool = False) -> None:
+        self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
+
+
+class _SerialEngine:
+    """The calling process, one chunk after the other."""
+
+    breaks_all = False
+    restarts = 0
+    capacity = 1
+    description = "the calling process (serial)"
+
+    def submit(self, tasks, job):
+        future: cf.Future = cf.Future()
+        try:
+            future.set_result(_run_chunk(tasks, job))
+        except Exception as exc:  # noqa: BLE001
+            future.set_exception(exc)
+        return future
+
+    def wait(self, futures):
+        return set(futures)
+
+    def wait_all(self, futures) -> None:
+        pass
+
+    def outcome(self, future):
+        exc = future.exception()
+        return ("ok", future.result()) if exc is None else ("error", _message(exc))
+
+    def recover(self) -> None:
+        pass
+
+    def close(self, cancel: bool = False) -> None:
+        pass
+
+
+class _DaskEngine:
+    """A Dask distributed cluster: an existing Client, an address, or a LocalCluster."""
+
+    breaks_all = False
+    restarts = 0
+
+    def __init__(self, scheduler: Any, workers: int | None) -> None:
+        try:
+            import distributed
+        except ImportError:
+            raise InputError(
+                "the Dask engine needs dask.distributed: pip install 'abff-vtk[batch]'"
+            ) from None
+        self.distributed = distributed
+        self.owned: list[Any] = []
+        if isinstance(scheduler, distributed.Client):
+            self.client = scheduler
+            where = f"Dask client {scheduler.scheduler.address}"
+        elif scheduler == "local-dask":
+            cluster = distributed.LocalCluster(
+                n_workers=workers or _cpu_count(), threads_per_worker=1, processes=True,
+                dashboard_address=None, silence_logs=logging.ERROR,
+            )  # fmt: skip
+            self.owned.append(cluster)
+            self.client = distributed.Client(cluster)
+            self.owned.insert(0, self.client)
+            where = "Dask LocalCluster"
+        else:
+            try:
+                self.client = distributed.Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise InputError(f"cannot connect to the Dask scheduler {scheduler!r}: {exc}") from exc
+            self.owned.append(self.client)
+            where = f"Dask cluster {scheduler}"
+        threads = sum(self.client.nthreads().values())
+        if threads == 0:
+            self.client.wait_for_workers(1, timeout=60)
+            threads = sum(self.client.nthreads().values())
+        self.capacity = max(1, threads)
+        self.description = f"{where} ({self.capacity} worker thread{'s' if threads != 1 else ''})"
+        try:
+            from distributed.scheduler import KilledWorker
+        except ImportError:  # pragma: no cover - moved in some versions
+            KilledWorker = type("KilledWorker", (Exception,), {})  # noqa: N806
+        self.killed = KilledWorker
+        self.counter = 0
+
+    def submit(self, tasks, job):
+        self.counter += 1
+        return self.client.submit(_run_chunk, list(tasks), job, pure=False,
+                                  key=f"abff-batch-{os.getpid()}-{id(self)}-{self.counter}")  # fmt: skip
+
+    def wait(self, futures):
+        try:
+            return self.distributed.wait(futures, timeout=1.0, return_when="FIRST_COMPLETED").done
+        except (TimeoutError, self.distributed.TimeoutError if hasattr(self.distributed, "TimeoutError") else TimeoutError):  # noqa: E501
+            return set()
+
+    def wait_all(self, futures) -> None:
+        self.distributed.wait(futures)
+
+    def outcome(self, future):
+        status = future.status
+        if status == "finished":
+            value = future.result()
+            future.release()
+            return "ok", value
+        if status == "cancelled":
+            return "error", "the Dask task was cancelled (scheduler or workers lost)"
+        exc = future.exception()
+        future.release()
+        if isinstance(exc, self.killed):
+            return "died", str(exc)
+        return "error", _message(exc)
+
+    def recover(self) -> None:
+        pass
+
+    def close(self, cancel: bool = False) -> None:
+        for thing in self.owned:
+            try:
+                thing.close()
+            except Exception:  # noqa: BLE001 - closing is best effort
+                logger.debug("closing %r failed", thing, exc_info=True)
+
+
+def _cpu_count() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _make_engine(scheduler: Any, workers: int | None, mp_context: Any):
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise InputError(f"workers must be a positive integer, got {workers!r}")
+    if scheduler is None:
+        return _PoolEngine(workers or _cpu_count(), mp_context)
+    if scheduler == "serial":
+        return _SerialEngine()
+    if isinstance(scheduler, str) and scheduler != "local-dask" and "://" not in scheduler:
+        raise InputError(
+            f"scheduler must be 'local-dask', 'serial', a Dask address such as tcp://HOST:8786, "
+            f"or a dask.distributed.Client; got {scheduler!r}"
+        )
+    return _DaskEngine(scheduler, workers)
+
+
+# ------------------------------------------------------------ parent side
+def _atomic_write(path: str, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder."""
+    folder, name = os.path.split(path)
+    handle, temporary = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8", newline="") as stream:
+            stream.write(text)
+        os.replace(temporary, path)
+    except BaseException:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+        raise
+
+
+def _curve_text(curve: Mapping[str, Any]) -> str:
+    return json.dumps(curve, indent=1, allow_nan=False) + "\n"
+
+
+def _valid_output(path: str, unit: WorkUnit, k: int, fingerprint: str) -> dict[str, Any] | None:
+    """The ``batch`` metadata of a curve file that loads and belongs to this item."""
+    from .errors import CurveFormatError
+    from .spline import ImplicitBSpline
+
+    if not os.path.isfile(path):
+        return None
+    try:
+        curve = ImplicitBSpline.load(path)
+    except (CurveFormatError, OSError, ValueError):
+        return None
+    record = curve.metadata.get("batch")
+    if not isinstance(record, Mapping):
+        return None
+    expected = {"source": unit.source, "slice": unit.slice_label, "contour": k, "options": fingerprint}
+    if any(record.get(key) != value for key, value in expected.items()):
+        return None
+    return dict(record)
+
+
+def _skipped_row(unit: WorkUnit, k: int, record: Mapping[str, Any]) -> ItemResult:
+    def pick(name, kind):
+        value = record.get(name)
+        return kind(value) if isinstance(value, (int, float, bool)) else None
+
+    return ItemResult(
+        unit.source, unit.slice_label, k, "skipped", is_hole=pick("is_hole", bool),
+        points=pick("points", int), G=pick("G", float), rms=pick("rms", float),
+        max=pick("max", float), branches=pick("branches", int),
+        additional_branches=pick("additional_branches", int), certified=pick("certified", bool),
+        output=unit.output_name(k),
+    )  # fmt: skip
+
+
+def _resume_state(unit: WorkUnit, outdir: str, fingerprint: str) -> tuple[bool, dict[int, ItemResult]]:
+    """``(complete, rows of valid outputs)`` for a unit from a previous run."""
+    valid: dict[int, ItemResult] = {}
+    count = None
+    k = 0
+    while True:
+        path = os.path.join(outdir, unit.output_name(k))
+        if not os.path.exists(path):
+            break
+        record = _valid_output(path, unit, k, fingerprint)
+        if record is not None:
+            valid[k] = _skipped_row(unit, k, record)
+            if isinstance(record.get("contours"), int):
+                count = record["contours"]
+        k += 1
+    complete = count is not None and all(i in valid for i in range(count))
+    return complete, valid
+
+
+def _remove_stale_temporaries(outdir: str) -> int:
+    removed = 0
+    for entry in os.listdir(outdir):
+        if _TMP_PATTERN.match(entry):
+            try:
+                os.remove(os.path.join(outdir, entry))
+                removed += 1
+            except OSError:
+                pass
+    return removed
+
+
+def _csv_value(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _write_tables(rows: Sequence[ItemResult], csv_path: str, jsonl_path: str) -> None:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(COLUMNS)
+    for row in rows:
+        values = row.to_row()
+        writer.writerow([_csv_value(values[c]) for c in COLUMNS])
+    _atomic_write(csv_path, buffer.getvalue())
+    lines = "".join(json.dumps(row.to_row(), allow_nan=True) + "\n" for row in rows)
+    _atomic_write(jsonl_path, lines)
+
+
+def _progress(total: int, quiet: bool):
+    enabled = not quiet and hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
+    if enabled:
+        try:
+            from tqdm import tqdm
+        except ImportError:
+            enabled = False
+        else:
+            return tqdm(total=total, unit="picture", file=sys.stderr, dynamic_ncols=True,
+                        desc="abff-vtk batch")  # fmt: skip
+    return None
+
+
+def _fingerprint(fit_options: Mapping[str, Any], extraction: Mapping[str, Any]) -> str:
+    text = json.dumps(
+        {"fit": {k: repr(v) for k, v in sorted(fit_options.items())},
+         "extraction": {k: repr(v) for k, v in sorted(extraction.items())}},
+        sort_keys=True,
+    )  # fmt: skip
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+_FIT_PARAMETERS = tuple(p for p in inspect.signature(fit).parameters if p not in ("points", "metadata"))
+_EXTRACT_PARAMETERS = tuple(
+    p for p in inspect.signature(extract_contours).parameters if p not in ("image", "source")
+)
+
+
+def _check_fit_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(_FIT_PARAMETERS))
+    if unknown:
+        raise InputError(
+            f"unknown fit option(s) {', '.join(unknown)}; fit accepts {', '.join(_FIT_PARAMETERS)}"
+        )
+    if "method" in options and str(options["method"]).lower() not in METHODS:
+        raise InputError(f"method must be one of {', '.join(METHODS)}; got {options['method']!r}")
+    if "size" in options:
+        options["size"] = parse_size(options["size"])
+    if options.get("strategy") is not None:
+        get_strategy(options["strategy"])
+    return options
+
+
+def _check_extraction_options(options: Mapping[str, Any] | None) -> tuple[dict[str, Any], Any]:
+    options = dict(options or {})
+    single = options.pop("slice", None)
+    unknown = sorted(set(options) - set(_EXTRACT_PARAMETERS))
+    if unknown:
+        raise InputError(
+            f"unknown extraction option(s) {', '.join(unknown)}; "
+            f"extraction accepts {', '.join(_EXTRACT_PARAMETERS)}"
+        )
+    return options, single
+
+
+def _chunks(units: Iterator[WorkUnit], size: int, make_task: Callable[[WorkUnit], _Task | None]):
+    chunk: list[_Task] = []
+    for unit in units:
+        task = make_task(unit)
+        if task is None:
+            continue
+        chunk.append(task)
+        if len(chunk) >= size:
+            yield chunk
+            chunk = []
+    if chunk:
+        yield chunk
+
+
+def run_batch(
+    inputs: Any,
+    outdir: str | os.PathLike[str],
+    *,
+    workers: int | None = None,
+    scheduler: Any = None,
+    slices: str | SliceSelection | None = None,
+    resume: bool = False,
+    quiet: bool = False,
+    fit_options: Mapping[str, Any] | None = None,
+    extraction_options: Mapping[str, Any] | None = None,
+    chunk_size: int | None = None,
+    max_points: int = DEFAULT_MAX_POINTS,
+    max_pixels: int = DEFAULT_MAX_PIXELS,
+    mp_context: Any = None,
+) -> BatchSummary:
+    """Fit every contour of many pictures; write one curve per contour and a results table.
+
+    Parameters
+    ----------
+    inputs : path, array, Volume, or a sequence of them
+        See :func:`plan_batch`.
+    outdir : path
+        Output folder (created if needed).
+    workers : int, optional
+        Worker processes of the local pool, or of ``"local-dask"``.  Default:
+        the CPUs this process may use.
+    scheduler : None, "local-dask", "serial", str address or dask.distributed.Client
+        The engine (see the module notes).  A Client passed in is left open.
+    slices : str or SliceSelection, optional
+        Slices of volumes: ``"z"``, ``"z:12"``, ``"z:0:100[:2]"`` (default: all
+        z slices).
+    resume : bool
+        Keep the items whose curve file exists, loads with
+        :meth:`~abff_vtk.ImplicitBSpline.load` and was made for the same item
+        with the same options; compute the others.
+    quiet : bool
+        No progress bar (there is none either when stderr is not a terminal).
+    fit_options : mapping, optional
+        Keyword arguments of :func:`abff_vtk.fit` (``method``, ``order``,
+        ``size``, ``strategy``, ``seed``, ...).
+    extraction_options : mapping, optional
+        Keyword arguments of :func:`abff_vtk.extract.extract_contours`
+        (``level``, ``contours``, ``num_points``, ...), as returned by
+        :func:`abff_vtk.extract.extraction_options`; a ``slice`` entry there
+        selects one slice of every volume.
+    chunk_size : int, optional
+        Units per task.  Default: about eight tasks per worker, at most 16
+        units each.
+    max_points, max_pixels : int
+        Contours and pictures larger than this are refused (recorded as
+        failed) before the expensive step; see :data:`DEFAULT_MAX_POINTS`,
+        :data:`DEFAULT_MAX_PIXELS`.
+    mp_context : str or multiprocessing context, optional
+        Start method of the local pool (default ``"spawn"``).  With spawn and
+        forkserver, a script that calls ``run_batch`` must guard its top level
+        with ``if __name__ == "__main__":``.
+
+    Returns
+    -------
+    BatchSummary
+
+    Raises
+    ------
+    InputError
+        No inputs, unknown options, an output folder that is a file, an
+        unreachable Dask scheduler.  Per-item problems are never raised: they
+        are rows with ``status == "failed"``.
+    KeyboardInterrupt
+        After the finished items' files and the table have been written.
+
+    Examples
+    --------
+    Two slices of a small ball volume, fitted in this process:
+
+    >>> import tempfile
+    >>> import numpy as np
+    >>> from abff_vtk.batch import run_batch
+    >>> z, y, x = np.mgrid[0:4, 0:24, 0:24]
+    >>> ball = 9.0 - np.sqrt((x - 12.0) ** 2 + (y - 11.5) ** 2 + (z - 1.5) ** 2)
+    >>> summary = run_batch([ball], tempfile.mkdtemp(), scheduler="serial", slices="z:1:3",
+    ...                     fit_options={"size": 11}, extraction_options={"level": 0.0})
+    >>> summary.done, summary.failed, [r.output for r in summary.rows]
+    (2, 0, ['array0_z0001_c00.json', 'array0_z0002_c00.json'])
+    >>> all(r.additional_branches == 0 and r.rms < 0.05 for r in summary.rows)
+    True
+    """
+    started = time.perf_counter()
+    fit_opts = _check_fit_options(fit_options)
+    ext_opts, single = _check_extraction_options(extraction_options)
+    if slices is None and single is not None:
+        slices = SliceSelection.parse(single if isinstance(single, str) else f"{single[0]}:{single[1]}")
+    for name, value in (("max_points", max_points), ("max_pixels", max_pixels)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise InputError(f"{name} must be a positive integer, got {value!r}")
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int)
+                                   or chunk_size < 1):  # fmt: skip
+        raise InputError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    outdir = os.fspath(outdir)
+    if os.path.exists(outdir) and not os.path.isdir(outdir):
+        raise InputError(f"the output folder {outdir!r} is a file: choose a folder")
+    try:
+        os.makedirs(outdir, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create the output folder {outdir!r}: {exc}") from exc
+    root = os.path.realpath(outdir)
+    plan = plan_batch(inputs, slices=slices, outdir=root)
+    fingerprint = _fingerprint(fit_opts, ext_opts)
+    job = _Job(fit_opts, ext_opts, int(max_points), int(max_pixels), fingerprint)
+    if resume:
+        removed = _remove_stale_temporaries(root)
+        if removed:
+            logger.info("removed %d temporary file(s) left by an interrupted run", removed)
+
+    engine = _make_engine(scheduler, workers, mp_context)
+    capacity = engine.capacity
+    if chunk_size is None:
+        chunk_size = max(1, min(16, len(plan) // (8 * capacity)))
+    rows: dict[int, list[ItemResult]] = {}
+    compute = 0.0
+    retried = 0
+    bar = _progress(len(plan), quiet)
+
+    def finish(position: int, new_rows: Iterable[ItemResult]) -> None:
+        rows.setdefault(position, []).extend(new_rows)
+        if bar is not None:
+            bar.update(1)
+            failed = sum(r.status == "failed" for rs in rows.values() for r in rs)
+            if failed:
+                bar.set_postfix(failed=failed, refresh=False)
+
+    resumed: dict[int, dict[int, ItemResult]] = {}
+
+    def make_task(unit: WorkUnit) -> _Task | None:
+        if unit.kind == "error":
+            finish(unit.position, [ItemResult(unit.source, unit.slice_label, None, "failed",
+                                              error=unit.error)])  # fmt: skip
+            return None
+        done: dict[int, ItemResult] = {}
+        if resume:
+            complete, done = _resume_state(unit, root, fingerprint)
+            if complete:
+                finish(unit.position, [done[k] for k in sorted(done)])
+                return None
+            resumed[unit.position] = done
+        payload = None
+        if unit.data is not None:
+            held = plan.data[unit.data]
+            payload = volume_slice(held, *unit.slice) if isinstance(held, Volume) else held
+        return _Task(unit, payload, frozenset(done))
+
+    def accept(outcome: _Outcome) -> None:
+        nonlocal compute
+        compute += outcome.seconds
+        unit = plan.units[outcome.position]
+        kept = resumed.pop(outcome.position, {})
+        new = []
+        for row in outcome.rows:
+            if row.status == "done":
+                try:
+                    _atomic_write(_inside(root, row.output), _curve_text(outcome.curves[row.contour]))
+                except (OSError, ValueError) as exc:
+                    row = replace(row, status="failed", output=None,
+                                  error=f"cannot write {row.output!r}: {exc}")  # fmt: skip
+            new.append(row)
+        if outcome.contours is not None:
+            new.extend(kept[k] for k in kept if k < outcome.contours)
+        new.sort(key=lambda r: -1 if r.contour is None else r.contour)
+        finish(unit.position, new)
+
+    def fail(tasks: Iterable[_Task], message: str) -> None:
+        for task in tasks:
+            unit = task.unit
+            resumed.pop(unit.position, None)
+            finish(unit.position, [ItemResult(unit.source, unit.slice_label, None, "failed",
+                                              error=message)])  # fmt: skip
+
+    chunks = _chunks(iter(plan.units), chunk_size, make_task)
+    in_flight: dict[Any, tuple[list[_Task], bool]] = {}
+    suspects: deque[_Task] = deque()
+    interrupted = False
+    try:
+        exhausted = False
+        while True:
+            if suspects:
+                if not in_flight:
+                    task = suspects.popleft()
+                    retried += 1
+                    in_flight[engine.submit([task], job)] = ([task], True)
+            else:
+                while not exhausted and len(in_flight) < 2 * capacity:
+                    chunk = next(chunks, None)
+                    if chunk is None:
+                        exhausted = True
+                        break
+                    in_flight[engine.submit(chunk, job)] = (chunk, False)
+            if not in_flight:
+                if exhausted and not suspects:
+                    break
+                continue
+            died = False
+            for future in engine.wait(list(in_flight)):
+                tasks, alone = in_flight.pop(future)
+                status, value = engine.outcome(future)
+                if status == "ok":
+                    for outcome in value:
+                        accept(outcome)
+                elif status == "died":
+                    died = True
+                    if alone:
+                        fail(tasks, _DIED)
+                    else:
+                        suspects.extend(tasks)
+                else:
+                    fail(tasks, f"the engine could not run this item: {value}")
+            if died and engine.breaks_all:
+                engine.wait_all(list(in_flight))
+                for future, (tasks, alone) in list(in_flight.items()):
+                    status, value = engine.outcome(future)
+                    if status == "ok":
+                        for outcome in value:
+                            accept(outcome)
+                    elif alone:
+                        fail(tasks, _DIED)
+                    else:
+                        suspects.extend(tasks)
+                in_flight.clear()
+                engine.recover()
+    except KeyboardInterrupt:
+        interrupted = True
+        engine.close(cancel=True)
+        raise
+    else:
+        engine.close()
+    finally:
+        if bar is not None:
+            bar.close()
+        ordered = tuple(r for position in sorted(rows) for r in rows[position])
+        csv_path, jsonl_path = os.path.join(root, RESULTS_CSV), os.path.join(root, RESULTS_JSONL)
+        _write_tables(ordered, csv_path, jsonl_path)
+        summary = BatchSummary(
+            ordered, root, csv_path, jsonl_path, engine.description, capacity, chunk_size,
+            len(plan), time.perf_counter() - started, compute, retried, engine.restarts, interrupted,
+        )  # fmt: skip
+        if interrupted:
+            logger.warning("batch interrupted: %s", summary)
+    return summary
+
+
+# -------------------------------------------------------------------- CLI
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _slices_arg(text: str) -> SliceSelection:
+    try:
+        return SliceSelection.parse(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_batch_arguments(parser: argparse.ArgumentParser, *, fit_arguments: bool = True) -> None:
+    """Add the options of ``abff-vtk batch`` to a command-line parser.
+
+    Adds the inputs, ``-o/--outdir``, the engine and resume options, the
+    extraction options of :func:`abff_vtk.extract.add_extraction_arguments`
+    and (with ``fit_arguments``) the fit options ``--method``, ``--order``,
+    ``--size``, ``--strategy``, ``--seed``, ``--tolerance``, ``--max-size``.
+    Pass ``fit_arguments=False`` when the caller adds its own fit options
+    with the same destinations.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> from abff_vtk.batch import add_batch_arguments, batch_options
+    >>> parser = argparse.ArgumentParser(prog="abff-vtk batch")
+    >>> add_batch_arguments(parser)
+    >>> args = parser.parse_args(["ct.npy", "-o", "out", "--slices", "z:0:50", "--size", "21"])
+    >>> options = batch_options(args)
+    >>> str(options["slices"]), options["fit_options"]["size"], options["workers"]
+    ('z:0:50', '21', None)
+    """
+    parser.add_argument(
+        "inputs", nargs="+", metavar="INPUT",
+        help="image files, folders of images, point files (.csv, .txt, .npy) or volumes "
+             "(.npy, .vti, .mha, .nii, DICOM folder)",
+    )  # fmt: skip
+    parser.add_argument("-o", "--outdir", required=True, metavar="OUTDIR",
+                        help="output folder: one curve JSON per contour, results.csv, results.jsonl")  # fmt: skip
+    engine = parser.add_argument_group("batch engine")
+    engine.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                        help="worker processes (default: one per CPU)")  # fmt: skip
+    engine.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS",
+        help="run on Dask: 'local-dask' starts a LocalCluster for the run, tcp://HOST:PORT "
+             "uses a running cluster (default: a local process pool)",
+    )  # fmt: skip
+    engine.add_argument("--slices", type=_slices_arg, default=None, metavar="AXIS[:START:STOP]",
+                        help="volumes: the slices to fit, e.g. z or z:0:100 (default: every z slice)")  # fmt: skip
+    engine.add_argument("--resume", action="store_true",
+                        help="keep items whose curve file exists and loads; compute the others")  # fmt: skip
+    engine.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    engine.add_argument("--chunk-size", type=_positive_int, default=None, metavar="N",
+                        help="pictures per task (default: automatic)")  # fmt: skip
+    engine.add_argument("--max-points", type=_positive_int, default=DEFAULT_MAX_POINTS, metavar="N",
+                        help=f"refuse contours with more points (default {DEFAULT_MAX_POINTS})")  # fmt: skip
+    engine.add_argument("--max-pixels", type=_positive_int, default=DEFAULT_MAX_PIXELS, metavar="N",
+                        help=f"refuse larger pictures (default {DEFAULT_MAX_PIXELS})")  # fmt: skip
+    if fit_arguments:
+        fitting = parser.add_argument_group("fitting")
+        fitting.add_argument("--method", choices=METHODS, default=None, help="fit method (default abff)")
+        fitting.add_argument("--order", type=int, choices=(3, 4), default=None,
+                             help="B-spline order: 3 quadratic (default), 4 cubic")  # fmt: skip
+        fitting.add_argument("--size", default=None, metavar="N|MxN|auto",
+                             help="coefficient grid (default 17x17)")  # fmt: skip
+        fitting.add_argument("--strategy", default=None, help="ABFF calibration strategy by name")
+        fitting.add_argument("--seed", type=int, default=None, help="seed of random choices (default 0)")
+        fitting.add_argument("--tolerance", type=float, default=None,
+                             help="with --size auto: target RMS distance in input units")  # fmt: skip
+        fitting.add_argument("--max-size", type=int, default=None,
+                             help="with --size auto: largest grid side tried")  # fmt: skip
+    add_extraction_arguments(parser)
+
+
+def batch_options(args: argparse.Namespace | Mapping[str, Any]) -> dict[str, Any]:
+    """Keyword arguments of :func:`run_batch` (plus ``inputs`` and ``outdir``) from parsed options."""
+    values = dict(args) if isinstance(args, Mapping) else vars(args)
+    fit_opts = {}
+    for name in ("method", "order", "size", "strategy", "seed", "tolerance", "max_size"):
+        if values.get(name) is not None:
+            fit_opts[name] = values[name]
+    return {
+        "inputs": list(values["inputs"]),
+        "outdir": values["outdir"],
+        "workers": values.get("workers"),
+        "scheduler": values.get("scheduler"),
+        "slices": values.get("slices"),
+        "resume": bool(values.get("resume", False)),
+        "quiet": bool(values.get("quiet", False)),
+        "chunk_size": values.get("chunk_size"),
+        "max_points": values.get("max_points") or DEFAULT_MAX_POINTS,
+        "max_pixels": values.get("max_pixels") or DEFAULT_MAX_PIXELS,
+        "fit_options": fit_opts,
+        "extraction_options": extraction_options(values),
+    }
+
+
+def main_batch(args: argparse.Namespace | Mapping[str, Any]) -> int:
+    """Run ``abff-vtk batch`` from parsed options; return the exit status.
+
+    Prints the summary (unless ``--quiet``) and the first failures to stderr.
+    Returns 0 when every item is done or skipped, 1 when some item failed,
+    2 when the batch could not start (bad options, unreachable scheduler),
+    130 when interrupted with Ctrl-C (finished files and the table are kept;
+    run again with ``--resume``).
+    """
+    options = batch_options(args)
+    quiet = options["quiet"]
+    try:
+        summary = run_batch(options.pop("inputs"), options.pop("outdir"), **options)
+    except AbffError as exc:
+        print(f"abff-vtk batch: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("abff-vtk batch: interrupted; finished outputs are kept, run again with --resume",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    if not quiet:
+        print(f"abff-vtk batch: {summary}")
+        for row in summary.failures[:10]:
+            where = row.source + (f" slice {row.slice}" if row.slice else "")
+            where += "" if row.contour is None else f" contour {row.contour}"
+            print(f"  failed: {where}: {row.error}", file=sys.stderr)
+        if summary.failed > 10:
+            print(f"  ... and {summary.failed - 10} more (see {summary.table_csv})", file=sys.stderr)
+    return summary.exit_code

@@ -1,0 +1,198 @@
+"""Speed and scale of ABFF against AF and DFF (issue 5, item 5).
+
+Usage::
+
+    python benchmarks/speed.py OUTDIR [--quick]
+
+Writes ``OUTDIR/speed.md`` and ``OUTDIR/scaling_points.png``,
+``OUTDIR/scaling_grid.png``.  Every ratio in the output comes from timings taken
+in this one run on this machine (medians of repeats after a warm-up call).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import statistics
+import sys
+import time
+import tracemalloc
+
+import numpy as np
+
+from abff_vtk import PAPER_STRATEGY, fit, geometric_error, load_shape, zero_set
+from abff_vtk.distance import signed_distance_grid
+from abff_vtk.fitting.calibration import calibrate
+from abff_vtk.fitting.dff import field_sampling, fit_distance_field
+from abff_vtk.fitting.layout import GridLayout
+from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY
+from abff_vtk.points import Frame
+from abff_vtk.shapes import _closed_param
+from abff_vtk.spline import ImplicitBSpline
+
+
+def median_time(func, repeats: int) -> float:
+    func()  # warm-up (and numba compilation)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        func()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def peak_memory(func) -> float:
+    tracemalloc.start()
+    func()
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak / 2**20
+
+
+def dense_contour(count: int) -> np.ndarray:
+    """The three-lobed outline of ``cncv1``, sampled with ``count`` points."""
+
+    def curve(u):
+        r = 0.3 * (1 + 0.3 * np.cos(6 * np.pi * u))
+        return np.c_[0.5 + r * np.cos(2 * np.pi * u), 0.5 + r * np.sin(2 * np.pi * u)]
+
+    return _closed_param(curve, count)
+
+
+def stage_times(points: np.ndarray, size: int, strategy, repeats: int) -> dict[str, float]:
+    """Seconds of each ABFF stage (normalised frame, as fit() runs them)."""
+    frame = Frame.of([points])
+    local = frame.to_normalised(points)
+    layout = GridLayout.around([local], order=3, size=(size, size), margin=0.1)
+    sampling = field_sampling([local], layout)
+    out = {}
+    out["distance field"] = median_time(lambda: signed_distance_grid([local], sampling.xs, sampling.ys), repeats)
+    out["DFF solve"] = median_time(lambda: fit_distance_field([local], layout, sampling), repeats) - out["distance field"]
+    coef = fit_distance_field([local], layout, sampling)
+    out["calibration"] = median_time(lambda: calibrate(coef, layout, local, strategy), max(1, repeats // 2))
+    curve = ImplicitBSpline(3, layout.knots_x, layout.knots_y, calibrate(coef, layout, local, strategy).coefficients)
+    out["branch count"] = median_time(lambda: zero_set(curve), repeats)
+    zs = zero_set(curve)
+    out["G evaluation"] = median_time(lambda: geometric_error(curve, local, zeros=zs), repeats)
+    return out
+
+
+def exponent(xs, ys) -> float:
+    xs, ys = np.log(np.asarray(xs, float)), np.log(np.maximum(np.asarray(ys, float), 1e-9))
+    return float(np.polyfit(xs, ys, 1)[0])
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("outdir")
+    parser.add_argument("--quick", action="store_true", help="fewer repeats and sizes")
+    args = parser.parse_args(argv)
+    os.makedirs(args.outdir, exist_ok=True)
+    repeats = 3 if args.quick else 7
+    lines = [
+        "# Speed and scale",
+        "",
+        f"Run on {datetime.date.today()} on {platform.machine()} ({os.cpu_count()} cores), "
+        f"Python {platform.python_version()}, with `python benchmarks/speed.py {args.outdir}`. "
+        "Medians of repeated runs after a warm-up call; ratios are within this run.",
+        "",
+    ]
+    # ------------------------------------------------------------------ 300 points
+    pts = load_shape("cncv1").points
+    cases = {
+        "ABFF (default, geometric)": dict(method="abff"),
+        "ABFF (paper strategy)": dict(method="abff", strategy="paper"),
+        "AF (w2 = 1e-6)": dict(method="af", omega2=1e-6),
+        "DFF": dict(method="dff"),
+    }
+    rows = []
+    for label, kw in cases.items():
+        fit_only = median_time(lambda kw=kw: fit(pts, measure=False, **kw), repeats)
+        end_to_end = median_time(lambda kw=kw: fit(pts, **kw), repeats)
+        mem = peak_memory(lambda kw=kw: fit(pts, **kw))
+        rows.append((label, fit_only, end_to_end, mem))
+        print(f"{label}: {fit_only:.4f} s fit, {end_to_end:.4f} s end to end", file=sys.stderr)
+    af_fit, af_all = rows[2][1], rows[2][2]
+    lines += [
+        "## ABFF against AF and DFF on a 300-point shape (cncv1, K = 3, m = n = 17)",
+        "",
+        "*fit* is `fit(..., measure=False)`: for ABFF it includes the DFF start and its "
+        "certified branch checks; *end to end* adds the geometric error and the branch "
+        "report of the result, which every method gets.",
+        "",
+        "| method | fit (ms) | fit / AF | end to end (ms) | end to end / AF | peak memory (MiB) |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for label, f1, f2, mem in rows:
+        lines.append(f"| {label} | {1e3 * f1:.2f} | {f1 / af_fit:.2f} | {1e3 * f2:.2f} | {f2 / af_all:.2f} | {mem:.1f} |")
+    lines.append("")
+    detail = fit(pts)
+    lines += [
+        "Stages of the default ABFF fit above (seconds, one run): "
+        + ", ".join(f"{k} {v:.4f}" for k, v in detail.report.timings.items())
+        + f"; {len(detail.report.rounds)} calibration rounds, stopped: {detail.report.stop_reason}.",
+        "",
+    ]
+    # ------------------------------------------------------------------ scaling in N
+    counts = [100, 1000, 10000] if args.quick else [100, 1000, 10000, 100000]
+    grids = [9, 17, 33] if args.quick else [9, 17, 33, 65]
+    for strategy in (GEOMETRIC_STRATEGY, PAPER_STRATEGY):
+        table_n = {}
+        for count in counts:
+            table_n[count] = stage_times(dense_contour(count), 17, strategy, 3 if count < 1e5 else 1)
+            print(f"N={count} ({strategy.name}): {table_n[count]}", file=sys.stderr)
+        table_g = {}
+        for g in grids:
+            table_g[g] = stage_times(dense_contour(10000), g, strategy, 3)
+            print(f"grid {g} ({strategy.name}): {table_g[g]}", file=sys.stderr)
+        stages = list(next(iter(table_n.values())))
+        for title, table, var in (("points N (m = n = 17)", table_n, "N"), ("grid m = n (N = 10^4)", table_g, "m")):
+            keys = list(table)
+            lines += [
+                f"## Scaling in {title}, strategy `{strategy.name}`",
+                "",
+                f"| {var} | " + " | ".join(stages) + " | total |",
+                "|---:|" + "---:|" * (len(stages) + 1),
+            ]
+            for key in keys:
+                vals = [table[key][s] for s in stages]
+                lines.append(f"| {key} | " + " | ".join(f"{v:.4f}" for v in vals) + f" | {sum(vals):.4f} |")
+            lines.append(
+                "| exponent | "
+                + " | ".join(f"{exponent(keys, [table[k][s] for k in keys]):.2f}" for s in stages)
+                + f" | {exponent(keys, [sum(table[k].values()) for k in keys]):.2f} |"
+            )
+            lines.append("")
+        if strategy is GEOMETRIC_STRATEGY:
+            try:
+                import matplotlib
+
+                matplotlib.use("Agg")
+                import matplotlib.pyplot as plt
+
+                for name, table, xlabel in (("scaling_points.png", table_n, "points N"),
+                                            ("scaling_grid.png", table_g, "grid m = n")):  # fmt: skip
+                    fig, ax = plt.subplots(figsize=(6, 4.5))
+                    keys = list(table)
+                    for s in stages:
+                        ax.loglog(keys, [max(table[k][s], 1e-6) for k in keys], "o-", label=s)
+                    ax.set_xlabel(xlabel)
+                    ax.set_ylabel("seconds")
+                    ax.set_title(f"ABFF stages ({strategy.name} strategy)")
+                    ax.grid(True, which="both", alpha=0.3)
+                    ax.legend(fontsize=8)
+                    fig.tight_layout()
+                    fig.savefig(os.path.join(args.outdir, name), dpi=110)
+                    plt.close(fig)
+            except ImportError:
+                print("matplotlib not installed: no plots", file=sys.stderr)
+    with open(os.path.join(args.outdir, "speed.md"), "w", encoding="utf-8") as fh:
+        fh.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
