@@ -65,24 +65,26 @@ import inspect
 import io
 import json
 import logging
-import math
 import multiprocessing
 import os
 import re
 import signal
+import socket
 import struct
 import sys
 import tempfile
 import time
 import unicodedata
+import urllib.parse
+import uuid
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from .errors import AbffError, InputError
+from .errors import AbffError, CurveFormatError, InputError
 from .extract import (
     IMAGE_SUFFIXES,
     VOLUME_SUFFIXES,
@@ -99,6 +101,7 @@ from .fitting import METHODS, fit
 from .fitting.api import parse_size
 from .fitting.strategy import get_strategy
 from .points import load_points
+from .spline import ImplicitBSpline
 
 __all__ = [
     "COLUMNS",
@@ -122,9 +125,22 @@ logger = logging.getLogger(__name__)
 
 #: Columns of the results table, in order.
 COLUMNS = (
-    "source", "slice", "contour", "is_hole", "points", "G", "rms", "max", "branches",
-    "additional_branches", "certified", "time", "status", "error", "output",
-)  # fmt: skip
+    "source",
+    "slice",
+    "contour",
+    "is_hole",
+    "points",
+    "G",
+    "rms",
+    "max",
+    "branches",
+    "additional_branches",
+    "certified",
+    "time",
+    "status",
+    "error",
+    "output",
+)
 
 #: Contours with more points are refused before fitting.  A fit costs about
 #: 80 microseconds and 1 kB per point (1e6 points: 83 s and 0.9 GB measured on
@@ -143,7 +159,9 @@ RESULTS_CSV = "results.csv"
 RESULTS_JSONL = "results.jsonl"
 _STATUSES = ("done", "failed", "skipped")
 _NAME_LIMIT = 80
-_WINDOWS_RESERVED = {"con", "prn", "aux", "nul"} | {f"{p}{i}" for p in ("com", "lpt") for i in range(1, 10)}
+_WINDOWS_RESERVED = {"con", "prn", "aux", "nul"} | {
+    f"{p}{i}" for p in ("com", "lpt") for i in range(1, 10)
+}
 _TMP_PATTERN = re.compile(r"^\..+\.(json|csv|jsonl)\.[A-Za-z0-9_]+\.tmp$")
 _DIED = (
     "the worker process died while working on this item (killed, out of memory, or a crash "
@@ -184,7 +202,9 @@ class SliceSelection:
             raise InputError(f"slice axis must be x, y or z, got {self.axis!r}")
         for name in ("start", "stop", "step"):
             value = getattr(self, name)
-            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))):
+            if value is not None and (
+                isinstance(value, bool) or not isinstance(value, (int, np.integer))
+            ):
                 raise InputError(f"slice {name} must be an integer or None, got {value!r}")
         if self.step == 0:
             raise InputError("slice step must not be 0")
@@ -202,7 +222,9 @@ class SliceSelection:
                 raise InputError(f"slices must be AXIS[:START:STOP[:STEP]], got {spec!r}") from None
         parts = [p.strip() for p in spec.split(":")]
         if not 1 <= len(parts) <= 4:
-            raise InputError(f"slices must be AXIS[:START:STOP[:STEP]] such as z:0:100, got {spec!r}")
+            raise InputError(
+                f"slices must be AXIS[:START:STOP[:STEP]] such as z:0:100, got {spec!r}"
+            )
         try:
             numbers = [int(p) if p else None for p in parts[1:]]
         except ValueError:
@@ -452,8 +474,8 @@ def sanitize_name(text: str) -> str:
     Examples
     --------
     >>> from abff_vtk.batch import sanitize_name
-    >>> sanitize_name("../../etc/passwd"), sanitize_name("scan 01 (µCT).png")
-    ('etc_passwd', 'scan_01_uCT_.png')
+    >>> sanitize_name("../../etc/passwd"), sanitize_name("Tomographie n°1 (épaule).png")
+    ('etc_passwd', 'Tomographie_n1_epaule_.png')
     >>> sanitize_name(""), sanitize_name("NUL")
     ('input', '_NUL')
     """
@@ -485,7 +507,11 @@ def _inside(outdir: str, filename: str) -> str:
     """``outdir/filename``, refusing anything that would land elsewhere."""
     root = os.path.realpath(outdir)
     target = os.path.realpath(os.path.join(root, filename))
-    if os.sep in filename or (os.altsep and os.altsep in filename) or os.path.dirname(target) != root:
+    if (
+        os.sep in filename
+        or (os.altsep and os.altsep in filename)
+        or os.path.dirname(target) != root
+    ):
         raise InputError(f"output name {filename!r} would leave the output folder {outdir!r}")
     return os.path.join(root, filename)
 
@@ -589,8 +615,12 @@ def plan_batch(
         size = shape[2 - "xyz".index(axis)]
         chosen = selection.indices(size)
         if not chosen:
-            add(kind="error", source=source, stem=stem,
-                error=f"slices {selection} select no slice of {source} (shape z, y, x = {shape})")  # fmt: skip
+            add(
+                kind="error",
+                source=source,
+                stem=stem,
+                error=f"slices {selection} select no slice of {source} (shape z, y, x = {shape})",
+            )
         for index in chosen:
             add(source=source, stem=stem, slice=(axis, index), width=len(str(size - 1)), **extra)
 
@@ -601,7 +631,12 @@ def plan_batch(
         seen.add(key)
         stem = _stem(source)
         if not os.path.exists(source):
-            add(kind="error", source=source, stem=stem, error=f"{source!r} does not exist: check the path")
+            add(
+                kind="error",
+                source=source,
+                stem=stem,
+                error=f"{source!r} does not exist: check the path",
+            )
             return
         if os.path.isdir(source):
             files = _expand_folder(source, outdir) if top else None
@@ -612,8 +647,13 @@ def plan_batch(
             try:
                 volume = read_volume(source)
             except (AbffError, OSError, ValueError) as exc:
-                add(kind="error", source=source, stem=stem,
-                    error=f"{source!r} holds no image, point or volume file and is not a DICOM series: {exc}")  # fmt: skip
+                add(
+                    kind="error",
+                    source=source,
+                    stem=stem,
+                    error=f"{source!r} holds no image, point or volume file and is not a "
+                    f"DICOM series: {exc}",
+                )
                 return
             data.append(volume)
             add_volume_slices(source, stem, volume.shape, kind="volume", data=len(data) - 1)
@@ -642,9 +682,14 @@ def plan_batch(
             data.append(volume)
             add_volume_slices(source, stem, volume.shape, kind="volume", data=len(data) - 1)
         else:
-            add(kind="error", source=source, stem=stem,
-                error=f"{source!r} is not a supported input: use images ({', '.join(IMAGE_SUFFIXES[:4])}, "
-                      "...), point files (.csv, .txt, .npy), volumes (.npy, .vti, .mha, .nii) or folders")  # fmt: skip
+            add(
+                kind="error",
+                source=source,
+                stem=stem,
+                error=f"{source!r} is not a supported input: use images (.png, .jpg, .tif, "
+                ".bmp, ...), point files (.csv, .txt, .npy), volumes (.npy, .vti, .mha, .nii) "
+                "or folders",
+            )
 
     for i, item in enumerate(inputs):
         if isinstance(item, (str, os.PathLike)):
@@ -658,16 +703,22 @@ def plan_batch(
                 array = np.asarray(item)
             except (TypeError, ValueError) as exc:
                 raise InputError(f"input {i} is neither a path nor an array: {exc}") from exc
-            if array.dtype == object or not (np.issubdtype(array.dtype, np.number) or array.dtype == bool):
-                raise InputError(f"input {i} must be a path or a numeric array, got dtype {array.dtype}")
+            if array.dtype == object or not (
+                np.issubdtype(array.dtype, np.number) or array.dtype == bool
+            ):
+                raise InputError(
+                    f"input {i} must be a path or a numeric array, got dtype {array.dtype}"
+                )
             if array.ndim == 2:
                 data.append(array)
                 kind = "points-array" if array.shape[1] == 2 else "image-array"
                 add(kind=kind, source=source, stem=source, data=len(data) - 1)
                 continue
             if array.ndim != 3:
-                raise InputError(f"input {i}: arrays must be (N, 2) points, 2-D images or 3-D volumes, "
-                                 f"got shape {array.shape}")  # fmt: skip
+                raise InputError(
+                    f"input {i}: arrays must be (N, 2) points, 2-D images or 3-D volumes, "
+                    f"got shape {array.shape}"
+                )
             volume = Volume(array, source=source)
         data.append(volume)
         add_volume_slices(source, source, volume.shape, kind="volume", data=len(data) - 1)
@@ -684,9 +735,18 @@ def plan_batch(
             base = f"{base}-{digest.hexdigest()[:8]}"
         sl = r.get("slice")
         name = base if sl is None else f"{base}_{sl[0]}{sl[1]:0{max(4, r['width'])}d}"
-        units.append(WorkUnit(
-            position, r["source"], r["kind"], name, r.get("path"), sl, r.get("data"), r.get("error"),
-        ))  # fmt: skip
+        units.append(
+            WorkUnit(
+                position,
+                r["source"],
+                r["kind"],
+                name,
+                r.get("path"),
+                sl,
+                r.get("data"),
+                r.get("error"),
+            )
+        )
     return BatchPlan(tuple(units), tuple(data))
 
 
@@ -756,7 +816,11 @@ def _pictures(task: _Task, job: _Job) -> tuple[list[tuple[np.ndarray, bool]], di
     unit = task.unit
     options = dict(job.extraction_options)
     if unit.kind in ("points", "points-array"):
-        points = load_points(unit.path) if unit.kind == "points" else np.asarray(task.payload, dtype=float)
+        points = (
+            load_points(unit.path)
+            if unit.kind == "points"
+            else np.asarray(task.payload, dtype=float)
+        )
         return [(points, False)], {"source": unit.source, "coordinates": "input"}
     if unit.kind in ("image", "image-array"):
         if unit.kind == "image":
@@ -779,12 +843,16 @@ def _pictures(task: _Task, job: _Job) -> tuple[list[tuple[np.ndarray, bool]], di
         else:
             picture = task.payload
         image = picture.image
-        _refuse_pixels(image.shape[0], image.shape[1], f"slice {axis}:{index} of {unit.source}",
-                       job.max_pixels)  # fmt: skip
+        _refuse_pixels(
+            image.shape[0], image.shape[1], f"slice {axis}:{index} of {unit.source}", job.max_pixels
+        )
         result = extract_contours(
-            image, pixel_spacing=picture.pixel_spacing, origin=picture.origin,
-            source=f"{unit.source} slice {axis}:{index}", **options,
-        )  # fmt: skip
+            image,
+            pixel_spacing=picture.pixel_spacing,
+            origin=picture.origin,
+            source=f"{unit.source} slice {axis}:{index}",
+            **options,
+        )
         result = replace(result, slice=(axis, int(index)))
     else:
         raise InputError(unit.error or f"cannot process a unit of kind {unit.kind!r}")
@@ -798,35 +866,57 @@ def _message(exc: BaseException) -> str:
 
 def _fit_item(unit: WorkUnit, k: int, count: int, points, is_hole: bool, meta, job: _Job):
     """Fit one contour: ``(row, curve dict or None)``."""
-    base = {"source": unit.source, "slice": unit.slice_label, "contour": k, "is_hole": bool(is_hole)}
+    base = {
+        "source": unit.source,
+        "slice": unit.slice_label,
+        "contour": k,
+        "is_hole": bool(is_hole),
+    }
     n = int(len(points))
     if n > job.max_points:
-        return ItemResult(**base, status="failed", points=n, error=(
-            f"the contour has {n:,} points, more than max_points={job.max_points:,} (a fit takes "
-            f"about 80 us and 1 kB per point, {n * 8e-5:.0f} s here): resample it "
-            "(--num-points or --spacing) or raise --max-points"
-        )), None  # fmt: skip
+        return ItemResult(
+            **base,
+            status="failed",
+            points=n,
+            error=(
+                f"the contour has {n:,} points, more than max_points={job.max_points:,} (a fit "
+                f"takes about 80 us and 1 kB per point, {n * 8e-5:.0f} s here): resample it "
+                "(--num-points or --spacing) or raise --max-points"
+            ),
+        ), None
     t0 = time.perf_counter()
     try:
         result = fit(points, metadata=dict(meta), **job.fit_options)
         report = result.report
         err, br = report.error, report.branches
         if err is None or br is None or br.count == 0:
-            raise InputError("the fitted curve has no zero set in its domain; try another size or method")
+            raise InputError(
+                "the fitted curve has no zero set in its domain; try another size or method"
+            )
         curve = result.curve.to_dict()
     except Exception as exc:  # noqa: BLE001 - every failure is recorded, the batch goes on
-        return ItemResult(**base, status="failed", points=n, time=time.perf_counter() - t0,
-                          error=_message(exc)), None  # fmt: skip
+        return ItemResult(
+            **base, status="failed", points=n, time=time.perf_counter() - t0, error=_message(exc)
+        ), None
     seconds = time.perf_counter() - t0
     measures = {
-        "G": float(err.G), "rms": float(err.rms), "max": float(err.max), "branches": int(br.count),
-        "additional_branches": int(br.additional), "certified": bool(br.certified),
-    }  # fmt: skip
+        "G": float(err.G),
+        "rms": float(err.rms),
+        "max": float(err.max),
+        "branches": int(br.count),
+        "additional_branches": int(br.additional),
+        "certified": bool(br.certified),
+    }
     curve.setdefault("metadata", {})["batch"] = {
-        **base, "contours": count, "points": n, "options": job.fingerprint, **measures,
-    }  # fmt: skip
-    row = ItemResult(**base, status="done", points=n, time=seconds,
-                     output=unit.output_name(k), **measures)  # fmt: skip
+        **base,
+        "contours": count,
+        "points": n,
+        "options": job.fingerprint,
+        **measures,
+    }
+    row = ItemResult(
+        **base, status="done", points=n, time=seconds, output=unit.output_name(k), **measures
+    )
     return row, curve
 
 
@@ -836,8 +926,14 @@ def _run_task(task: _Task, job: _Job) -> _Outcome:
     try:
         pictures, meta = _pictures(task, job)
     except Exception as exc:  # noqa: BLE001 - a picture that fails is recorded
-        row = ItemResult(unit.source, unit.slice_label, None, "failed", error=_message(exc),
-                         time=time.perf_counter() - t0)  # fmt: skip
+        row = ItemResult(
+            unit.source,
+            unit.slice_label,
+            None,
+            "failed",
+            error=_message(exc),
+            time=time.perf_counter() - t0,
+        )
         return _Outcome(unit.position, (row,), {}, None, time.perf_counter() - t0)
     rows, curves = [], {}
     for k, (points, is_hole) in enumerate(pictures):
@@ -876,10 +972,17 @@ class _PoolEngine:
         self.pool = self._new()
 
     def _new(self) -> cf.ProcessPoolExecutor:
-        return cf.ProcessPoolExecutor(self.capacity, mp_context=self.context, initializer=_worker_init)
+        return cf.ProcessPoolExecutor(
+            self.capacity, mp_context=self.context, initializer=_worker_init
+        )
 
     def submit(self, tasks, job):
-        return self.pool.submit(_run_chunk, tasks, job)
+        try:
+            return self.pool.submit(_run_chunk, tasks, job)
+        except cf.process.BrokenProcessPool as exc:  # broke since the last wait
+            future: cf.Future = cf.Future()
+            future.set_exception(exc)
+            return future
 
     def wait(self, futures):
         return cf.wait(futures, timeout=1.0, return_when=cf.FIRST_COMPLETED)[0]
@@ -958,18 +1061,24 @@ class _DaskEngine:
             where = f"Dask client {scheduler.scheduler.address}"
         elif scheduler == "local-dask":
             cluster = distributed.LocalCluster(
-                n_workers=workers or _cpu_count(), threads_per_worker=1, processes=True,
-                dashboard_address=None, silence_logs=logging.ERROR,
-            )  # fmt: skip
+                n_workers=workers or _cpu_count(),
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
             self.owned.append(cluster)
             self.client = distributed.Client(cluster)
             self.owned.insert(0, self.client)
             where = "Dask LocalCluster"
         else:
+            _probe(scheduler)
             try:
                 self.client = distributed.Client(scheduler, timeout="10s")
             except (OSError, TimeoutError, ValueError) as exc:
-                raise InputError(f"cannot connect to the Dask scheduler {scheduler!r}: {exc}") from exc
+                raise InputError(
+                    f"cannot connect to the Dask scheduler {scheduler!r}: {exc}"
+                ) from exc
             self.owned.append(self.client)
             where = f"Dask cluster {scheduler}"
         threads = sum(self.client.nthreads().values())
@@ -983,17 +1092,18 @@ class _DaskEngine:
         except ImportError:  # pragma: no cover - moved in some versions
             KilledWorker = type("KilledWorker", (Exception,), {})  # noqa: N806
         self.killed = KilledWorker
+        self.run = uuid.uuid4().hex[:12]
         self.counter = 0
 
     def submit(self, tasks, job):
         self.counter += 1
-        return self.client.submit(_run_chunk, list(tasks), job, pure=False,
-                                  key=f"abff-batch-{os.getpid()}-{id(self)}-{self.counter}")  # fmt: skip
+        key = f"abff-batch-{self.run}-{self.counter}"
+        return self.client.submit(_run_chunk, list(tasks), job, pure=False, key=key)
 
     def wait(self, futures):
         try:
             return self.distributed.wait(futures, timeout=1.0, return_when="FIRST_COMPLETED").done
-        except (TimeoutError, self.distributed.TimeoutError if hasattr(self.distributed, "TimeoutError") else TimeoutError):  # noqa: E501
+        except TimeoutError:
             return set()
 
     def wait_all(self, futures) -> None:
@@ -1024,6 +1134,22 @@ class _DaskEngine:
                 logger.debug("closing %r failed", thing, exc_info=True)
 
 
+def _probe(address: str) -> None:
+    """Fail fast, with a clear message, when nothing listens at a tcp:// address."""
+    parts = urllib.parse.urlsplit(address)
+    if parts.scheme != "tcp" or parts.hostname is None:
+        return
+    try:
+        port = parts.port or 8786
+        socket.create_connection((parts.hostname, port), timeout=5).close()
+    except (OSError, ValueError) as exc:
+        raise InputError(
+            f"cannot connect to the Dask scheduler {address!r}: {exc}; start one with "
+            "`dask scheduler` (and workers with `dask worker ADDRESS`), or use "
+            "--scheduler local-dask"
+        ) from exc
+
+
 def _cpu_count() -> int:
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -1032,7 +1158,9 @@ def _cpu_count() -> int:
 
 
 def _make_engine(scheduler: Any, workers: int | None, mp_context: Any):
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
         raise InputError(f"workers must be a positive integer, got {workers!r}")
     if scheduler is None:
         return _PoolEngine(workers or _cpu_count(), mp_context)
@@ -1067,9 +1195,6 @@ def _curve_text(curve: Mapping[str, Any]) -> str:
 
 def _valid_output(path: str, unit: WorkUnit, k: int, fingerprint: str) -> dict[str, Any] | None:
     """The ``batch`` metadata of a curve file that loads and belongs to this item."""
-    from .errors import CurveFormatError
-    from .spline import ImplicitBSpline
-
     if not os.path.isfile(path):
         return None
     try:
@@ -1079,7 +1204,12 @@ def _valid_output(path: str, unit: WorkUnit, k: int, fingerprint: str) -> dict[s
     record = curve.metadata.get("batch")
     if not isinstance(record, Mapping):
         return None
-    expected = {"source": unit.source, "slice": unit.slice_label, "contour": k, "options": fingerprint}
+    expected = {
+        "source": unit.source,
+        "slice": unit.slice_label,
+        "contour": k,
+        "options": fingerprint,
+    }
     if any(record.get(key) != value for key, value in expected.items()):
         return None
     return dict(record)
@@ -1091,15 +1221,25 @@ def _skipped_row(unit: WorkUnit, k: int, record: Mapping[str, Any]) -> ItemResul
         return kind(value) if isinstance(value, (int, float, bool)) else None
 
     return ItemResult(
-        unit.source, unit.slice_label, k, "skipped", is_hole=pick("is_hole", bool),
-        points=pick("points", int), G=pick("G", float), rms=pick("rms", float),
-        max=pick("max", float), branches=pick("branches", int),
-        additional_branches=pick("additional_branches", int), certified=pick("certified", bool),
+        unit.source,
+        unit.slice_label,
+        k,
+        "skipped",
+        is_hole=pick("is_hole", bool),
+        points=pick("points", int),
+        G=pick("G", float),
+        rms=pick("rms", float),
+        max=pick("max", float),
+        branches=pick("branches", int),
+        additional_branches=pick("additional_branches", int),
+        certified=pick("certified", bool),
         output=unit.output_name(k),
-    )  # fmt: skip
+    )
 
 
-def _resume_state(unit: WorkUnit, outdir: str, fingerprint: str) -> tuple[bool, dict[int, ItemResult]]:
+def _resume_state(
+    unit: WorkUnit, outdir: str, fingerprint: str
+) -> tuple[bool, dict[int, ItemResult]]:
     """``(complete, rows of valid outputs)`` for a unit from a previous run."""
     valid: dict[int, ItemResult] = {}
     count = None
@@ -1158,21 +1298,30 @@ def _progress(total: int, quiet: bool):
         except ImportError:
             enabled = False
         else:
-            return tqdm(total=total, unit="picture", file=sys.stderr, dynamic_ncols=True,
-                        desc="abff-vtk batch")  # fmt: skip
+            return tqdm(
+                total=total,
+                unit="picture",
+                file=sys.stderr,
+                dynamic_ncols=True,
+                desc="abff-vtk batch",
+            )
     return None
 
 
 def _fingerprint(fit_options: Mapping[str, Any], extraction: Mapping[str, Any]) -> str:
     text = json.dumps(
-        {"fit": {k: repr(v) for k, v in sorted(fit_options.items())},
-         "extraction": {k: repr(v) for k, v in sorted(extraction.items())}},
+        {
+            "fit": {k: repr(v) for k, v in sorted(fit_options.items())},
+            "extraction": {k: repr(v) for k, v in sorted(extraction.items())},
+        },
         sort_keys=True,
-    )  # fmt: skip
+    )
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
-_FIT_PARAMETERS = tuple(p for p in inspect.signature(fit).parameters if p not in ("points", "metadata"))
+_FIT_PARAMETERS = tuple(
+    p for p in inspect.signature(fit).parameters if p not in ("points", "metadata")
+)
 _EXTRACT_PARAMETERS = tuple(
     p for p in inspect.signature(extract_contours).parameters if p not in ("image", "source")
 )
@@ -1311,12 +1460,15 @@ def run_batch(
     fit_opts = _check_fit_options(fit_options)
     ext_opts, single = _check_extraction_options(extraction_options)
     if slices is None and single is not None:
-        slices = SliceSelection.parse(single if isinstance(single, str) else f"{single[0]}:{single[1]}")
+        slices = SliceSelection.parse(
+            single if isinstance(single, str) else f"{single[0]}:{single[1]}"
+        )
     for name, value in (("max_points", max_points), ("max_pixels", max_pixels)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise InputError(f"{name} must be a positive integer, got {value!r}")
-    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int)
-                                   or chunk_size < 1):  # fmt: skip
+    if chunk_size is not None and (
+        isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1
+    ):
         raise InputError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     outdir = os.fspath(outdir)
     if os.path.exists(outdir) and not os.path.isdir(outdir):
@@ -1355,8 +1507,10 @@ def run_batch(
 
     def make_task(unit: WorkUnit) -> _Task | None:
         if unit.kind == "error":
-            finish(unit.position, [ItemResult(unit.source, unit.slice_label, None, "failed",
-                                              error=unit.error)])  # fmt: skip
+            finish(
+                unit.position,
+                [ItemResult(unit.source, unit.slice_label, None, "failed", error=unit.error)],
+            )
             return None
         done: dict[int, ItemResult] = {}
         if resume:
@@ -1380,10 +1534,16 @@ def run_batch(
         for row in outcome.rows:
             if row.status == "done":
                 try:
-                    _atomic_write(_inside(root, row.output), _curve_text(outcome.curves[row.contour]))
+                    _atomic_write(
+                        _inside(root, row.output), _curve_text(outcome.curves[row.contour])
+                    )
                 except (OSError, ValueError) as exc:
-                    row = replace(row, status="failed", output=None,
-                                  error=f"cannot write {row.output!r}: {exc}")  # fmt: skip
+                    row = replace(
+                        row,
+                        status="failed",
+                        output=None,
+                        error=f"cannot write {row.output!r}: {exc}",
+                    )
             new.append(row)
         if outcome.contours is not None:
             new.extend(kept[k] for k in kept if k < outcome.contours)
@@ -1394,8 +1554,10 @@ def run_batch(
         for task in tasks:
             unit = task.unit
             resumed.pop(unit.position, None)
-            finish(unit.position, [ItemResult(unit.source, unit.slice_label, None, "failed",
-                                              error=message)])  # fmt: skip
+            finish(
+                unit.position,
+                [ItemResult(unit.source, unit.slice_label, None, "failed", error=message)],
+            )
 
     chunks = _chunks(iter(plan.units), chunk_size, make_task)
     in_flight: dict[Any, tuple[list[_Task], bool]] = {}
@@ -1461,9 +1623,20 @@ def run_batch(
         csv_path, jsonl_path = os.path.join(root, RESULTS_CSV), os.path.join(root, RESULTS_JSONL)
         _write_tables(ordered, csv_path, jsonl_path)
         summary = BatchSummary(
-            ordered, root, csv_path, jsonl_path, engine.description, capacity, chunk_size,
-            len(plan), time.perf_counter() - started, compute, retried, engine.restarts, interrupted,
-        )  # fmt: skip
+            ordered,
+            root,
+            csv_path,
+            jsonl_path,
+            engine.description,
+            capacity,
+            chunk_size,
+            len(plan),
+            time.perf_counter() - started,
+            compute,
+            retried,
+            engine.restarts,
+            interrupted,
+        )
         if interrupted:
             logger.warning("batch interrupted: %s", summary)
     return summary
@@ -1509,49 +1682,109 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, fit_arguments: bool 
     ('z:0:50', '21', None)
     """
     parser.add_argument(
-        "inputs", nargs="+", metavar="INPUT",
+        "inputs",
+        nargs="+",
+        metavar="INPUT",
         help="image files, folders of images, point files (.csv, .txt, .npy) or volumes "
-             "(.npy, .vti, .mha, .nii, DICOM folder)",
-    )  # fmt: skip
-    parser.add_argument("-o", "--outdir", required=True, metavar="OUTDIR",
-                        help="output folder: one curve JSON per contour, results.csv, results.jsonl")  # fmt: skip
+        "(.npy, .vti, .mha, .nii, DICOM folder)",
+    )
+    parser.add_argument(
+        "-o",
+        "--outdir",
+        required=True,
+        metavar="OUTDIR",
+        help="output folder: one curve JSON per contour, results.csv, results.jsonl",
+    )
     engine = parser.add_argument_group("batch engine")
-    engine.add_argument("--workers", type=_positive_int, default=None, metavar="N",
-                        help="worker processes (default: one per CPU)")  # fmt: skip
     engine.add_argument(
-        "--scheduler", default=None, metavar="ADDRESS",
+        "--workers",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="worker processes (default: one per CPU)",
+    )
+    engine.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
         help="run on Dask: 'local-dask' starts a LocalCluster for the run, tcp://HOST:PORT "
-             "uses a running cluster (default: a local process pool)",
-    )  # fmt: skip
-    engine.add_argument("--slices", type=_slices_arg, default=None, metavar="AXIS[:START:STOP]",
-                        help="volumes: the slices to fit, e.g. z or z:0:100 (default: every z slice)")  # fmt: skip
-    engine.add_argument("--resume", action="store_true",
-                        help="keep items whose curve file exists and loads; compute the others")  # fmt: skip
+        "uses a running cluster (default: a local process pool)",
+    )
+    engine.add_argument(
+        "--slices",
+        type=_slices_arg,
+        default=None,
+        metavar="AXIS[:START:STOP]",
+        help="volumes: the slices to fit, e.g. z or z:0:100 (default: every z slice)",
+    )
+    engine.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep items whose curve file exists and loads; compute the others",
+    )
     engine.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
-    engine.add_argument("--chunk-size", type=_positive_int, default=None, metavar="N",
-                        help="pictures per task (default: automatic)")  # fmt: skip
-    engine.add_argument("--max-points", type=_positive_int, default=DEFAULT_MAX_POINTS, metavar="N",
-                        help=f"refuse contours with more points (default {DEFAULT_MAX_POINTS})")  # fmt: skip
-    engine.add_argument("--max-pixels", type=_positive_int, default=DEFAULT_MAX_PIXELS, metavar="N",
-                        help=f"refuse larger pictures (default {DEFAULT_MAX_PIXELS})")  # fmt: skip
+    engine.add_argument(
+        "--chunk-size",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="pictures per task (default: automatic)",
+    )
+    engine.add_argument(
+        "--max-points",
+        type=_positive_int,
+        default=DEFAULT_MAX_POINTS,
+        metavar="N",
+        help=f"refuse contours with more points (default {DEFAULT_MAX_POINTS})",
+    )
+    engine.add_argument(
+        "--max-pixels",
+        type=_positive_int,
+        default=DEFAULT_MAX_PIXELS,
+        metavar="N",
+        help=f"refuse larger pictures (default {DEFAULT_MAX_PIXELS})",
+    )
     if fit_arguments:
         fitting = parser.add_argument_group("fitting")
-        fitting.add_argument("--method", choices=METHODS, default=None, help="fit method (default abff)")
-        fitting.add_argument("--order", type=int, choices=(3, 4), default=None,
-                             help="B-spline order: 3 quadratic (default), 4 cubic")  # fmt: skip
-        fitting.add_argument("--size", default=None, metavar="N|MxN|auto",
-                             help="coefficient grid (default 17x17)")  # fmt: skip
+        fitting.add_argument(
+            "--method", choices=METHODS, default=None, help="fit method (default abff)"
+        )
+        fitting.add_argument(
+            "--order",
+            type=int,
+            choices=(3, 4),
+            default=None,
+            help="B-spline order: 3 quadratic (default), 4 cubic",
+        )
+        fitting.add_argument(
+            "--size", default=None, metavar="N|MxN|auto", help="coefficient grid (default 17x17)"
+        )
         fitting.add_argument("--strategy", default=None, help="ABFF calibration strategy by name")
-        fitting.add_argument("--seed", type=int, default=None, help="seed of random choices (default 0)")
-        fitting.add_argument("--tolerance", type=float, default=None,
-                             help="with --size auto: target RMS distance in input units")  # fmt: skip
-        fitting.add_argument("--max-size", type=int, default=None,
-                             help="with --size auto: largest grid side tried")  # fmt: skip
+        fitting.add_argument(
+            "--seed", type=int, default=None, help="seed of random choices (default 0)"
+        )
+        fitting.add_argument(
+            "--tolerance",
+            type=float,
+            default=None,
+            help="with --size auto: target RMS distance in input units",
+        )
+        fitting.add_argument(
+            "--max-size", type=int, default=None, help="with --size auto: largest grid side tried"
+        )
     add_extraction_arguments(parser)
 
 
 def batch_options(args: argparse.Namespace | Mapping[str, Any]) -> dict[str, Any]:
-    """Keyword arguments of :func:`run_batch` (plus ``inputs`` and ``outdir``) from parsed options."""
+    """Keyword arguments of :func:`run_batch`, plus ``inputs`` and ``outdir``, from parsed options.
+
+    Examples
+    --------
+    >>> from abff_vtk.batch import batch_options
+    >>> options = batch_options({"inputs": ["a.png"], "outdir": "out", "seed": 3})
+    >>> options["fit_options"], options["resume"]
+    ({'seed': 3}, False)
+    """
     values = dict(args) if isinstance(args, Mapping) else vars(args)
     fit_opts = {}
     for name in ("method", "order", "size", "strategy", "seed", "tolerance", "max_size"):
@@ -1576,7 +1809,8 @@ def batch_options(args: argparse.Namespace | Mapping[str, Any]) -> dict[str, Any
 def main_batch(args: argparse.Namespace | Mapping[str, Any]) -> int:
     """Run ``abff-vtk batch`` from parsed options; return the exit status.
 
-    Prints the summary (unless ``--quiet``) and the first failures to stderr.
+    Prints the summary (unless ``--quiet``) and the first ten failures (to
+    stderr, even with ``--quiet``).
     Returns 0 when every item is done or skipped, 1 when some item failed,
     2 when the batch could not start (bad options, unreachable scheduler),
     130 when interrupted with Ctrl-C (finished files and the table are kept;
@@ -1590,15 +1824,17 @@ def main_batch(args: argparse.Namespace | Mapping[str, Any]) -> int:
         print(f"abff-vtk batch: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("abff-vtk batch: interrupted; finished outputs are kept, run again with --resume",
-              file=sys.stderr)  # fmt: skip
+        print(
+            "abff-vtk batch: interrupted; finished outputs are kept, run again with --resume",
+            file=sys.stderr,
+        )
         return 130
     if not quiet:
         print(f"abff-vtk batch: {summary}")
-        for row in summary.failures[:10]:
-            where = row.source + (f" slice {row.slice}" if row.slice else "")
-            where += "" if row.contour is None else f" contour {row.contour}"
-            print(f"  failed: {where}: {row.error}", file=sys.stderr)
-        if summary.failed > 10:
-            print(f"  ... and {summary.failed - 10} more (see {summary.table_csv})", file=sys.stderr)
+    for row in summary.failures[:10]:
+        where = row.source + (f" slice {row.slice}" if row.slice else "")
+        where += "" if row.contour is None else f" contour {row.contour}"
+        print(f"  failed: {where}: {row.error}", file=sys.stderr)
+    if summary.failed > 10:
+        print(f"  ... and {summary.failed - 10} more (see {summary.table_csv})", file=sys.stderr)
     return summary.exit_code

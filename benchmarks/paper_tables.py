@@ -154,7 +154,7 @@ def fmt(v: float, digits: int = 4) -> str:
         return "—"
     if v == 0:
         return "0"
-    if abs(v) >= 10 ** digits or abs(v) < 1e-4:
+    if abs(v) >= 10**digits or abs(v) < 1e-4:
         return f"{v:.{digits - 1}e}"
     return f"{v:.{digits}g}"
 
@@ -173,6 +173,23 @@ def table(header, rows) -> str:
 
 def ratio(a: float, b: float) -> float:
     return a / b if (np.isfinite(a) and np.isfinite(b) and b > 0) else math.nan
+
+
+def fr(v: float) -> str:
+    """A ratio with 3 significant digits."""
+    return fmt(v, 3)
+
+
+def leave_one_out(num: dict, den: dict, names) -> tuple[float, float, str]:
+    """Range of the geometric-mean ratio gmean(num)/gmean(den) leaving out one shape,
+    and the shape whose removal moves it most."""
+    full = ratio(gmean([num[n] for n in names]), gmean([den[n] for n in names]))
+    vals = {}
+    for out in names:
+        rest = [n for n in names if n != out]
+        vals[out] = ratio(gmean([num[n] for n in rest]), gmean([den[n] for n in rest]))
+    most = max(vals, key=lambda n: abs(math.log(vals[n] / full)) if vals[n] > 0 and full > 0 else 0)
+    return min(vals.values()), max(vals.values()), most
 
 
 @dataclass
@@ -263,7 +280,7 @@ def table1(fits: FitCache, outdir: Path) -> dict:
         t0 = time.perf_counter()
         G = [fits.get(n, "abff", 3, strategy=strat).G for n in names]
         extra = sum(fits.get(n, "abff", 3, strategy=strat).additional > 0 for n in names)
-        abff[label] = dict(geo=gmean(G), ari=amean(G), branches=extra)
+        abff[label] = dict(geo=gmean(G), ari=amean(G), branches=extra, G=dict(zip(names, G, strict=True)))
         log(f"table1: ABFF {label} on 16 shapes in {time.perf_counter() - t0:.1f} s")
     variants = {}
     for normalize in (False, True):
@@ -274,15 +291,25 @@ def table1(fits: FitCache, outdir: Path) -> dict:
             G = [f.G for f in fs]
             rows.append(
                 dict(
-                    w2=w2, geo=gmean(G), ari=amean(G), cab=sum(f.additional > 0 for f in fs),
-                    uncertified=sum(not f.certified for f in fs), missing=sum(not np.isfinite(g) for g in G),
+                    w2=w2,
+                    geo=gmean(G),
+                    ari=amean(G),
+                    cab=sum(f.additional > 0 for f in fs),
+                    uncertified=sum(not f.certified for f in fs),
+                    missing=sum(not np.isfinite(g) for g in G),
+                    G=dict(zip(names, G, strict=True)),
+                    with_=[n for n, f in zip(names, fs, strict=True) if f.additional],
                 )  # fmt: skip
             )
-            log(f"table1: AF normalize_sums={normalize} w2={fmt_w2(w2)} in {time.perf_counter() - t0:.1f} s")
+            log(
+                f"table1: AF normalize_sums={normalize} w2={fmt_w2(w2)} in {time.perf_counter() - t0:.1f} s"
+            )
         variants[normalize] = rows
 
     paper_cab = [PAPER_T1[w][2] for w in T1_W2]
-    dist = {v: sum(abs(r["cab"] - p) for r, p in zip(rows, paper_cab)) for v, rows in variants.items()}
+    dist = {
+        v: sum(abs(r["cab"] - p) for r, p in zip(rows, paper_cab, strict=True)) for v, rows in variants.items()
+    }
     best = min(dist, key=dist.get)
 
     md = ["# Table 1 analogue: AF's precision against its additional branches\n"]
@@ -300,8 +327,10 @@ def table1(fits: FitCache, outdir: Path) -> dict:
         f"{abff['paper']['branches']} with additional branches. Paper: GAG_ABFF = {PAPER_T1_ABFF}.\n"
     )
     for normalize, rows in variants.items():
-        md.append(f"\n## AF with `normalize_sums={normalize}`"
-                  f" ({'point sums of eq. (5) divided by N' if normalize else 'raw point sums'})\n")
+        md.append(
+            f"\n## AF with `normalize_sums={normalize}`"
+            f" ({'point sums of eq. (5) divided by N' if normalize else 'raw point sums'})\n"
+        )
         header = ["w2", "paper GAG_AF", "GAG_AF geo", "GAG_AF ari", "paper ABFF/AF",
                   "default/AF geo", "default/AF ari", "paper-strat/AF geo", "paper-strat/AF ari",
                   "paper C_AB", "C_AB"]  # fmt: skip
@@ -311,14 +340,24 @@ def table1(fits: FitCache, outdir: Path) -> dict:
             cab = f"{r['cab']}" + (f" ({r['uncertified']} uncertified)" if r["uncertified"] else "")
             body.append([
                 fmt_w2(r["w2"]), fmt(p[0]), fmt(r["geo"]), fmt(r["ari"]), f"{p[1]:.3f}",
-                f"{ratio(abff['default']['geo'], r['geo']):.3f}", f"{ratio(abff['default']['ari'], r['ari']):.3f}",
-                f"{ratio(abff['paper']['geo'], r['geo']):.3f}", f"{ratio(abff['paper']['ari'], r['ari']):.3f}",
+                f"{fr(ratio(abff['default']['geo'], r['geo']))}", f"{fr(ratio(abff['default']['ari'], r['ari']))}",
+                f"{fr(ratio(abff['paper']['geo'], r['geo']))}", f"{fr(ratio(abff['paper']['ari'], r['ari']))}",
                 str(p[2]), cab,
             ])  # fmt: skip
         md.append(table(header, body))
+        md.append(
+            "\nShapes on which AF has additional branches: "
+            + "; ".join(
+                f"w2={fmt_w2(r['w2'])}: {', '.join(r['with_'])}" for r in rows if r["with_"]
+            )
+            + ".\n"
+        )
         if any(r["missing"] for r in rows):
-            md.append("\nSome AF fits had no zero set in the domain; they are left out of the means: "
-                      + ", ".join(f"w2={fmt_w2(r['w2'])}: {r['missing']}" for r in rows if r["missing"]) + ".\n")
+            md.append(
+                "\nSome AF fits had no zero set in the domain; they are left out of the means: "
+                + ", ".join(f"w2={fmt_w2(r['w2'])}: {r['missing']}" for r in rows if r["missing"])
+                + ".\n"
+            )
 
     # findings, computed
     md.append("\n## Findings\n")
@@ -326,36 +365,83 @@ def table1(fits: FitCache, outdir: Path) -> dict:
         f"`normalize_sums={v}`: {[r['cab'] for r in rows]} (sum of |ours - paper| = {dist[v]})"
         for v, rows in variants.items()
     )
-    md.append(f"- C_AB against w2 — paper {paper_cab}; ours {cab_text}. "
-              f"**`normalize_sums={best}` is closer to the paper's trend.**\n")
+    md.append(
+        f"- C_AB against w2 — paper {paper_cab}; ours {cab_text}. "
+        f"**`normalize_sums={best}` is closer to the paper's trend.**\n"
+    )
     for normalize, rows in variants.items():
         r6 = next(r for r in rows if r["w2"] == 1e-6)
         for label in ("default", "paper"):
             g, a = ratio(abff[label]["geo"], r6["geo"]), ratio(abff[label]["ari"], r6["ari"])
-            verdict = ("better than AF(1e-6) in both means" if g < 1 and a < 1 else
-                       "worse than AF(1e-6) in both means" if g >= 1 and a >= 1 else
-                       f"better in the {'geometric' if g < 1 else 'arithmetic'} mean only")
-            md.append(f"- `normalize_sums={normalize}`, ABFF {label}: ABFF/AF(1e-6) = {g:.3f} (geo), "
-                      f"{a:.3f} (ari) — ABFF is {verdict} (paper: 0.705 geo).\n")
-        # where does AF's GAG match ABFF's (default), and how many branches does it have there?
-        first_free = [r for r in rows if r["cab"] == 0]
-        if first_free:
-            r0 = min(first_free, key=lambda r: r["w2"])
-            md.append(f"- `normalize_sums={normalize}`: the smallest w2 with no additional branch on any shape is "
-                      f"{fmt_w2(r0['w2'])}, where ABFF default / AF = {ratio(abff['default']['geo'], r0['geo']):.3f} "
-                      f"(geo), {ratio(abff['default']['ari'], r0['ari']):.3f} (ari)"
-                      f" (paper: 4.4e-5, ratio 0.163).\n")
-        better = [r for r in rows if r["geo"] < abff["default"]["geo"]]
-        if better:
-            rb = max(better, key=lambda r: r["w2"])
-            md.append(f"- `normalize_sums={normalize}`: AF's GAG-geo first drops below ABFF default's at "
-                      f"w2 = {fmt_w2(rb['w2'])}, where C_AB = {rb['cab']} (paper: 1.2e-7 with C_AB = 5).\n")
-        else:
-            md.append(f"- `normalize_sums={normalize}`: AF's GAG-geo never drops below ABFF default's on this w2 range.\n")
+            verdict = (
+                "better than AF(1e-6) in both means"
+                if g < 1 and a < 1
+                else "worse than AF(1e-6) in both means"
+                if g >= 1 and a >= 1
+                else f"better in the {'geometric' if g < 1 else 'arithmetic'} mean only"
+            )
+            lo, hi, most = leave_one_out(abff[label]["G"], r6["G"], names)
+            md.append(
+                f"- `normalize_sums={normalize}`, ABFF {label}: ABFF/AF(1e-6) = {fr(g)} (geo), "
+                f"{fr(a)} (ari) — ABFF is {verdict} (paper: 0.705 geo). Leaving one shape out, "
+                f"the geo ratio ranges {fr(lo)}–{fr(hi)} (most influential shape: {most}).\n"
+            )
+        # the smallest w2 below which AF always has additional branches
+        free = [
+            i
+            for i, r in enumerate(rows)
+            if r["cab"] == 0 and all(q["cab"] > 0 for q in rows[i + 1 :])
+        ]
+        if free:
+            r0 = rows[free[0]]
+            md.append(
+                f"- `normalize_sums={normalize}`: below w2 = {fmt_w2(r0['w2'])} AF always has additional "
+                f"branches; there ABFF default / AF = {fr(ratio(abff['default']['geo'], r0['geo']))} (geo), "
+                f"{fr(ratio(abff['default']['ari'], r0['ari']))} (ari), ABFF paper / AF = "
+                f"{fr(ratio(abff['paper']['geo'], r0['geo']))} (geo), "
+                f"{fr(ratio(abff['paper']['ari'], r0['ari']))} (ari) (paper: 4.4e-5, ratio 0.163).\n"
+            )
+        for label in ("default", "paper"):
+            better = [r for r in rows if r["geo"] < abff[label]["geo"]]
+            if better:
+                rb = max(better, key=lambda r: r["w2"])
+                md.append(
+                    f"- `normalize_sums={normalize}`: AF's GAG-geo first drops below ABFF {label}'s at "
+                    f"w2 = {fmt_w2(rb['w2'])}, where C_AB = {rb['cab']} (paper: 1.2e-7 with C_AB = 5).\n"
+                )
+            else:
+                md.append(
+                    f"- `normalize_sums={normalize}`: AF's GAG-geo never drops below ABFF {label}'s "
+                    "on this w2 range.\n"
+                )
+        stray = [r for r in rows if r["cab"] and r["w2"] >= 1e-5]
+        if stray:
+            md.append(
+                f"- `normalize_sums={normalize}`: additional branches even at large w2: "
+                + "; ".join(f"w2={fmt_w2(r['w2'])}: {', '.join(r['with_'])}" for r in stray)
+                + ".\n"
+            )
+    exact = [n for n in names if abff["default"]["G"][n] < 1e-4]
+    if exact:
+        md.append(
+            f"- The geometric mean is dominated by shapes fitted almost exactly (ABFF default G < 1e-4, "
+            f"i.e. RMS distance < 1e-5 of the unit square): {', '.join(exact)} "
+            f"({', '.join(fmt(abff['default']['G'][n], 2) for n in exact)}). Our shapes are exact "
+            "analytic outlines (circles are nearly representable by the splines; leftcycle has 54 points "
+            "for 289 coefficients), unlike the paper's point sets, so our absolute G are far below the "
+            "paper's and geometric-mean ratios are extreme; read the arithmetic means and the "
+            "per-shape Table 3 as well.\n"
+        )
     for label in ("default", "paper"):
         if abff[label]["branches"]:
-            md.append(f"- **ABFF {label} has additional branches on {abff[label]['branches']} shapes**, "
-                      "contradicting the paper's claim.\n")
+            md.append(
+                f"- **ABFF {label} has additional branches on {abff[label]['branches']} shapes**, "
+                "contradicting the paper's claim.\n"
+            )
+        else:
+            md.append(
+                f"- ABFF {label}: no additional branch on any of the 16 shapes, as the paper claims.\n"
+            )
     md.append("\n![Table 1 plot](table1.png)\n")
     (outdir / "table1.md").write_text("".join(md))
     plot_table1(variants, abff, outdir / "table1.png")
@@ -368,33 +454,44 @@ def plot_table1(variants, abff, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(13, 5), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 6), sharey=True)
     w2 = np.array(T1_W2)
-    for ax, (normalize, rows) in zip(axes, variants.items()):
+    for ax, (normalize, rows) in zip(axes, variants.items(), strict=True):
         ax.loglog(w2, [r["geo"] for r in rows], "o-", color="C0", label="AF GAG (geometric mean)")
-        ax.loglog(w2, [r["ari"] for r in rows], "s--", color="C0", alpha=0.6, label="AF mean (arithmetic)")
+        ax.loglog(
+            w2, [r["ari"] for r in rows], "s--", color="C0", alpha=0.6, label="AF mean (arithmetic)"
+        )
         ax.loglog(w2, [PAPER_T1[w][0] for w in T1_W2], "x:", color="grey", label="paper AF GAG")
         ax.axhline(abff["default"]["geo"], color="C3", label="ABFF default, geometric mean")
-        ax.axhline(abff["default"]["ari"], color="C3", ls="--", alpha=0.6, label="ABFF default, arithmetic")
+        ax.axhline(
+            abff["default"]["ari"], color="C3", ls="--", alpha=0.6, label="ABFF default, arithmetic"
+        )
         ax.axhline(abff["paper"]["geo"], color="C2", label="ABFF paper strategy, geometric")
-        ax.axhline(abff["paper"]["ari"], color="C2", ls="--", alpha=0.6, label="ABFF paper strategy, arithmetic")
+        ax.axhline(
+            abff["paper"]["ari"],
+            color="C2",
+            ls="--",
+            alpha=0.6,
+            label="ABFF paper strategy, arithmetic",
+        )
         ax.axhline(PAPER_T1_ABFF, color="grey", ls="-.", label="paper ABFF GAG")
         ax.set_xlabel("w2")
         ax.set_title(f"AF normalize_sums={normalize}")
         ax.grid(True, which="major", alpha=0.3)
         ax2 = ax.twinx()
         ax2.step(w2, [r["cab"] for r in rows], where="mid", color="C1", lw=2, label="C_AB ours")
-        ax2.step(w2, [PAPER_T1[w][2] for w in T1_W2], where="mid", color="C1", ls=":", label="C_AB paper")
+        ax2.step(
+            w2, [PAPER_T1[w][2] for w in T1_W2], where="mid", color="C1", ls=":", label="C_AB paper"
+        )
         ax2.set_ylim(-0.5, 16.5)
         ax2.set_ylabel("C_AB (shapes with additional branches)", color="C1")
-        if normalize:
-            h1, l1 = ax.get_legend_handles_labels()
-            h2, l2 = ax2.get_legend_handles_labels()
-            ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper left")
+        ax.set_xlim(3e-2, 3e-12)  # w2 decreasing to the right, as in the paper's table
+        h1, l1 = ax.get_legend_handles_labels()
+        h2, l2 = ax2.get_legend_handles_labels()
     axes[0].set_ylabel("G over the 16 shapes (units of 1e-6)")
-    axes[0].invert_xaxis()
     fig.suptitle("Table 1 analogue: K=3, m=n=17, w1=1e-4 (w2 decreasing to the right)")
-    fig.tight_layout()
+    fig.legend(h1 + h2, l1 + l2, fontsize=8, loc="lower center", ncol=5)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -440,8 +537,12 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
 
         md.append("\n### Extra shapes (not in the paper)\n")
         rows = [[n] + [cols[lab][n].cell() for lab in labels] for n in EXTRA_SHAPES]
-        rows.append(["GAG-geo"] + [fmt(gmean([cols[lab][n].G for n in EXTRA_SHAPES])) for lab in labels])
-        rows.append(["mean-ari"] + [fmt(amean([cols[lab][n].G for n in EXTRA_SHAPES])) for lab in labels])
+        rows.append(
+            ["GAG-geo"] + [fmt(gmean([cols[lab][n].G for n in EXTRA_SHAPES])) for lab in labels]
+        )
+        rows.append(
+            ["mean-ari"] + [fmt(amean([cols[lab][n].G for n in EXTRA_SHAPES])) for lab in labels]
+        )
         md.append(table(["shape"] + labels, rows))
 
         # headline ratios
@@ -453,67 +554,186 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
         lines = []
         for lab in ("ABFF default", "ABFF paper"):
             g, a = means[lab]
-            lines.append([lab, "AF 1e-6", f"{ratio(g, af6[0]):.3f}", f"{ratio(a, af6[1]):.3f}",
-                          f"{ratio(pgeo[3], pgeo[1]):.3f}", f"{ratio(pari[3], pari[1]):.3f}"])
-            lines.append([lab, "AF 1e-6 (normalize_sums=True)", f"{ratio(g, af6n_m[0]):.3f}",
-                          f"{ratio(a, af6n_m[1]):.3f}", "", ""])
-            lines.append([lab, "DFF", f"{ratio(g, means['DFF'][0]):.3f}", f"{ratio(a, means['DFF'][1]):.3f}",
-                          f"{ratio(pgeo[3], pgeo[4]):.3e}", f"{ratio(pari[3], pari[4]):.3e}"])
+            lines.append(
+                [
+                    lab,
+                    "AF 1e-6",
+                    f"{fr(ratio(g, af6[0]))}",
+                    f"{fr(ratio(a, af6[1]))}",
+                    f"{fr(ratio(pgeo[3], pgeo[1]))}",
+                    f"{fr(ratio(pari[3], pari[1]))}",
+                ]
+            )
+            lines.append(
+                [
+                    lab,
+                    "AF 1e-6 (normalize_sums=True)",
+                    f"{fr(ratio(g, af6n_m[0]))}",
+                    f"{fr(ratio(a, af6n_m[1]))}",
+                    "",
+                    "",
+                ]
+            )
+            lines.append(
+                [
+                    lab,
+                    "DFF",
+                    f"{fr(ratio(g, means['DFF'][0]))}",
+                    f"{fr(ratio(a, means['DFF'][1]))}",
+                    f"{ratio(pgeo[3], pgeo[4]):.3g}",
+                    f"{ratio(pari[3], pari[4]):.3g}",
+                ]
+            )
         md.append(f"\n### Headline ratios, K = {K} (16 paper shapes)\n")
-        md.append(table(["numerator", "denominator", "ours geo", "ours ari", "paper geo", "paper ari"], lines))
-        md.append("\n(Paper ratios computed from its Table 3 columns, both means; its table prints GAG "
-                  f"{PAPER_T3_GAG[K]} for AF 1e-8, AF 1e-6, AF 1e-4, ABFF, DFF.)\n")
+        md.append(
+            table(
+                ["numerator", "denominator", "ours geo", "ours ari", "paper geo", "paper ari"],
+                lines,
+            )
+        )
+        md.append(
+            "\n(Paper ratios computed from its Table 3 columns, both means; its table prints GAG "
+            f"{PAPER_T3_GAG[K]} for AF 1e-8, AF 1e-6, AF 1e-4, ABFF, DFF.)\n"
+        )
         nbr_n = sum(f.additional > 0 for f in af6n.values())
-        md.append("\nShapes with additional branches: " + ", ".join(f"{lab}: {nbr[lab]}" for lab in labels)
-                  + f", AF 1e-6 normalize_sums=True: {nbr_n}.\n")
+        md.append(
+            "\nShapes with additional branches: "
+            + ", ".join(f"{lab}: {nbr[lab]}" for lab in labels)
+            + f", AF 1e-6 normalize_sums=True: {nbr_n}.\n"
+        )
         wins = sum(cols["ABFF default"][n].G < cols["AF 1e-6"][n].G for n in PAPER_SHAPES)
-        worst = sorted(PAPER_SHAPES, key=lambda n: ratio(cols["ABFF default"][n].G, cols["AF 1e-6"][n].G))[-3:]
-        findings.append(
-            f"- K = {K}: ABFF default / AF(1e-6) = {ratio(means['ABFF default'][0], af6[0]):.3f} (geo), "
-            f"{ratio(means['ABFF default'][1], af6[1]):.3f} (ari); paper {ratio(pgeo[3], pgeo[1]):.3f} (geo), "
-            f"{ratio(pari[3], pari[1]):.3f} (ari). ABFF default beats AF(1e-6) on {wins} of 16 shapes; "
-            f"its worst shapes relative to AF(1e-6): "
-            + ", ".join(f"{n} (x{ratio(cols['ABFF default'][n].G, cols['AF 1e-6'][n].G):.2f})" for n in reversed(worst))
-            + ".\n"
-        )
-        pg, pa = means["ABFF paper"]
-        findings.append(
-            f"- K = {K}: the paper's own strategy gives ABFF/AF(1e-6) = {ratio(pg, af6[0]):.3f} (geo), "
-            f"{ratio(pa, af6[1]):.3f} (ari)"
-            + (" — **worse than AF(1e-6) in the geometric mean, contradicting the paper's headline**"
-               if ratio(pg, af6[0]) >= 1 else "") + ".\n"
-        )
+        paper_wins = sum(pap[n][3] < pap[n][1] for n in PAPER_SHAPES)
+        af6G = {n: cols["AF 1e-6"][n].G for n in PAPER_SHAPES}
+        for lab in ("ABFF default", "ABFF paper"):
+            G = {n: cols[lab][n].G for n in PAPER_SHAPES}
+            g, a = means[lab]
+            w = sum(G[n] < af6G[n] for n in PAPER_SHAPES)
+            top = sorted(PAPER_SHAPES, key=lambda n: ratio(G[n], af6G[n]))[-3:][::-1]
+            lo, hi, most = leave_one_out(G, af6G, PAPER_SHAPES)
+            verdict = (
+                "better than AF(1e-6) in both means"
+                if g < af6[0] and a < af6[1]
+                else "**worse than AF(1e-6) in both means, contradicting the paper**"
+                if g >= af6[0] and a >= af6[1]
+                else "better in the geometric mean only, **worse in the arithmetic mean**"
+                if g < af6[0]
+                else "**worse in the geometric mean (the paper's GAG)**, better in the arithmetic mean"
+            )
+            findings.append(
+                f"- K = {K}, {lab}: ABFF/AF(1e-6) = {fr(ratio(g, af6[0]))} (geo), {fr(ratio(a, af6[1]))} (ari) "
+                f"— {verdict}; paper {fr(ratio(pgeo[3], pgeo[1]))} (geo, from its columns; "
+                f"{fr(PAPER_T3_GAG[K][3] / PAPER_T3_GAG[K][1])} from its printed GAG row), "
+                f"{fr(ratio(pari[3], pari[1]))} (ari). It beats AF(1e-6) on {w} of 16 shapes (paper's ABFF: "
+                f"{paper_wins} of 16); largest ratios to AF(1e-6): "
+                + ", ".join(f"{n} (x{fr(ratio(G[n], af6G[n]))})" for n in top)
+                + f". Leaving one shape out, the geo ratio ranges {fr(lo)}–{fr(hi)} (most influential: {most}).\n"
+            )
         findings.append(
             f"- K = {K}: our DFF is far more precise than the paper's (GAG-geo {fmt(means['DFF'][0])} vs "
             f"{fmt(pgeo[4])}), so ABFF/DFF ratios are not comparable with the paper's in size.\n"
-            if means["DFF"][0] < 0.1 * pgeo[4] else
-            f"- K = {K}: DFF GAG-geo {fmt(means['DFF'][0])} vs the paper's {fmt(pgeo[4])}.\n"
+            if means["DFF"][0] < 0.1 * pgeo[4]
+            else f"- K = {K}: DFF GAG-geo {fmt(means['DFF'][0])} vs the paper's {fmt(pgeo[4])}.\n"
         )
         for lab in ("ABFF default", "ABFF paper", "DFF"):
             bad = [n for n in PAPER_SHAPES + EXTRA_SHAPES if cols[lab][n].additional]
             if bad:
-                findings.append(f"- K = {K}: **{lab} has additional branches on {', '.join(bad)}**.\n")
+                why = []
+                for n in bad:
+                    init = cols[lab][n].report.initial_branches
+                    why.append(
+                        f"{n} (its DFF start already has {init} components)"
+                        if init and init > 1
+                        else n
+                    )
+                findings.append(
+                    f"- K = {K}: **{lab} has additional branches on {', '.join(why)}**"
+                    + (
+                        " — in the paper set, contradicting the paper's claim"
+                        if set(bad) & set(PAPER_SHAPES)
+                        else " (extra shape only)"
+                    )
+                    + ".\n"
+                )
+            else:
+                findings.append(f"- K = {K}: {lab} has no additional branch on any shape.\n")
+        unc = [
+            f"{lab} on {n}"
+            for lab in labels
+            for n in PAPER_SHAPES + EXTRA_SHAPES
+            if not cols[lab][n].certified
+        ]
+        if unc:
+            findings.append(
+                f"- K = {K}: branch count not certified (sampled only) for: {', '.join(unc)}.\n"
+            )
 
         # side-by-side with the paper
         md.append(f"\n### Beside the paper's Table 3, K = {K}\n")
-        md.append("Our shapes are our own parametrisations of the paper's shape names, not its point sets: "
-                  "comparable in kind only. Paper ABFF beside both of our ABFF strategies.\n\n")
-        header = ["shape", "AF 1e-8 paper", "ours", "AF 1e-6 paper", "ours", "AF 1e-4 paper", "ours",
-                  "ABFF paper", "ours (paper strat.)", "ours (default)", "DFF paper", "ours"]
+        md.append(
+            "Our shapes are our own parametrisations of the paper's shape names, not its point sets: "
+            "comparable in kind only. Paper ABFF beside both of our ABFF strategies.\n\n"
+        )
+        header = [
+            "shape",
+            "AF 1e-8 paper",
+            "ours",
+            "AF 1e-6 paper",
+            "ours",
+            "AF 1e-4 paper",
+            "ours",
+            "ABFF paper",
+            "ours (paper strat.)",
+            "ours (default)",
+            "DFF paper",
+            "ours",
+        ]
         rows = []
         for n in PAPER_SHAPES:
             p = pap[n]
-            rows.append([n, fmt(p[0]), cols["AF 1e-8"][n].cell(), fmt(p[1]), cols["AF 1e-6"][n].cell(),
-                         fmt(p[2]), cols["AF 1e-4"][n].cell(), fmt(p[3]), cols["ABFF paper"][n].cell(),
-                         cols["ABFF default"][n].cell(), fmt(p[4]), cols["DFF"][n].cell()])
+            rows.append(
+                [
+                    n,
+                    fmt(p[0]),
+                    cols["AF 1e-8"][n].cell(),
+                    fmt(p[1]),
+                    cols["AF 1e-6"][n].cell(),
+                    fmt(p[2]),
+                    cols["AF 1e-4"][n].cell(),
+                    fmt(p[3]),
+                    cols["ABFF paper"][n].cell(),
+                    cols["ABFF default"][n].cell(),
+                    fmt(p[4]),
+                    cols["DFF"][n].cell(),
+                ]
+            )
         for tag, pm, idx in (("GAG-geo", pgeo, 0), ("mean-ari", pari, 1)):
             m = {lab: means[lab][idx] for lab in labels}
-            rows.append([f"**{tag}**", fmt(pm[0]), fmt(m["AF 1e-8"]), fmt(pm[1]), fmt(m["AF 1e-6"]),
-                         fmt(pm[2]), fmt(m["AF 1e-4"]), fmt(pm[3]), fmt(m["ABFF paper"]),
-                         fmt(m["ABFF default"]), fmt(pm[4]), fmt(m["DFF"])])
+            rows.append(
+                [
+                    f"**{tag}**",
+                    fmt(pm[0]),
+                    fmt(m["AF 1e-8"]),
+                    fmt(pm[1]),
+                    fmt(m["AF 1e-6"]),
+                    fmt(pm[2]),
+                    fmt(m["AF 1e-4"]),
+                    fmt(pm[3]),
+                    fmt(m["ABFF paper"]),
+                    fmt(m["ABFF default"]),
+                    fmt(pm[4]),
+                    fmt(m["DFF"]),
+                ]
+            )
         md.append(table(header, rows))
-        summary[K] = dict(means=means, af6n=af6n_m, nbr=nbr, nbr_af6n=nbr_n, paper_geo=pgeo, paper_ari=pari,
-                          wins=wins)
+        summary[K] = dict(
+            means=means,
+            af6n=af6n_m,
+            nbr=nbr,
+            nbr_af6n=nbr_n,
+            paper_geo=pgeo,
+            paper_ari=pari,
+            wins=wins,
+        )
     md.append("\n## Findings\n")
     md.extend(findings)
     (outdir / "table3.md").write_text("".join(md))
@@ -531,11 +751,17 @@ T2_METHODS = [
 
 
 def fatigue_round(r) -> str:
-    """'after round i' for the first r_{i+1} < 1.25 (the paper's definition)."""
-    for i, v in enumerate(r):
-        if np.isfinite(v) and v < FATIGUE:
-            return f"after {i}" if i else "from the start"
-    return "not within 6"
+    """Fatigue "after round i": i is the last round with r_i >= 1.25, so that every later
+    ratio is below the paper's threshold (on the paper's own Table 2 this agrees with
+    "the first round below 1.25")."""
+    above = [i + 1 for i, v in enumerate(r) if np.isfinite(v) and v >= FATIGUE]
+    if not above:
+        return "from the start"
+    return "not within 6" if above[-1] == len(r) else f"after {above[-1]}"
+
+
+def _means_without(per_shape: np.ndarray, keep) -> str:
+    return ", ".join(f"{amean(per_shape[keep, i]):.2f}" for i in range(per_shape.shape[1]))
 
 
 def table2(fits: FitCache, outdir: Path) -> dict:
@@ -548,8 +774,9 @@ def table2(fits: FitCache, outdir: Path) -> dict:
         "(`track_error=True`); G before round 1 is the DFF fit's G. Per round we give the arithmetic mean of "
         "the per-shape ratios (as the paper) and their geometric mean. A round undone by the topology check "
         "counts as r = 1. *Total* = G_DFF / G after round 6 (geometric mean over shapes); *GAG-6* = "
-        "geometric mean of G after round 6 (units 1e-6). Fatigue = the first round with r_i < 1.25 "
-        "(the paper's threshold).\n"
+        'geometric mean of G after round 6 (units 1e-6). Fatigue "after i": r_i is the last mean ratio '
+        "at or above 1.25 (the paper's threshold); on the paper's own table this is the same as the first "
+        "round below 1.25.\n"
     )
     dff = {n: fits.get(n, "dff", 3).G for n in PAPER_SHAPES}
     out = {}
@@ -571,53 +798,146 @@ def table2(fits: FitCache, outdir: Path) -> dict:
                 rolled += f.report.rolled_back_rounds
                 g6.append(G[6])
             per_shape = np.array(per_shape)
+            imax = np.unravel_index(np.nanargmax(per_shape), per_shape.shape)
+            outlier = (PAPER_SHAPES[imax[0]], int(imax[1]) + 1, float(per_shape[imax]))
             ari = [amean(per_shape[:, i]) for i in range(6)]
             geo = [gmean(per_shape[:, i]) for i in range(6)]
-            total = gmean([dff[n] / g for n, g in zip(PAPER_SHAPES, g6)])
+            total = gmean([dff[n] / g for n, g in zip(PAPER_SHAPES, g6, strict=True)])
             res[method] = dict(ari=ari, geo=geo, total=total, gag6=gmean(g6), ari6=amean(g6),
-                               reverted=reverted, rolled=rolled, decision=decision)  # fmt: skip
+                               reverted=reverted, rolled=rolled, decision=decision, outlier=outlier,
+                               per_shape=per_shape, worse=int(np.sum(per_shape < 1 - 1e-9)))  # fmt: skip
             paper = PAPER_T2.get(method)
-            extra = f"{reverted} rounds undone" + (f", {rolled} rolled back" if rolled else "")
-            rows.append([f"**{method}**", decision, "ours, ari", *[f"{v:.3f}" for v in ari],
-                         fatigue_round(ari), f"{total:.3g}", fmt(gmean(g6)), extra])
-            rows.append(["", "", "ours, geo", *[f"{v:.3f}" for v in geo], fatigue_round(geo), "", "", ""])
+            extra = (
+                f"{reverted} rounds undone"
+                + (f", {rolled} rolled back" if rolled else "")
+                + f"; largest r: {outlier[0]} r{outlier[1]} = {fmt(outlier[2], 3)}"
+                + f"; {res[method]['worse']} of 96 rounds made G worse"
+            )
+            rows.append(
+                [
+                    f"**{method}**",
+                    decision,
+                    "ours, ari",
+                    *[f"{v:.3f}" for v in ari],
+                    fatigue_round(ari),
+                    f"{total:.3g}",
+                    fmt(gmean(g6)),
+                    extra,
+                ]
+            )
+            rows.append(
+                ["", "", "ours, geo", *[f"{v:.3f}" for v in geo], fatigue_round(geo), "", "", ""]
+            )
             if paper:
-                rows.append(["", paper[0], "paper", *[f"{v:.3f}" for v in paper[1]], fatigue_round(paper[1]),
-                             f"{np.prod(paper[1]):.3g}*", "", ""])
-        log(f"table2: {'geometric' if geometric else 'algebraic'} objective in {time.perf_counter() - t0:.1f} s")
-        title = ("Geometric objective (ours: `distance='geometric'`, damping 1e-4, guard)" if geometric
-                 else "Algebraic objective (the paper's)")
+                rows.append(
+                    [
+                        "",
+                        paper[0],
+                        "paper",
+                        *[f"{v:.3f}" for v in paper[1]],
+                        fatigue_round(paper[1]),
+                        f"{np.prod(paper[1]):.3g}*",
+                        "",
+                        "",
+                    ]
+                )
+        log(
+            f"table2: {'geometric' if geometric else 'algebraic'} objective in {time.perf_counter() - t0:.1f} s"
+        )
+        title = (
+            "Geometric objective (ours: `distance='geometric'`, damping 1e-4, guard)"
+            if geometric
+            else "Algebraic objective (the paper's)"
+        )
         md.append(f"\n## {title}\n\n")
-        md.append(table(["method", "decision", "source", "r1", "r2", "r3", "r4", "r5", "r6", "fatigue",
-                         "total", "GAG-6", "notes"], rows))
+        md.append(
+            table(
+                [
+                    "method",
+                    "decision",
+                    "source",
+                    "r1",
+                    "r2",
+                    "r3",
+                    "r4",
+                    "r5",
+                    "r6",
+                    "fatigue",
+                    "total",
+                    "GAG-6",
+                    "notes",
+                ],
+                rows,
+            )
+        )
         out["geometric" if geometric else "algebraic"] = res
-    md.append("\n`*` paper total: product of its mean ratios (an approximation; the paper gives no total).\n")
+    md.append(
+        "\n`*` paper total: product of its mean ratios (an approximation; the paper gives no total).\n"
+    )
 
     # findings
     md.append("\n## Findings\n")
     for obj, res in out.items():
         singles = {m: v for m, v in res.items() if m != "hybrid"}
         best = max(singles, key=lambda m: singles[m]["total"])
+        best_ari = min(singles, key=lambda m: singles[m]["ari6"])
         worst = min(singles, key=lambda m: singles[m]["total"])
         hy = res["hybrid"]
         md.append(
-            f"- {obj} objective: hybrid total improvement x{hy['total']:.3g} (GAG-6 {fmt(hy['gag6'])}); "
-            f"best single method {best} x{singles[best]['total']:.3g}, poorest {worst} "
-            f"x{singles[worst]['total']:.3g} (paper: poorest 1I, best 4IIOO/4IOLR). "
-            + ("The hybrid beats every single method." if hy["total"] > singles[best]["total"] else
-               f"**The hybrid does not beat {best} used alone**, unlike the paper.") + "\n"
+            f"- {obj} objective: hybrid total improvement x{hy['total']:.3g} (GAG-6 {fmt(hy['gag6'])}, "
+            f"mean-ari {fmt(hy['ari6'])}); best single method {best} x{singles[best]['total']:.3g} "
+            f"(GAG-6 {fmt(singles[best]['gag6'])}; lowest mean-ari after 6 rounds: {best_ari} "
+            f"{fmt(singles[best_ari]['ari6'])}), poorest {worst} x{singles[worst]['total']:.3g} "
+            "(paper: poorest 1I, best 4IIOO and 4IOLR). "
+            + (
+                "The hybrid beats every single method in both means."
+                if hy["total"] > singles[best]["total"] and hy["ari6"] < singles[best_ari]["ari6"]
+                else f"**The hybrid does not beat {best if hy['total'] <= singles[best]['total'] else best_ari} "
+                "used alone**, unlike the paper."
+            )
+            + "\n"
         )
         md.append(
-            f"- {obj} objective: fatigue (mean r_i < 1.25) — "
-            + ", ".join(f"{m} {fatigue_round(v['ari'])}" for m, v in res.items())
-            + "; paper: " + ", ".join(f"{m} {fatigue_round(v[1])}" for m, v in PAPER_T2.items()) + ".\n"
+            f"- {obj} objective: fatigue (last round with mean r_i >= 1.25; arithmetic / geometric mean of "
+            "ratios) — "
+            + ", ".join(
+                f"{m} {fatigue_round(v['ari'])} / {fatigue_round(v['geo'])}" for m, v in res.items()
+            )
+            + "; paper (arithmetic): "
+            + ", ".join(f"{m} {fatigue_round(v[1])}" for m, v in PAPER_T2.items())
+            + ".\n"
         )
-        anti = max(singles, key=lambda m: singles[m]["ari"][3])
-        md.append(f"- {obj} objective: the single method with the largest r_4 (most anti-fatigue) is {anti} "
-                  f"({singles[anti]['ari'][3]:.3f}); paper: 1R (1.390).\n")
+        anti = max(singles, key=lambda m: singles[m]["geo"][3])
+        md.append(
+            f"- {obj} objective: the single method with the largest r_4 (most anti-fatigue, geometric mean "
+            f"of ratios) is {anti} ({singles[anti]['geo'][3]:.3f}; arithmetic {singles[anti]['ari'][3]:.3f}); "
+            "paper: 1R (1.390).\n"
+        )
+        names = [v["outlier"][0] for v in res.values()]
+        dom = max(set(names), key=names.count)
+        keep = [i for i, n in enumerate(PAPER_SHAPES) if n != dom]
+        md.append(
+            f"- {obj} objective: the largest single ratio comes from {dom} for {names.count(dom)} of "
+            f"{len(names)} strategies (it dominates the arithmetic means). Without {dom}, mean r_1..r_6: "
+            + "; ".join(
+                f"{m} [{_means_without(v['per_shape'], keep)}]"
+                for m, v in res.items()
+                if m in ("hybrid", best, "1R", "4IIOO")
+            )
+            + ".\n"
+        )
+        worse = {m: v["worse"] for m, v in res.items() if v["worse"]}
+        if worse:
+            md.append(
+                f"- {obj} objective: rounds that made the true G worse (r < 1, out of 96 per strategy): "
+                + ", ".join(f"{m} {w}" for m, w in worse.items())
+                + ". The calibration minimises an algebraic or first-order error, not G itself.\n"
+            )
     a, g = out["algebraic"]["hybrid"], out["geometric"]["hybrid"]
-    md.append(f"- Hybrid after 6 rounds: algebraic GAG-geo {fmt(a['gag6'])} / mean-ari {fmt(a['ari6'])}, "
-              f"geometric GAG-geo {fmt(g['gag6'])} / mean-ari {fmt(g['ari6'])}.\n")
+    md.append(
+        f"- Hybrid after 6 rounds: algebraic GAG-geo {fmt(a['gag6'])} / mean-ari {fmt(a['ari6'])}, "
+        f"geometric GAG-geo {fmt(g['gag6'])} / mean-ari {fmt(g['ari6'])}.\n"
+    )
     md.append("\n![Table 2 plot](table2.png)\n")
     (outdir / "table2.md").write_text("".join(md))
     plot_table2(out, outdir / "table2.png")
@@ -630,25 +950,40 @@ def plot_table2(out, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), sharey=True)
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5), sharey=True, sharex=True)
     rounds = np.arange(1, 7)
     names = [m for m, _ in T2_METHODS] + ["hybrid"]
     colours = {m: f"C{i % 10}" for i, m in enumerate(names)}
-    for ax, (title, data) in zip(axes, (
-        ("paper (algebraic)", {m: v[1] for m, v in PAPER_T2.items()}),
-        ("ours, algebraic objective", {m: v["ari"] for m, v in out["algebraic"].items()}),
-        ("ours, geometric objective", {m: v["ari"] for m, v in out["geometric"].items()}),
-    )):  # fmt: skip
+    panels = [
+        (axes[0, 0], "paper (algebraic), arithmetic mean", {m: v[1] for m, v in PAPER_T2.items()}),
+        (axes[0, 1], "ours, algebraic objective, arithmetic mean", {m: v["ari"] for m, v in out["algebraic"].items()}),
+        (axes[0, 2], "ours, geometric objective, arithmetic mean", {m: v["ari"] for m, v in out["geometric"].items()}),
+        (axes[1, 1], "ours, algebraic objective, geometric mean", {m: v["geo"] for m, v in out["algebraic"].items()}),
+        (axes[1, 2], "ours, geometric objective, geometric mean", {m: v["geo"] for m, v in out["geometric"].items()}),
+    ]  # fmt: skip
+    for ax, title, data in panels:
         for m, r in data.items():
-            ax.semilogy(rounds, r, "o-", color="k" if m == "hybrid" else colours[m],
-                        lw=2.5 if m == "hybrid" else 1.2, label=m)
+            ax.semilogy(
+                rounds,
+                r,
+                "o-",
+                color="k" if m == "hybrid" else colours[m],
+                lw=2.5 if m == "hybrid" else 1.2,
+                label=m,
+            )
         ax.axhline(FATIGUE, color="grey", ls=":", label="fatigue 1.25")
-        ax.set_title(title)
-        ax.set_xlabel("round i")
+        ax.set_title(title, fontsize=10)
         ax.grid(True, alpha=0.3)
-    axes[0].set_ylabel("mean r_i (arithmetic over 16 shapes)")
-    axes[2].legend(fontsize=7, ncol=2)
-    fig.suptitle("Table 2 analogue: calibration fatigue (K=3, m=n=17)")
+    for ax in axes[1]:
+        ax.set_xlabel("round i")
+    axes[0, 0].set_ylabel("mean r_i over the 16 shapes")
+    axes[1, 0].set_ylabel("mean r_i over the 16 shapes")
+    h, lab = axes[0, 1].get_legend_handles_labels()
+    axes[1, 0].axis("off")
+    axes[1, 0].legend(h, lab, ncol=2, loc="center", title="selection method")
+    fig.suptitle(
+        "Table 2 analogue: calibration fatigue, r_i = G before / G after round i (K=3, m=n=17)"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -666,8 +1001,10 @@ def figures(fits: FitCache, outdir: Path) -> dict:
         ("ABFF (default)", "abff", dict(strategy=GEOMETRIC_STRATEGY)),
         ("DFF", "dff", {}),
     ]
-    md = ["# Figures 4-6 analogue\n\nK = 3, m = n = 17, w1 = 1e-4, AF with `normalize_sums=False`. "
-          "Main branch blue, additional branches red, raw points grey. G in units of 1e-6.\n"]
+    md = [
+        "# Figures 4-6 analogue\n\nK = 3, m = n = 17, w1 = 1e-4, AF with `normalize_sums=False`. "
+        "Main branch blue, additional branches red, raw points grey. G in units of 1e-6.\n"
+    ]
     info = {}
     for name in FIG_SHAPES:
         t0 = time.perf_counter()
@@ -677,20 +1014,44 @@ def figures(fits: FitCache, outdir: Path) -> dict:
             f = fits.get(name, meth, 3, **kw)
             pic = draw_fit(f.result.curve, pts, size=380, branches=f.report.branches)
             band = np.full((56, pic.shape[1], 3), 255, np.uint8)
-            cv2.putText(band, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
-            extra = f", +{f.additional} branch{'es' if f.additional > 1 else ''}" if f.additional else ""
+            cv2.putText(
+                band, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA
+            )
+            extra = (
+                f", +{f.additional} branch{'es' if f.additional > 1 else ''}"
+                if f.additional
+                else ""
+            )
             colour = (28, 26, 228) if f.additional else (0, 0, 0)
-            cv2.putText(band, f"G={fmt(f.G, 3)}e-6{extra}", (8, 46), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour,
-                        1, cv2.LINE_AA)
+            cv2.putText(
+                band,
+                f"G={f.G * UNIT:.3g}{extra}",
+                (8, 46),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.5,
+                colour,
+                1,
+                cv2.LINE_AA,
+            )
             pics.append(np.vstack([band, pic]))
             rows.append([label, f.cell(), str(f.report.branches.count), str(f.additional)])
         h = max(p.shape[0] for p in pics)
-        pics = [np.vstack([p, np.full((h - p.shape[0], p.shape[1], 3), 255, np.uint8)]) for p in pics]
+        pics = [
+            np.vstack([p, np.full((h - p.shape[0], p.shape[1], 3), 255, np.uint8)]) for p in pics
+        ]
         sep = np.full((h, 6, 3), 200, np.uint8)
         row = np.hstack(sum(([p, sep] for p in pics), [])[:-1])
         title = np.full((34, row.shape[1], 3), 255, np.uint8)
-        cv2.putText(title, f"{name}: AF, ABFF and DFF (K=3, 17x17)", (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7,
-                    (0, 0, 0), 2, cv2.LINE_AA)
+        cv2.putText(
+            title,
+            f"{name}: AF, ABFF and DFF (K=3, 17x17)",
+            (8, 24),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.7,
+            (0, 0, 0),
+            2,
+            cv2.LINE_AA,
+        )
         out = outdir / f"figures_{name}.png"
         cv2.imwrite(str(out), np.vstack([title, row]))
         md.append(f"\n## {name}\n\n![{name}](figures_{name}.png)\n\n")
@@ -707,10 +1068,20 @@ def figures(fits: FitCache, outdir: Path) -> dict:
 def git_commit() -> str:
     try:
         here = Path(__file__).resolve().parent
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True,
-                              text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "abff_vtk"], cwd=here.parent,
-                               capture_output=True, text=True, timeout=10).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "abff_vtk"],
+            cwd=here.parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
         return head + (" (package modified)" if dirty else "") if head else "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -725,16 +1096,33 @@ def write_index(outdir: Path, argv, timings, t1, t3, t2, total, nfits, fit_secon
         f"{os.cpu_count()} CPUs; Python {platform.python_version()}, numpy {np.__version__}\n"
         f"- abff_vtk {abff_vtk.__version__}, commit {git_commit()}\n"
         f"- run time: {total:.0f} s in total ({nfits} fits, {fit_seconds:.0f} s inside `fit`); "
-        + ", ".join(f"{k} {v:.0f} s" for k, v in timings.items()) + "\n\n"
+        + ", ".join(f"{k} {v:.0f} s" for k, v in timings.items())
+        + "\n\n"
     )
-    md.append("All G in units of 1e-6 on the built-in shapes (unit square, like the paper's); "
-              "GAG-geo = geometric mean over shapes (the paper's GAG), mean-ari = arithmetic mean. "
-              "Our shapes are our own parametrisations of the paper's names: comparable in kind only.\n\n")
+    md.append(
+        "All G in units of 1e-6 on the built-in shapes (unit square, like the paper's); "
+        "GAG-geo = geometric mean over shapes (the paper's GAG), mean-ari = arithmetic mean. "
+        "Our shapes are our own parametrisations of the paper's names: comparable in kind only.\n\n"
+    )
     md.append("| file | content |\n|---|---|\n")
-    files = [("table1.md", "Table 1 analogue: AF's GAG and branch count against w2, ABFF/AF ratios ([plot](table1.png))"),
-             ("table3.md", "Table 3 analogue: per-shape G of AF, ABFF, DFF for K = 3 and 4, beside the paper's"),
-             ("table2.md", "Table 2 analogue: calibration fatigue, algebraic and geometric objectives ([plot](table2.png))"),
-             ("figures.md", "Figs. 4-6 analogue: " + ", ".join(f"[{n}](figures_{n}.png)" for n in FIG_SHAPES))]
+    files = [
+        (
+            "table1.md",
+            "Table 1 analogue: AF's GAG and branch count against w2, ABFF/AF ratios ([plot](table1.png))",
+        ),
+        (
+            "table3.md",
+            "Table 3 analogue: per-shape G of AF, ABFF, DFF for K = 3 and 4, beside the paper's",
+        ),
+        (
+            "table2.md",
+            "Table 2 analogue: calibration fatigue, algebraic and geometric objectives ([plot](table2.png))",
+        ),
+        (
+            "figures.md",
+            "Figs. 4-6 analogue: " + ", ".join(f"[{n}](figures_{n}.png)" for n in FIG_SHAPES),
+        ),
+    ]
     for f, text in files:
         if (outdir / f).exists():
             md.append(f"| [{f}]({f}) | {text} |\n")
@@ -742,40 +1130,58 @@ def write_index(outdir: Path, argv, timings, t1, t3, t2, total, nfits, fit_secon
     if t1:
         for v, rows in t1["variants"].items():
             r6 = next(r for r in rows if r["w2"] == 1e-6)
-            md.append(f"- Table 1, AF `normalize_sums={v}`: C_AB {[r['cab'] for r in rows]} "
-                      f"(paper {[PAPER_T1[w][2] for w in T1_W2]}); ABFF default/AF(1e-6) = "
-                      f"{ratio(t1['abff']['default']['geo'], r6['geo']):.3f} geo, "
-                      f"{ratio(t1['abff']['default']['ari'], r6['ari']):.3f} ari (paper 0.705 geo).\n")
-        md.append(f"- The `normalize_sums={t1['best']}` reading is closer to the paper's C_AB trend.\n")
+            md.append(
+                f"- Table 1, AF `normalize_sums={v}`: C_AB {[r['cab'] for r in rows]} "
+                f"(paper {[PAPER_T1[w][2] for w in T1_W2]}); ABFF default/AF(1e-6) = "
+                f"{fr(ratio(t1['abff']['default']['geo'], r6['geo']))} geo, "
+                f"{fr(ratio(t1['abff']['default']['ari'], r6['ari']))} ari (paper 0.705 geo).\n"
+            )
+        md.append(
+            f"- The `normalize_sums={t1['best']}` reading is closer to the paper's C_AB trend.\n"
+        )
     if t3:
         for K, s in t3.items():
             m = s["means"]
             md.append(
-                f"- Table 3, K = {K}: ABFF default/AF(1e-6) = {ratio(m['ABFF default'][0], m['AF 1e-6'][0]):.3f} geo, "
-                f"{ratio(m['ABFF default'][1], m['AF 1e-6'][1]):.3f} ari (paper "
-                f"{ratio(s['paper_geo'][3], s['paper_geo'][1]):.3f} geo, {ratio(s['paper_ari'][3], s['paper_ari'][1]):.3f} ari); "
-                f"ABFF paper/AF(1e-6) = {ratio(m['ABFF paper'][0], m['AF 1e-6'][0]):.3f} geo, "
-                f"{ratio(m['ABFF paper'][1], m['AF 1e-6'][1]):.3f} ari; "
+                f"- Table 3, K = {K}: ABFF default/AF(1e-6) = {fr(ratio(m['ABFF default'][0], m['AF 1e-6'][0]))} geo, "
+                f"{fr(ratio(m['ABFF default'][1], m['AF 1e-6'][1]))} ari (paper "
+                f"{fr(ratio(s['paper_geo'][3], s['paper_geo'][1]))} geo, {fr(ratio(s['paper_ari'][3], s['paper_ari'][1]))} ari); "
+                f"ABFF paper/AF(1e-6) = {fr(ratio(m['ABFF paper'][0], m['AF 1e-6'][0]))} geo, "
+                f"{fr(ratio(m['ABFF paper'][1], m['AF 1e-6'][1]))} ari; "
                 f"ABFF default/DFF = {ratio(m['ABFF default'][0], m['DFF'][0]):.3g} geo, "
                 f"{ratio(m['ABFF default'][1], m['DFF'][1]):.3g} ari; shapes with additional branches: "
-                + ", ".join(f"{k} {v}" for k, v in s["nbr"].items()) + ".\n"
+                + ", ".join(f"{k} {v}" for k, v in s["nbr"].items())
+                + ".\n"
             )
     if t2:
         for obj, res in t2.items():
             hy = res["hybrid"]
             best = max((k for k in res if k != "hybrid"), key=lambda k: res[k]["total"])
-            md.append(f"- Table 2, {obj} objective: hybrid r = {[round(v, 2) for v in hy['ari']]}, total "
-                      f"x{hy['total']:.3g}; best single method {best} x{res[best]['total']:.3g}.\n")
+            md.append(
+                f"- Table 2, {obj} objective: hybrid r = {[round(v, 2) for v in hy['ari']]}, total "
+                f"x{hy['total']:.3g}; best single method {best} x{res[best]['total']:.3g}.\n"
+            )
     (outdir / "README.md").write_text("".join(md))
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("outdir", type=Path, help="folder for the Markdown tables and PNGs")
-    parser.add_argument("--orders", type=int, nargs="+", default=[3, 4], choices=[3, 4],
-                        help="B-spline orders K of Table 3 (Tables 1, 2 and the figures are K = 3)")
-    parser.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=SECTIONS,
-                        help="what to compute (default: everything)")
+    parser.add_argument(
+        "--orders",
+        type=int,
+        nargs="+",
+        default=[3, 4],
+        choices=[3, 4],
+        help="B-spline orders K of Table 3 (Tables 1, 2 and the figures are K = 3)",
+    )
+    parser.add_argument(
+        "--sections",
+        nargs="+",
+        default=list(SECTIONS),
+        choices=SECTIONS,
+        help="what to compute (default: everything)",
+    )
     args = parser.parse_args(argv)
     argv = sys.argv[1:] if argv is None else list(argv)
     args.outdir.mkdir(parents=True, exist_ok=True)

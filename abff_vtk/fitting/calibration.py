@@ -28,6 +28,9 @@ __all__ = ["RoundReport", "CalibrationResult", "calibrate"]
 
 #: |grad f| below this (normalised frame) is floored in geometric residuals.
 GRADIENT_FLOOR = 1e-2
+_NO_LIMIT = np.iinfo(np.int64).max
+#: Coefficient sets frozen at most per round before the round is undone.
+MAX_FREEZES = 3
 #: Samples per knot interval of the local topology guard.
 GUARD_SAMPLES = 4
 
@@ -196,7 +199,10 @@ def calibrate(
     ``f`` with those at the start; a round that changed them is undone
     (reported with ``reverted=True``), and a whole cycle of undone rounds
     stops the calibration (``stop_reason="topology"``).  With ``certify``, a
-    cycle that fails it is undone and, from then on, every round must pass it.  With
+    cycle that fails it is undone and replayed with every round certified; a
+    round that fails is cut back to its steps before the first that broke the
+    topology, whose coefficients are frozen for the rest of the calibration,
+    and run again (at most ``MAX_FREEZES`` times, then undone).  With
     ``strategy.guard``, every single step is also checked before it is applied:
     the connected components of ``f > 0`` and ``f <= 0`` sampled on the knot
     intervals the step touches (``GUARD_SAMPLES`` per interval) must not change
@@ -220,39 +226,78 @@ def calibrate(
     samples = local_basis(np.linspace(0.0, 1.0, GUARD_SAMPLES + 1), k)
     regions = probe(coef)
     reverted_in_row = 0
-    careful = False  # certify every round once a cycle has failed certification
+    careful = False  # certify every round while replaying a cycle that failed certification
+    frozen = np.zeros(m * n, dtype=np.bool_)  # coefficients whose step broke the topology
+    stop_sel = np.full(16, -1, dtype=np.int64)
     index = 0
     for cycle in range(int(strategy.cycles)):
         cycle_coef, cycle_rounds = coef.copy(), len(rounds)
         for r in range(strategy.rounds):
             t0 = time.perf_counter()
             before = coef.copy()
-            stats = np.zeros(5, dtype=np.int64)
-            engine.calibrate_round(
-                coef, ref_sign, m, n, k,
-                table.px, table.py, table.ux, table.uy, table.fy0, table.fx0,
-                table.by, table.bx, table.dby, table.dbx,
-                f, gx, gy,
-                table.cp_ptr, table.cp_pt, table.cp_a, table.cp_b,
-                table.gvx, table.gvy,
-                SELECTION_METHODS[strategy.selection[r]],
-                strategy.objective[r] == "influenced",
-                geometric,
-                strategy.decision[r] == "modify",
-                strategy.order[r] == "dynamic",
-                strategy.skip == "accepted",
-                float(strategy.damping), GRADIENT_FLOOR, rng, stats,
-                bool(strategy.guard), samples,
-            )  # fmt: skip
-            changed = probe(coef) != regions
-            if certify is not None and (changed or careful):
-                # the sampled probe can be fooled by slivers thinner than its
-                # step: let the certified count decide
-                reverted = not certify(coef.reshape(m, n))
-            else:
-                reverted = changed
-            if reverted:
+            rng_before = rng.copy()
+
+            def run_round(limit: int) -> np.ndarray:
+                stats = np.zeros(5, dtype=np.int64)
+                engine.calibrate_round(
+                    coef, ref_sign, m, n, k,
+                    table.px, table.py, table.ux, table.uy, table.fy0, table.fx0,
+                    table.by, table.bx, table.dby, table.dbx,
+                    f, gx, gy,
+                    table.cp_ptr, table.cp_pt, table.cp_a, table.cp_b,
+                    table.gvx, table.gvy,
+                    SELECTION_METHODS[strategy.selection[r]],
+                    strategy.objective[r] == "influenced",
+                    geometric,
+                    strategy.decision[r] == "modify",
+                    strategy.order[r] == "dynamic",
+                    strategy.skip == "accepted",
+                    float(strategy.damping), GRADIENT_FLOOR, rng, stats,
+                    bool(strategy.guard), samples, limit, frozen, stop_sel,
+                )  # fmt: skip
+                return stats
+
+            def topology_kept() -> bool:
+                changed = probe(coef) != regions
+                if certify is not None and (changed or careful):
+                    # the sampled probe can be fooled by slivers thinner than
+                    # its step: let the certified count decide
+                    return certify(coef.reshape(m, n))
+                return not changed
+
+            def restart() -> None:
+                nonlocal f, gx, gy
                 coef[:] = before
+                rng[:] = rng_before
+                f, gx, gy = table.jet(coef, m, n, k)
+
+            stats = run_round(_NO_LIMIT)
+            reverted = not topology_kept()
+            for _ in range(MAX_FREEZES if strategy.guard else 0):
+                if not reverted:
+                    break
+                # find the first step that broke the topology (bisection over
+                # the number of attempted steps), freeze its coefficients for
+                # the rest of the calibration, and run the round again
+                lo, hi = 0, int(stats[engine.ATTEMPTED])
+                while hi - lo > 1:
+                    mid = (lo + hi) // 2
+                    restart()
+                    run_round(mid)
+                    if topology_kept():
+                        lo = mid
+                    else:
+                        hi = mid
+                restart()
+                stop_sel[:] = -1
+                run_round(lo)
+                frozen[stop_sel[stop_sel >= 0]] = True
+                restart()
+                stats = run_round(_NO_LIMIT)
+                reverted = not topology_kept()
+            if reverted:
+                restart()
+            if reverted:
                 reverted_in_row += 1
             else:
                 reverted_in_row = 0
@@ -280,7 +325,7 @@ def calibrate(
                 stop_reason = "topology"
                 break
         if certify is not None and not careful and not certify(coef.reshape(m, n)):
-            # undo the cycle and replay it certifying every round from now on
+            # undo the cycle and replay it, certifying every round
             coef[:] = cycle_coef
             rounds[cycle_rounds:] = [
                 RoundReport(**{**r.__dict__, "reverted": True}) for r in rounds[cycle_rounds:]
@@ -292,6 +337,7 @@ def calibrate(
             careful = True
             reverted_in_row = 0
             continue
+        careful = False  # the replayed cycle passed round by round: back to cycle checks
         if stop_reason == "topology":
             break
         cycle_error = rounds[-1].first_order_error

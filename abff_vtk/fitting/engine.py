@@ -144,7 +144,7 @@ def calibrate_round(
     cp_ptr, cp_pt, cp_a, cp_b,
     gvx, gvy,
     method, influenced, geometric, modify, dynamic, skip_accepted,
-    damping, floor, rng, stats, guard, samples,
+    damping, floor, rng, stats, guard, samples, max_attempts, frozen, stop_sel,
 ):  # fmt: skip
     npts = px.shape[0]
     per = samples.shape[0] - 1
@@ -224,6 +224,19 @@ def calibrate_round(
         if all_done:
             stats[SKIPPED] += 1
             continue
+        touches_frozen = False
+        for q in range(count):
+            if frozen[sel[q]]:
+                touches_frozen = True
+        if touches_frozen:
+            stats[SKIPPED] += 1
+            continue
+        if stats[ATTEMPTED] >= max_attempts:
+            # report the selection of the step not taken
+            stop_sel[:] = -1
+            for q in range(count):
+                stop_sel[q] = sel[q]
+            break
         stats[ATTEMPTED] += 1
         # the points entering the local objective
         tick += 1

@@ -1,0 +1,513 @@
+"""Tests of abff_vtk.batch: planning, engines, outputs, failures, resume.
+
+The engines are the real ones: a spawned process pool, a forked one (for the
+worker-kill test, whose poisoned ``fit`` must reach the children), and a real
+``dask.distributed.LocalCluster`` (in-process workers, and ``"local-dask"``
+with two worker processes).  Most engine tests fit with ``method="dff"``
+(milliseconds per item); the identity test uses the default ABFF fit, whose
+calibration makes seeded random choices.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import json
+import os
+import pickle
+import re
+import struct
+import sys
+import zlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import abff_vtk.batch as batch
+from abff_vtk import ImplicitBSpline, InputError, fit, geometric_error
+from abff_vtk.batch import (
+    COLUMNS,
+    SliceSelection,
+    add_batch_arguments,
+    main_batch,
+    plan_batch,
+    run_batch,
+    sanitize_name,
+)
+from abff_vtk.extract import Volume, contours_from_file, extract_slice_contours
+
+distributed = pytest.importorskip("distributed")
+
+FAST = {"method": "dff", "size": 9}
+LEVEL = {"level": 0.0}
+REAL_FIT = batch.fit
+
+
+# ------------------------------------------------------------------ inputs
+def blob_volume(slices: int = 6, side: int = 32) -> np.ndarray:
+    """Signed distance-like field whose z slices are three-lobed blobs of varying size."""
+    z, y, x = np.mgrid[0:slices, 0:side, 0:side].astype(float)
+    c = side / 2 - 0.3
+    angle = np.arctan2(y - c, x - c)
+    radius = 6 + 4 * np.sin(np.pi * (z + 1) / (slices + 1)) * (1 + 0.15 * np.cos(3 * angle + z / 3))
+    return (radius - np.hypot(x - c, (y - c) * 1.2)).astype(np.float32)
+
+
+def disc_image(path: Path, radius: float, centre=(20, 21), shape=(40, 42)) -> Path:
+    image = np.zeros(shape, np.uint8)
+    cv2.ellipse(image, centre, (int(radius), int(radius * 0.8)), 15, 0, 360, 255, -1, cv2.LINE_AA)
+    assert cv2.imwrite(str(path), image)
+    return path
+
+
+def circle_csv(path: Path, n: int = 80) -> Path:
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    np.savetxt(
+        path, np.c_[5 + 2 * np.cos(t), -1 + np.sin(t)], delimiter=",", header="x,y", comments=""
+    )
+    return path
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("inputs")
+    np.save(folder / "ct.npy", blob_volume())
+    disc_image(folder / "disc_a.png", 9)
+    disc_image(folder / "disc_b.png", 12)
+    circle_csv(folder / "ring.csv")
+    return folder
+
+
+def curve_files(outdir: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(outdir.glob("*_c*.json"))}
+
+
+def table_rows(outdir: Path) -> list[dict]:
+    with open(outdir / "results.jsonl", encoding="utf-8") as fh:
+        return [json.loads(line) for line in fh]
+
+
+def without_time(rows):
+    return [{k: v for k, v in r.items() if k != "time"} for r in rows]
+
+
+# ------------------------------------------------------------ names, plans
+def test_slice_selection_parsing():
+    assert SliceSelection.parse("z").indices(5) == [0, 1, 2, 3, 4]
+    assert SliceSelection.parse("Y:2:8:3").indices(100) == [2, 5]
+    assert SliceSelection.parse("x:-1").indices(7) == [6]
+    assert SliceSelection.parse("z:::-2").indices(5) == [4, 2, 0]
+    assert SliceSelection.parse("z:3").indices(3) == []
+    for bad in ("w", "z:a", "z:1:2:3:4", "z:0:5:0"):
+        with pytest.raises(InputError):
+            SliceSelection.parse(bad)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.text(max_size=200))
+def test_sanitized_names_stay_in_their_folder(text):
+    name = sanitize_name(text)
+    assert re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9._-]*", name), name
+    assert ".." not in name and len(name) <= 80
+    assert sanitize_name(text) == name
+
+
+def test_long_names_stay_distinct():
+    a, b = "x" * 300 + "a", "x" * 300 + "b"
+    assert sanitize_name(a) != sanitize_name(b)
+    assert max(len(sanitize_name(a)), len(sanitize_name(b))) <= 80
+
+
+def test_outputs_stay_inside_outdir_and_do_not_collide(tmp_path):
+    one, two = tmp_path / "one", tmp_path / "two"
+    one.mkdir()
+    two.mkdir()
+    disc_image(one / "scan.png", 9)
+    disc_image(two / "scan.png", 12)
+    hostile = tmp_path / "..%2f..%2fetc passwd;$(rm -rf ~).png"
+    disc_image(hostile, 10)
+    out = tmp_path / "deep" / "out"
+    summary = run_batch(
+        [one / "scan.png", two / "scan.png", hostile], out, scheduler="serial", fit_options=FAST
+    )
+    assert summary.done == 3 and summary.failed == 0
+    names = [r.output for r in summary.rows]
+    assert len(set(names)) == 3
+    root = os.path.realpath(out)
+    for path in out.rglob("*"):
+        assert os.path.dirname(os.path.realpath(path)) == root
+    assert all(re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9._-]*", n) for n in names)
+    first, second = (ImplicitBSpline.load(out / n) for n in names[:2])
+    assert first.domain != second.domain  # two different discs, two different files
+
+
+def test_plan_kinds_and_order(inputs, tmp_path):
+    (tmp_path / "notes.doc").write_text("not a picture")
+    plan = plan_batch(
+        [inputs, tmp_path / "notes.doc", tmp_path / "missing.png"], slices="z:1:4", outdir=tmp_path
+    )
+    kinds = [(u.kind, u.slice_label) for u in plan.units]
+    assert kinds == [
+        ("npy-volume", "z:1"),
+        ("npy-volume", "z:2"),
+        ("npy-volume", "z:3"),
+        ("image", None),
+        ("image", None),
+        ("points", None),
+        ("error", None),
+        ("error", None),
+    ]
+    assert "not a supported input" in plan.units[6].error
+    assert "does not exist" in plan.units[7].error
+
+
+# --------------------------------------------------- identity of engines
+def test_results_identical_whatever_the_engine(inputs, tmp_path):
+    """Serial, pool x1, pool x2, Dask in-process x2 and 'local-dask' x2: the same bytes."""
+    sources = [inputs / "ct.npy", inputs / "disc_a.png", inputs / "ring.csv"]
+    options = dict(slices="z:1:5", fit_options={"size": 9, "seed": 1}, extraction_options=LEVEL)
+    runs = {
+        "serial": dict(scheduler="serial"),
+        "pool1": dict(workers=1),
+        "pool2": dict(workers=2, chunk_size=1),
+        "local-dask": dict(scheduler="local-dask", workers=2, chunk_size=2),
+    }
+    results = {
+        name: run_batch(sources, tmp_path / name, **kw, **options) for name, kw in runs.items()
+    }
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        with distributed.Client(cluster) as client:
+            results["dask-client"] = run_batch(
+                sources, tmp_path / "dask-client", scheduler=client, chunk_size=1, **options
+            )
+            assert client.status == "running"  # a Client passed in is left open
+    for name, summary in results.items():
+        assert summary.done == 6 and summary.failed == 0, (name, summary.failures)
+    reference = curve_files(tmp_path / "serial")
+    assert len(reference) == 6
+    for name in results:
+        assert curve_files(tmp_path / name) == reference, name
+        assert without_time(table_rows(tmp_path / name)) == without_time(
+            table_rows(tmp_path / "serial")
+        )
+    assert "Dask LocalCluster" in results["local-dask"].engine
+    assert "2 workers" in results["pool2"].engine
+
+    # Oracle: the same slice fitted directly gives the same coefficients and G.
+    contour = extract_slice_contours(Volume(np.load(inputs / "ct.npy")), "z", 3, level=0.0)[0]
+    direct = fit(contour.points, size=9, seed=1)
+    stored = ImplicitBSpline.load(tmp_path / "pool2" / "ct_z0003_c00.json")
+    assert np.array_equal(stored.coefficients, direct.curve.coefficients)
+    row = next(r for r in results["pool2"].rows if r.slice == "z:3")
+    assert row.G == direct.report.error.G and row.points == len(contour.points)
+
+
+# ---------------------------------------------------------------- tables
+def test_results_table_matches_the_curves(inputs, tmp_path):
+    summary = run_batch(
+        [inputs],
+        tmp_path,
+        scheduler="serial",
+        slices="z:0:2",
+        fit_options=FAST,
+        extraction_options=LEVEL,
+    )
+    with open(tmp_path / "results.csv", newline="", encoding="utf-8") as fh:
+        csv_rows = list(csv.DictReader(fh))
+    jsonl = table_rows(tmp_path)
+    assert tuple(csv_rows[0]) == COLUMNS and tuple(jsonl[0]) == COLUMNS
+    assert [r["source"] for r in jsonl] == [str(inputs / "ct.npy")] * 2 + [
+        str(inputs / "disc_a.png"),
+        str(inputs / "disc_b.png"),
+        str(inputs / "ring.csv"),
+    ]
+    assert len(csv_rows) == len(jsonl) == summary.done == 5
+    for row, crow in zip(jsonl, csv_rows, strict=True):
+        curve = ImplicitBSpline.load(tmp_path / row["output"])
+        if row["slice"]:
+            points = extract_slice_contours(
+                Volume(np.load(inputs / "ct.npy")), "z", int(row["slice"][2:]), level=0.0
+            )[0].points
+        elif row["source"].endswith(".png"):
+            points = contours_from_file(row["source"], level=0.0)[0].points
+        else:
+            points = np.loadtxt(row["source"], delimiter=",", skiprows=1)
+        assert row["points"] == len(points)
+        assert row["G"] == pytest.approx(geometric_error(curve, points).G, rel=1e-9)
+        assert float(crow["G"]) == row["G"]  # CSV keeps every bit
+        assert row["status"] == "done" and row["branches"] >= 1
+        assert row["additional_branches"] == row["branches"] - 1
+    assert summary.throughput > 0 and summary.exit_code == 0
+    assert "5 done, 0 failed, 0 skipped" in str(summary)
+
+
+# --------------------------------------------------------------- failures
+def png_header_only(path: Path, width: int, height: int) -> Path:
+    def chunk(kind, data):
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
+    return path
+
+
+def test_failures_are_recorded_and_the_batch_goes_on(inputs, tmp_path):
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "garbage.png").write_bytes(os.urandom(300))
+    cv2.imwrite(str(bad / "empty.png"), np.zeros((20, 20), np.uint8))
+    t = np.linspace(0, 2 * np.pi, 1_000_000, endpoint=False)
+    np.save(bad / "million.npy", np.c_[np.cos(t), np.sin(t)])
+    png_header_only(bad / "huge.png", 10_000, 10_000)
+    np.save(bad / "pickled.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    sources = [
+        bad / "garbage.png",
+        inputs / "disc_a.png",
+        bad / "empty.png",
+        bad / "million.npy",
+        bad / "huge.png",
+        bad / "pickled.npy",
+        tmp_path / "nope.png",
+    ]
+    summary = run_batch(sources, tmp_path / "out", workers=2, fit_options=FAST)
+    status = {Path(r.source).name: (r.status, r.error or "") for r in summary.rows}
+    assert status["disc_a.png"] == ("done", "")
+    assert status["garbage.png"][0] == "failed" and "not an image" in status["garbage.png"][1]
+    assert "constant" in status["empty.png"][1]
+    assert "max_points=100,000" in status["million.npy"][1]
+    assert "max_pixels" in status["huge.png"][1] and "10000 x 10000" in status["huge.png"][1]
+    assert "npy" in status["pickled.npy"][1]
+    assert "does not exist" in status["nope.png"][1]
+    assert summary.failed == 6 and summary.done == 1 and summary.exit_code == 1
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+        "disc_a_c00.json",
+        "results.csv",
+        "results.jsonl",
+    ]
+
+
+def test_no_code_runs_when_loading(tmp_path):
+    marker = tmp_path / "pwned"
+
+    class Exploit:
+        def __reduce__(self):
+            return (Path.write_text, (marker, "code ran"))
+
+    with open(tmp_path / "evil.npy", "wb") as fh:
+        np.lib.format.write_array(fh, np.array([Exploit(), 1], dtype=object), allow_pickle=True)
+    (tmp_path / "evil.csv").write_bytes(pickle.dumps(Exploit()))
+    summary = run_batch(
+        [tmp_path / "evil.npy", tmp_path / "evil.csv"], tmp_path / "out", scheduler="serial"
+    )
+    assert summary.failed == 2
+    assert not marker.exists()
+
+
+def poisoned_exit(points, **options):
+    if "poison" in options["metadata"]["source"]:
+        os._exit(13)
+    return REAL_FIT(points, **options)
+
+
+def poisoned_raise(points, **options):
+    if "poison" in options["metadata"]["source"]:
+        raise RuntimeError("simulated bug inside a worker")
+    return REAL_FIT(points, **options)
+
+
+def poison_folder(folder: Path) -> Path:
+    folder.mkdir()
+    for i in range(8):
+        disc_image(folder / (f"img{i}_poison.png" if i == 5 else f"img{i}.png"), 6 + i)
+    return folder
+
+
+def test_worker_killed_mid_batch_then_resume(tmp_path, monkeypatch):
+    """A worker dies (os._exit) on one input: the batch finishes, records it, resume fixes it."""
+    folder = poison_folder(tmp_path / "in")
+    out = tmp_path / "out"
+    monkeypatch.setattr(batch, "fit", poisoned_exit)  # reaches the children through fork
+    summary = run_batch([folder], out, workers=2, chunk_size=2, mp_context="fork", fit_options=FAST)
+    failed = summary.failures
+    assert [Path(r.source).name for r in failed] == ["img5_poison.png"]
+    assert "worker process died" in failed[0].error
+    assert summary.done == 7 and summary.restarts >= 1 and summary.retried >= 2
+    assert summary.exit_code == 1
+    table = table_rows(out)
+    assert [r["status"] for r in table].count("failed") == 1 and len(table) == 8
+    assert not list(out.glob(".*.tmp"))
+
+    monkeypatch.setattr(batch, "fit", REAL_FIT)
+    again = run_batch([folder], out, workers=2, resume=True, fit_options=FAST)
+    assert (again.done, again.skipped, again.failed) == (1, 7, 0)
+    assert [r.source for r in again.rows if r.status == "done"] == [str(folder / "img5_poison.png")]
+    assert again.exit_code == 0
+    assert {r["status"] for r in table_rows(out)} == {"done", "skipped"}
+    for row in table_rows(out):
+        ImplicitBSpline.load(out / row["output"])
+
+
+def test_raise_inside_a_dask_worker_then_resume(tmp_path, monkeypatch):
+    folder = poison_folder(tmp_path / "in")
+    out = tmp_path / "out"
+    monkeypatch.setattr(batch, "fit", poisoned_raise)  # in-process workers share the module
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp://",
+        dashboard_address=None,
+    ) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://")
+        summary = run_batch([folder], out, scheduler=address, chunk_size=3, fit_options=FAST)
+        assert [(Path(r.source).name, r.error) for r in summary.failures] == [
+            ("img5_poison.png", "RuntimeError: simulated bug inside a worker"),
+        ]
+        assert summary.done == 7 and "tcp://" in summary.engine
+        monkeypatch.setattr(batch, "fit", REAL_FIT)
+        again = run_batch([folder], out, scheduler=address, resume=True, fit_options=FAST)
+    assert (again.done, again.skipped, again.failed) == (1, 7, 0)
+
+
+def test_unreachable_scheduler_is_refused_up_front(tmp_path):
+    with pytest.raises(InputError, match="cannot connect"):
+        run_batch([tmp_path], tmp_path / "out", scheduler="tcp://127.0.0.1:9")
+    with pytest.raises(InputError, match="scheduler must be"):
+        run_batch([tmp_path], tmp_path / "out", scheduler="cluster-please")
+    with pytest.raises(InputError, match="unknown fit option"):
+        run_batch([tmp_path], tmp_path / "out", fit_options={"sizes": 3})
+
+
+# ------------------------------------------------------------------ resume
+def test_resume_keeps_valid_outputs_and_recomputes_the_rest(inputs, tmp_path):
+    options = dict(scheduler="serial", slices="z:0:3", fit_options=FAST, extraction_options=LEVEL)
+    first = run_batch([inputs / "ct.npy", inputs / "disc_b.png"], tmp_path, **options)
+    assert first.done == 4
+    before = curve_files(tmp_path)
+    (tmp_path / "ct_z0001_c00.json").write_text(before["ct_z0001_c00.json"].decode()[:200])
+    (tmp_path / "disc_b_c00.json").unlink()
+    (tmp_path / ".ct_z0002_c00.json.abc123_x.tmp").write_text("half a file")
+    again = run_batch([inputs / "ct.npy", inputs / "disc_b.png"], tmp_path, resume=True, **options)
+    status = {(Path(r.source).name, r.slice): r.status for r in again.rows}
+    assert status == {
+        ("ct.npy", "z:0"): "skipped",
+        ("ct.npy", "z:1"): "done",
+        ("ct.npy", "z:2"): "skipped",
+        ("disc_b.png", None): "done",
+    }
+    assert curve_files(tmp_path) == before  # recomputed bit for bit
+    assert not list(tmp_path.glob(".*.tmp"))
+    skipped = next(r for r in again.rows if r.status == "skipped")
+    original = next(r for r in first.rows if r.item == skipped.item)
+    assert (skipped.G, skipped.points, skipped.branches) == (
+        original.G,
+        original.points,
+        original.branches,
+    )
+
+    # Other fit options: the old curves are not theirs, so everything is recomputed.
+    other = dict(options, fit_options={"method": "dff", "size": 11})
+    changed = run_batch([inputs / "ct.npy", inputs / "disc_b.png"], tmp_path, resume=True, **other)
+    assert (changed.done, changed.skipped) == (4, 0)
+
+
+def test_interrupt_leaves_only_complete_files(inputs, tmp_path, monkeypatch):
+    calls = []
+
+    def interrupted_fit(points, **options):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return REAL_FIT(points, **options)
+
+    monkeypatch.setattr(batch, "fit", interrupted_fit)
+    options = dict(scheduler="serial", slices="z", fit_options=FAST, extraction_options=LEVEL)
+    with pytest.raises(KeyboardInterrupt):
+        run_batch([inputs / "ct.npy"], tmp_path, **options)
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert files == ["ct_z0000_c00.json", "ct_z0001_c00.json", "results.csv", "results.jsonl"]
+    for name in files[:2]:
+        ImplicitBSpline.load(tmp_path / name)
+    assert [r["slice"] for r in table_rows(tmp_path)] == ["z:0", "z:1"]
+    monkeypatch.setattr(batch, "fit", REAL_FIT)
+    done = run_batch([inputs / "ct.npy"], tmp_path, resume=True, **options)
+    assert (done.done, done.skipped, done.failed) == (4, 2, 0)
+
+
+# ------------------------------------------------------ progress and CLI
+class FakeTerminal:
+    def __init__(self):
+        self.text = []
+
+    def isatty(self):
+        return True
+
+    def write(self, text):
+        self.text.append(text)
+
+    def flush(self):
+        pass
+
+
+def test_progress_bar_only_on_a_terminal(inputs, tmp_path, monkeypatch, capsys):
+    options = dict(scheduler="serial", fit_options=FAST)
+    run_batch([inputs / "disc_a.png"], tmp_path / "a", **options)
+    assert capsys.readouterr().err == ""  # pytest's stderr is not a terminal
+    terminal = FakeTerminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    run_batch([inputs / "disc_a.png"], tmp_path / "b", **options)
+    assert "abff-vtk batch" in "".join(terminal.text) and "1/1" in "".join(terminal.text)
+    terminal.text.clear()
+    run_batch([inputs / "disc_a.png"], tmp_path / "c", quiet=True, **options)
+    assert terminal.text == []
+
+
+def test_command_line_exit_status(inputs, tmp_path, capsys):
+    parser = argparse.ArgumentParser(prog="abff-vtk batch")
+    add_batch_arguments(parser)
+    common = ["--scheduler", "serial", "--method", "dff", "--size", "9", "--level", "0"]
+    args = parser.parse_args(
+        [str(inputs / "ct.npy"), "-o", str(tmp_path / "ok"), "--slices", "z:0:6:3", *common]
+    )
+    assert main_batch(args) == 0
+    out = capsys.readouterr().out
+    assert "2 done, 0 failed, 0 skipped" in out and "fits/s" in out
+    assert len(table_rows(tmp_path / "ok")) == 2
+    args = parser.parse_args(
+        [
+            str(inputs / "ct.npy"),
+            str(tmp_path / "missing.png"),
+            "-o",
+            str(tmp_path / "bad"),
+            "--slices",
+            "z:0",
+            "--quiet",
+            *common,
+        ]
+    )
+    assert main_batch(args) == 1
+    captured = capsys.readouterr()
+    assert captured.out == "" and "missing.png" in captured.err
+    args = parser.parse_args([str(inputs), "-o", str(tmp_path / "x"), "--scheduler", "nowhere"])
+    assert main_batch(args) == 2
+    with pytest.raises(SystemExit):
+        parser.parse_args([str(inputs), "-o", "x", "--slices", "q:1"])
+
+
+def test_file_hashes_do_not_depend_on_chunking(inputs, tmp_path):
+    options = dict(scheduler="serial", slices="z", fit_options=FAST, extraction_options=LEVEL)
+    digests = []
+    for size in (1, 4):
+        run_batch([inputs / "ct.npy"], tmp_path / str(size), chunk_size=size, **options)
+        digests.append(hashlib.sha1(b"".join(curve_files(tmp_path / str(size)).values())).digest())
+    assert digests[0] == digests[1]
