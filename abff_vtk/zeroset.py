@@ -24,6 +24,7 @@ is *sampled* otherwise.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from math import comb
 
 import numpy as np
@@ -83,6 +84,7 @@ class ZeroSet:
         return np.concatenate(starts), np.concatenate(ends)
 
 
+@lru_cache(maxsize=32)
 def bernstein_maps(order: int, pieces: int) -> np.ndarray:
     """``W[i, j, q]``: Bernstein coefficient q on sub-interval i of local basis j."""
     deg = order - 1
@@ -236,7 +238,7 @@ def zero_set(
     hx, hy = curve.spacing
     # --- knot-edge crossings, shared by the cells on both sides
     net0 = np.einsum("ap,uab,bq->upq", bernstein_maps(k, 1)[0], blocks[ci, cj], bernstein_maps(k, 1)[0])
-    kv = curve.evaluate_grid(x0 + hx * np.arange(cx + 1), y0 + hy * np.arange(cy + 1)) >= 0
+    kv = (_knot_values(n, k) @ (_knot_values(m, k) @ coef).T).T >= 0  # f at knot vertices
     h_id = np.concatenate([ci * cx + cj, (ci + 1) * cx + cj])
     h_poly = np.concatenate([net0[:, 0, :], net0[:, -1, :]])
     h_u, h_first = np.unique(h_id, return_index=True)
@@ -310,6 +312,21 @@ def zero_set(
     adjacency, labels = _pair_and_join(xy, np.concatenate(all_ranges), np.concatenate(all_axis))
     comps, closed = _walk_components(xy, adjacency, labels)
     return ZeroSet(tuple(comps), tuple(closed), unresolved_total == 0, top_level, unresolved_total)
+
+
+@lru_cache(maxsize=32)
+def _knot_values(count: int, order: int) -> np.ndarray:
+    """``A[v, t] = N_t`` at the ``v``-th knot of the domain (uniform knots)."""
+    intervals = count - order + 1
+    a = np.zeros((intervals + 1, count))
+    a[:intervals, :] = 0.0
+    first = local_basis(0.0, order)
+    last = local_basis(1.0, order)
+    for v in range(intervals):
+        a[v, v : v + order] = first
+    a[intervals, intervals - 1 : intervals - 1 + order] = last
+    a.setflags(write=False)
+    return a
 
 
 def _classify(nets: np.ndarray) -> np.ndarray:

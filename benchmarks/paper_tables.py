@@ -217,7 +217,7 @@ class Fit:
         return bool(self.report.branches is not None and self.report.branches.certified)
 
     def cell(self) -> str:
-        """G with a trailing ``*`` when the fit has additional branches (``?``: count not certified)."""
+        """G, with ``*`` if the fit has additional branches (``?``: count not certified)."""
         mark = "*" if self.additional else ""
         if not self.certified:
             mark += "?"
@@ -228,9 +228,14 @@ def fatigue_strategy(method: str, decision: str, geometric: bool) -> Strategy:
     """One selection method for 6 rounds in one cycle (like the paper's hybrid)."""
     extra = dict(distance="geometric", damping=1e-4, guard=True) if geometric else {}
     return Strategy(
-        selection=(method,) * 6, decision=decision, order="dynamic", objective="influenced",
-        cycles=1, name=f"{method}-{decision}-{'geo' if geometric else 'alg'}", **extra,
-    )  # fmt: skip
+        selection=(method,) * 6,
+        decision=decision,
+        order="dynamic",
+        objective="influenced",
+        cycles=1,
+        name=f"{method}-{decision}-{'geo' if geometric else 'alg'}",
+        **extra,
+    )
 
 
 HYBRID_GEO = PAPER_STRATEGY.with_(distance="geometric", damping=1e-4, guard=True, name="hybrid-geo")
@@ -280,7 +285,9 @@ def table1(fits: FitCache, outdir: Path) -> dict:
         t0 = time.perf_counter()
         G = [fits.get(n, "abff", 3, strategy=strat).G for n in names]
         extra = sum(fits.get(n, "abff", 3, strategy=strat).additional > 0 for n in names)
-        abff[label] = dict(geo=gmean(G), ari=amean(G), branches=extra, G=dict(zip(names, G, strict=True)))
+        abff[label] = dict(
+            geo=gmean(G), ari=amean(G), branches=extra, G=dict(zip(names, G, strict=True))
+        )
         log(f"table1: ABFF {label} on 16 shapes in {time.perf_counter() - t0:.1f} s")
     variants = {}
     for normalize in (False, True):
@@ -299,51 +306,79 @@ def table1(fits: FitCache, outdir: Path) -> dict:
                     missing=sum(not np.isfinite(g) for g in G),
                     G=dict(zip(names, G, strict=True)),
                     with_=[n for n, f in zip(names, fs, strict=True) if f.additional],
-                )  # fmt: skip
+                )
             )
             log(
-                f"table1: AF normalize_sums={normalize} w2={fmt_w2(w2)} in {time.perf_counter() - t0:.1f} s"
+                f"table1: AF normalize_sums={normalize} w2={fmt_w2(w2)} in "
+                f"{time.perf_counter() - t0:.1f} s"
             )
         variants[normalize] = rows
 
     paper_cab = [PAPER_T1[w][2] for w in T1_W2]
     dist = {
-        v: sum(abs(r["cab"] - p) for r, p in zip(rows, paper_cab, strict=True)) for v, rows in variants.items()
+        v: sum(abs(r["cab"] - p) for r, p in zip(rows, paper_cab, strict=True))
+        for v, rows in variants.items()
     }
     best = min(dist, key=dist.get)
 
     md = ["# Table 1 analogue: AF's precision against its additional branches\n"]
     md.append(
-        f"K = 3, m = n = {SIZE[0]}, w1 = {OMEGA1:g}, the 16 built-in paper shapes. G in units of 1e-6. "
-        "GAG-geo is the geometric mean over the shapes (the paper's GAG), GAG-ari the arithmetic mean. "
+        f"K = 3, m = n = {SIZE[0]}, w1 = {OMEGA1:g}, the 16 built-in paper shapes. G in units of "
+        "1e-6. "
+        "GAG-geo is the geometric mean over the shapes (the paper's GAG), GAG-ari the arithmetic "
+        "mean. "
         "Ratios are GAG_ABFF / GAG_AF (below 1: ABFF more precise). C_AB: shapes on which AF has "
-        "additional branches. Our shapes are parametrisations of the paper's by name, not its data: "
+        "additional branches. Our shapes are parametrisations of the paper's by name, not its "
+        "data: "
         "the numbers are comparable in kind only.\n"
     )
     md.append(
-        f"ABFF on the same shapes: **default** (`GEOMETRIC_STRATEGY`) GAG-geo {fmt(abff['default']['geo'])}, "
-        f"GAG-ari {fmt(abff['default']['ari'])}, {abff['default']['branches']} shapes with additional branches; "
-        f"**paper** strategy GAG-geo {fmt(abff['paper']['geo'])}, GAG-ari {fmt(abff['paper']['ari'])}, "
-        f"{abff['paper']['branches']} with additional branches. Paper: GAG_ABFF = {PAPER_T1_ABFF}.\n"
+        "ABFF on the same shapes: **default** (`GEOMETRIC_STRATEGY`) GAG-geo "
+        f"{fmt(abff['default']['geo'])}, "
+        f"GAG-ari {fmt(abff['default']['ari'])}, {abff['default']['branches']} shapes with "
+        "additional branches; "
+        f"**paper** strategy GAG-geo {fmt(abff['paper']['geo'])}, GAG-ari "
+        f"{fmt(abff['paper']['ari'])}, "
+        f"{abff['paper']['branches']} with additional branches. Paper: GAG_ABFF = "
+        f"{PAPER_T1_ABFF}.\n"
     )
     for normalize, rows in variants.items():
         md.append(
             f"\n## AF with `normalize_sums={normalize}`"
             f" ({'point sums of eq. (5) divided by N' if normalize else 'raw point sums'})\n"
         )
-        header = ["w2", "paper GAG_AF", "GAG_AF geo", "GAG_AF ari", "paper ABFF/AF",
-                  "default/AF geo", "default/AF ari", "paper-strat/AF geo", "paper-strat/AF ari",
-                  "paper C_AB", "C_AB"]  # fmt: skip
+        header = [
+            "w2",
+            "paper GAG_AF",
+            "GAG_AF geo",
+            "GAG_AF ari",
+            "paper ABFF/AF",
+            "default/AF geo",
+            "default/AF ari",
+            "paper-strat/AF geo",
+            "paper-strat/AF ari",
+            "paper C_AB",
+            "C_AB",
+        ]
         body = []
         for r in rows:
             p = PAPER_T1[r["w2"]]
             cab = f"{r['cab']}" + (f" ({r['uncertified']} uncertified)" if r["uncertified"] else "")
-            body.append([
-                fmt_w2(r["w2"]), fmt(p[0]), fmt(r["geo"]), fmt(r["ari"]), f"{p[1]:.3f}",
-                f"{fr(ratio(abff['default']['geo'], r['geo']))}", f"{fr(ratio(abff['default']['ari'], r['ari']))}",
-                f"{fr(ratio(abff['paper']['geo'], r['geo']))}", f"{fr(ratio(abff['paper']['ari'], r['ari']))}",
-                str(p[2]), cab,
-            ])  # fmt: skip
+            body.append(
+                [
+                    fmt_w2(r["w2"]),
+                    fmt(p[0]),
+                    fmt(r["geo"]),
+                    fmt(r["ari"]),
+                    f"{p[1]:.3f}",
+                    f"{fr(ratio(abff['default']['geo'], r['geo']))}",
+                    f"{fr(ratio(abff['default']['ari'], r['ari']))}",
+                    f"{fr(ratio(abff['paper']['geo'], r['geo']))}",
+                    f"{fr(ratio(abff['paper']['ari'], r['ari']))}",
+                    str(p[2]),
+                    cab,
+                ]
+            )
         md.append(table(header, body))
         md.append(
             "\nShapes on which AF has additional branches: "
@@ -395,23 +430,29 @@ def table1(fits: FitCache, outdir: Path) -> dict:
         if free:
             r0 = rows[free[0]]
             md.append(
-                f"- `normalize_sums={normalize}`: below w2 = {fmt_w2(r0['w2'])} AF always has additional "
-                f"branches; there ABFF default / AF = {fr(ratio(abff['default']['geo'], r0['geo']))} (geo), "
+                f"- `normalize_sums={normalize}`: below w2 = {fmt_w2(r0['w2'])} AF always has "
+                "additional "
+                "branches; there ABFF default / AF = "
+                f"{fr(ratio(abff['default']['geo'], r0['geo']))} (geo), "
                 f"{fr(ratio(abff['default']['ari'], r0['ari']))} (ari), ABFF paper / AF = "
                 f"{fr(ratio(abff['paper']['geo'], r0['geo']))} (geo), "
-                f"{fr(ratio(abff['paper']['ari'], r0['ari']))} (ari) (paper: 4.4e-5, ratio 0.163).\n"
+                f"{fr(ratio(abff['paper']['ari'], r0['ari']))} (ari) (paper: 4.4e-5, ratio "
+                "0.163).\n"
             )
         for label in ("default", "paper"):
             better = [r for r in rows if r["geo"] < abff[label]["geo"]]
             if better:
                 rb = max(better, key=lambda r: r["w2"])
                 md.append(
-                    f"- `normalize_sums={normalize}`: AF's GAG-geo first drops below ABFF {label}'s at "
-                    f"w2 = {fmt_w2(rb['w2'])}, where C_AB = {rb['cab']} (paper: 1.2e-7 with C_AB = 5).\n"
+                    f"- `normalize_sums={normalize}`: AF's GAG-geo first drops below ABFF "
+                    f"{label}'s at "
+                    f"w2 = {fmt_w2(rb['w2'])}, where C_AB = {rb['cab']} (paper: 1.2e-7 with C_AB "
+                    "= 5).\n"
                 )
             else:
                 md.append(
-                    f"- `normalize_sums={normalize}`: AF's GAG-geo never drops below ABFF {label}'s "
+                    f"- `normalize_sums={normalize}`: AF's GAG-geo never drops below ABFF "
+                    f"{label}'s "
                     "on this w2 range.\n"
                 )
         stray = [r for r in rows if r["cab"] and r["w2"] >= 1e-5]
@@ -424,11 +465,14 @@ def table1(fits: FitCache, outdir: Path) -> dict:
     exact = [n for n in names if abff["default"]["G"][n] < 1e-4]
     if exact:
         md.append(
-            f"- The geometric mean is dominated by shapes fitted almost exactly (ABFF default G < 1e-4, "
+            "- The geometric mean is dominated by shapes fitted almost exactly (ABFF default G < "
+            "1e-4, "
             f"i.e. RMS distance < 1e-5 of the unit square): {', '.join(exact)} "
             f"({', '.join(fmt(abff['default']['G'][n], 2) for n in exact)}). Our shapes are exact "
-            "analytic outlines (circles are nearly representable by the splines; leftcycle has 54 points "
-            "for 289 coefficients), unlike the paper's point sets, so our absolute G are far below the "
+            "analytic outlines (circles are nearly representable by the splines; leftcycle has 54 "
+            "points "
+            "for 289 coefficients), unlike the paper's point sets, so our absolute G are far "
+            "below the "
             "paper's and geometric-mean ratios are extreme; read the arithmetic means and the "
             "per-shape Table 3 as well.\n"
         )
@@ -440,7 +484,8 @@ def table1(fits: FitCache, outdir: Path) -> dict:
             )
         else:
             md.append(
-                f"- ABFF {label}: no additional branch on any of the 16 shapes, as the paper claims.\n"
+                f"- ABFF {label}: no additional branch on any of the 16 shapes, as the paper "
+                "claims.\n"
             )
     md.append("\n![Table 1 plot](table1.png)\n")
     (outdir / "table1.md").write_text("".join(md))
@@ -513,22 +558,30 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
         "Table 1 shows both readings). G = mean squared distance of the raw points to the curve, "
         "units 1e-6. `*`: the fit has additional branches (`?`: branch count not certified). "
         "GAG-geo: geometric mean over the shapes (the paper's GAG); mean-ari: arithmetic mean. "
-        "ABFF default = `GEOMETRIC_STRATEGY` (geometric residuals, guarded, cycles until it stops paying); "
+        "ABFF default = `GEOMETRIC_STRATEGY` (geometric residuals, guarded, cycles until it stops "
+        "paying); "
         "ABFF paper = the paper's 6-round hybrid exactly.\n"
     )
     summary = {}
     findings = []
     for K in orders:
         t0 = time.perf_counter()
-        cols = {label: {n: fits.get(n, meth, K, **kw) for n in PAPER_SHAPES + EXTRA_SHAPES}
-                for label, meth, kw in T3_COLUMNS}  # fmt: skip
+        cols = {
+            label: {n: fits.get(n, meth, K, **kw) for n in PAPER_SHAPES + EXTRA_SHAPES}
+            for label, meth, kw in T3_COLUMNS
+        }
         af6n = {n: fits.get(n, "af", K, w2=1e-6, normalize=True) for n in PAPER_SHAPES}
         log(f"table3: K={K} in {time.perf_counter() - t0:.1f} s")
         labels = [c[0] for c in T3_COLUMNS]
         md.append(f"\n## K = {K}\n\n### The 16 paper shapes\n")
         rows = [[n] + [cols[lab][n].cell() for lab in labels] for n in PAPER_SHAPES]
-        means = {lab: (gmean([cols[lab][n].G for n in PAPER_SHAPES]), amean([cols[lab][n].G for n in PAPER_SHAPES]))
-                 for lab in labels}  # fmt: skip
+        means = {
+            lab: (
+                gmean([cols[lab][n].G for n in PAPER_SHAPES]),
+                amean([cols[lab][n].G for n in PAPER_SHAPES]),
+            )
+            for lab in labels
+        }
         rows.append(["**GAG-geo**"] + [f"**{fmt(means[lab][0])}**" for lab in labels])
         rows.append(["mean-ari"] + [fmt(means[lab][1]) for lab in labels])
         nbr = {lab: sum(cols[lab][n].additional > 0 for n in PAPER_SHAPES) for lab in labels}
@@ -617,19 +670,24 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
                 if g >= af6[0] and a >= af6[1]
                 else "better in the geometric mean only, **worse in the arithmetic mean**"
                 if g < af6[0]
-                else "**worse in the geometric mean (the paper's GAG)**, better in the arithmetic mean"
+                else "**worse in the geometric mean (the paper's GAG)**, "
+                "better in the arithmetic mean"
             )
             findings.append(
-                f"- K = {K}, {lab}: ABFF/AF(1e-6) = {fr(ratio(g, af6[0]))} (geo), {fr(ratio(a, af6[1]))} (ari) "
+                f"- K = {K}, {lab}: ABFF/AF(1e-6) = {fr(ratio(g, af6[0]))} (geo), "
+                f"{fr(ratio(a, af6[1]))} (ari) "
                 f"— {verdict}; paper {fr(ratio(pgeo[3], pgeo[1]))} (geo, from its columns; "
                 f"{fr(PAPER_T3_GAG[K][3] / PAPER_T3_GAG[K][1])} from its printed GAG row), "
-                f"{fr(ratio(pari[3], pari[1]))} (ari). It beats AF(1e-6) on {w} of 16 shapes (paper's ABFF: "
+                f"{fr(ratio(pari[3], pari[1]))} (ari). It beats AF(1e-6) on {w} of 16 shapes "
+                "(paper's ABFF: "
                 f"{paper_wins} of 16); largest ratios to AF(1e-6): "
                 + ", ".join(f"{n} (x{fr(ratio(G[n], af6G[n]))})" for n in top)
-                + f". Leaving one shape out, the geo ratio ranges {fr(lo)}–{fr(hi)} (most influential: {most}).\n"
+                + f". Leaving one shape out, the geo ratio ranges {fr(lo)}–{fr(hi)} (most "
+                f"influential: {most}).\n"
             )
         findings.append(
-            f"- K = {K}: our DFF is far more precise than the paper's (GAG-geo {fmt(means['DFF'][0])} vs "
+            f"- K = {K}: our DFF is far more precise than the paper's (GAG-geo "
+            f"{fmt(means['DFF'][0])} vs "
             f"{fmt(pgeo[4])}), so ABFF/DFF ratios are not comparable with the paper's in size.\n"
             if means["DFF"][0] < 0.1 * pgeo[4]
             else f"- K = {K}: DFF GAG-geo {fmt(means['DFF'][0])} vs the paper's {fmt(pgeo[4])}.\n"
@@ -670,7 +728,8 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
         # side-by-side with the paper
         md.append(f"\n### Beside the paper's Table 3, K = {K}\n")
         md.append(
-            "Our shapes are our own parametrisations of the paper's shape names, not its point sets: "
+            "Our shapes are our own parametrisations of the paper's shape names, not its point "
+            "sets: "
             "comparable in kind only. Paper ABFF beside both of our ABFF strategies.\n\n"
         )
         header = [
@@ -744,10 +803,17 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
 # Table 2 (calibration fatigue)
 # --------------------------------------------------------------------------
 T2_METHODS = [
-    ("1O", "modify"), ("1I", "modify"), ("1H", "modify"), ("1R", "modify"),
-    ("2O", "modify"), ("2I", "modify"),
-    ("2IO", "discard"), ("4IIOO", "discard"), ("4IOLR", "discard"), ("M", "discard"),
-]  # fmt: skip
+    ("1O", "modify"),
+    ("1I", "modify"),
+    ("1H", "modify"),
+    ("1R", "modify"),
+    ("2O", "modify"),
+    ("2I", "modify"),
+    ("2IO", "discard"),
+    ("4IIOO", "discard"),
+    ("4IOLR", "discard"),
+    ("M", "discard"),
+]
 
 
 def fatigue_round(r) -> str:
@@ -760,6 +826,19 @@ def fatigue_round(r) -> str:
     return "not within 6" if above[-1] == len(r) else f"after {above[-1]}"
 
 
+def _hybrid_verdict(hy, geo_best, geo_name, ari_best, ari_name) -> str:
+    """Does the hybrid beat the best single method, in each mean of G after 6 rounds?"""
+    geo_ok = hy["total"] > geo_best["total"]
+    ari_ok = hy["ari6"] < ari_best["ari6"]
+    if geo_ok and ari_ok:
+        return "The hybrid beats every single method in both means, as in the paper."
+    parts = [
+        f"in the geometric mean of G the hybrid {'beats' if geo_ok else '**loses to**'} {geo_name}",
+        f"in the arithmetic mean it {'beats' if ari_ok else '**loses to**'} {ari_name}",
+    ]
+    return "; ".join(parts) + " (the paper: the hybrid is best)."
+
+
 def _means_without(per_shape: np.ndarray, keep) -> str:
     return ", ".join(f"{amean(per_shape[keep, i]):.2f}" for i in range(per_shape.shape[1]))
 
@@ -767,15 +846,24 @@ def _means_without(per_shape: np.ndarray, keep) -> str:
 def table2(fits: FitCache, outdir: Path) -> dict:
     md = ["# Table 2 analogue: calibration fatigue\n"]
     md.append(
-        f"K = 3, m = n = {SIZE[0]}, the 16 paper shapes. Each selection method alone for 6 rounds (one cycle "
-        "of 6 identical rounds, the decision the paper's Table 2 gives it; 2O and 2I are not in the paper's "
-        "table and are run with *modify*), dynamic order, all influenced points, and the paper's hybrid "
-        "(`PAPER_STRATEGY`). r_i = G before round i / G after round i, with G the true geometric error "
-        "(`track_error=True`); G before round 1 is the DFF fit's G. Per round we give the arithmetic mean of "
-        "the per-shape ratios (as the paper) and their geometric mean. A round undone by the topology check "
-        "counts as r = 1. *Total* = G_DFF / G after round 6 (geometric mean over shapes); *GAG-6* = "
-        'geometric mean of G after round 6 (units 1e-6). Fatigue "after i": r_i is the last mean ratio '
-        "at or above 1.25 (the paper's threshold); on the paper's own table this is the same as the first "
+        f"K = 3, m = n = {SIZE[0]}, the 16 paper shapes. Each selection method alone for 6 rounds "
+        "(one cycle "
+        "of 6 identical rounds, the decision the paper's Table 2 gives it; 2O and 2I are not in "
+        "the paper's "
+        "table and are run with *modify*), dynamic order, all influenced points, and the paper's "
+        "hybrid "
+        "(`PAPER_STRATEGY`). r_i = G before round i / G after round i, with G the true geometric "
+        "error "
+        "(`track_error=True`); G before round 1 is the DFF fit's G. Per round we give the "
+        "arithmetic mean of "
+        "the per-shape ratios (as the paper) and their geometric mean. A round undone by the "
+        "topology check "
+        "counts as r = 1. *Total* = G_DFF / G after round 6 (geometric mean over shapes); *GAG-6* "
+        "= "
+        'geometric mean of G after round 6 (units 1e-6). Fatigue "after i": '
+        "r_i is the last mean ratio "
+        "at or above 1.25 (the paper's threshold); on the paper's own table this is the same as "
+        "the first "
         "round below 1.25.\n"
     )
     dff = {n: fits.get(n, "dff", 3).G for n in PAPER_SHAPES}
@@ -803,9 +891,19 @@ def table2(fits: FitCache, outdir: Path) -> dict:
             ari = [amean(per_shape[:, i]) for i in range(6)]
             geo = [gmean(per_shape[:, i]) for i in range(6)]
             total = gmean([dff[n] / g for n, g in zip(PAPER_SHAPES, g6, strict=True)])
-            res[method] = dict(ari=ari, geo=geo, total=total, gag6=gmean(g6), ari6=amean(g6),
-                               reverted=reverted, rolled=rolled, decision=decision, outlier=outlier,
-                               per_shape=per_shape, worse=int(np.sum(per_shape < 1 - 1e-9)))  # fmt: skip
+            res[method] = dict(
+                ari=ari,
+                geo=geo,
+                total=total,
+                gag6=gmean(g6),
+                ari6=amean(g6),
+                reverted=reverted,
+                rolled=rolled,
+                decision=decision,
+                outlier=outlier,
+                per_shape=per_shape,
+                worse=int(np.sum(per_shape < 1 - 1e-9)),
+            )
             paper = PAPER_T2.get(method)
             extra = (
                 f"{reverted} rounds undone"
@@ -842,7 +940,8 @@ def table2(fits: FitCache, outdir: Path) -> dict:
                     ]
                 )
         log(
-            f"table2: {'geometric' if geometric else 'algebraic'} objective in {time.perf_counter() - t0:.1f} s"
+            f"table2: {'geometric' if geometric else 'algebraic'} objective in "
+            f"{time.perf_counter() - t0:.1f} s"
         )
         title = (
             "Geometric objective (ours: `distance='geometric'`, damping 1e-4, guard)"
@@ -872,7 +971,8 @@ def table2(fits: FitCache, outdir: Path) -> dict:
         )
         out["geometric" if geometric else "algebraic"] = res
     md.append(
-        "\n`*` paper total: product of its mean ratios (an approximation; the paper gives no total).\n"
+        "\n`*` paper total: product of its mean ratios (an approximation; the paper gives no "
+        "total).\n"
     )
 
     # findings
@@ -884,21 +984,18 @@ def table2(fits: FitCache, outdir: Path) -> dict:
         worst = min(singles, key=lambda m: singles[m]["total"])
         hy = res["hybrid"]
         md.append(
-            f"- {obj} objective: hybrid total improvement x{hy['total']:.3g} (GAG-6 {fmt(hy['gag6'])}, "
+            f"- {obj} objective: hybrid total improvement x{hy['total']:.3g} (GAG-6 "
+            f"{fmt(hy['gag6'])}, "
             f"mean-ari {fmt(hy['ari6'])}); best single method {best} x{singles[best]['total']:.3g} "
             f"(GAG-6 {fmt(singles[best]['gag6'])}; lowest mean-ari after 6 rounds: {best_ari} "
             f"{fmt(singles[best_ari]['ari6'])}), poorest {worst} x{singles[worst]['total']:.3g} "
             "(paper: poorest 1I, best 4IIOO and 4IOLR). "
-            + (
-                "The hybrid beats every single method in both means."
-                if hy["total"] > singles[best]["total"] and hy["ari6"] < singles[best_ari]["ari6"]
-                else f"**The hybrid does not beat {best if hy['total'] <= singles[best]['total'] else best_ari} "
-                "used alone**, unlike the paper."
-            )
+            + _hybrid_verdict(hy, singles[best], best, singles[best_ari], best_ari)
             + "\n"
         )
         md.append(
-            f"- {obj} objective: fatigue (last round with mean r_i >= 1.25; arithmetic / geometric mean of "
+            f"- {obj} objective: fatigue (last round with mean r_i >= 1.25; arithmetic / "
+            "geometric mean of "
             "ratios) — "
             + ", ".join(
                 f"{m} {fatigue_round(v['ari'])} / {fatigue_round(v['geo'])}" for m, v in res.items()
@@ -909,16 +1006,20 @@ def table2(fits: FitCache, outdir: Path) -> dict:
         )
         anti = max(singles, key=lambda m: singles[m]["geo"][3])
         md.append(
-            f"- {obj} objective: the single method with the largest r_4 (most anti-fatigue, geometric mean "
-            f"of ratios) is {anti} ({singles[anti]['geo'][3]:.3f}; arithmetic {singles[anti]['ari'][3]:.3f}); "
+            f"- {obj} objective: the single method with the largest r_4 (most anti-fatigue, "
+            "geometric mean "
+            f"of ratios) is {anti} ({singles[anti]['geo'][3]:.3f}; arithmetic "
+            f"{singles[anti]['ari'][3]:.3f}); "
             "paper: 1R (1.390).\n"
         )
         names = [v["outlier"][0] for v in res.values()]
         dom = max(set(names), key=names.count)
         keep = [i for i, n in enumerate(PAPER_SHAPES) if n != dom]
         md.append(
-            f"- {obj} objective: the largest single ratio comes from {dom} for {names.count(dom)} of "
-            f"{len(names)} strategies (it dominates the arithmetic means). Without {dom}, mean r_1..r_6: "
+            f"- {obj} objective: the largest single ratio comes from {dom} for {names.count(dom)} "
+            "of "
+            f"{len(names)} strategies (it dominates the arithmetic means). Without {dom}, mean "
+            "r_1..r_6: "
             + "; ".join(
                 f"{m} [{_means_without(v['per_shape'], keep)}]"
                 for m, v in res.items()
@@ -929,7 +1030,8 @@ def table2(fits: FitCache, outdir: Path) -> dict:
         worse = {m: v["worse"] for m, v in res.items() if v["worse"]}
         if worse:
             md.append(
-                f"- {obj} objective: rounds that made the true G worse (r < 1, out of 96 per strategy): "
+                f"- {obj} objective: rounds that made the true G worse (r < 1, out of 96 per "
+                "strategy): "
                 + ", ".join(f"{m} {w}" for m, w in worse.items())
                 + ". The calibration minimises an algebraic or first-order error, not G itself.\n"
             )
@@ -956,11 +1058,27 @@ def plot_table2(out, path: Path) -> None:
     colours = {m: f"C{i % 10}" for i, m in enumerate(names)}
     panels = [
         (axes[0, 0], "paper (algebraic), arithmetic mean", {m: v[1] for m, v in PAPER_T2.items()}),
-        (axes[0, 1], "ours, algebraic objective, arithmetic mean", {m: v["ari"] for m, v in out["algebraic"].items()}),
-        (axes[0, 2], "ours, geometric objective, arithmetic mean", {m: v["ari"] for m, v in out["geometric"].items()}),
-        (axes[1, 1], "ours, algebraic objective, geometric mean", {m: v["geo"] for m, v in out["algebraic"].items()}),
-        (axes[1, 2], "ours, geometric objective, geometric mean", {m: v["geo"] for m, v in out["geometric"].items()}),
-    ]  # fmt: skip
+        (
+            axes[0, 1],
+            "ours, algebraic objective, arithmetic mean",
+            {m: v["ari"] for m, v in out["algebraic"].items()},
+        ),
+        (
+            axes[0, 2],
+            "ours, geometric objective, arithmetic mean",
+            {m: v["ari"] for m, v in out["geometric"].items()},
+        ),
+        (
+            axes[1, 1],
+            "ours, algebraic objective, geometric mean",
+            {m: v["geo"] for m, v in out["algebraic"].items()},
+        ),
+        (
+            axes[1, 2],
+            "ours, geometric objective, geometric mean",
+            {m: v["geo"] for m, v in out["geometric"].items()},
+        ),
+    ]
     for ax, title, data in panels:
         for m, r in data.items():
             ax.semilogy(
@@ -1066,25 +1184,20 @@ def figures(fits: FitCache, outdir: Path) -> dict:
 # Index
 # --------------------------------------------------------------------------
 def git_commit() -> str:
+    """Short commit of the checkout, and the package files with uncommitted changes."""
+    root = Path(__file__).resolve().parent.parent
     try:
-        here = Path(__file__).resolve().parent
-        head = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=here,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        ).stdout.strip()
+        run = dict(cwd=root, capture_output=True, text=True, timeout=10)
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], **run).stdout.strip()
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--", "abff_vtk"],
-            cwd=here.parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        ).stdout.strip()
-        return head + (" (package modified)" if dirty else "") if head else "unknown"
+            ["git", "status", "--porcelain", "--", "abff_vtk"], **run
+        ).stdout.split()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
+    if not head:
+        return "unknown"
+    changed = [f for f in dirty if f.startswith("abff_vtk/")]
+    return head + (f" with uncommitted changes to {', '.join(changed)}" if changed else "")
 
 
 def write_index(outdir: Path, argv, timings, t1, t3, t2, total, nfits, fit_seconds) -> None:
@@ -1108,7 +1221,8 @@ def write_index(outdir: Path, argv, timings, t1, t3, t2, total, nfits, fit_secon
     files = [
         (
             "table1.md",
-            "Table 1 analogue: AF's GAG and branch count against w2, ABFF/AF ratios ([plot](table1.png))",
+            "Table 1 analogue: AF's GAG and branch count against w2, ABFF/AF ratios "
+            "([plot](table1.png))",
         ),
         (
             "table3.md",
@@ -1116,7 +1230,8 @@ def write_index(outdir: Path, argv, timings, t1, t3, t2, total, nfits, fit_secon
         ),
         (
             "table2.md",
-            "Table 2 analogue: calibration fatigue, algebraic and geometric objectives ([plot](table2.png))",
+            "Table 2 analogue: calibration fatigue, algebraic and geometric objectives "
+            "([plot](table2.png))",
         ),
         (
             "figures.md",
@@ -1143,15 +1258,16 @@ def write_index(outdir: Path, argv, timings, t1, t3, t2, total, nfits, fit_secon
         for K, s in t3.items():
             m = s["means"]
             md.append(
-                f"- Table 3, K = {K}: ABFF default/AF(1e-6) = {fr(ratio(m['ABFF default'][0], m['AF 1e-6'][0]))} geo, "
+                f"- Table 3, K = {K}: ABFF default/AF(1e-6) = "
+                f"{fr(ratio(m['ABFF default'][0], m['AF 1e-6'][0]))} geo, "
                 f"{fr(ratio(m['ABFF default'][1], m['AF 1e-6'][1]))} ari (paper "
-                f"{fr(ratio(s['paper_geo'][3], s['paper_geo'][1]))} geo, {fr(ratio(s['paper_ari'][3], s['paper_ari'][1]))} ari); "
+                f"{fr(ratio(s['paper_geo'][3], s['paper_geo'][1]))} geo, "
+                f"{fr(ratio(s['paper_ari'][3], s['paper_ari'][1]))} ari); "
                 f"ABFF paper/AF(1e-6) = {fr(ratio(m['ABFF paper'][0], m['AF 1e-6'][0]))} geo, "
                 f"{fr(ratio(m['ABFF paper'][1], m['AF 1e-6'][1]))} ari; "
                 f"ABFF default/DFF = {ratio(m['ABFF default'][0], m['DFF'][0]):.3g} geo, "
-                f"{ratio(m['ABFF default'][1], m['DFF'][1]):.3g} ari; shapes with additional branches: "
-                + ", ".join(f"{k} {v}" for k, v in s["nbr"].items())
-                + ".\n"
+                f"{ratio(m['ABFF default'][1], m['DFF'][1]):.3g} ari; shapes with additional "
+                "branches: " + ", ".join(f"{k} {v}" for k, v in s["nbr"].items()) + ".\n"
             )
     if t2:
         for obj, res in t2.items():

@@ -113,6 +113,9 @@ class _PointTable:
         return f, gx, gy
 
 
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
 class _SignRegions:
     """Cheap topology probe: connected regions of f > 0 and f < 0 on a sampled grid.
 
@@ -138,7 +141,9 @@ class _SignRegions:
 
     def __call__(self, coef: np.ndarray) -> tuple[int, int]:
         grid = np.asarray(self.ay @ (self.ax @ coef.reshape(self.shape).T).T)
-        return ndimage.label(grid > 0)[1], ndimage.label(grid <= 0)[1]
+        # 8-connected f > 0 against 4-connected f <= 0: the dual pair of digital
+        # topology, so a curve passing between diagonal nodes does not flicker
+        return ndimage.label(grid > 0, _EIGHT)[1], ndimage.label(grid <= 0)[1]
 
 
 def _errors(f, gx, gy) -> tuple[float, float]:

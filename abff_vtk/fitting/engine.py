@@ -24,6 +24,32 @@ def _key(f, gx, gy, geometric, floor):
     return abs(f)
 
 
+#: Step halvings tried before a geometric step that does not help is dropped.
+BACKTRACKS = 4
+
+
+@njit(cache=True)
+def _local_objective(union, npt, sel, count, delta, fval, gxv, gyv, fy0, fx0, by, bx, dby, dbx,
+                     n, order, floor):  # fmt: skip
+    """Sum of squared first-order distances of the points after the step ``delta``."""
+    total = 0.0
+    for r in range(npt):
+        p = union[r]
+        f, gx, gy = fval[p], gxv[p], gyv[p]
+        for q in range(count):
+            j = sel[q]
+            a = j // n - fy0[p]
+            b = j % n - fx0[p]
+            if a < 0 or a >= order or b < 0 or b >= order:
+                continue
+            f += delta[q] * by[p, a] * bx[p, b]
+            gx += delta[q] * by[p, a] * dbx[p, b]
+            gy += delta[q] * dby[p, a] * bx[p, b]
+        g = max(np.sqrt(gx * gx + gy * gy), floor)
+        total += (f / g) ** 2
+    return total
+
+
 # ------------------------------------------------------------ indexed max-heap
 @njit(cache=True)
 def _sift_up(heap, pos, keys, i):
@@ -124,7 +150,10 @@ def _patch_components(coef, m, n, order, iy0, iy1, ix0, ix1, samples, values, st
             top -= 1
             cell = stack[top]
             r, c = cell // nx, cell % nx
-            for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            # 8-connected f > 0, 4-connected f <= 0 (the dual pair)
+            for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+                if not positive and dr != 0 and dc != 0:
+                    continue
                 rr, cc = r + dr, c + dc
                 if rr < 0 or rr >= ny or cc < 0 or cc >= nx:
                     continue
@@ -285,7 +314,22 @@ def calibrate_round(
                 normal[q1, q2] = acc
                 normal[q2, q1] = acc
             normal[q1, q1] += damping
-        if not _cholesky_solve(normal, rhs, count):
+        solved = _cholesky_solve(normal, rhs, count)
+        if solved and geometric:
+            # f / |grad f| is not linear in the coefficients: backtrack until the
+            # step lowers the local objective, else drop it
+            before_obj = 0.0
+            for r in range(npt):
+                before_obj += res[r] * res[r]
+            solved = False
+            for _ in range(BACKTRACKS):
+                if _local_objective(union, npt, sel, count, rhs, fval, gxv, gyv, fy0, fx0,
+                                    by, bx, dby, dbx, n, order, floor) < before_obj:  # fmt: skip
+                    solved = True
+                    break
+                for q in range(count):
+                    rhs[q] *= 0.5
+        if not solved:
             stats[DISCARDED] += 1
             if not skip_accepted:
                 for q in range(count):
