@@ -833,7 +833,7 @@ def _hybrid_verdict(hy, geo_best, geo_name, ari_best, ari_name) -> str:
     if geo_ok and ari_ok:
         return "The hybrid beats every single method in both means, as in the paper."
     parts = [
-        f"in the geometric mean of G the hybrid {'beats' if geo_ok else '**loses to**'} {geo_name}",
+        f"In the geometric mean of G the hybrid {'beats' if geo_ok else '**loses to**'} {geo_name}",
         f"in the arithmetic mean it {'beats' if ari_ok else '**loses to**'} {ari_name}",
     ]
     return "; ".join(parts) + " (the paper: the hybrid is best)."
@@ -1052,7 +1052,7 @@ def plot_table2(out, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5), sharey=True, sharex=True)
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5), sharey="row", sharex=True)
     rounds = np.arange(1, 7)
     names = [m for m, _ in T2_METHODS] + ["hybrid"]
     colours = {m: f"C{i % 10}" for i, m in enumerate(names)}
@@ -1095,7 +1095,8 @@ def plot_table2(out, path: Path) -> None:
     for ax in axes[1]:
         ax.set_xlabel("round i")
     axes[0, 0].set_ylabel("mean r_i over the 16 shapes")
-    axes[1, 0].set_ylabel("mean r_i over the 16 shapes")
+    axes[1, 1].set_ylabel("mean r_i over the 16 shapes")
+    axes[1, 1].tick_params(labelleft=True)
     h, lab = axes[0, 1].get_legend_handles_labels()
     axes[1, 0].axis("off")
     axes[1, 0].legend(h, lab, ncol=2, loc="center", title="selection method")
@@ -1241,6 +1242,14 @@ def write_index(outdir: Path, argv, timings, t1, t3, t2, total, nfits, fit_secon
     for f, text in files:
         if (outdir / f).exists():
             md.append(f"| [{f}]({f}) | {text} |\n")
+    ours = {f for f, _ in files} | {"README.md"}
+    others = sorted(f.name for f in outdir.glob("*.md") if f.name not in ours)
+    if others:
+        md.append(
+            "\nOther results in this folder (not written by this script): "
+            + ", ".join(f"[{f}]({f})" for f in others)
+            + ".\n"
+        )
     md.append("\n## Headlines\n\n")
     if t1:
         for v, rows in t1["variants"].items():

@@ -25,7 +25,8 @@ def reference_af(contours, holes, layout, basis, *, omega1, omega2, normalize):
     k = layout.order
     kx, ky = layout.knots_x, layout.knots_y
     pts = np.concatenate(contours)
-    normals = np.concatenate([reference_normals(c, h) for c, h in zip(contours, holes)])
+    pairs = zip(contours, holes, strict=True)
+    normals = np.concatenate([reference_normals(c, h) for c, h in pairs])
 
     def tensor(vy, vx):
         return np.einsum("ps,pt->pst", vy, vx).reshape(len(vy), m * n)
@@ -41,8 +42,9 @@ def reference_af(contours, holes, layout, basis, *, omega1, omega2, normalize):
 
     def nodes(knots, count):
         edges = knots[k - 1 : count + 1]
-        q = np.concatenate([0.5 * (a + b) + 0.5 * (b - a) * g for a, b in zip(edges[:-1], edges[1:])])
-        qw = np.concatenate([0.5 * (b - a) * w for a, b in zip(edges[:-1], edges[1:])])
+        lo, hi = edges[:-1], edges[1:]
+        q = np.concatenate([0.5 * (a + b) + 0.5 * (b - a) * g for a, b in zip(lo, hi, strict=True)])
+        qw = np.concatenate([0.5 * (b - a) * w for a, b in zip(lo, hi, strict=True)])
         return q, qw
 
     qx, wx = nodes(kx, n)
@@ -142,8 +144,9 @@ def test_af_weights_refer_to_the_normalised_frame(make_circle):
     base = fit(pts, method="af", omega2=1e-5, measure=True)
     moved = fit(pts * 250.0 + [40.0, -7.0], method="af", omega2=1e-5, measure=True)
     assert moved.report.error.G == pytest.approx(base.report.error.G * 250.0**2, rel=1e-6)
-    np.testing.assert_allclose(moved.curve.coefficients, base.curve.coefficients * 250.0,
-                               rtol=1e-8, atol=1e-10 * np.max(np.abs(moved.curve.coefficients)))  # fmt: skip
+    coef = moved.curve.coefficients
+    np.testing.assert_allclose(coef, base.curve.coefficients * 250.0,
+                               rtol=1e-8, atol=1e-10 * np.max(np.abs(coef)))  # fmt: skip
 
 
 def test_smaller_smoothing_fits_closer(make_circle):

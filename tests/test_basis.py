@@ -136,8 +136,9 @@ def test_gram_matrix_against_quadrature(order, derivative, scipy_basis):
     # independent quadrature: 12-point Gauss-Legendre on each knot interval, SciPy basis
     nodes, weights = np.polynomial.legendre.leggauss(12)
     edges = knots[order - 1 : 9]
-    x = np.concatenate([0.5 * (a + b) + 0.5 * (b - a) * nodes for a, b in zip(edges[:-1], edges[1:])])
-    w = np.concatenate([0.5 * (b - a) * weights for a, b in zip(edges[:-1], edges[1:])])
+    pieces = list(zip(edges[:-1], edges[1:], strict=True))
+    x = np.concatenate([0.5 * (a + b) + 0.5 * (b - a) * nodes for a, b in pieces])
+    w = np.concatenate([0.5 * (b - a) * weights for a, b in pieces])
     values = scipy_basis(x, knots, order, derivative)
     expected = (values * w[:, None]).T @ values
     gram = gram_matrix(knots, order, derivative)

@@ -70,7 +70,8 @@ def test_discard_never_flips_a_sign(strategy, starts):
         reference = np.sign(coef)
         for i, snap in enumerate(result.snapshots + (result.coefficients,)):
             flipped = np.argwhere(snap * reference < 0)
-            assert flipped.size == 0, f"{name} K={order} snapshot {i}: flipped {flipped[:5].tolist()}"
+            where = f"{name} K={order} snapshot {i}: flipped {flipped[:5].tolist()}"
+            assert flipped.size == 0, where
         if all(d == "discard" for d in strat.decision):
             assert all(r.modified == 0 for r in result.rounds)
         discarded += sum(r.discarded for r in result.rounds)
@@ -105,7 +106,7 @@ def geometric_runs(starts):
 
 
 def check_reports(strategy, starts, results):
-    for (name, order), (coef, layout, pts) in starts.items():
+    for (name, order), (coef, _layout, pts) in starts.items():
         result = results[name, order]
         assert len(result.rounds) == len(result.snapshots) >= 1
         for i, r in enumerate(result.rounds):
@@ -143,7 +144,7 @@ def test_round_errors_are_those_of_the_snapshots(starts):
 
     coef, layout, pts = starts["xinzang", 3]
     result = calibrate(coef, layout, pts, PAPER_STRATEGY)
-    for r, snap in zip(result.rounds, result.snapshots):
+    for r, snap in zip(result.rounds, result.snapshots, strict=True):
         curve = ImplicitBSpline(layout.order, layout.knots_x, layout.knots_y, snap)
         f = curve(pts)
         g = np.maximum(np.hypot(*curve.gradient(pts).T), 1e-2)
@@ -163,7 +164,7 @@ def test_calibration_improves_on_the_start(starts, geometric_runs):
     for (name, order), (coef, layout, pts) in starts.items():
         result = geometric_runs[name, order]
 
-        def error(c):
+        def error(c, layout=layout, pts=pts):
             curve = ImplicitBSpline(layout.order, layout.knots_x, layout.knots_y, c)
             f = curve(pts)
             return np.mean((f / np.maximum(np.hypot(*curve.gradient(pts).T), 1e-2)) ** 2)
@@ -177,10 +178,10 @@ def test_1r_is_reproducible_with_a_seed(starts):
     a = calibrate(coef, layout, pts, strat, seed=1)
     b = calibrate(coef, layout, pts, strat, seed=1)
     c = calibrate(coef, layout, pts, strat, seed=0)
-    for sa, sb in zip(a.snapshots, b.snapshots):
+    for sa, sb in zip(a.snapshots, b.snapshots, strict=True):
         np.testing.assert_array_equal(sa, sb)
     assert [r.accepted for r in a.rounds] == [r.accepted for r in b.rounds]
-    assert any(not np.array_equal(sa, sc) for sa, sc in zip(a.snapshots, c.snapshots))
+    assert any(not np.array_equal(sa, sc) for sa, sc in zip(a.snapshots, c.snapshots, strict=False))
     # a strategy without random choices does not depend on the seed
     det = Strategy(selection=("4IOLR", "1H"))
     np.testing.assert_array_equal(
@@ -246,7 +247,8 @@ def test_one_one_step_is_equation_8(rng, scipy_basis):
     expected = coef.copy()
     expected[3, 3] -= f[first] / (by[first, 3] * bx[first, 3])  # eq. (8)
     for order in ("dynamic", "static"):
-        result = calibrate(coef, layout, pts, Strategy(selection=("1H",), objective="point", order=order))
+        strat = Strategy(selection=("1H",), objective="point", order=order)
+        result = calibrate(coef, layout, pts, strat)
         assert result.rounds[0].attempted == 1
         np.testing.assert_allclose(result.snapshots[0], expected, rtol=0, atol=1e-14)
         _, _, after = values(pts, layout, result.snapshots[0], scipy_basis)
@@ -264,7 +266,7 @@ def test_m_n_step_is_equation_11(rng, scipy_basis):
     u = np.stack([by[:, s] * bx[:, t] for s, t in block], axis=1)
     delta = np.linalg.solve(u.T @ u, -u.T @ f)  # eq. (11)
     expected = coef.copy()
-    for (s, t), d in zip(block, delta):
+    for (s, t), d in zip(block, delta, strict=True):
         expected[s, t] += d
     result = calibrate(coef, layout, pts, Strategy(selection=("4IOLR",)))
     r = result.rounds[0]
@@ -291,7 +293,7 @@ def test_sign_changing_step_is_discarded_or_modified(decision, rng, scipy_basis)
         assert (r.attempted, r.discarded, r.accepted, r.modified) == (1, 1, 0, 0)
     else:
         assert (r.attempted, r.discarded, r.accepted, r.modified) == (1, 0, 0, 1)
-        for (s, t), v, sg in zip(block, new, old_sign):
+        for (s, t), v, sg in zip(block, new, old_sign, strict=True):
             expected[s, t] = 0.0 if v * sg < 0 else v
     np.testing.assert_allclose(result.snapshots[0], expected, rtol=0, atol=1e-13)
 

@@ -31,7 +31,8 @@ def test_shape_writes_the_points(shape_csv):
     text = shape_csv.read_text(encoding="utf-8").splitlines()
     assert text[0].replace(" ", "") == "x,y"
     assert len(text) == 301
-    np.testing.assert_allclose(load_points(shape_csv), load_shape("cncv1").points, rtol=0, atol=1e-12)
+    expected = load_shape("cncv1").points
+    np.testing.assert_allclose(load_points(shape_csv), expected, rtol=0, atol=1e-12)
 
 
 def test_shape_lists_the_names(capsys):
@@ -98,7 +99,8 @@ def test_fit_af_order_and_weights(shape_csv, tmp_path, capsys):
 
 def test_fit_size_rows_by_columns(shape_csv, tmp_path, capsys):
     out_path = tmp_path / "rect.json"
-    code, _, err = run(capsys, "fit", shape_csv, "-o", out_path, "--size", "17x21", "--method", "dff")
+    code, _, err = run(capsys, "fit", shape_csv, "-o", out_path, "--size", "17x21",
+                       "--method", "dff")  # fmt: skip
     assert code == 0, err
     data = json.loads(out_path.read_text(encoding="utf-8"))
     assert len(data["coefficients"]) == 17  # rows: y
@@ -160,7 +162,8 @@ def test_degenerate_points_file(tmp_path, capsys):
 def test_bad_size_option(shape_csv, tmp_path, capsys):
     code, _, err = run(capsys, "fit", shape_csv, "-o", tmp_path / "c.json", "--size", "abc")
     assert code == 1 and "size" in err
-    code, _, err = run(capsys, "fit", shape_csv, "-o", tmp_path / "c.json", "--order", "4", "--size", "3")
+    code, _, err = run(capsys, "fit", shape_csv, "-o", tmp_path / "c.json", "--order", "4",
+                       "--size", "3")  # fmt: skip
     assert code == 1 and "too small" in err
 
 

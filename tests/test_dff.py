@@ -1,4 +1,4 @@
-"""Direct distance-field fitting (DFF): the sampling rule, the exact least-squares solve, a circle."""
+"""Direct distance-field fitting (DFF): sampling rule, exact least-squares solve, a circle."""
 
 from __future__ import annotations
 
@@ -43,7 +43,8 @@ def test_field_sampling_rule(name, order):
         step = np.diff(nodes)
         np.testing.assert_allclose(step, step[0], rtol=1e-9)  # regular
         assert lo < nodes[0] and nodes[-1] < hi  # inside the domain, covering it
-        assert nodes[0] - lo == pytest.approx(0.5 * step[0]) and hi - nodes[-1] == pytest.approx(0.5 * step[0])
+        assert nodes[0] - lo == pytest.approx(0.5 * step[0])
+        assert hi - nodes[-1] == pytest.approx(0.5 * step[0])
         assert step[0] <= 0.5 * h * (1 + 1e-9)  # at least two nodes per knot interval
         # at most half the curvature radius, unless floored at 1/MAX_NODES of an interval
         assert step[0] <= max(0.5 * radius, h / MAX_NODES_PER_INTERVAL) * (1 + 1e-9)
@@ -96,7 +97,8 @@ def test_dff_of_a_circle_recovers_it(order, make_circle):
     assert result.report.error.rms <= tol
     assert result.report.branches.additional == 0
     # f approximates the signed distance: negative inside, |grad f| ~ 1 on the curve
-    assert result.curve([[0.5, 0.5]])[0] < 0 and result.curve([[0.16, 0.16]])[0] > 0  # domain: [0.14, 0.86]^2
+    assert result.curve([[0.5, 0.5]])[0] < 0
+    assert result.curve([[0.16, 0.16]])[0] > 0  # the domain is [0.14, 0.86]^2
     grad = result.curve.gradient(zs.components[0])
     np.testing.assert_allclose(np.hypot(*grad.T), 1.0, atol=0.05)
 

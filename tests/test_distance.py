@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from abff_vtk.distance import (
     closed_segments,
@@ -70,6 +73,25 @@ def test_query_at_the_centre_of_a_dense_circle(make_circle, brute_segments):
     dist, _, _ = nearest_on_segments(queries[:1], starts, ends)
     # distance from the centre to a chord of the inscribed 4000-gon
     assert dist[0] == pytest.approx(0.3 * np.cos(np.pi / 4000), abs=1e-14)
+
+
+coords = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False, width=32)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    segments=arrays(np.float64, st.tuples(st.integers(1, 40), st.just(4)), elements=coords),
+    queries=arrays(np.float64, st.tuples(st.integers(1, 30), st.just(2)), elements=coords),
+)
+def test_nearest_on_segments_property(segments, queries, brute_segments):
+    # any segment soup, degenerate and repeated segments included
+    starts, ends = segments[:, :2], segments[:, 2:]
+    ends[::3] = starts[::3]  # every third segment is a single point
+    dist, foot, seg = nearest_on_segments(queries, starts, ends)
+    ref, _ = brute_segments(queries, starts, ends)
+    np.testing.assert_allclose(dist, ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.hypot(*(queries - foot).T), dist, atol=1e-9)
+    assert np.all((seg >= 0) & (seg < len(starts)))
 
 
 def test_queries_on_segments_and_degenerate_segments(rng, brute_segments):

@@ -68,13 +68,9 @@ def test_abff_is_more_precise_than_af(suite, order):
 @pytest.mark.parametrize("order", ORDERS)
 def test_abff_is_a_hundred_times_more_precise_than_dff(suite, order):
     abff, dff = errors(suite, "abff", order), errors(suite, "dff", order)
-    assert geometric_mean(abff) <= dff_ratio_limit() * geometric_mean(dff)
+    assert geometric_mean(abff) <= geometric_mean(dff) / 100.0
     # calibration starts from DFF and never ends worse on any shape
     assert np.all(abff <= dff)
-
-
-def dff_ratio_limit():
-    return 1.0 / 100.0
 
 
 @pytest.mark.parametrize("order", ORDERS)

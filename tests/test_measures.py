@@ -65,9 +65,11 @@ def test_g_of_a_general_spline_against_a_dense_zero_set(rng):
     # a star-shaped curve the spline only approximates: sample its own zero set densely
     # along rays from the centre (bisection on the spline itself), brute-force the rest
     def func(x, y):
-        return np.hypot(x, y) - 0.5 - 0.12 * np.cos(3 * np.arctan2(y, x)) - 0.03 * np.sin(5 * np.arctan2(y, x))
+        a = np.arctan2(y, x)
+        return np.hypot(x, y) - 0.5 - 0.12 * np.cos(3 * a) - 0.03 * np.sin(5 * a)
 
-    curve = ImplicitBSpline.from_function(func, order=4, size=(15, 15), domain=(-1.0, 1.0, -1.0, 1.0))
+    curve = ImplicitBSpline.from_function(func, order=4, size=(15, 15),
+                                          domain=(-1.0, 1.0, -1.0, 1.0))  # fmt: skip
     assert zero_set(curve).count == 1
     theta = np.linspace(0, 2 * np.pi, 80_000, endpoint=False)
     direction = np.c_[np.cos(theta), np.sin(theta)]
@@ -91,8 +93,10 @@ def test_g_of_a_general_spline_against_a_dense_zero_set(rng):
 
 def test_footpoints_are_stationary(unit_circle_curve, rng):
     # P - q is parallel to grad f(q) at a true footpoint
-    curve = ImplicitBSpline.from_function(lambda x, y: x**2 / 0.5 + y**2 + 0.3 * x * y - 0.4,
-                                          order=3, size=(12, 12), domain=(-1.5, 1.5, -1.5, 1.5))  # fmt: skip
+    curve = ImplicitBSpline.from_function(
+        lambda x, y: x**2 / 0.5 + y**2 + 0.3 * x * y - 0.4,
+        order=3, size=(12, 12), domain=(-1.5, 1.5, -1.5, 1.5),
+    )  # fmt: skip
     pts = rng.uniform(-1.2, 1.2, (300, 2))
     foot, dist, converged = footpoints(curve, pts)
     assert converged.all()

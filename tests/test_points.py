@@ -156,7 +156,8 @@ def test_headerless_whitespace_text_with_comments(tmp_path):
 def test_full_precision_survives_text(tmp_path, rng):
     pts = rng.normal(size=(30, 2))
     path = tmp_path / "pts.csv"
-    path.write_text("x,y\n" + "".join(f"{float(x)!r},{float(y)!r}\n" for x, y in pts), encoding="utf-8")
+    rows = "".join(f"{float(x)!r},{float(y)!r}\n" for x, y in pts)
+    path.write_text("x,y\n" + rows, encoding="utf-8")
     np.testing.assert_array_equal(load_points(path), pts)
 
 

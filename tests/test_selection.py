@@ -25,7 +25,8 @@ class Setting:
         r = rng.uniform(0.8, 1.2, count)
         pts = np.c_[0.6 * r * np.cos(t), 0.45 * r * np.sin(t)]
         # plus points anywhere, near the domain's edges too
-        pts = np.r_[pts, np.c_[rng.uniform(-0.99, 0.99, count // 2), rng.uniform(-0.79, 0.79, count // 2)]]
+        anywhere = np.c_[rng.uniform(-0.99, 0.99, count // 2), rng.uniform(-0.79, 0.79, count // 2)]
+        pts = np.r_[pts, anywhere]
         self.points = pts
         self.order = order
         self.m, self.n = c.shape
@@ -60,10 +61,11 @@ class Setting:
         return 0.0
 
     def block(self, k):
-        return [(int(self.fy0[k] + a), int(self.fx0[k] + b)) for a in range(self.order) for b in range(self.order)]
+        s0, t0, k_ = int(self.fy0[k]), int(self.fx0[k]), self.order
+        return [(s0 + a, t0 + b) for a in range(k_) for b in range(k_)]
 
     def fan(self, k, sign):
-        """Block members in the 45-degree fan around sign * grad f, nearest first; and the best aligned."""
+        """Block members in the 45-degree fan around sign * grad f (nearest first), best aligned."""
         p = self.points[k]
         g = sign * self.grad[k] / np.linalg.norm(self.grad[k])
         members, best = [], None
@@ -226,7 +228,8 @@ def test_4iioo_straddles_the_curve_when_it_can(setting):
 
 
 def test_method_names():
-    assert set(SELECTION_METHODS) >= {"1O", "1I", "1R", "1H", "2IO", "4IIOO", "4IOLR", "M", "2O", "2I"}
+    paper = {"1O", "1I", "1R", "1H", "2IO", "4IIOO", "4IOLR", "M", "2O", "2I"}
+    assert set(SELECTION_METHODS) >= paper
     assert method_code("4iolr") == SELECTION_METHODS["4IOLR"]
     with pytest.raises(InputError, match="4IOLR"):
         method_code("5X")

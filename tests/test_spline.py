@@ -184,7 +184,9 @@ def test_malformed_dict_raises_curve_format_error(case):
     assert word in str(info.value).lower()
 
 
-@pytest.mark.parametrize("case", ["NaN coefficient", "order 5", "non-uniform knots", "domain mismatch"])
+@pytest.mark.parametrize(
+    "case", ["NaN coefficient", "order 5", "non-uniform knots", "domain mismatch"]
+)
 def test_malformed_file_raises_and_names_the_file(case, tmp_path):
     mutate, word = MUTATIONS[case]
     data = valid_dict()
@@ -273,11 +275,12 @@ def test_arrays_are_read_only_copies():
     ],
 )
 def test_from_function_reproduces_tensor_polynomials(order, func, rng):
-    curve = ImplicitBSpline.from_function(func, order=order, size=(9, 11), domain=(-1.0, 1.0, -0.5, 2.0))
+    domain = (-1.0, 1.0, -0.5, 2.0)
+    curve = ImplicitBSpline.from_function(func, order=order, size=(9, 11), domain=domain)
     pts = np.c_[rng.uniform(-1, 1, 200), rng.uniform(-0.5, 2.0, 200)]
     np.testing.assert_allclose(curve(pts), func(pts[:, 0], pts[:, 1]), atol=1e-11)
     assert curve.shape == (9, 11)
-    assert curve.domain == pytest.approx((-1.0, 1.0, -0.5, 2.0), abs=1e-14)
+    assert curve.domain == pytest.approx(domain, abs=1e-14)
 
 
 def test_bad_points_raise_input_error():

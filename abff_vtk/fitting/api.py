@@ -134,20 +134,30 @@ def _to_input(curve_coef: np.ndarray, layout: GridLayout, frame: Frame, metadata
     return ImplicitBSpline(layout.order, kx, ky, curve_coef * frame.scale, metadata or {})
 
 
+def _zeros(coef: np.ndarray, layout: GridLayout):
+    return zero_set(ImplicitBSpline(layout.order, layout.knots_x, layout.knots_y, coef))
+
+
 def _count(coef: np.ndarray, layout: GridLayout) -> int:
-    return zero_set(ImplicitBSpline(layout.order, layout.knots_x, layout.knots_y, coef)).count
+    return _zeros(coef, layout).count
 
 
-def _last_good(best, snapshots, start, layout, target) -> tuple[np.ndarray, int]:
-    """The calibrated coefficients if their certified branch count is ``<= target``.
+def _keeps(coef: np.ndarray, layout: GridLayout, target: int, need_certified: bool) -> bool:
+    """At most ``target`` components, certified if the start was."""
+    zs = _zeros(coef, layout)
+    return zs.count <= target and (zs.certified or not need_certified)
+
+
+def _last_good(best, snapshots, start, layout, keeps) -> tuple[np.ndarray, int]:
+    """The calibrated coefficients if ``keeps(coefficients)`` (the topology test).
 
     Otherwise the latest round snapshot that keeps the count (found by
     galloping back then bisecting, assuming a broken topology stays broken),
     or the start; also returns how many rounds were given up.
     """
-    if _count(best, layout) <= target:
+    if keeps(best):
         return best, 0
-    good = lambda i: i < 0 or _count(snapshots[i], layout) <= target  # noqa: E731
+    good = lambda i: i < 0 or keeps(snapshots[i])  # noqa: E731
     hi = len(snapshots) - 1  # known bad or unknown
     step = 1
     lo = hi - step
@@ -282,7 +292,8 @@ def _fit_fixed(
         coef = fit_distance_field(local, layout, field_sampling(local, layout))
         timings["dff"] = time.perf_counter() - t0
         t1 = time.perf_counter()
-        initial = _count(coef, layout)
+        start_zeros = _zeros(coef, layout)
+        initial = start_zeros.count
         timings["initial_branches"] = time.perf_counter() - t1
         if initial != len(contours) and not sizes_tried:
             from .autosize import representable_size
@@ -307,13 +318,13 @@ def _fit_fixed(
             target = max(initial, len(contours))
 
             def certify(c):
-                return _count(c, layout) <= target
+                return _keeps(c, layout, target, start_zeros.certified)
 
             cal = calibrate(coef, layout, allpts, strat, seed=seed, track=track, certify=certify)
             timings["calibration"] = time.perf_counter() - t1
             rounds, stop_reason = cal.rounds, cal.stop_reason
             t1 = time.perf_counter()
-            coef, rolled_back = _last_good(cal.coefficients, cal.snapshots, coef, layout, target)
+            coef, rolled_back = _last_good(cal.coefficients, cal.snapshots, coef, layout, certify)
             if rolled_back:
                 stop_reason = "topology"
                 notes.append(f"{rolled_back} calibration round(s) rolled back to keep the topology")

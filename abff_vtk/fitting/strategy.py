@@ -7,7 +7,9 @@ from dataclasses import dataclass, replace
 from ..errors import InputError
 from .selection import SELECTION_METHODS
 
-__all__ = ["Strategy", "PAPER_STRATEGY", "GEOMETRIC_STRATEGY", "STRATEGIES", "get_strategy"]
+__all__ = [
+    "Strategy", "PAPER_STRATEGY", "GEOMETRIC_STRATEGY", "FAST_STRATEGY", "STRATEGIES", "get_strategy",
+]
 
 _ORDERS = ("dynamic", "static")
 _OBJECTIVES = ("influenced", "point")
@@ -145,7 +147,10 @@ GEOMETRIC_STRATEGY = PAPER_STRATEGY.with_(
     distance="geometric", cycles=40, stop_ratio=1.002, damping=1e-4, guard=True, name="geometric"
 )
 
-STRATEGIES = {s.name: s for s in (PAPER_STRATEGY, GEOMETRIC_STRATEGY)}
+#: The default's cycle run twice: about AF's time, less precise than the default.
+FAST_STRATEGY = GEOMETRIC_STRATEGY.with_(cycles=2, name="fast")
+
+STRATEGIES = {s.name: s for s in (PAPER_STRATEGY, GEOMETRIC_STRATEGY, FAST_STRATEGY)}
 
 
 def get_strategy(strategy: Strategy | str | None) -> Strategy:
