@@ -251,7 +251,11 @@ def zero_set(
     v_root, v_start = _edge_roots(v_poly[v_first], kv[vr, vc], kv[vr + 1, vc])
     h_edge = np.repeat(np.arange(h_u.size), np.diff(h_start))
     v_edge = np.repeat(np.arange(v_u.size), np.diff(v_start))
-    h_key = h_edge + h_root  # sorted: edge index + parameter in (0, 1)
+    # sorted keys "edge index + parameter"; a parameter within 1e-9 of 1 is
+    # pulled back so that the sum does not round up to the next edge's index
+    h_root = np.minimum(h_root, 1.0 - 1e-9)
+    v_root = np.minimum(v_root, 1.0 - 1e-9)
+    h_key = h_edge + h_root
     v_key = v_edge + v_root
     nodes = [
         np.c_[x0 + (hc[h_edge] + h_root) * hx, y0 + hr[h_edge] * hy],
@@ -286,12 +290,13 @@ def zero_set(
         pieces = 1 << lv
         maps = bernstein_maps(k, pieces)
         nets = np.einsum("yap,uab,xbq->uyxpq", maps, blocks[ci[group], cj[group]], maps, optimize=True)
+        vs = _consistent_corners(nets, group, cell_h, cell_v, knot_sign)
         kind = _classify(nets)
         bad = np.any(kind == _UNRESOLVED, axis=(1, 2))
         if lv < max_level and np.any(bad):
             level[group[bad]] = lv + 1
             pending = np.concatenate([rest, group[bad]])
-            group, nets, kind = group[~bad], nets[~bad], kind[~bad]
+            group, nets, kind, vs = group[~bad], nets[~bad], kind[~bad], vs[~bad]
         else:
             pending = rest
             unresolved_total += int(np.sum(kind == _UNRESOLVED))
@@ -299,7 +304,7 @@ def zero_set(
         if group.size == 0:
             continue
         ranges, axis, extra = _cell_ranges(
-            group, nets, kind, pieces, total, cell_h, cell_v, knot_sign, knot_range,
+            group, nets, kind, vs, pieces, total, cell_h, cell_v, knot_range,
             x0 + cj[group] * hx, y0 + ci[group] * hy, hx / pieces, hy / pieces,
         )  # fmt: skip
         nodes.append(extra)
@@ -311,7 +316,58 @@ def zero_set(
         return ZeroSet((), (), unresolved_total == 0, top_level, unresolved_total)
     adjacency, labels = _pair_and_join(xy, np.concatenate(all_ranges), np.concatenate(all_axis))
     comps, closed = _walk_components(xy, adjacency, labels)
+    comps, closed = _merge_touching(comps, closed, 1e-9 * max(hx, hy))
     return ZeroSet(tuple(comps), tuple(closed), unresolved_total == 0, top_level, unresolved_total)
+
+
+def _merge_touching(comps, closed, tol):
+    """Join open components whose ends touch another component (within ``tol``).
+
+    An exact zero of ``f`` on a vertex or along an edge can leave a crossing
+    counted on one side of the vertex only, which splits a branch into pieces
+    that meet at one point (or leaves a lone node there).  Pieces that touch are
+    one branch.
+    """
+    open_ids = [i for i, c in enumerate(closed) if not c]
+    if len(comps) < 2 or not open_ids:
+        return comps, closed
+    from scipy.spatial import cKDTree
+
+    owner = np.concatenate([np.full(len(c), i) for i, c in enumerate(comps)])
+    tree = cKDTree(np.concatenate(comps))
+    parent = list(range(len(comps)))
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for i in open_ids:
+        for end in (comps[i][0], comps[i][-1]):
+            for j in owner[tree.query_ball_point(end, tol)]:
+                if j != i:
+                    parent[find(i)] = find(j)
+    groups: dict[int, list[int]] = {}
+    for i in range(len(comps)):
+        groups.setdefault(find(i), []).append(i)
+    if len(groups) == len(comps):
+        return comps, closed
+    merged, flags = [], []
+    for members in groups.values():
+        merged.append(np.concatenate([comps[i] for i in members]))
+        # a piece that closes up through the touching point is a closed loop
+        flags.append(all(closed[i] for i in members) if len(members) == 1 else len(members) > 1 and _ends_meet(comps, members, tol))
+    return merged, flags
+
+
+def _ends_meet(comps, members, tol) -> bool:
+    """Whether the open ends of the pieces pair up (the joined branch is a loop)."""
+    ends = np.array([e for i in members for e in (comps[i][0], comps[i][-1])])
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(ends).query_pairs(tol)
+    return len(pairs) * 2 >= len(ends)
 
 
 @lru_cache(maxsize=32)
@@ -339,20 +395,44 @@ def _classify(nets: np.ndarray) -> np.ndarray:
     return np.where(empty, _EMPTY, np.where(graph_x, _GRAPH_X, np.where(graph_y, _GRAPH_Y, _UNRESOLVED)))
 
 
-def _cell_ranges(group, nets, kind, pieces, offset, cell_h, cell_v, knot_sign, knot_range, cx0, cy0, wx, wy):
+def _consistent_corners(nets, group, cell_h, cell_v, knot_sign) -> np.ndarray:
+    """Give every sub-grid vertex one value, written into the nets of all its cells.
+
+    The corner coefficient of a Bernstein net is the value of ``f`` at that
+    corner, but the four cells around a vertex compute it with different
+    rounding.  Near an exact zero those copies can disagree in sign, which
+    would leave a crossing on one side of a vertex and none on the other.  So
+    an inner vertex takes the value computed by the cell above and right of it,
+    and a vertex on a knot-cell edge takes the sign the knot edge's own roots
+    give it (its value is nudged to that sign if needed).  Returns the signs
+    ``f >= 0`` of all ``(S + 1) x (S + 1)`` vertices of each cell.
+    """
+    g, S = nets.shape[0], nets.shape[1]
+    val = np.empty((g, S + 1, S + 1))
+    val[:, :S, :S] = nets[:, :, :, 0, 0]
+    val[:, S, :S] = nets[:, S - 1, :, -1, 0]
+    val[:, :S, S] = nets[:, :, S - 1, 0, -1]
+    val[:, S, S] = nets[:, S - 1, S - 1, -1, -1]
+    t = np.arange(S + 1) / S
+    want = np.empty((g, S + 1, S + 1), dtype=bool)
+    want[:, 1:S, 1:S] = val[:, 1:S, 1:S] >= 0
+    for row, r in ((0, 0), (1, S)):
+        want[:, r, :] = knot_sign(False, cell_h[row, group][:, None], t[None, :])
+    for row, c in ((0, 0), (1, S)):
+        want[:, :, c] = knot_sign(True, cell_v[row, group][:, None], t[None, :])
+    val = np.where(want & (val < 0), 0.0, val)
+    val = np.where(~want & (val >= 0), -np.finfo(float).tiny, val)
+    nets[:, :, :, 0, 0] = val[:, :S, :S]
+    nets[:, :, :, 0, -1] = val[:, :S, 1:]
+    nets[:, :, :, -1, 0] = val[:, 1:, :S]
+    nets[:, :, :, -1, -1] = val[:, 1:, 1:]
+    return want
+
+
+def _cell_ranges(group, nets, kind, vs, pieces, offset, cell_h, cell_v, knot_range, cx0, cy0, wx, wy):
     """Crossings on the inner sub-edges of a group of knot cells, and node ranges per sub-cell."""
     g = group.size
     S = pieces
-    # sub-vertex signs (g, S+1, S+1): inner ones from the nets, boundary ones from knot edges
-    vs = np.empty((g, S + 1, S + 1), dtype=bool)
-    vs[:, 1:S, 1:S] = nets[:, 1:S, 1:S, 0, 0] >= 0
-    t = np.arange(S + 1) / S
-    for side, (kind_v, row) in enumerate(((False, 0), (False, 1))):
-        e = cell_h[row, group]
-        vs[:, 0 if row == 0 else S, :] = knot_sign(kind_v, e[:, None], t[None, :])
-    for row in (0, 1):
-        e = cell_v[row, group]
-        vs[:, :, 0 if row == 0 else S] = knot_sign(True, e[:, None], t[None, :])
     # inner horizontal sub-edges (r = 1..S-1, column j) and vertical (row i, c = 1..S-1)
     hpoly = nets[:, 1:S, :, 0, :].reshape(-1, nets.shape[-1])
     h0 = vs[:, 1:S, 0:S].reshape(-1)

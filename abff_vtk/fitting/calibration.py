@@ -219,7 +219,7 @@ def calibrate(
     coef = np.ascontiguousarray(coefficients, dtype=float).ravel().copy()
     ref_sign = np.sign(coef)
     f, gx, gy = table.jet(coef, m, n, k)
-    rng = np.array([np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(1)], dtype=np.uint64)
+    rng = np.array([(int(seed) * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
     rounds: list[RoundReport] = []
     snapshots: list[np.ndarray] = []
     _, start_error = _errors(f, gx, gy)
