@@ -402,7 +402,13 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
         raise ImageFileError(f"cannot read image file {name!r}: {exc}") from exc
     if data.size == 0:
         raise ImageFileError(f"image file {name!r} is empty")
-    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    try:
+        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:  # e.g. a header claiming more pixels than OpenCV allows
+        raise ImageFileError(
+            f"OpenCV refuses to decode {name!r} ({str(exc).strip().splitlines()[-1]}); "
+            "check the file, or convert it to PNG"
+        ) from exc
     if image is None or image.size == 0:
         raise ImageFileError(
             f"{name!r} is not an image OpenCV can read (PNG, JPEG, TIFF, BMP, ...): "

@@ -230,7 +230,9 @@ def load_points(path: str | os.PathLike) -> np.ndarray:
     if name.lower().endswith(".npy"):
         try:
             array = np.load(name, allow_pickle=False)
-        except (OSError, ValueError, EOFError) as exc:
+        except Exception as exc:  # a damaged header can raise almost anything
+            if isinstance(exc, MemoryError):
+                raise PointsFileError(f"{name!r} claims an array too large to load") from exc
             raise PointsFileError(f"cannot read {name!r} as a .npy (N, 2) array: {exc}") from exc
         if array.dtype.kind not in "iuf":
             raise PointsFileError(f"{name!r} holds {array.dtype} data; expected numbers")

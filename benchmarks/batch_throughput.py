@@ -63,6 +63,7 @@ def run(label, volume, outdir, fit_options, slices=None, **engine):
         outdir,
         quiet=True,
         fit_options=fit_options,
+        slices=slices,
         extraction_options={"level": 0.0},
         **engine,
     )
