@@ -72,13 +72,13 @@ import signal
 import socket
 import struct
 import sys
-import tempfile
 import time
 import unicodedata
 import urllib.parse
 import uuid
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -107,6 +107,7 @@ __all__ = [
     "COLUMNS",
     "DEFAULT_MAX_POINTS",
     "DEFAULT_MAX_PIXELS",
+    "MAX_CHUNK",
     "SliceSelection",
     "WorkItem",
     "WorkUnit",
@@ -292,6 +293,9 @@ class WorkUnit:
         Index into :attr:`BatchPlan.data` for data held by the caller.
     error : str or None
         Why the unit cannot run (for ``kind == "error"``).
+    stamp : str or None
+        Size and modification time of the input, so that ``resume`` does not
+        keep the curves of a file that has changed since.
     """
 
     position: int
@@ -302,6 +306,7 @@ class WorkUnit:
     slice: tuple[str, int] | None = None
     data: int | None = None
     error: str | None = None
+    stamp: str | None = None
 
     @property
     def slice_label(self) -> str | None:
@@ -384,13 +389,16 @@ class BatchSummary:
     workers : int
         Worker processes (or Dask threads).
     chunk_size : int
-        Units per task.
+        Units per task (the largest, with guided chunking).
     units : int
         Pictures planned.
     total_time : float
         Wall-clock seconds, planning to table.
     compute_time : float
         Seconds the workers spent on units (reading, extraction, fitting).
+    cpu_time : float
+        CPU seconds of the worker processes over those units; well below
+        ``compute_time`` when other jobs compete for the cores.
     retried : int
         Units re-run alone after a worker died.
     restarts : int
@@ -413,6 +421,7 @@ class BatchSummary:
     retried: int = 0
     restarts: int = 0
     interrupted: bool = False
+    cpu_time: float = 0.0
 
     def _count(self, status: str) -> int:
         return sum(1 for r in self.rows if r.status == status)
@@ -545,10 +554,18 @@ def _expand_folder(folder: str, outdir: str | None) -> list[str] | None:
     return entries or None
 
 
+def _stamp(path: str) -> str | None:
+    try:
+        info = os.stat(path)
+    except OSError:
+        return None
+    return f"{info.st_size}-{info.st_mtime_ns}"
+
+
 def _npy_header(path: str) -> tuple[tuple[int, ...], np.dtype]:
     try:
         array = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
+    except Exception as exc:  # noqa: BLE001 - a damaged header can raise almost anything
         raise InputError(f"cannot read {path!r} as a .npy array: {exc}") from exc
     if not isinstance(array, np.ndarray):
         raise InputError(f"{path!r} is not a .npy array (it looks like an .npz archive)")
@@ -606,6 +623,7 @@ def plan_batch(
     raw: list[dict[str, Any]] = []  # kind, source, stem, path, slice, data, error
     data: list[Any] = []
     seen: set[str] = set()
+    from_paths: set[str] = set()
 
     def add(**fields):
         raw.append(fields)
@@ -625,6 +643,7 @@ def plan_batch(
             add(source=source, stem=stem, slice=(axis, index), width=len(str(size - 1)), **extra)
 
     def plan_path(source: str, top: bool) -> None:
+        from_paths.add(source)
         key = os.path.realpath(source)
         if key in seen:
             return
@@ -646,7 +665,7 @@ def plan_batch(
                 return
             try:
                 volume = read_volume(source)
-            except (AbffError, OSError, ValueError) as exc:
+            except Exception as exc:  # noqa: BLE001 - one bad input must not stop the batch
                 add(
                     kind="error",
                     source=source,
@@ -665,7 +684,7 @@ def plan_batch(
             add(kind="points", source=source, stem=stem, path=source)
         elif kind == "npy":
             try:
-                shape, dtype = _npy_header(source)
+                shape, _ = _npy_header(source)
             except InputError as exc:
                 add(kind="error", source=source, stem=stem, error=str(exc))
                 return
@@ -676,7 +695,7 @@ def plan_batch(
         elif kind == "volume-file":
             try:
                 volume = read_volume(source)
-            except (AbffError, OSError, ValueError) as exc:
+            except Exception as exc:  # noqa: BLE001 - one bad input must not stop the batch
                 add(kind="error", source=source, stem=stem, error=str(exc))
                 return
             data.append(volume)
@@ -745,6 +764,7 @@ def plan_batch(
                 sl,
                 r.get("data"),
                 r.get("error"),
+                _stamp(r["source"]) if r["source"] in from_paths and r["kind"] != "error" else None,
             )
         )
     return BatchPlan(tuple(units), tuple(data))
@@ -776,6 +796,7 @@ class _Outcome:
     curves: dict[int, dict[str, Any]]
     contours: int | None
     seconds: float
+    cpu: float = 0.0
 
 
 def _png_size(path: str) -> tuple[int, int] | None:
@@ -912,6 +933,7 @@ def _fit_item(unit: WorkUnit, k: int, count: int, points, is_hole: bool, meta, j
         "contours": count,
         "points": n,
         "options": job.fingerprint,
+        "input": unit.stamp,
         **measures,
     }
     row = ItemResult(
@@ -922,7 +944,7 @@ def _fit_item(unit: WorkUnit, k: int, count: int, points, is_hole: bool, meta, j
 
 def _run_task(task: _Task, job: _Job) -> _Outcome:
     unit = task.unit
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         pictures, meta = _pictures(task, job)
     except Exception as exc:  # noqa: BLE001 - a picture that fails is recorded
@@ -934,7 +956,9 @@ def _run_task(task: _Task, job: _Job) -> _Outcome:
             error=_message(exc),
             time=time.perf_counter() - t0,
         )
-        return _Outcome(unit.position, (row,), {}, None, time.perf_counter() - t0)
+        return _Outcome(
+            unit.position, (row,), {}, None, time.perf_counter() - t0, time.process_time() - c0
+        )
     rows, curves = [], {}
     for k, (points, is_hole) in enumerate(pictures):
         if k in task.done:
@@ -943,7 +967,14 @@ def _run_task(task: _Task, job: _Job) -> _Outcome:
         rows.append(row)
         if curve is not None:
             curves[k] = curve
-    return _Outcome(unit.position, tuple(rows), curves, len(pictures), time.perf_counter() - t0)
+    return _Outcome(
+        unit.position,
+        tuple(rows),
+        curves,
+        len(pictures),
+        time.perf_counter() - t0,
+        time.process_time() - c0,
+    )
 
 
 def _run_chunk(tasks: Sequence[_Task], job: _Job) -> list[_Outcome]:
@@ -979,7 +1010,7 @@ class _PoolEngine:
     def submit(self, tasks, job):
         try:
             return self.pool.submit(_run_chunk, tasks, job)
-        except cf.process.BrokenProcessPool as exc:  # broke since the last wait
+        except BrokenProcessPool as exc:  # broke since the last wait
             future: cf.Future = cf.Future()
             future.set_exception(exc)
             return future
@@ -994,7 +1025,7 @@ class _PoolEngine:
         exc = future.exception()
         if exc is None:
             return "ok", future.result()
-        if isinstance(exc, cf.process.BrokenProcessPool):
+        if isinstance(exc, BrokenProcessPool):
             return "died", str(exc)
         return "error", _message(exc)
 
@@ -1176,9 +1207,14 @@ def _make_engine(scheduler: Any, workers: int | None, mp_context: Any):
 
 # ------------------------------------------------------------ parent side
 def _atomic_write(path: str, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder."""
+    """Write ``text`` to ``path`` through a temporary file in the same folder.
+
+    The temporary file is created with mode 0o666 filtered by the umask, like
+    any file the user creates (``tempfile.mkstemp`` would make it private).
+    """
     folder, name = os.path.split(path)
-    handle, temporary = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
+    temporary = os.path.join(folder, f".{name}.{uuid.uuid4().hex[:12]}.tmp")
+    handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(handle, "w", encoding="utf-8", newline="") as stream:
             stream.write(text)
@@ -1209,6 +1245,7 @@ def _valid_output(path: str, unit: WorkUnit, k: int, fingerprint: str) -> dict[s
         "slice": unit.slice_label,
         "contour": k,
         "options": fingerprint,
+        "input": unit.stamp,
     }
     if any(record.get(key) != value for key, value in expected.items()):
         return None
@@ -1355,16 +1392,31 @@ def _check_extraction_options(options: Mapping[str, Any] | None) -> tuple[dict[s
     return options, single
 
 
-def _chunks(units: Iterator[WorkUnit], size: int, make_task: Callable[[WorkUnit], _Task | None]):
+#: Guided chunking: a task gets about 1/(4 x workers) of the units still to
+#: submit, at most this many.
+MAX_CHUNK = 16
+
+
+def _guided(remaining: int, capacity: int) -> int:
+    return max(1, min(MAX_CHUNK, remaining // (4 * capacity)))
+
+
+def _chunks(
+    units: Sequence[WorkUnit],
+    size: Callable[[int], int],
+    make_task: Callable[[WorkUnit], _Task | None],
+) -> Iterator[list[_Task]]:
+    """Chunks of tasks; ``size(remaining)`` says how many units the next one gets."""
     chunk: list[_Task] = []
-    for unit in units:
+    target = size(len(units))
+    for consumed, unit in enumerate(units, start=1):
         task = make_task(unit)
-        if task is None:
-            continue
-        chunk.append(task)
-        if len(chunk) >= size:
+        if task is not None:
+            chunk.append(task)
+        if len(chunk) >= target:
             yield chunk
             chunk = []
+            target = size(len(units) - consumed)
     if chunk:
         yield chunk
 
@@ -1404,7 +1456,8 @@ def run_batch(
     resume : bool
         Keep the items whose curve file exists, loads with
         :meth:`~abff_vtk.ImplicitBSpline.load` and was made for the same item
-        with the same options; compute the others.
+        from the same input file (size and modification time) with the same
+        options; compute the others.
     quiet : bool
         No progress bar (there is none either when stderr is not a terminal).
     fit_options : mapping, optional
@@ -1416,8 +1469,10 @@ def run_batch(
         :func:`abff_vtk.extract.extraction_options`; a ``slice`` entry there
         selects one slice of every volume.
     chunk_size : int, optional
-        Units per task.  Default: about eight tasks per worker, at most 16
-        units each.
+        Units per task.  Default: guided, each task gets a quarter of the
+        units still to submit divided by the workers, at most
+        :data:`MAX_CHUNK` and at least 1: large tasks keep the scheduling
+        overhead small, small last tasks keep the workers busy to the end.
     max_points, max_pixels : int
         Contours and pictures larger than this are refused (recorded as
         failed) before the expensive step; see :data:`DEFAULT_MAX_POINTS`,
@@ -1489,9 +1544,12 @@ def run_batch(
     engine = _make_engine(scheduler, workers, mp_context)
     capacity = engine.capacity
     if chunk_size is None:
-        chunk_size = max(1, min(16, len(plan) // (8 * capacity)))
+        sizes = lambda remaining: _guided(remaining, capacity)  # noqa: E731
+        chunk_size = sizes(len(plan))
+    else:
+        sizes = lambda remaining: chunk_size  # noqa: E731
     rows: dict[int, list[ItemResult]] = {}
-    compute = 0.0
+    compute = cpu = 0.0
     retried = 0
     bar = _progress(len(plan), quiet)
 
@@ -1526,8 +1584,9 @@ def run_batch(
         return _Task(unit, payload, frozenset(done))
 
     def accept(outcome: _Outcome) -> None:
-        nonlocal compute
+        nonlocal compute, cpu
         compute += outcome.seconds
+        cpu += outcome.cpu
         unit = plan.units[outcome.position]
         kept = resumed.pop(outcome.position, {})
         new = []
@@ -1559,7 +1618,7 @@ def run_batch(
                 [ItemResult(unit.source, unit.slice_label, None, "failed", error=message)],
             )
 
-    chunks = _chunks(iter(plan.units), chunk_size, make_task)
+    chunks = _chunks(plan.units, sizes, make_task)
     in_flight: dict[Any, tuple[list[_Task], bool]] = {}
     suspects: deque[_Task] = deque()
     interrupted = False
@@ -1636,6 +1695,7 @@ def run_batch(
             retried,
             engine.restarts,
             interrupted,
+            cpu,
         )
         if interrupted:
             logger.warning("batch interrupted: %s", summary)

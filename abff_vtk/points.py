@@ -234,6 +234,10 @@ def load_points(path: str | os.PathLike) -> np.ndarray:
             if isinstance(exc, MemoryError):
                 raise PointsFileError(f"{name!r} claims an array too large to load") from exc
             raise PointsFileError(f"cannot read {name!r} as a .npy (N, 2) array: {exc}") from exc
+        if not isinstance(array, np.ndarray):  # np.load opens .npz archives too
+            if hasattr(array, "close"):
+                array.close()
+            raise PointsFileError(f"{name!r} is an archive, not a .npy array; save one (N, 2) array")
         if array.dtype.kind not in "iuf":
             raise PointsFileError(f"{name!r} holds {array.dtype} data; expected numbers")
     else:

@@ -79,6 +79,7 @@ def run(label, volume, outdir, fit_options, slices=None, **engine):
         "wall": summary.total_time,
         "fits_per_s": summary.throughput,
         "busy_per_item": busy / max(items, 1),
+        "cpu_share": summary.cpu_time / busy if busy else 0.0,
         "overhead_per_item": overhead,
         "digest": digest(outdir),
     }
@@ -134,14 +135,15 @@ def markdown(rows, title) -> list[str]:
         f"### {title}",
         "",
         "| run | engine | units/task | items | failed | wall s | fits/s | ratio to pool x1 "
-        "| worker busy ms/item | overhead ms/item |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| worker busy ms/item | CPU share of busy | overhead ms/item |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['run']} | {r['engine']} | {r['chunk']} | {r['items']} | {r['failed']} "
             f"| {r['wall']:.2f} | {r['fits_per_s']:.2f} | {r['fits_per_s'] / base:.2f} "
-            f"| {1e3 * r['busy_per_item']:.1f} | {1e3 * r['overhead_per_item']:.1f} |"
+            f"| {1e3 * r['busy_per_item']:.1f} | {r['cpu_share']:.2f} "
+            f"| {1e3 * r['overhead_per_item']:.1f} |"
         )
     return lines + [""]
 
@@ -219,6 +221,10 @@ def main(argv=None) -> int:
         f"across the DFF runs: **{'yes' if identical_cheap else 'NO'}**.",
         "",
         *markdown(main_rows, "ABFF fits"),
+        "CPU share of busy = CPU seconds of the worker processes / their wall seconds on units: "
+        "below 1 when other jobs took turns on the same cores (then 2 workers cannot double "
+        "the throughput of 1).",
+        "",
         "Overhead per item = (wall time x workers - time the workers spent on units) / items: "
         "it includes the workers' start-up (spawning Python, importing abff-vtk, loading "
         "numba's cache), task transport, and the calling process's handling of results and "

@@ -245,6 +245,10 @@ def test_results_table_matches_the_curves(inputs, tmp_path):
         assert row["status"] == "done" and row["branches"] >= 1
         assert row["additional_branches"] == row["branches"] - 1
     assert summary.throughput > 0 and summary.exit_code == 0
+    umask = os.umask(0o022)
+    os.umask(umask)
+    for path in tmp_path.iterdir():  # ordinary files, not private temporaries
+        assert path.stat().st_mode & 0o777 == 0o666 & ~umask
     assert "5 done, 0 failed, 0 skipped" in str(summary)
 
 
@@ -269,6 +273,9 @@ def test_failures_are_recorded_and_the_batch_goes_on(inputs, tmp_path):
     np.save(bad / "million.npy", np.c_[np.cos(t), np.sin(t)])
     png_header_only(bad / "huge.png", 10_000, 10_000)
     np.save(bad / "pickled.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    np.save(bad / "damaged.npy", blob_volume())
+    data = (bad / "damaged.npy").read_bytes()
+    (bad / "damaged.npy").write_bytes(data.replace(b"(6, 32, 32)", b"(6, 32, 32 "))
     sources = [
         bad / "garbage.png",
         inputs / "disc_a.png",
@@ -276,6 +283,7 @@ def test_failures_are_recorded_and_the_batch_goes_on(inputs, tmp_path):
         bad / "million.npy",
         bad / "huge.png",
         bad / "pickled.npy",
+        bad / "damaged.npy",
         tmp_path / "nope.png",
     ]
     summary = run_batch(sources, tmp_path / "out", workers=2, fit_options=FAST)
@@ -287,7 +295,8 @@ def test_failures_are_recorded_and_the_batch_goes_on(inputs, tmp_path):
     assert "max_pixels" in status["huge.png"][1] and "10000 x 10000" in status["huge.png"][1]
     assert "npy" in status["pickled.npy"][1]
     assert "does not exist" in status["nope.png"][1]
-    assert summary.failed == 6 and summary.done == 1 and summary.exit_code == 1
+    assert "cannot read" in status["damaged.npy"][1]
+    assert summary.failed == 7 and summary.done == 1 and summary.exit_code == 1
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
         "disc_a_c00.json",
         "results.csv",
@@ -419,6 +428,19 @@ def test_resume_keeps_valid_outputs_and_recomputes_the_rest(inputs, tmp_path):
     other = dict(options, fit_options={"method": "dff", "size": 11})
     changed = run_batch([inputs / "ct.npy", inputs / "disc_b.png"], tmp_path, resume=True, **other)
     assert (changed.done, changed.skipped) == (4, 0)
+
+
+def test_resume_recomputes_items_whose_input_changed(inputs, tmp_path):
+    image = tmp_path / "part.png"
+    disc_image(image, 9)
+    options = dict(scheduler="serial", fit_options=FAST)
+    first = run_batch([image], tmp_path / "out", **options)
+    assert run_batch([image], tmp_path / "out", resume=True, **options).skipped == 1
+    disc_image(image, 13)
+    os.utime(image, ns=(1, 1))
+    again = run_batch([image], tmp_path / "out", resume=True, **options)
+    assert (again.done, again.skipped) == (1, 0)
+    assert again.rows[0].points > first.rows[0].points
 
 
 def test_interrupt_leaves_only_complete_files(inputs, tmp_path, monkeypatch):

@@ -21,7 +21,6 @@ import io
 import json
 import struct
 import time
-import tokenize
 import zlib
 from collections import defaultdict
 from functools import cache
@@ -280,8 +279,7 @@ json_values = st.recursive(
 #: Exceptions other than AbffError that these loaders are known to let escape,
 #: each pinned by a strict xfail test below (remove the entry with the fix).
 KNOWN_ESCAPES = {
-    "load_points": (tokenize.TokenError, AttributeError),
-    "read_image": (cv2.error,),
+    "load_points": (AttributeError,),
 }
 
 
@@ -447,12 +445,6 @@ def test_npy_points_loader_refuses_an_npz_archive(tmp_path):
         load_points(tmp_path / "p.npy")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=tokenize.TokenError,
-    reason="points.load_points catches only OSError/ValueError/EOFError around np.load; "
-    "a damaged header raises tokenize.TokenError",
-)
 def test_npy_points_loader_on_an_unbalanced_header(tmp_path):
     data = npy_bytes(np.arange(40.0).reshape(20, 2)).replace(b"(20, 2)", b"(20, 2 ")
     (tmp_path / "p.npy").write_bytes(data)
@@ -519,23 +511,12 @@ def test_image_loader_on_a_truncated_large_png(tmp_path):
         read_image(tmp_path / "big.png")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=cv2.error,
-    reason="extract.read_image: cv2.imdecode raises cv2.error above CV_IO_MAX_IMAGE_PIXELS; "
-    "needs try/except cv2.error -> ImageFileError",
-)
 def test_image_loader_on_a_decompression_bomb_header(tmp_path):
     (tmp_path / "bomb.png").write_bytes(png_declaring(60_000, 60_000))
     with pytest.raises(ImageFileError):
         read_image(tmp_path / "bomb.png")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=cv2.error,
-    reason="extract.read_image: cv2.imdecode raises cv2.error on a BMP whose header is too large",
-)
 def test_image_loader_on_a_bmp_with_huge_dimensions(tmp_path):
     data = bytearray(IMAGES[".bmp"])
     data[18:26] = struct.pack("<ii", 100_000, 100_000)

@@ -1,0 +1,92 @@
+"""Fitting contours extracted from rendered pictures and volume slices (issue 3)."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from abff_vtk import fit, zero_set
+from abff_vtk.cli import main
+from abff_vtk.extract import extract_contours, extract_slice_contours, read_volume
+from abff_vtk.synthetic import FLOWER, annulus, disc, flower_mask, sphere_volume
+
+DISC_CENTRE, DISC_RADIUS = (64.37, 61.81), 40.3
+
+
+def distance_to_circle(points, centre, radius):
+    return np.abs(np.hypot(points[:, 0] - centre[0], points[:, 1] - centre[1]) - radius)
+
+
+def test_disc_fit_follows_the_true_circle_without_extra_branches():
+    contours = extract_contours(disc())
+    result = fit(contours[0].points)
+    branches = result.report.branches
+    assert branches.count == 1 and branches.certified
+    # the fitted zero set lies on the rendered circle as closely as the extracted
+    # points do (extraction promises 0.06 px RMS, 0.12 px max)
+    zs = np.concatenate(zero_set(result.curve).components)
+    d = distance_to_circle(zs, DISC_CENTRE, DISC_RADIUS)
+    assert np.sqrt(np.mean(d**2)) < 0.06 and d.max() < 0.15
+    assert result.report.error.rms < 0.06
+
+
+def test_ring_with_a_hole_is_one_curve_with_two_branches():
+    contours = extract_contours(annulus())
+    assert [c.is_hole for c in contours] == [False, True]
+    result = fit([c.points for c in contours])
+    b = result.report.branches
+    assert (b.count, b.expected, b.additional, b.certified) == (2, 2, 0, True)
+    comps = sorted(zero_set(result.curve).components, key=len)
+    assert distance_to_circle(comps[0], (63.6, 64.2), 17.8).max() < 0.15
+    assert distance_to_circle(comps[1], (63.6, 64.2), 40.3).max() < 0.15
+
+
+def test_binary_concave_silhouette():
+    points = extract_contours(flower_mask())[0].points
+    result = fit(points)
+    assert result.report.branches.count == 1 and result.report.branches.certified
+    # the binary staircase limits accuracy: the curve stays within 0.6 px of the true flower
+    zs = np.concatenate(zero_set(result.curve).components)
+    cx, cy = FLOWER["centre"]
+    theta = np.arctan2(zs[:, 1] - cy, zs[:, 0] - cx)
+    r_true = FLOWER["base"] + FLOWER["amplitude"] * np.cos(FLOWER["petals"] * theta)
+    assert np.max(np.abs(np.hypot(zs[:, 0] - cx, zs[:, 1] - cy) - r_true)) < 0.6
+
+
+def test_sixteen_bit_grey_image_through_the_cli(tmp_path, capsys):
+    grey16 = np.round(disc() * 60000 + 2000).astype(np.uint16)
+    image = tmp_path / "disc16.png"
+    assert cv2.imwrite(str(image), grey16)
+    out = tmp_path / "curve.json"
+    assert main(["fit", str(image), "-o", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["branches"] == 1 and summary["additional"] == 0
+    assert summary["rms"] < 0.06  # pixels
+    doc = json.loads(out.read_text())
+    assert doc["metadata"]["coordinates"] == "pixel"
+
+
+def test_all_contours_give_one_curve_each(tmp_path, capsys):
+    two = np.maximum(disc((100, 160), (45.2, 50.3), 25.0), disc((100, 160), (115.7, 48.9), 20.0))
+    image = tmp_path / "two.png"
+    assert cv2.imwrite(str(image), np.round(two * 255).astype(np.uint8))
+    assert main(["fit", str(image), "-o", str(tmp_path / "c.json"), "--all-contours"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("contour")]
+    assert len(lines) == 2 and all("additional 0" in ln for ln in lines)
+    assert (tmp_path / "c_0.json").exists() and (tmp_path / "c_1.json").exists()
+
+
+@pytest.mark.parametrize("axis, index", [("x", 26), ("y", 21), ("z", 15)])
+def test_sphere_slices_along_each_axis(axis, index):
+    spacing, origin, centre, radius = (0.8, 1.0, 1.25), (-20.0, 5.0, 2.0), (1.5, 26.0, 21.0), 12.0
+    volume = read_volume(sphere_volume(), spacing=spacing, origin=origin)
+    contours = extract_slice_contours(volume, axis, index, level=0.0)
+    result = fit(contours[0].points)
+    assert result.report.branches.count == 1 and result.report.branches.certified
+    # the slice of a sphere is a circle: centre and radius from the slice position
+    axes = {"x": (1, 2, 0), "y": (0, 2, 1), "z": (0, 1, 2)}[axis]
+    plane = origin[axes[2]] + spacing[axes[2]] * index
+    r = np.sqrt(radius**2 - (plane - centre[axes[2]]) ** 2)
+    zs = np.concatenate(zero_set(result.curve).components)
+    assert distance_to_circle(zs, (centre[axes[0]], centre[axes[1]]), r).max() < 0.05
