@@ -1550,14 +1550,16 @@ def run_batch(
         sizes = lambda remaining: chunk_size  # noqa: E731
     rows: dict[int, list[ItemResult]] = {}
     compute = cpu = 0.0
-    retried = 0
+    retried = failed = 0
     bar = _progress(len(plan), quiet)
 
     def finish(position: int, new_rows: Iterable[ItemResult]) -> None:
+        nonlocal failed
+        new_rows = list(new_rows)
         rows.setdefault(position, []).extend(new_rows)
+        failed += sum(r.status == "failed" for r in new_rows)
         if bar is not None:
             bar.update(1)
-            failed = sum(r.status == "failed" for rs in rows.values() for r in rs)
             if failed:
                 bar.set_postfix(failed=failed, refresh=False)
 
@@ -1669,8 +1671,8 @@ def run_batch(
                         suspects.extend(tasks)
                 in_flight.clear()
                 engine.recover()
-    except KeyboardInterrupt:
-        interrupted = True
+    except BaseException as exc:  # Ctrl-C, or a bug: stop the workers, keep what is done
+        interrupted = isinstance(exc, KeyboardInterrupt)
         engine.close(cancel=True)
         raise
     else:

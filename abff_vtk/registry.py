@@ -21,8 +21,9 @@ Protocols
     A callable taking keyword options and returning the points of one shape:
     an ``(N, 2)`` array of an ordered closed contour or a list of them.
 ``abff_vtk.selection_methods``
-    An object the fitting engine understands as a coefficient-selection method
-    (see :mod:`abff_vtk.fitting.selection`).
+    A :class:`abff_vtk.fitting.selection.SelectionMethod` (a Python function the
+    compiled calibration engine calls in object mode), named in strategies like
+    a built-in; the built-in methods are entries of this group too.
 """
 
 from __future__ import annotations

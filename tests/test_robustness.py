@@ -12,7 +12,10 @@ Numbers this file establishes (printed in the terminal summary of a run):
 * the rate of additional branches on random star-shaped and smooth closed
   curves, for ABFF, its DFF start and AF;
 * that the curve-JSON, CSV/NPY point and image loaders let only the project's
-  own exceptions escape on malformed bytes.
+  own exceptions escape on malformed bytes (fuzzing found three escapes, now
+  fixed and pinned below: ``tokenize.TokenError`` from a damaged ``.npy``
+  header, an ``NpzFile`` returned for zip data, ``cv2.error`` from image
+  headers claiming too many pixels).
 """
 
 from __future__ import annotations
@@ -67,9 +70,6 @@ def report_numbers(request):
         if TALLY[key]:
             values = np.array(TALLY[key])
             lines.append(f"{label}: worst {values.max():.3g} over {len(values)} examples")
-    for key in sorted(k for k in TALLY if k.startswith("known:")):
-        _, loader, kind = key.split(":")
-        lines.append(f"known bug: {loader} let {kind} escape in {len(TALLY[key])} fuzz example(s)")
     if lines:
         capture = request.config.pluginmanager.get_plugin("capturemanager")
         with capture.global_and_fixture_disabled():
@@ -276,24 +276,11 @@ json_values = st.recursive(
 )
 
 
-#: Exceptions other than AbffError that these loaders are known to let escape,
-#: each pinned by a strict xfail test below (remove the entry with the fix).
-KNOWN_ESCAPES = {
-    "load_points": (AttributeError,),
-}
-
-
 def expect_only_own_errors(call, *args):
-    """``call(*args)``, or None if it raised an AbffError (anything else fails the test).
-
-    Escapes listed in :data:`KNOWN_ESCAPES` are tallied and reported instead.
-    """
+    """``call(*args)``, or None if it raised an AbffError; anything else fails the test."""
     try:
         return call(*args)
     except AbffError:
-        return None
-    except KNOWN_ESCAPES.get(call.__name__, ()) as exc:
-        TALLY[f"known:{call.__name__}:{type(exc).__name__}"].append(1)
         return None
 
 
@@ -432,11 +419,6 @@ def test_npy_points_loader_refuses_other_arrays(tmp_path, array):
         load_points(path)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AttributeError,
-    reason="points.load_points: np.load returns an NpzFile for zip data; needs an isinstance check",
-)
 def test_npy_points_loader_refuses_an_npz_archive(tmp_path):
     buffer = io.BytesIO()
     np.savez(buffer, a=np.zeros((3, 2)))

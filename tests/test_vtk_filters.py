@@ -434,6 +434,9 @@ def _install_example_plugin(target: Path, module_value: str) -> None:
             [abff_vtk.point_sources]
             example_star = {module_value}
             broken_source = abff_vtk_no_such_module:nothing
+
+            [abff_vtk.selection_methods]
+            heaviest_row = abff_vtk_example_plugin:HEAVIEST_ROW
             """
         )
     )
@@ -462,3 +465,23 @@ def test_registry_finds_an_installed_plugin(tmp_path, monkeypatch):
         registry.load(registry.POINT_SOURCES, "no_such_source")
     with pytest.raises(InputError, match="unknown plugin group"):
         registry.available("abff_vtk.colours")
+
+
+def test_a_plugin_selection_method_runs_in_a_fit(tmp_path, monkeypatch):
+    from abff_vtk import Strategy, fit, load_shape, registry
+
+    _install_example_plugin(tmp_path, "abff_vtk_example_plugin:star_points")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert "heaviest_row" in registry.available(registry.SELECTION_METHODS)
+    # the built-ins are registered in the same group
+    assert {"1O", "4IOLR", "M"} <= set(registry.available(registry.SELECTION_METHODS))
+    pts = load_shape("cncv1").points
+    strategy = Strategy(selection=("heaviest_row",) * 2, distance="geometric", damping=1e-4)
+    result = fit(pts, strategy=strategy)
+    dff = fit(pts, method="dff")
+    # the plugin's steps ran (K coefficients each) and improved on the DFF start
+    assert result.report.rounds[0].attempted > 0
+    assert result.report.error.G < 0.5 * dff.report.error.G
+    assert result.report.branches.count == 1
+    with pytest.raises(InputError, match="unknown selection method"):
+        Strategy(selection=("no_such_method",))

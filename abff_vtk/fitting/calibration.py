@@ -21,7 +21,7 @@ from scipy import ndimage
 from ..basis import collocation_matrix, greville_abscissae, knot_spans, local_basis
 from . import engine
 from .layout import GridLayout
-from .selection import SELECTION_METHODS
+from .selection import method_code
 from .strategy import Strategy
 
 __all__ = ["RoundReport", "CalibrationResult", "calibrate"]
@@ -251,7 +251,7 @@ def calibrate(
                     f, gx, gy,
                     table.cp_ptr, table.cp_pt, table.cp_a, table.cp_b,
                     table.gvx, table.gvy,
-                    SELECTION_METHODS[strategy.selection[r]],
+                    method_code(strategy.selection[r]),
                     strategy.objective[r] == "influenced",
                     geometric,
                     strategy.decision[r] == "modify",

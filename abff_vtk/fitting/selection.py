@@ -34,10 +34,13 @@ the paper leaves room:
 
 from __future__ import annotations
 
-import numpy as np
-from numba import njit
+from collections.abc import Callable
+from dataclasses import dataclass
 
-__all__ = ["SELECTION_METHODS", "method_code"]
+import numpy as np
+from numba import njit, objmode
+
+__all__ = ["SELECTION_METHODS", "SelectionMethod", "method_code", "is_known_method"]
 
 #: Name -> integer code used inside the compiled engine.
 SELECTION_METHODS = {
@@ -57,17 +60,109 @@ _COS_FAN = np.cos(np.pi / 4)
 _M_FRACTION = 0.1
 
 
+# The built-in methods are declared in abff-vtk's own pyproject.toml in the
+# ``abff_vtk.selection_methods`` entry-point group, like a plugin's, through
+# these module attributes (their values are the method names).
+for _name in SELECTION_METHODS:
+    globals()[f"BUILTIN_{_name}"] = _name
+del _name
+
+#: Codes of plugin methods start here; the compiled engine calls them in object mode.
+PLUGIN_CODE_BASE = 100
+_PLUGIN_METHODS: dict[int, SelectionMethod] = {}
+
+
+@dataclass(frozen=True)
+class SelectionMethod:
+    """A coefficient-selection method written in Python, registered by a plugin.
+
+    Declare an instance in the ``abff_vtk.selection_methods`` entry-point group
+    (see :mod:`abff_vtk.registry`); a strategy then names it like a built-in.
+
+    Parameters
+    ----------
+    name : str
+        Name used in strategies.
+    select : callable
+        ``select(point, gradient, block, basis, coefficients, order)`` with
+        ``point = (x, y)``, ``gradient = (fx, fy)`` at the point, ``block =
+        (s0, t0)`` the first row and column of the point's influence block,
+        ``basis = (by, bx)`` the ``K`` non-zero basis values in y and x, and the
+        current ``(m, n)`` coefficient grid; returns ``(s, t)`` pairs.  Pairs
+        outside the influence block are ignored, at most 16 are used.
+
+    Examples
+    --------
+    >>> heaviest_row = SelectionMethod("row", lambda point, gradient, block, basis,
+    ...     coefficients, order: [(block[0] + int(basis[0].argmax()), block[1] + b)
+    ...                           for b in range(order)])
+    >>> heaviest_row.name
+    'row'
+    """
+
+    name: str
+    select: Callable
+
+
+def _plugin_code(name: str) -> int | None:
+    from .. import registry
+
+    for code, method in _PLUGIN_METHODS.items():
+        if method.name == name:
+            return code
+    if name not in registry.available(registry.SELECTION_METHODS):
+        return None
+    method = registry.load(registry.SELECTION_METHODS, name)
+    if isinstance(method, str) and method.upper() in SELECTION_METHODS:
+        return SELECTION_METHODS[method.upper()]  # a built-in, registered the same way
+    if not isinstance(method, SelectionMethod):
+        from ..errors import InputError
+
+        raise InputError(
+            f"the plugin selection method {name!r} must be an abff_vtk SelectionMethod, "
+            f"got {type(method).__name__}"
+        )
+    code = PLUGIN_CODE_BASE + len(_PLUGIN_METHODS)
+    _PLUGIN_METHODS[code] = method
+    return code
+
+
+def is_known_method(name: str) -> bool:
+    """A built-in method or one registered by a plugin."""
+    return str(name).upper() in SELECTION_METHODS or _plugin_code(str(name)) is not None
+
+
 def method_code(name: str) -> int:
-    """Integer code of a selection method name (case-insensitive)."""
+    """Integer code of a selection method name (built-ins case-insensitive)."""
     from ..errors import InputError
 
     key = str(name).upper()
-    if key not in SELECTION_METHODS:
+    if key in SELECTION_METHODS:
+        return SELECTION_METHODS[key]
+    code = _plugin_code(str(name))
+    if code is None:
         raise InputError(
             f"unknown coefficient-selection method {name!r}; choose from "
-            f"{', '.join(SELECTION_METHODS)}"
+            f"{', '.join(SELECTION_METHODS)} or a registered plugin method"
         )
-    return SELECTION_METHODS[key]
+    return code
+
+
+def _plugin_select(code, px, py, gx, gy, fy0, fx0, by, bx, coef, m, n, order, out) -> int:
+    """Run a plugin method (object mode) and keep its picks inside the influence block."""
+    picks = _PLUGIN_METHODS[int(code)].select(
+        point=(float(px), float(py)), gradient=(float(gx), float(gy)), block=(int(fy0), int(fx0)),
+        basis=(np.asarray(by), np.asarray(bx)), coefficients=np.asarray(coef).reshape(m, n),
+        order=int(order),
+    )  # fmt: skip
+    count = 0
+    for s, t in picks:
+        if fy0 <= s < fy0 + order and fx0 <= t < fx0 + order and count < out.shape[0]:
+            j = int(s) * n + int(t)
+            if j not in out[:count]:
+                out[count] = j
+                count += 1
+    return count
 
 
 @njit(cache=True, inline="always")
@@ -147,6 +242,10 @@ def select(
     code, k, px, py, gx, gy, fy0, fx0, by, bx, coef, m, n, order, gvx, gvy, ux, uy, rng, out
 ):
     """Fill ``out`` with the flat indices ``s * n + t`` chosen for point k; return the count."""
+    if code >= PLUGIN_CODE_BASE:
+        with objmode(count="int64"):
+            count = _plugin_select(code, px, py, gx, gy, fy0, fx0, by, bx, coef, m, n, order, out)
+        return count
     if code == 0 or code == 1:
         return _fan(k, 1.0 if code == 0 else -1.0, 1, px, py, gx, gy, fy0, fx0, order, gvx, gvy, n, out, 0)
     if code == 2:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from ..errors import InputError
-from .selection import SELECTION_METHODS
+from .selection import SELECTION_METHODS, is_known_method
 
 __all__ = [
     "Strategy", "PAPER_STRATEGY", "GEOMETRIC_STRATEGY", "FAST_STRATEGY", "STRATEGIES", "get_strategy",
@@ -93,12 +93,15 @@ class Strategy:
 
     def __post_init__(self) -> None:
         raw = (self.selection,) if isinstance(self.selection, str) else tuple(self.selection)
-        sel = tuple(str(s).upper() for s in raw)
-        if not sel:
+        if not raw:
             raise InputError("a strategy needs at least one round")
+        sel = tuple(s.upper() if s.upper() in SELECTION_METHODS else s for s in map(str, raw))
         for s in sel:
-            if s not in SELECTION_METHODS:
-                raise InputError(f"unknown selection method {s!r}; choose from {', '.join(SELECTION_METHODS)}")
+            if not is_known_method(s):
+                raise InputError(
+                    f"unknown selection method {s!r}; choose from {', '.join(SELECTION_METHODS)} "
+                    "or a method registered in the abff_vtk.selection_methods entry-point group"
+                )
         object.__setattr__(self, "selection", sel)
         for field, allowed in (("decision", _DECISIONS), ("order", _ORDERS), ("objective", _OBJECTIVES)):
             values = _tuple(getattr(self, field), len(sel), field)
