@@ -36,7 +36,9 @@ def _add_fit_options(parser: argparse.ArgumentParser) -> None:
         help="with --size auto: target RMS distance in input units",
     )  # fmt: skip
     group.add_argument("--max-size", type=int, default=65, help="with --size auto: largest m or n")
-    group.add_argument("--strategy", default=None, help="ABFF strategy: geometric (default) or paper")
+    group.add_argument(
+        "--strategy", default=None, help="ABFF strategy: geometric (default) or paper"
+    )
     group.add_argument("--omega1", type=float, default=1e-4, help="AF normal-term weight")
     group.add_argument("--omega2", type=float, default=1e-6, help="AF thin-plate weight")
     group.add_argument("--seed", type=int, default=0, help="seed of random choices")
@@ -119,7 +121,7 @@ def _cmd_fit(args) -> int:
     names = _output_names(args.output, len(groups))
     strict_failed = False
     summaries = []
-    for i, (group, name) in enumerate(zip(groups, names)):
+    for i, (group, name) in enumerate(zip(groups, names, strict=True)):
         label = "curve" if len(groups) == 1 else f"contour {i}"
         result = fit(group if len(group) > 1 else group[0], metadata=metadata, **fit_keywords(args))
         result.curve.save(name)
@@ -182,7 +184,7 @@ def _cmd_extract(args) -> int:
 
     result = contours_from_file(args.input, **extraction_options(args))
     names = _output_names(args.output, len(result))
-    for contour, name in zip(result, names):
+    for contour, name in zip(result, names, strict=True):
         write_points_csv(name, contour.points)
         kind = "hole" if contour.is_hole else "outline"
         print(f"{name}: {len(contour.points)} points ({kind}, area {contour.area:.6g})")
@@ -231,7 +233,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"abff-vtk {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("fit", help="fit a curve to points (CSV/TXT/NPY) or to an image/volume slice")
+    p = sub.add_parser(
+        "fit", help="fit a curve to points (CSV/TXT/NPY) or to an image/volume slice"
+    )
     p.add_argument("input", help="points file (x,y CSV, 2-column text, .npy) or image / volume")
     p.add_argument("-o", "--output", required=True, help="curve JSON to write")
     _add_fit_options(p)
@@ -244,7 +248,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_extraction_arguments(p)
     p.set_defaults(run=_cmd_fit)
 
-    p = sub.add_parser("eval", help="measure a curve against points: G, RMS, max distance, branches")
+    p = sub.add_parser(
+        "eval", help="measure a curve against points: G, RMS, max distance, branches"
+    )
     p.add_argument("curve", help="curve JSON")
     p.add_argument("input", help="points file or image / volume")
     p.add_argument("--json", action="store_true", help="print the result as JSON")

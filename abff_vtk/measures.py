@@ -87,7 +87,9 @@ class BranchReport:
         return self.count == self.expected
 
 
-def _newton_footpoints(curve: ImplicitBSpline, pts: np.ndarray, seed: np.ndarray, iterations: int = 40):
+def _newton_footpoints(
+    curve: ImplicitBSpline, pts: np.ndarray, seed: np.ndarray, iterations: int = 40
+):
     q = seed.copy()
     scale = max(curve.spacing)
     done = np.zeros(len(pts), dtype=bool)
@@ -160,7 +162,9 @@ def footpoints(
     return q, d, good
 
 
-def geometric_error(curve: ImplicitBSpline, points, *, zeros: ZeroSet | None = None) -> GeometricError:
+def geometric_error(
+    curve: ImplicitBSpline, points, *, zeros: ZeroSet | None = None
+) -> GeometricError:
     """Geometric error of a curve against points: eq. (4) with true footpoints.
 
     Parameters
@@ -194,7 +198,11 @@ def geometric_error(curve: ImplicitBSpline, points, *, zeros: ZeroSet | None = N
 
 
 def branch_report(
-    curve: ImplicitBSpline, *, expected: int = 1, points=None, zeros: ZeroSet | None = None,
+    curve: ImplicitBSpline,
+    *,
+    expected: int = 1,
+    points=None,
+    zeros: ZeroSet | None = None,
 ) -> BranchReport:
     """Count the branches of a curve and say which are additional.
 
@@ -221,11 +229,17 @@ def branch_report(
         pts = _as_points(points)
         starts, ends = zeros.segments()
         owner = np.concatenate(
-            [np.full(len(c) if closed else max(len(c) - 1, 1), i) for i, (c, closed) in enumerate(zip(zeros.components, zeros.closed))]
+            [
+                np.full(len(c) if closed else max(len(c) - 1, 1), i)
+                for i, (c, closed) in enumerate(zip(zeros.components, zeros.closed, strict=True))
+            ]
         )
         _, _, seg = nearest_on_segments(pts, starts, ends)
         counts = np.bincount(owner[seg], minlength=zeros.count)
-    lengths = [float(np.sum(np.hypot(*np.diff(c, axis=0).T))) if len(c) > 1 else 0.0 for c in zeros.components]
+    lengths = [
+        float(np.sum(np.hypot(*np.diff(c, axis=0).T))) if len(c) > 1 else 0.0
+        for c in zeros.components
+    ]
     rank = sorted(range(zeros.count), key=lambda i: (-counts[i], -lengths[i]))
     main = set(rank[:expected])
     flags = tuple(i not in main for i in range(zeros.count))

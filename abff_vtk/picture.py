@@ -78,7 +78,7 @@ def draw_fit(
     if points is not None:
         for p in pix(points):
             cv2.circle(picture, (int(p[0]), int(p[1])), 3 * 16, _POINTS, -1, cv2.LINE_AA, 4)
-    for comp, extra in zip(branches.components, branches.is_additional):
+    for comp, extra in zip(branches.components, branches.is_additional, strict=True):
         if len(comp) > 1:
             cv2.polylines(picture, [pix(comp)], True, _EXTRA if extra else _MAIN, 2, cv2.LINE_AA, 4)
     if filename is not None:

@@ -150,7 +150,11 @@ def as_contours(points, *, check_order: bool = True) -> list[np.ndarray]:
         items: Sequence = [points]
     elif isinstance(points, Sequence) and len(points) and not np.isscalar(points[0]):
         first = np.asarray(points[0], dtype=object)
-        items = [points] if first.ndim == 1 and first.size == 2 and _is_number_pair(points[0]) else points
+        items = (
+            [points]
+            if first.ndim == 1 and first.size == 2 and _is_number_pair(points[0])
+            else points
+        )
     else:
         items = [points]
     if len(items) == 0:
@@ -208,7 +212,9 @@ class Frame:
         """The frame of the bounding box of all contours."""
         allpts = np.concatenate(contours)
         lo, hi = allpts.min(axis=0), allpts.max(axis=0)
-        return cls((float(0.5 * (lo[0] + hi[0])), float(0.5 * (lo[1] + hi[1]))), float(np.max(hi - lo)))
+        return cls(
+            (float(0.5 * (lo[0] + hi[0])), float(0.5 * (lo[1] + hi[1]))), float(np.max(hi - lo))
+        )
 
     def to_normalised(self, points: np.ndarray) -> np.ndarray:
         return (np.asarray(points, dtype=float) - np.asarray(self.centre)) / self.scale
@@ -237,7 +243,9 @@ def load_points(path: str | os.PathLike) -> np.ndarray:
         if not isinstance(array, np.ndarray):  # np.load opens .npz archives too
             if hasattr(array, "close"):
                 array.close()
-            raise PointsFileError(f"{name!r} is an archive, not a .npy array; save one (N, 2) array")
+            raise PointsFileError(
+                f"{name!r} is an archive, not a .npy array; save one (N, 2) array"
+            )
         if array.dtype.kind not in "iuf":
             raise PointsFileError(f"{name!r} holds {array.dtype} data; expected numbers")
     else:
@@ -249,7 +257,9 @@ def load_points(path: str | os.PathLike) -> np.ndarray:
         array = _parse_text_points(text, name)
     array = np.asarray(array, dtype=float)
     if array.ndim != 2 or array.shape[1] != 2:
-        raise PointsFileError(f"{name!r} must hold an (N, 2) array of x, y, got shape {array.shape}")
+        raise PointsFileError(
+            f"{name!r} must hold an (N, 2) array of x, y, got shape {array.shape}"
+        )
     if not np.all(np.isfinite(array)):
         raise PointsFileError(f"{name!r} contains NaN or infinite coordinates")
     return array
@@ -261,8 +271,10 @@ def _parse_text_points(text: str, name: str) -> np.ndarray:
         raise PointsFileError(f"{name!r} holds no points")
     dialect_delim = "," if "," in lines[0] else None
     rows = []
-    reader = csv.reader(io.StringIO("\n".join(lines)), delimiter=",") if dialect_delim else (
-        ln.split() for ln in lines
+    reader = (
+        csv.reader(io.StringIO("\n".join(lines)), delimiter=",")
+        if dialect_delim
+        else (ln.split() for ln in lines)
     )
     for lineno, row in enumerate(reader, start=1):
         cells = [c.strip() for c in row if c.strip() != ""]

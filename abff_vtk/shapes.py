@@ -16,7 +16,13 @@ import numpy as np
 from .errors import InputError
 
 __all__ = [
-    "Shape", "PAPER_SHAPES", "EXTRA_SHAPES", "SHAPE_NAMES", "load_shape", "shape_points", "shape_suite",
+    "Shape",
+    "PAPER_SHAPES",
+    "EXTRA_SHAPES",
+    "SHAPE_NAMES",
+    "load_shape",
+    "shape_points",
+    "shape_suite",
 ]
 
 
@@ -70,9 +76,15 @@ def _thick_path(path: Callable[[np.ndarray], np.ndarray], width: float, count: i
     left = c + h * nrm
     right = (c - h * nrm)[::-1]
     a0 = np.arctan2(nrm[-1, 1], nrm[-1, 0])
-    cap_end = c[-1] + h * np.c_[np.cos(a0 - np.linspace(0, np.pi, 40)), np.sin(a0 - np.linspace(0, np.pi, 40))]
+    cap_end = (
+        c[-1]
+        + h * np.c_[np.cos(a0 - np.linspace(0, np.pi, 40)), np.sin(a0 - np.linspace(0, np.pi, 40))]
+    )
     a1 = np.arctan2(-nrm[0, 1], -nrm[0, 0])
-    cap_start = c[0] + h * np.c_[np.cos(a1 - np.linspace(0, np.pi, 40)), np.sin(a1 - np.linspace(0, np.pi, 40))]
+    cap_start = (
+        c[0]
+        + h * np.c_[np.cos(a1 - np.linspace(0, np.pi, 40)), np.sin(a1 - np.linspace(0, np.pi, 40))]
+    )
     ring = np.concatenate([left, cap_end[1:-1], right, cap_start[1:-1]])
     ring = np.concatenate([ring, ring[:1]])
     seg = np.linalg.norm(np.diff(ring, axis=0), axis=1)
@@ -134,23 +146,118 @@ def _build() -> dict[str, Shape]:
 
     add("bigcycle", _polar(lambda a: 0.42 + 0 * a, 200), "circle of radius 0.42")
     add("circle", _polar(lambda a: 0.3 + 0 * a, 200), "circle of radius 0.3")
-    add("cncv1", _polar(lambda a: 0.3 * (1 + 0.3 * np.cos(3 * a)), 300), "three-lobed concave outline, 300 points")
-    add("cncv2", _polar(lambda a: 0.28 * (1 + 0.45 * np.cos(2 * a)), 250), "peanut with a narrow waist")
+    add(
+        "cncv1",
+        _polar(lambda a: 0.3 * (1 + 0.3 * np.cos(3 * a)), 300),
+        "three-lobed concave outline, 300 points",
+    )
+    add(
+        "cncv2",
+        _polar(lambda a: 0.28 * (1 + 0.45 * np.cos(2 * a)), 250),
+        "peanut with a narrow waist",
+    )
     add(
         "concave",
-        _closed_param(lambda t: np.c_[0.5 + 0.36 * np.cos(2 * np.pi * t), 0.5 + 0.24 * np.sin(2 * np.pi * t) - 0.14 * np.cos(2 * np.pi * t) ** 2], 240),
+        _closed_param(
+            lambda t: np.c_[
+                0.5 + 0.36 * np.cos(2 * np.pi * t),
+                0.5 + 0.24 * np.sin(2 * np.pi * t) - 0.14 * np.cos(2 * np.pi * t) ** 2,
+            ],
+            240,
+        ),
         "kidney: an ellipse bent in at the top",
     )
-    add("crown1", _polygon([(0.1, 0.15), (0.9, 0.15), (0.9, 0.85), (0.7, 0.5), (0.5, 0.85), (0.3, 0.5), (0.1, 0.85)], 260), "crown with three sharp points")
-    add("crown2", _polygon([(0.1, 0.25), (0.9, 0.25), (0.9, 0.75), (0.8, 0.55), (0.7, 0.75), (0.6, 0.55), (0.5, 0.75), (0.4, 0.55), (0.3, 0.75), (0.2, 0.55), (0.1, 0.75)], 300), "crown with five sharp points")
-    add("fork", _polygon([(0.42, 0.1), (0.58, 0.1), (0.58, 0.4), (0.8, 0.5), (0.8, 0.9), (0.68, 0.9), (0.68, 0.58), (0.5, 0.5), (0.32, 0.58), (0.32, 0.9), (0.2, 0.9), (0.2, 0.5), (0.42, 0.4)], 300), "tuning fork: two prongs on a handle")
-    add("leftcycle", _polar(lambda a: 0.25 + 0 * a, 54, centre=(0.35, 0.5)), "circle of radius 0.25 left of centre, 54 points")
+    add(
+        "crown1",
+        _polygon(
+            [
+                (0.1, 0.15),
+                (0.9, 0.15),
+                (0.9, 0.85),
+                (0.7, 0.5),
+                (0.5, 0.85),
+                (0.3, 0.5),
+                (0.1, 0.85),
+            ],
+            260,
+        ),
+        "crown with three sharp points",
+    )
+    add(
+        "crown2",
+        _polygon(
+            [
+                (0.1, 0.25),
+                (0.9, 0.25),
+                (0.9, 0.75),
+                (0.8, 0.55),
+                (0.7, 0.75),
+                (0.6, 0.55),
+                (0.5, 0.75),
+                (0.4, 0.55),
+                (0.3, 0.75),
+                (0.2, 0.55),
+                (0.1, 0.75),
+            ],
+            300,
+        ),
+        "crown with five sharp points",
+    )
+    add(
+        "fork",
+        _polygon(
+            [
+                (0.42, 0.1),
+                (0.58, 0.1),
+                (0.58, 0.4),
+                (0.8, 0.5),
+                (0.8, 0.9),
+                (0.68, 0.9),
+                (0.68, 0.58),
+                (0.5, 0.5),
+                (0.32, 0.58),
+                (0.32, 0.9),
+                (0.2, 0.9),
+                (0.2, 0.5),
+                (0.42, 0.4),
+            ],
+            300,
+        ),
+        "tuning fork: two prongs on a handle",
+    )
+    add(
+        "leftcycle",
+        _polar(lambda a: 0.25 + 0 * a, 54, centre=(0.35, 0.5)),
+        "circle of radius 0.25 left of centre, 54 points",
+    )
     add("littlecycle", _polar(lambda a: 0.15 + 0 * a, 120), "circle of radius 0.15")
-    add("rectangle", _polygon([(0.15, 0.25), (0.85, 0.25), (0.85, 0.75), (0.15, 0.75)], 240), "axis-aligned rectangle 0.7 x 0.5")
-    add("revs", _thick_path(lambda s: np.c_[0.15 + 0.7 * s, 0.5 + 0.12 * np.sin(2 * np.pi * s)], 0.14, 300), "one period of a sine wave thickened to 0.14")
-    add("triangle", _polygon([(0.1, 0.15), (0.9, 0.15), (0.5, 0.85)], 240), "triangle with sharp corners")
+    add(
+        "rectangle",
+        _polygon([(0.15, 0.25), (0.85, 0.25), (0.85, 0.75), (0.15, 0.75)], 240),
+        "axis-aligned rectangle 0.7 x 0.5",
+    )
+    add(
+        "revs",
+        _thick_path(lambda s: np.c_[0.15 + 0.7 * s, 0.5 + 0.12 * np.sin(2 * np.pi * s)], 0.14, 300),
+        "one period of a sine wave thickened to 0.14",
+    )
+    add(
+        "triangle",
+        _polygon([(0.1, 0.15), (0.9, 0.15), (0.5, 0.85)], 240),
+        "triangle with sharp corners",
+    )
     add("vase", _closed_param(_vase, 300), "vase: bulging body, narrow neck, flat top and bottom")
-    add("vers1", _thick_path(lambda s: np.c_[0.5 + 0.15 * np.sin(2 * np.pi * (s - 0.5)) * (1 - 0.2 * s), 0.15 + 0.7 * s], 0.12, 300), "an S thickened to 0.12")
+    add(
+        "vers1",
+        _thick_path(
+            lambda s: np.c_[
+                0.5 + 0.15 * np.sin(2 * np.pi * (s - 0.5)) * (1 - 0.2 * s), 0.15 + 0.7 * s
+            ],
+            0.12,
+            300,
+        ),
+        "an S thickened to 0.12",
+    )
     add("xinzang", _closed_param(_heart, 300), "heart (xinzang) with a cusp at the top")
     # extras (not in the paper)
     w = 0.02  # leg width: thinner than a knot interval of a 17 x 17 grid
@@ -158,10 +265,31 @@ def _build() -> dict[str, Shape]:
     for x in (0.39, 0.61):
         legs += [(x - w / 2, 0.5), (x - w / 2, 0.1), (x + w / 2, 0.1), (x + w / 2, 0.5)]
     legs += [(0.82 - w, 0.5), (0.82 - w, 0.1), (0.82, 0.1), (0.82, 0.75), (0.18, 0.75)]
-    add("table", _polygon(legs, 400), "table with four legs 0.02 wide (thinner than a 17 x 17 knot interval)")
-    add("star", _polygon([(0.5 + (0.42 if k % 2 == 0 else 0.17) * np.cos(np.pi * k / 8 + np.pi / 2), 0.5 + (0.42 if k % 2 == 0 else 0.17) * np.sin(np.pi * k / 8 + np.pi / 2)) for k in range(16)], 320), "eight-pointed star with sharp spikes")
+    add(
+        "table",
+        _polygon(legs, 400),
+        "table with four legs 0.02 wide (thinner than a 17 x 17 knot interval)",
+    )
+    add(
+        "star",
+        _polygon(
+            [
+                (
+                    0.5 + (0.42 if k % 2 == 0 else 0.17) * np.cos(np.pi * k / 8 + np.pi / 2),
+                    0.5 + (0.42 if k % 2 == 0 else 0.17) * np.sin(np.pi * k / 8 + np.pi / 2),
+                )
+                for k in range(16)
+            ],
+            320,
+        ),
+        "eight-pointed star with sharp spikes",
+    )
     blob = _polar(lambda a: 0.3 * (1 + 0.15 * np.cos(2 * a) + 0.08 * np.sin(3 * a)), 300)
-    add("noisy", blob + rng.normal(0.0, 0.002 * float(np.ptp(blob, axis=0).max()), blob.shape), "smooth blob with Gaussian noise of 0.2% of its size (seeded)")
+    add(
+        "noisy",
+        blob + rng.normal(0.0, 0.002 * float(np.ptp(blob, axis=0).max()), blob.shape),
+        "smooth blob with Gaussian noise of 0.2% of its size (seeded)",
+    )
     return {s.name: s for s in shapes}
 
 
@@ -182,7 +310,9 @@ def load_shape(name: str) -> Shape:
     try:
         return _SHAPES[name]
     except KeyError:
-        raise InputError(f"unknown shape {name!r}; choose one of {', '.join(SHAPE_NAMES)}") from None
+        raise InputError(
+            f"unknown shape {name!r}; choose one of {', '.join(SHAPE_NAMES)}"
+        ) from None
 
 
 def shape_points(*, name: str) -> np.ndarray:

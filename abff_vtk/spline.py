@@ -158,7 +158,9 @@ class ImplicitBSpline:
             block, bx, by = self._local(pts[start : start + _CHUNK], derivative)
             out.append(combine(block, bx, by))
         if not out:
-            return combine(np.zeros((0, self.order, self.order)), *[[np.zeros((0, self.order))] * 3] * 2)
+            return combine(
+                np.zeros((0, self.order, self.order)), *[[np.zeros((0, self.order))] * 3] * 2
+            )
         return np.concatenate(out, axis=0)
 
     def __call__(self, points) -> np.ndarray:
@@ -227,7 +229,7 @@ class ImplicitBSpline:
         """
         ax = collocation_matrix(np.ravel(xs), self.knots_x, self.order)
         ay = collocation_matrix(np.ravel(ys), self.knots_y, self.order)
-        return np.asarray((ay @ (ax @ self.coefficients.T).T))
+        return np.asarray(ay @ (ax @ self.coefficients.T).T)
 
     # --------------------------------------------------------- construction
     @classmethod
@@ -285,12 +287,12 @@ class ImplicitBSpline:
         if not isinstance(data, Mapping):
             raise CurveFormatError(f"a curve must be a JSON object, got {type(data).__name__}")
         if data.get("format") != FORMAT_NAME:
-            raise CurveFormatError(
-                f'"format" must be "{FORMAT_NAME}", got {data.get("format")!r}'
-            )
+            raise CurveFormatError(f'"format" must be "{FORMAT_NAME}", got {data.get("format")!r}')
         if data.get("version") != FORMAT_VERSION:
             raise CurveFormatError(f'unsupported "version" {data.get("version")!r}; expected 1')
-        missing = [k for k in ("order", "knots_x", "knots_y", "coefficients", "domain") if k not in data]
+        missing = [
+            k for k in ("order", "knots_x", "knots_y", "coefficients", "domain") if k not in data
+        ]
         if missing:
             raise CurveFormatError(f"curve is missing the field(s) {', '.join(missing)}")
         order = data["order"]
@@ -352,7 +354,9 @@ def _float_array(value: Any, name: str, ndim: int) -> np.ndarray:
     except (TypeError, ValueError, OverflowError) as exc:
         raise CurveFormatError(f'"{name}" must hold only numbers: {exc}') from exc
     if array.ndim != ndim:
-        raise CurveFormatError(f'"{name}" must be a {ndim}-D list of numbers, got shape {array.shape}')
+        raise CurveFormatError(
+            f'"{name}" must be a {ndim}-D list of numbers, got shape {array.shape}'
+        )
     if not np.all(np.isfinite(array)):
         raise CurveFormatError(f'"{name}" must hold only finite numbers')
     return array
@@ -368,4 +372,3 @@ def _as_points(points) -> np.ndarray:
     if pts.ndim != 2 or pts.shape[1] != 2:
         raise InputError(f"points must have shape (N, 2), got {pts.shape}")
     return pts
-

@@ -16,7 +16,9 @@ __all__ = ["coverage", "disc", "annulus", "flower_mask", "sphere_volume", "FLOWE
 
 
 def coverage(
-    shape: tuple[int, int], inside: Callable[[np.ndarray, np.ndarray], np.ndarray], supersample: int = 16
+    shape: tuple[int, int],
+    inside: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    supersample: int = 16,
 ) -> np.ndarray:
     """Fraction of each pixel where ``inside(x, y)`` holds (values in [0, 1]).
 
@@ -70,5 +72,11 @@ def sphere_volume(
 ) -> np.ndarray:  # fmt: skip
     """``array[z, y, x]``: radius minus the distance to the centre (world units; > 0 inside)."""
     z, y, x = np.indices(shape, dtype=float)
-    wx, wy, wz = (origin[0] + spacing[0] * x, origin[1] + spacing[1] * y, origin[2] + spacing[2] * z)
-    return (radius - np.sqrt((wx - centre[0]) ** 2 + (wy - centre[1]) ** 2 + (wz - centre[2]) ** 2)).astype(np.float32)
+    wx, wy, wz = (
+        origin[0] + spacing[0] * x,
+        origin[1] + spacing[1] * y,
+        origin[2] + spacing[2] * z,
+    )
+    return (
+        radius - np.sqrt((wx - centre[0]) ** 2 + (wy - centre[1]) ** 2 + (wz - centre[2]) ** 2)
+    ).astype(np.float32)

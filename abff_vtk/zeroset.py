@@ -71,7 +71,7 @@ class ZeroSet:
     def segments(self) -> tuple[np.ndarray, np.ndarray]:
         """Start and end points of all polyline segments (chords between zeros)."""
         starts, ends = [], []
-        for comp, closed in zip(self.components, self.closed):
+        for comp, closed in zip(self.components, self.closed, strict=True):
             if len(comp) < 2:
                 starts.append(comp)
                 ends.append(comp)
@@ -89,7 +89,9 @@ def bernstein_maps(order: int, pieces: int) -> np.ndarray:
     """``W[i, j, q]``: Bernstein coefficient q on sub-interval i of local basis j."""
     deg = order - 1
     sigma = (np.arange(order) + 0.5) / order
-    bern = np.array([[comb(deg, q) * s**q * (1 - s) ** (deg - q) for q in range(order)] for s in sigma])
+    bern = np.array(
+        [[comb(deg, q) * s**q * (1 - s) ** (deg - q) for q in range(order)] for s in sigma]
+    )
     maps = np.empty((pieces, order, order))
     for i in range(pieces):
         tau = (i + sigma) / pieces
@@ -189,9 +191,7 @@ def _edge_roots(coefs: np.ndarray, pos0: np.ndarray, pos1: np.ndarray):
     return out[:total], start
 
 
-def zero_set(
-    curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7
-) -> ZeroSet:
+def zero_set(curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7) -> ZeroSet:
     """Components of the zero set of ``curve`` in its domain, certified where possible.
 
     Parameters
@@ -237,7 +237,9 @@ def zero_set(
     x0, _, y0, _ = curve.domain
     hx, hy = curve.spacing
     # --- knot-edge crossings, shared by the cells on both sides
-    net0 = np.einsum("ap,uab,bq->upq", bernstein_maps(k, 1)[0], blocks[ci, cj], bernstein_maps(k, 1)[0])
+    net0 = np.einsum(
+        "ap,uab,bq->upq", bernstein_maps(k, 1)[0], blocks[ci, cj], bernstein_maps(k, 1)[0]
+    )
     kv = (_knot_values(n, k) @ (_knot_values(m, k) @ coef).T).T >= 0  # f at knot vertices
     h_id = np.concatenate([ci * cx + cj, (ci + 1) * cx + cj])
     h_poly = np.concatenate([net0[:, 0, :], net0[:, -1, :]])
@@ -277,7 +279,9 @@ def zero_set(
         return off + np.searchsorted(key, edge + a), off + np.searchsorted(key, edge + b)
 
     cell_h = np.searchsorted(h_u, np.stack([ci * cx + cj, (ci + 1) * cx + cj]))  # bottom, top
-    cell_v = np.searchsorted(v_u, np.stack([ci * (cx + 1) + cj, ci * (cx + 1) + cj + 1]))  # left, right
+    cell_v = np.searchsorted(
+        v_u, np.stack([ci * (cx + 1) + cj, ci * (cx + 1) + cj + 1])
+    )  # left, right
     # --- refine every undecided knot cell until resolved or at the floor
     level = np.full(ci.size, min_level)
     pending = np.arange(ci.size)
@@ -289,7 +293,9 @@ def zero_set(
         rest = pending[level[pending] != lv]
         pieces = 1 << lv
         maps = bernstein_maps(k, pieces)
-        nets = np.einsum("yap,uab,xbq->uyxpq", maps, blocks[ci[group], cj[group]], maps, optimize=True)
+        nets = np.einsum(
+            "yap,uab,xbq->uyxpq", maps, blocks[ci[group], cj[group]], maps, optimize=True
+        )
         vs = _consistent_corners(nets, group, cell_h, cell_v, knot_sign)
         kind = _classify(nets)
         bad = np.any(kind == _UNRESOLVED, axis=(1, 2))
@@ -357,7 +363,11 @@ def _merge_touching(comps, closed, tol):
     for members in groups.values():
         merged.append(np.concatenate([comps[i] for i in members]))
         # a piece that closes up through the touching point is a closed loop
-        flags.append(all(closed[i] for i in members) if len(members) == 1 else len(members) > 1 and _ends_meet(comps, members, tol))
+        flags.append(
+            all(closed[i] for i in members)
+            if len(members) == 1
+            else len(members) > 1 and _ends_meet(comps, members, tol)
+        )
     return merged, flags
 
 
@@ -392,7 +402,9 @@ def _classify(nets: np.ndarray) -> np.ndarray:
     dx = nets[..., :, 1:] - nets[..., :, :-1]
     graph_x = np.all(dy > 0, axis=(-2, -1)) | np.all(dy < 0, axis=(-2, -1))
     graph_y = np.all(dx > 0, axis=(-2, -1)) | np.all(dx < 0, axis=(-2, -1))
-    return np.where(empty, _EMPTY, np.where(graph_x, _GRAPH_X, np.where(graph_y, _GRAPH_Y, _UNRESOLVED)))
+    return np.where(
+        empty, _EMPTY, np.where(graph_x, _GRAPH_X, np.where(graph_y, _GRAPH_Y, _UNRESOLVED))
+    )
 
 
 def _consistent_corners(nets, group, cell_h, cell_v, knot_sign) -> np.ndarray:
@@ -429,7 +441,9 @@ def _consistent_corners(nets, group, cell_h, cell_v, knot_sign) -> np.ndarray:
     return want
 
 
-def _cell_ranges(group, nets, kind, vs, pieces, offset, cell_h, cell_v, knot_range, cx0, cy0, wx, wy):
+def _cell_ranges(
+    group, nets, kind, vs, pieces, offset, cell_h, cell_v, knot_range, cx0, cy0, wx, wy
+):
     """Crossings on the inner sub-edges of a group of knot cells, and node ranges per sub-cell."""
     g = group.size
     S = pieces

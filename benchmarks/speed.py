@@ -68,11 +68,20 @@ def stage_times(points: np.ndarray, size: int, strategy, repeats: int) -> dict[s
     layout = GridLayout.around([local], order=3, size=(size, size), margin=0.1)
     sampling = field_sampling([local], layout)
     out = {}
-    out["distance field"] = median_time(lambda: signed_distance_grid([local], sampling.xs, sampling.ys), repeats)
-    out["DFF solve"] = median_time(lambda: fit_distance_field([local], layout, sampling), repeats) - out["distance field"]
+    out["distance field"] = median_time(
+        lambda: signed_distance_grid([local], sampling.xs, sampling.ys), repeats
+    )
+    out["DFF solve"] = (
+        median_time(lambda: fit_distance_field([local], layout, sampling), repeats)
+        - out["distance field"]
+    )
     coef = fit_distance_field([local], layout, sampling)
-    out["calibration"] = median_time(lambda: calibrate(coef, layout, local, strategy), max(1, repeats // 2))
-    curve = ImplicitBSpline(3, layout.knots_x, layout.knots_y, calibrate(coef, layout, local, strategy).coefficients)
+    out["calibration"] = median_time(
+        lambda: calibrate(coef, layout, local, strategy), max(1, repeats // 2)
+    )
+    curve = ImplicitBSpline(
+        3, layout.knots_x, layout.knots_y, calibrate(coef, layout, local, strategy).coefficients
+    )
     out["branch count"] = median_time(lambda: zero_set(curve), repeats)
     zs = zero_set(curve)
     out["G evaluation"] = median_time(lambda: geometric_error(curve, local, zeros=zs), repeats)
@@ -126,7 +135,9 @@ def main(argv=None) -> int:
         "|---|---:|---:|---:|---:|---:|",
     ]
     for label, f1, f2, mem in rows:
-        lines.append(f"| {label} | {1e3 * f1:.2f} | {f1 / af_fit:.2f} | {1e3 * f2:.2f} | {f2 / af_all:.2f} | {mem:.1f} |")
+        lines.append(
+            f"| {label} | {1e3 * f1:.2f} | {f1 / af_fit:.2f} | {1e3 * f2:.2f} | {f2 / af_all:.2f} | {mem:.1f} |"
+        )
     lines.append("")
     detail = fit(pts)
     lines += [
@@ -141,14 +152,19 @@ def main(argv=None) -> int:
     for strategy in (GEOMETRIC_STRATEGY, PAPER_STRATEGY):
         table_n = {}
         for count in counts:
-            table_n[count] = stage_times(dense_contour(count), 17, strategy, 3 if count < 1e5 else 1)
+            table_n[count] = stage_times(
+                dense_contour(count), 17, strategy, 3 if count < 1e5 else 1
+            )
             print(f"N={count} ({strategy.name}): {table_n[count]}", file=sys.stderr)
         table_g = {}
         for g in grids:
             table_g[g] = stage_times(dense_contour(10000), g, strategy, 3)
             print(f"grid {g} ({strategy.name}): {table_g[g]}", file=sys.stderr)
         stages = list(next(iter(table_n.values())))
-        for title, table, var in (("points N (m = n = 17)", table_n, "N"), ("grid m = n (N = 10^4)", table_g, "m")):
+        for title, table, var in (
+            ("points N (m = n = 17)", table_n, "N"),
+            ("grid m = n (N = 10^4)", table_g, "m"),
+        ):
             keys = list(table)
             lines += [
                 f"## Scaling in {title}, strategy `{strategy.name}`",
@@ -158,7 +174,9 @@ def main(argv=None) -> int:
             ]
             for key in keys:
                 vals = [table[key][s] for s in stages]
-                lines.append(f"| {key} | " + " | ".join(f"{v:.4f}" for v in vals) + f" | {sum(vals):.4f} |")
+                lines.append(
+                    f"| {key} | " + " | ".join(f"{v:.4f}" for v in vals) + f" | {sum(vals):.4f} |"
+                )
             lines.append(
                 "| exponent | "
                 + " | ".join(f"{exponent(keys, [table[k][s] for k in keys]):.2f}" for s in stages)

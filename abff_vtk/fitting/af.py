@@ -82,7 +82,9 @@ def fit_algebraic(
     if holes is None:
         holes = _hole_flags(contours)
     points = np.concatenate(contours)
-    normals = np.concatenate([outward_normals(c, hole=h) for c, h in zip(contours, holes)])
+    normals = np.concatenate(
+        [outward_normals(c, hole=h) for c, h in zip(contours, holes, strict=True)]
+    )
     a, dx, dy = point_design(points, layout)
     scale = 1.0 / len(points) if normalize_sums else 1.0
     h = scale * ((a.T @ a) + omega1 * (dx.T @ dx + dy.T @ dy))

@@ -107,7 +107,9 @@ def parse_size(size) -> tuple[int, int] | str:
     try:
         m, n = (int(v) for v in size)
     except (TypeError, ValueError):
-        raise InputError(f"size must be an int, an (m, n) pair, 'MxN' or 'auto'; got {size!r}") from None
+        raise InputError(
+            f"size must be an int, an (m, n) pair, 'MxN' or 'auto'; got {size!r}"
+        ) from None
     return (m, n)
 
 
@@ -128,7 +130,9 @@ def _check_options(method, order, size):
             raise InputError(f"a {m} x {n} grid is too large (more than 512 x 512 coefficients)")
 
 
-def _to_input(curve_coef: np.ndarray, layout: GridLayout, frame: Frame, metadata=None) -> ImplicitBSpline:
+def _to_input(
+    curve_coef: np.ndarray, layout: GridLayout, frame: Frame, metadata=None
+) -> ImplicitBSpline:
     kx = layout.knots_x * frame.scale + frame.centre[0]
     ky = layout.knots_y * frame.scale + frame.centre[1]
     return ImplicitBSpline(layout.order, kx, ky, curve_coef * frame.scale, metadata or {})
@@ -286,7 +290,9 @@ def _fit_fixed(
     strat = None
     t0 = time.perf_counter()
     if method == "af":
-        coef = fit_algebraic(local, layout, omega1=omega1, omega2=omega2, normalize_sums=normalize_sums)
+        coef = fit_algebraic(
+            local, layout, omega1=omega1, omega2=omega2, normalize_sums=normalize_sums
+        )
         timings["af"] = time.perf_counter() - t0
     else:
         coef = fit_distance_field(local, layout, field_sampling(local, layout))
@@ -299,7 +305,11 @@ def _fit_fixed(
             from .autosize import representable_size
 
             better, _ = representable_size(contours, order=order, margin=margin)
-            hint = f"size {better[0]}x{better[1]} would represent it" if better else "no size up to 65 does"
+            hint = (
+                f"size {better[0]}x{better[1]} would represent it"
+                if better
+                else "no size up to 65 does"
+            )
             notes.append(
                 f"the {size[0]} x {size[1]} grid is too coarse for this shape: its distance-field "
                 f"fit already has {initial} zero-set component(s) where {len(contours)} "
@@ -309,10 +319,14 @@ def _fit_fixed(
             strat = get_strategy(strategy)
             track = None
             if track_error:
+
                 def track(c):
-                    return geometric_error(
-                        ImplicitBSpline(order, layout.knots_x, layout.knots_y, c), allpts
-                    ).G * frame.scale**2
+                    return (
+                        geometric_error(
+                            ImplicitBSpline(order, layout.knots_x, layout.knots_y, c), allpts
+                        ).G
+                        * frame.scale**2
+                    )
 
             t1 = time.perf_counter()
             target = max(initial, len(contours))
@@ -330,7 +344,9 @@ def _fit_fixed(
                 notes.append(f"{rolled_back} calibration round(s) rolled back to keep the topology")
             timings["topology_check"] = time.perf_counter() - t1
     if not np.all(np.isfinite(coef)):
-        raise FitError(f"the {method} fit produced non-finite coefficients; try another size or method")
+        raise FitError(
+            f"the {method} fit produced non-finite coefficients; try another size or method"
+        )
     curve = _to_input(coef, layout, frame, metadata)
     error = branches = None
     if measure:

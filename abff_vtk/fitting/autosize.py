@@ -177,7 +177,17 @@ def fit_auto(contours, *, method, order, strategy, omega1, omega2, normalize_sum
             f"no grid up to {max_size} x {max_size} lets the distance-field fit represent this "
             "shape with the expected number of branches; raise max_size"
         )
-        return _fit_fixed(contours, size=tried[-1], sizes_tried=tuple(tried), extra_notes=tuple(notes), **kwargs)
+        return _fit_fixed(
+            contours, size=tried[-1], sizes_tried=tuple(tried), extra_notes=tuple(notes), **kwargs
+        )
     chosen = best or last
-    notes.append(f"RMS {chosen.report.error.rms:.3g} is above the tolerance {tolerance:.3g} up to {max_size} x {max_size}")
-    return _fit_fixed(contours, size=chosen.report.size, sizes_tried=tuple(tried), extra_notes=tuple(notes), **kwargs)
+    notes.append(
+        f"RMS {chosen.report.error.rms:.3g} is above the tolerance {tolerance:.3g} up to {max_size} x {max_size}"
+    )
+    return _fit_fixed(
+        contours,
+        size=chosen.report.size,
+        sizes_tried=tuple(tried),
+        extra_notes=tuple(notes),
+        **kwargs,
+    )

@@ -105,7 +105,8 @@ class _PointTable:
     def jet(self, coef: np.ndarray, m: int, n: int, k: int):
         offs = np.arange(k)
         block = coef.reshape(m, n)[
-            self.fy0[:, None, None] + offs[None, :, None], self.fx0[:, None, None] + offs[None, None, :]
+            self.fy0[:, None, None] + offs[None, :, None],
+            self.fx0[:, None, None] + offs[None, None, :],
         ]
         f = np.einsum("na,nab,nb->n", self.by, block, self.bx)
         gx = np.einsum("na,nab,nb->n", self.by, block, self.dbx)
@@ -154,7 +155,7 @@ def _errors(f, gx, gy) -> tuple[float, float]:
 def _best_of(rounds, snapshots, start_error, start):
     """The kept snapshot with the smallest first-order error (or the start)."""
     best_error, best = start_error, np.ascontiguousarray(start, dtype=float).ravel().copy()
-    for r, snap in zip(rounds, snapshots):
+    for r, snap in zip(rounds, snapshots, strict=True):
         if not r.reverted and r.first_order_error < best_error:
             best_error, best = r.first_order_error, snap.ravel().copy()
     return best_error, best
@@ -234,6 +235,41 @@ def calibrate(
     careful = False  # certify every round while replaying a cycle that failed certification
     frozen = np.zeros(m * n, dtype=np.bool_)  # coefficients whose step broke the topology
     stop_sel = np.full(16, -1, dtype=np.int64)
+
+    def run_round(r: int, limit: int) -> np.ndarray:
+        stats = np.zeros(5, dtype=np.int64)
+        engine.calibrate_round(
+            coef, ref_sign, m, n, k,
+            table.px, table.py, table.ux, table.uy, table.fy0, table.fx0,
+            table.by, table.bx, table.dby, table.dbx,
+            f, gx, gy,
+            table.cp_ptr, table.cp_pt, table.cp_a, table.cp_b,
+            table.gvx, table.gvy,
+            method_code(strategy.selection[r]),
+            strategy.objective[r] == "influenced",
+            geometric,
+            strategy.decision[r] == "modify",
+            strategy.order[r] == "dynamic",
+            strategy.skip == "accepted",
+            float(strategy.damping), GRADIENT_FLOOR, rng, stats,
+            bool(strategy.guard), samples, limit, frozen, stop_sel,
+        )  # fmt: skip
+        return stats
+
+    def topology_kept(careful: bool) -> bool:
+        changed = probe(coef) != regions
+        if certify is not None and (changed or careful):
+            # the sampled probe can be fooled by slivers thinner than
+            # its step: let the certified count decide
+            return certify(coef.reshape(m, n))
+        return not changed
+
+    def restart(before: np.ndarray, rng_before: np.ndarray) -> None:
+        nonlocal f, gx, gy
+        coef[:] = before
+        rng[:] = rng_before
+        f, gx, gy = table.jet(coef, m, n, k)
+
     index = 0
     for cycle in range(int(strategy.cycles)):
         cycle_coef, cycle_rounds = coef.copy(), len(rounds)
@@ -242,42 +278,8 @@ def calibrate(
             before = coef.copy()
             rng_before = rng.copy()
 
-            def run_round(limit: int) -> np.ndarray:
-                stats = np.zeros(5, dtype=np.int64)
-                engine.calibrate_round(
-                    coef, ref_sign, m, n, k,
-                    table.px, table.py, table.ux, table.uy, table.fy0, table.fx0,
-                    table.by, table.bx, table.dby, table.dbx,
-                    f, gx, gy,
-                    table.cp_ptr, table.cp_pt, table.cp_a, table.cp_b,
-                    table.gvx, table.gvy,
-                    method_code(strategy.selection[r]),
-                    strategy.objective[r] == "influenced",
-                    geometric,
-                    strategy.decision[r] == "modify",
-                    strategy.order[r] == "dynamic",
-                    strategy.skip == "accepted",
-                    float(strategy.damping), GRADIENT_FLOOR, rng, stats,
-                    bool(strategy.guard), samples, limit, frozen, stop_sel,
-                )  # fmt: skip
-                return stats
-
-            def topology_kept() -> bool:
-                changed = probe(coef) != regions
-                if certify is not None and (changed or careful):
-                    # the sampled probe can be fooled by slivers thinner than
-                    # its step: let the certified count decide
-                    return certify(coef.reshape(m, n))
-                return not changed
-
-            def restart() -> None:
-                nonlocal f, gx, gy
-                coef[:] = before
-                rng[:] = rng_before
-                f, gx, gy = table.jet(coef, m, n, k)
-
-            stats = run_round(_NO_LIMIT)
-            reverted = not topology_kept()
+            stats = run_round(r, _NO_LIMIT)
+            reverted = not topology_kept(careful)
             for _ in range(MAX_FREEZES if strategy.guard else 0):
                 if not reverted:
                     break
@@ -287,21 +289,21 @@ def calibrate(
                 lo, hi = 0, int(stats[engine.ATTEMPTED])
                 while hi - lo > 1:
                     mid = (lo + hi) // 2
-                    restart()
-                    run_round(mid)
-                    if topology_kept():
+                    restart(before, rng_before)
+                    run_round(r, mid)
+                    if topology_kept(careful):
                         lo = mid
                     else:
                         hi = mid
-                restart()
+                restart(before, rng_before)
                 stop_sel[:] = -1
-                run_round(lo)
+                run_round(r, lo)
                 frozen[stop_sel[stop_sel >= 0]] = True
-                restart()
-                stats = run_round(_NO_LIMIT)
-                reverted = not topology_kept()
+                restart(before, rng_before)
+                stats = run_round(r, _NO_LIMIT)
+                reverted = not topology_kept(careful)
             if reverted:
-                restart()
+                restart(before, rng_before)
             if reverted:
                 reverted_in_row += 1
             else:
@@ -315,10 +317,18 @@ def calibrate(
             tracked = track(coef.reshape(m, n).copy()) if track is not None else None
             rounds.append(
                 RoundReport(
-                    index, strategy.selection[r], strategy.decision[r],
-                    int(stats[engine.ATTEMPTED]), int(stats[engine.ACCEPTED]),
-                    int(stats[engine.DISCARDED]), int(stats[engine.MODIFIED]),
-                    int(stats[engine.SKIPPED]), algebraic, first_order, tracked, seconds,
+                    index,
+                    strategy.selection[r],
+                    strategy.decision[r],
+                    int(stats[engine.ATTEMPTED]),
+                    int(stats[engine.ACCEPTED]),
+                    int(stats[engine.DISCARDED]),
+                    int(stats[engine.MODIFIED]),
+                    int(stats[engine.SKIPPED]),
+                    algebraic,
+                    first_order,
+                    tracked,
+                    seconds,
                     bool(reverted),
                 )  # fmt: skip
             )
@@ -347,7 +357,10 @@ def calibrate(
             break
         cycle_error = rounds[-1].first_order_error
         if strategy.stop_ratio is not None and cycle < strategy.cycles - 1:
-            if cycle_error <= 0 or cycle_start_error / max(cycle_error, 1e-300) < strategy.stop_ratio:
+            if (
+                cycle_error <= 0
+                or cycle_start_error / max(cycle_error, 1e-300) < strategy.stop_ratio
+            ):
                 stop_reason = "converged"
                 break
         cycle_start_error = min(cycle_start_error, cycle_error)

@@ -360,11 +360,15 @@ def calibrate_round(
                 tmax = max(tmax, sel[q] % n)
             iy0, iy1 = max(0, smin - order + 1), min(m - order, smax)
             ix0, ix1 = max(0, tmin - order + 1), min(n - order, tmax)
-            before = _patch_components(coef, m, n, order, iy0, iy1, ix0, ix1, samples, pvalues, pstack, plabel)
+            before = _patch_components(
+                coef, m, n, order, iy0, iy1, ix0, ix1, samples, pvalues, pstack, plabel
+            )
             for q in range(count):
                 oldc[q] = coef[sel[q]]
                 coef[sel[q]] = newc[q]
-            after = _patch_components(coef, m, n, order, iy0, iy1, ix0, ix1, samples, pvalues, pstack, plabel)
+            after = _patch_components(
+                coef, m, n, order, iy0, iy1, ix0, ix1, samples, pvalues, pstack, plabel
+            )
             for q in range(count):
                 coef[sel[q]] = oldc[q]
             if before[0] != after[0] or before[1] != after[1]:

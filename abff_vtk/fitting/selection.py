@@ -247,7 +247,9 @@ def select(
             count = _plugin_select(code, px, py, gx, gy, fy0, fx0, by, bx, coef, m, n, order, out)
         return count
     if code == 0 or code == 1:
-        return _fan(k, 1.0 if code == 0 else -1.0, 1, px, py, gx, gy, fy0, fx0, order, gvx, gvy, n, out, 0)
+        return _fan(
+            k, 1.0 if code == 0 else -1.0, 1, px, py, gx, gy, fy0, fx0, order, gvx, gvy, n, out, 0
+        )
     if code == 2:
         a = min(int(_next_random(rng) * order), order - 1)
         b = min(int(_next_random(rng) * order), order - 1)
@@ -269,7 +271,9 @@ def select(
             return 1
         return c1 + c2
     if code == 5 or code == 6:
-        return _fan(k, 1.0 if code == 5 else -1.0, 2, px, py, gx, gy, fy0, fx0, order, gvx, gvy, n, out, 0)
+        return _fan(
+            k, 1.0 if code == 5 else -1.0, 2, px, py, gx, gy, fy0, fx0, order, gvx, gvy, n, out, 0
+        )
     if code == 7:
         best_score = -np.inf
         best_s, best_t = fy0, fx0

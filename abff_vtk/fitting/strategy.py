@@ -8,7 +8,12 @@ from ..errors import InputError
 from .selection import SELECTION_METHODS, is_known_method
 
 __all__ = [
-    "Strategy", "PAPER_STRATEGY", "GEOMETRIC_STRATEGY", "FAST_STRATEGY", "STRATEGIES", "get_strategy",
+    "Strategy",
+    "PAPER_STRATEGY",
+    "GEOMETRIC_STRATEGY",
+    "FAST_STRATEGY",
+    "STRATEGIES",
+    "get_strategy",
 ]
 
 _ORDERS = ("dynamic", "static")
@@ -23,7 +28,9 @@ def _tuple(value, length: int, name: str) -> tuple:
         return (value,) * length
     value = tuple(value)
     if len(value) != length:
-        raise InputError(f"{name} must have one entry per round of the cycle ({length}), got {len(value)}")
+        raise InputError(
+            f"{name} must have one entry per round of the cycle ({length}), got {len(value)}"
+        )
     return value
 
 
@@ -103,7 +110,11 @@ class Strategy:
                     "or a method registered in the abff_vtk.selection_methods entry-point group"
                 )
         object.__setattr__(self, "selection", sel)
-        for field, allowed in (("decision", _DECISIONS), ("order", _ORDERS), ("objective", _OBJECTIVES)):
+        for field, allowed in (
+            ("decision", _DECISIONS),
+            ("order", _ORDERS),
+            ("objective", _OBJECTIVES),
+        ):
             values = _tuple(getattr(self, field), len(sel), field)
             for v in values:
                 if v not in allowed:
@@ -118,7 +129,9 @@ class Strategy:
         if not self.damping >= 0:
             raise InputError(f"damping must be >= 0, got {self.damping!r}")
         if self.stop_ratio is not None and not self.stop_ratio >= 1.0:
-            raise InputError(f"stop_ratio must be >= 1 (an improvement factor), got {self.stop_ratio!r}")
+            raise InputError(
+                f"stop_ratio must be >= 1 (an improvement factor), got {self.stop_ratio!r}"
+            )
 
     @property
     def rounds(self) -> int:
@@ -165,4 +178,6 @@ def get_strategy(strategy: Strategy | str | None) -> Strategy:
     try:
         return STRATEGIES[str(strategy)]
     except KeyError:
-        raise InputError(f"unknown strategy {strategy!r}; choose from {', '.join(STRATEGIES)}") from None
+        raise InputError(
+            f"unknown strategy {strategy!r}; choose from {', '.join(STRATEGIES)}"
+        ) from None
