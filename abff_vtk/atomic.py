@@ -41,6 +41,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[str]:
     os.close(handle)
     try:
         yield temporary
+        # mkstemp creates the file private (0600): give it the usual permissions
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(temporary, 0o666 & ~mask)
         os.replace(temporary, name)
     finally:
         if os.path.exists(temporary):
