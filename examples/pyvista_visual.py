@@ -1,6 +1,6 @@
 """Look at a fit with PyVista: the field, its zero set, and the additional branches.
 
-For someone who explores results visually: fit the toolkit's ``table``
+For someone who explores results visually: fit the toolkit's ``fork``
 outline twice, with the plain algebraic method ("af") and with the
 additional-branch-free one ("abff"), and draw one picture with three views::
 
@@ -54,7 +54,7 @@ def add_fit_view(plotter: pv.Plotter, curve, points, title: str) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", type=Path, default=Path("."), help="folder for the pictures")
-    parser.add_argument("--shape", default="table", help="built-in shape name")
+    parser.add_argument("--shape", default="fork", help="built-in shape name")
     args = parser.parse_args(argv)
     args.output.mkdir(parents=True, exist_ok=True)
 
