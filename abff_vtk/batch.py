@@ -84,6 +84,7 @@ from typing import Any
 
 import numpy as np
 
+from .atomic import atomic_path
 from .errors import AbffError, CurveFormatError, InputError
 from .extract import (
     IMAGE_SUFFIXES,
@@ -1207,22 +1208,34 @@ def _make_engine(scheduler: Any, workers: int | None, mp_context: Any):
 
 # ------------------------------------------------------------ parent side
 def _atomic_write(path: str, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder.
-
-    The temporary file is created with mode 0o666 filtered by the umask, like
-    any file the user creates (``tempfile.mkstemp`` would make it private).
-    """
-    folder, name = os.path.split(path)
-    temporary = os.path.join(folder, f".{name}.{uuid.uuid4().hex[:12]}.tmp")
-    handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8", newline="") as stream:
+    """Write ``text`` to ``path`` atomically (:func:`abff_vtk.atomic.atomic_path`)."""
+    with atomic_path(path) as temporary:
+        with open(temporary, "w", encoding="utf-8", newline="") as stream:
             stream.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.remove(temporary)
-        raise
+
+
+#: Optional outputs beside each curve JSON: suffix -> writer(curve, path).
+EXTRA_OUTPUTS = ("png", "vti", "vtp")
+
+
+def _write_extras(curve_dict: Mapping[str, Any], json_path: str, outputs: Sequence[str]) -> None:
+    """The picture (PNG) and VTK files of one fitted curve, atomically, beside its JSON."""
+    if not outputs:
+        return
+    curve = ImplicitBSpline.from_dict(curve_dict)
+    stem = os.path.splitext(json_path)[0]
+    for kind in outputs:
+        target = f"{stem}.{kind}"
+        if kind == "png":
+            from .picture import draw_fit
+
+            coords = curve.metadata.get("coordinates")
+            draw_fit(curve, filename=target, y_down=coords == "pixel")
+        else:
+            from .vtk_bridge import write_vti, write_vtp
+
+            with atomic_path(target) as temporary:
+                (write_vti if kind == "vti" else write_vtp)(curve, temporary)
 
 
 def _curve_text(curve: Mapping[str, Any]) -> str:
@@ -1436,6 +1449,7 @@ def run_batch(
     max_points: int = DEFAULT_MAX_POINTS,
     max_pixels: int = DEFAULT_MAX_PIXELS,
     mp_context: Any = None,
+    outputs: Sequence[str] = (),
 ) -> BatchSummary:
     """Fit every contour of many pictures; write one curve per contour and a results table.
 
@@ -1481,6 +1495,9 @@ def run_batch(
         Start method of the local pool (default ``"spawn"``).  With spawn and
         forkserver, a script that calls ``run_batch`` must guard its top level
         with ``if __name__ == "__main__":``.
+    outputs : sequence of {"png", "vti", "vtp"}
+        Also write, beside each curve JSON, a picture of the fit (OpenCV) and the
+        sampled field / the branches as VTK files (atomically, like the JSON).
 
     Returns
     -------
@@ -1535,6 +1552,10 @@ def run_batch(
     root = os.path.realpath(outdir)
     plan = plan_batch(inputs, slices=slices, outdir=root)
     fingerprint = _fingerprint(fit_opts, ext_opts)
+    outputs = tuple(str(o).lower().lstrip(".") for o in outputs)
+    for kind in outputs:
+        if kind not in EXTRA_OUTPUTS:
+            raise InputError(f"outputs must be among {EXTRA_OUTPUTS}, got {kind!r}")
     job = _Job(fit_opts, ext_opts, int(max_points), int(max_pixels), fingerprint)
     if resume:
         removed = _remove_stale_temporaries(root)
@@ -1598,6 +1619,7 @@ def run_batch(
                     _atomic_write(
                         _inside(root, row.output), _curve_text(outcome.curves[row.contour])
                     )
+                    _write_extras(outcome.curves[row.contour], _inside(root, row.output), outputs)
                 except (OSError, ValueError) as exc:
                     row = replace(
                         row,
@@ -1785,6 +1807,9 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, fit_arguments: bool 
         help="keep items whose curve file exists and loads; compute the others",
     )
     engine.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    engine.add_argument("--png", action="store_true", help="also draw each fit to a PNG")
+    engine.add_argument("--vtk", action="store_true", help="also write each sampled field as .vti")
+    engine.add_argument("--vtp", action="store_true", help="also write each curve as .vtp")
     engine.add_argument(
         "--chunk-size",
         type=_positive_int,
@@ -1865,6 +1890,9 @@ def batch_options(args: argparse.Namespace | Mapping[str, Any]) -> dict[str, Any
         "max_pixels": values.get("max_pixels") or DEFAULT_MAX_PIXELS,
         "fit_options": fit_opts,
         "extraction_options": extraction_options(values),
+        "outputs": tuple(
+            kind for kind, flag in (("png", "png"), ("vti", "vtk"), ("vtp", "vtp")) if values.get(flag)
+        ),
     }
 
 

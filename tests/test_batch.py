@@ -533,3 +533,29 @@ def test_file_hashes_do_not_depend_on_chunking(inputs, tmp_path):
         run_batch([inputs / "ct.npy"], tmp_path / str(size), chunk_size=size, **options)
         digests.append(hashlib.sha1(b"".join(curve_files(tmp_path / str(size)).values())).digest())
     assert digests[0] == digests[1]
+
+
+def test_optional_png_and_vtk_outputs_beside_each_curve(tmp_path):
+    from abff_vtk.batch import run_batch
+    from abff_vtk.shapes import load_shape
+
+    src = tmp_path / "circle.csv"
+    np.savetxt(src, load_shape("circle").points, delimiter=",", header="x,y", comments="")
+    out = tmp_path / "out"
+    summary = run_batch([str(src)], out, scheduler="serial", quiet=True,
+                        outputs=("png", "vti", "vtp"))  # fmt: skip
+    assert summary.done == 1 and summary.failed == 0
+    curve_file = out / summary.rows[0].output
+    for suffix in (".png", ".vti", ".vtp"):
+        extra = curve_file.with_suffix(suffix)
+        assert extra.exists() and extra.stat().st_size > 0
+    import cv2
+
+    picture = cv2.imread(str(curve_file.with_suffix(".png")))
+    assert picture is not None and (picture < 200).any()  # the curve is drawn
+    import pyvista as pv
+
+    from abff_vtk.vtk_bridge import curve_from_field_data
+
+    field = pv.read(str(curve_file.with_suffix(".vti")))
+    assert curve_from_field_data(field).shape == (17, 17)
