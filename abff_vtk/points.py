@@ -31,6 +31,8 @@ _MAX_PERIMETER_RATIO = 25.0
 #: Self-intersections allowed (as a fraction of the segments) before refusing.
 _MAX_CROSSING_FRACTION = 0.02
 _CROSSING_CHECK_LIMIT = 4000
+#: Self-crossings are counted only for polylines this much longer than their hull.
+_CROSSING_CHECK_RATIO = 4.0
 
 
 def _hull_perimeter(points: np.ndarray) -> float:
@@ -104,7 +106,10 @@ def _clean_contour(raw, index: int) -> np.ndarray:
 def _check_ordered(pts: np.ndarray, index: int) -> None:
     perimeter = float(np.sum(np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1)))
     hull = _hull_perimeter(pts)
-    crossings = _crossing_count(pts) if len(pts) <= _CROSSING_CHECK_LIMIT else 0
+    # an outline whose polyline is not much longer than its hull cannot be a
+    # scrambled cloud: count self-crossings (quadratic) only when it is
+    suspicious = perimeter > _CROSSING_CHECK_RATIO * hull
+    crossings = _crossing_count(pts) if suspicious and len(pts) <= _CROSSING_CHECK_LIMIT else 0
     if perimeter > _MAX_PERIMETER_RATIO * hull or crossings > max(
         2, _MAX_CROSSING_FRACTION * len(pts)
     ):

@@ -338,7 +338,10 @@ def _fit_fixed(
             timings["calibration"] = time.perf_counter() - t1
             rounds, stop_reason = cal.rounds, cal.stop_reason
             t1 = time.perf_counter()
-            coef, rolled_back = _last_good(cal.coefficients, cal.snapshots, coef, layout, certify)
+            if cal.certified:
+                coef, rolled_back = cal.coefficients, 0
+            else:
+                coef, rolled_back = _last_good(cal.coefficients, cal.snapshots, coef, layout, certify)
             if rolled_back:
                 stop_reason = "topology"
                 notes.append(f"{rolled_back} calibration round(s) rolled back to keep the topology")

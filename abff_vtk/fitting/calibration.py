@@ -67,6 +67,8 @@ class CalibrationResult:
     rounds: tuple[RoundReport, ...]
     snapshots: tuple[np.ndarray, ...]
     stop_reason: str
+    #: ``certify`` already passed on exactly these coefficients
+    certified: bool = False
 
 
 class _PointTable:
@@ -233,6 +235,7 @@ def calibrate(
     regions = probe(coef)
     reverted_in_row = 0
     careful = False  # certify every round while replaying a cycle that failed certification
+    passed = None  # coefficients that last passed ``certify``
     frozen = np.zeros(m * n, dtype=np.bool_)  # coefficients whose step broke the topology
     stop_sel = np.full(16, -1, dtype=np.int64)
 
@@ -340,6 +343,7 @@ def calibrate(
                 stop_reason = "topology"
                 break
         if certify is not None and not careful and not certify(coef.reshape(m, n)):
+            passed = None
             # undo the cycle and replay it, certifying every round
             coef[:] = cycle_coef
             rounds[cycle_rounds:] = [
@@ -353,6 +357,7 @@ def calibrate(
             reverted_in_row = 0
             continue
         careful = False  # the replayed cycle passed round by round: back to cycle checks
+        passed = coef.copy() if certify is not None else None
         if stop_reason == "topology":
             break
         cycle_error = rounds[-1].first_order_error
@@ -364,4 +369,7 @@ def calibrate(
                 stop_reason = "converged"
                 break
         cycle_start_error = min(cycle_start_error, cycle_error)
-    return CalibrationResult(best_coef.reshape(m, n), tuple(rounds), tuple(snapshots), stop_reason)
+    certified = passed is not None and np.array_equal(passed, best_coef)
+    return CalibrationResult(
+        best_coef.reshape(m, n), tuple(rounds), tuple(snapshots), stop_reason, certified
+    )
