@@ -151,24 +151,23 @@ def as_contours(points, *, check_order: bool = True) -> list[np.ndarray]:
     >>> [c.shape for c in as_contours(np.c_[np.cos(t), np.sin(t)])]
     [(50, 2)]
     """
-    if isinstance(points, np.ndarray) and points.dtype != object and points.ndim == 2:
-        items: Sequence = [points]
-    elif isinstance(points, Sequence) and len(points) and not np.isscalar(points[0]):
-        first = np.asarray(points[0], dtype=object)
-        items = (
-            [points]
-            if first.ndim == 1 and first.size == 2 and _is_number_pair(points[0])
-            else points
-        )
-    else:
-        items = [points]
-    if len(items) == 0:
-        raise InputError("no contour given: pass an (N, 2) array of ordered outline points")
+    items = _split_contours(points)
     contours = [_clean_contour(c, i) for i, c in enumerate(items)]
     if check_order:
         for i, c in enumerate(contours):
             _check_ordered(c, i)
     return contours
+
+
+def _split_contours(points) -> list:
+    """One contour (an (N, 2) array or a list of pairs) or several (a list, a (K, N, 2) array)."""
+    if isinstance(points, np.ndarray) and points.dtype != object:
+        return list(points) if points.ndim == 3 else [points]
+    if isinstance(points, (list, tuple)):
+        if len(points) == 0:
+            raise InputError("no contour given: pass an (N, 2) array of ordered outline points")
+        return [points] if _is_number_pair(points[0]) else list(points)
+    return [points]
 
 
 def _is_number_pair(item) -> bool:
