@@ -71,9 +71,9 @@ def stage_times(points: np.ndarray, size: int, strategy, repeats: int) -> dict[s
     out["distance field"] = median_time(
         lambda: signed_distance_grid([local], sampling.xs, sampling.ys), repeats
     )
-    out["DFF solve"] = (
-        median_time(lambda: fit_distance_field([local], layout, sampling), repeats)
-        - out["distance field"]
+    # the DFF fit samples the field itself: its time includes the distance field
+    out["DFF (field + solve)"] = median_time(
+        lambda: fit_distance_field([local], layout, sampling), repeats
     )
     coef = fit_distance_field([local], layout, sampling)
     out["calibration"] = median_time(
