@@ -109,3 +109,24 @@ def unit_circle_curve():
     return ImplicitBSpline.from_function(
         lambda x, y: x**2 + y**2 - 1.0, order=3, size=(12, 12), domain=(-2.0, 2.0, -2.0, 2.0)
     )
+
+
+@pytest.fixture(scope="session")
+def ovals():
+    """Factory ``ovals(extra)``: a circle of radius 0.3 at the centre of the unit
+    square plus ``extra`` (0, 1 or 2) small separate ovals near two corners, as
+    one cubic 17 x 17 spline (a minimum of disc distances)."""
+    from abff_vtk import ImplicitBSpline
+
+    def disc(cx, cy, r):
+        return lambda x, y: np.hypot(x - cx, y - cy) - r
+
+    pieces = [disc(0.5, 0.5, 0.3), disc(0.13, 0.13, 0.07), disc(0.87, 0.87, 0.07)]
+
+    def make(extra: int) -> ImplicitBSpline:
+        chosen = pieces[: extra + 1]
+        return ImplicitBSpline.from_function(
+            lambda x, y: np.minimum.reduce([p(x, y) for p in chosen]), order=4, size=(17, 17)
+        )
+
+    return make

@@ -8,21 +8,8 @@ import pyvista as pv
 from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkIOImage import vtkPNGReader
 
-from abff_vtk import ImplicitBSpline, InputError
+from abff_vtk import InputError
 from abff_vtk.plotting import ADDITIONAL_COLOR, MAIN_COLOR, POINT_COLOR, plot_fit
-
-
-def _disc(cx, cy, r):
-    return lambda x, y: np.hypot(x - cx, y - cy) - r
-
-
-def ovals(extra: int) -> ImplicitBSpline:
-    """Circle of radius 0.3 at the domain centre plus ``extra`` small ovals in corners."""
-    pieces = [_disc(0.5, 0.5, 0.3), _disc(0.13, 0.13, 0.07), _disc(0.87, 0.87, 0.07)]
-    pieces = pieces[: extra + 1]
-    return ImplicitBSpline.from_function(
-        lambda x, y: np.minimum.reduce([p(x, y) for p in pieces]), order=4, size=(17, 17)
-    )
 
 
 def _mask(picture: np.ndarray, color: str, tol: int = 40) -> np.ndarray:
@@ -39,7 +26,7 @@ def circle_points():
     return np.column_stack([0.5 + 0.3 * np.cos(angle), 0.5 + 0.3 * np.sin(angle)])
 
 
-def test_main_curve_is_a_centred_ring():
+def test_main_curve_is_a_centred_ring(ovals):
     picture = plot_fit(ovals(0), window_size=SIZE, resolution=128, legend=False)
     assert picture.shape == (SIZE[1], SIZE[0], 3) and picture.dtype == np.uint8
     main = _mask(picture, MAIN_COLOR)
@@ -52,7 +39,7 @@ def test_main_curve_is_a_centred_ring():
     assert radius.std() < 0.05 * radius.mean()  # a ring, not a blob
 
 
-def test_additional_branches_in_their_own_colour(circle_points):
+def test_additional_branches_in_their_own_colour(circle_points, ovals):
     picture = plot_fit(ovals(2), circle_points, window_size=SIZE, resolution=128, legend=False)
     extra = _mask(picture, ADDITIONAL_COLOR)
     rows, cols = np.nonzero(extra)
@@ -67,7 +54,7 @@ def test_additional_branches_in_their_own_colour(circle_points):
     assert _mask(picture, MAIN_COLOR).sum() > 100
 
 
-def test_field_is_coloured_by_sign(tmp_path):
+def test_field_is_coloured_by_sign(tmp_path, ovals):
     out = tmp_path / "fit.png"
     picture = plot_fit(
         ovals(0), filename=out, show_field=True, window_size=SIZE, resolution=128, legend=False
@@ -87,14 +74,14 @@ def test_field_is_coloured_by_sign(tmp_path):
     assert np.array_equal(saved[::-1, :, :3], picture)
 
 
-def test_no_global_state_and_headless(tmp_path):
+def test_no_global_state_and_headless(tmp_path, ovals):
     before = pv.OFF_SCREEN
     plot_fit(ovals(0), filename=tmp_path / "a.png", window_size=(64, 64), resolution=32)
     assert pv.OFF_SCREEN == before
     assert (tmp_path / "a.png").stat().st_size > 0
 
 
-def test_bad_input(tmp_path):
+def test_bad_input(tmp_path, ovals):
     curve = ovals(0)
     with pytest.raises(InputError, match=".png"):
         plot_fit(curve, filename=tmp_path / "fit.jpg")
@@ -110,7 +97,7 @@ def test_bad_input(tmp_path):
         plot_fit(curve, points=np.zeros((3, 4)))
 
 
-def test_y_down_puts_the_image_orientation_on_screen():
+def test_y_down_puts_the_image_orientation_on_screen(ovals):
     picture = plot_fit(ovals(2), window_size=SIZE, resolution=128, legend=False, y_down=True)
     rows, cols = np.nonzero(_mask(picture, ADDITIONAL_COLOR))
     h, w = SIZE[1], SIZE[0]

@@ -64,20 +64,9 @@ def wavy():
     )
 
 
-def _disc(cx, cy, r):
-    return lambda x, y: np.hypot(x - cx, y - cy) - r
 
 
-#: main circle plus up to two small separate ovals
-_PIECES = [_disc(0.5, 0.5, 0.3), _disc(0.13, 0.13, 0.07), _disc(0.87, 0.87, 0.07)]
 
-
-def ovals(extra: int) -> ImplicitBSpline:
-    """The main circle and ``extra`` additional ovals, as one cubic spline."""
-    pieces = _PIECES[: extra + 1]
-    return ImplicitBSpline.from_function(
-        lambda x, y: np.minimum.reduce([p(x, y) for p in pieces]), order=4, size=(17, 17)
-    )
 
 
 def random_points(curve, count, seed=0):
@@ -366,7 +355,7 @@ def test_contour_refines_onto_cubic_curve(wavy):
 
 
 @pytest.mark.parametrize("extra", [0, 1, 2])
-def test_contour_labels_additional_branches(extra):
+def test_contour_labels_additional_branches(extra, ovals):
     curve = ovals(extra)
     lines = contour(curve, resolution=256)
     assert lines.n_cells == extra + 1
@@ -382,7 +371,7 @@ def test_contour_labels_additional_branches(extra):
         assert np.linalg.norm(oval.points[:, :2].mean(axis=0) - 0.5) > 0.45
 
 
-def test_contour_main_branch_from_points():
+def test_contour_main_branch_from_points(ovals):
     curve = ovals(2)
     angle = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     near_oval = np.column_stack([0.87 + 0.07 * np.cos(angle), 0.87 + 0.07 * np.sin(angle)])
@@ -428,7 +417,7 @@ def test_contour_empty_and_bad_options(circle):
 
 # ---------------------------------------------------------- branch counting
 @pytest.mark.parametrize("extra", [0, 1, 2])
-def test_count_branches_vtk_known_ovals(extra):
+def test_count_branches_vtk_known_ovals(extra, ovals):
     assert count_branches_vtk(ovals(extra), resolution=256) == extra + 1
 
 
@@ -442,7 +431,7 @@ def test_count_branches_vtk_none_and_open():
 
 
 @pytest.mark.parametrize("extra", [0, 1, 2])
-def test_count_branches_agrees_with_core(extra):
+def test_count_branches_agrees_with_core(extra, ovals):
     """Cross-check with the core count (certified from the coefficients)."""
     zeroset = pytest.importorskip("abff_vtk.zeroset")
     core = zeroset.zero_set(ovals(extra))
@@ -467,7 +456,7 @@ def test_vti_round_trip(tmp_path, wavy):
     assert np.array_equal(again.coefficients, wavy.coefficients)
 
 
-def test_vtp_round_trip(tmp_path):
+def test_vtp_round_trip(tmp_path, ovals):
     curve = ovals(1)
     path = write_vtp(curve, tmp_path / "curve.vtp", resolution=128)
     reader = vtkXMLPolyDataReader()
@@ -495,7 +484,7 @@ def test_write_errors(tmp_path, circle):
         curve_from_field_data(pv.PolyData())
 
 
-def test_vtk_contour_filter_on_image_matches_count():
+def test_vtk_contour_filter_on_image_matches_count(ovals):
     """vtkContourFilter on the sampled field: one connected region per known branch."""
     for extra in range(3):
         image = to_image_data(ovals(extra), 256)

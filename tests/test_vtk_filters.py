@@ -75,16 +75,7 @@ def circle_polydata(radius=2.0, centre=(1.0, -0.5), count=60, closed_line=True) 
     return pv.PolyData(pts, lines=np.r_[len(ids), ids])
 
 
-def _disc(cx, cy, r):
-    return lambda x, y: np.hypot(x - cx, y - cy) - r
 
-
-def ovals(extra: int) -> ImplicitBSpline:
-    pieces = [_disc(0.5, 0.5, 0.3), _disc(0.13, 0.13, 0.07), _disc(0.87, 0.87, 0.07)]
-    pieces = pieces[: extra + 1]
-    return ImplicitBSpline.from_function(
-        lambda x, y: np.minimum.reduce([p(x, y) for p in pieces]), order=4, size=(17, 17)
-    )
 
 
 class Errors:
@@ -199,7 +190,7 @@ def test_image_input_in_world_coordinates(circle_fit):
     assert lines.n_cells == 1
 
 
-def test_contour_filter_regions_match_core_count():
+def test_contour_filter_regions_match_core_count(ovals):
     """vtkContourFilter on the field output: one region per branch of the core count."""
     zeroset = pytest.importorskip("abff_vtk.zeroset")
     for extra in range(3):
@@ -218,7 +209,7 @@ def test_contour_filter_regions_match_core_count():
         assert int(lines["additional"].sum()) == extra
 
 
-def test_curve_source_reads_file(tmp_path):
+def test_curve_source_reads_file(tmp_path, ovals):
     curve = ovals(1)
     path = tmp_path / "curve.json"
     curve.save(path)
