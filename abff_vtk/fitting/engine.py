@@ -113,11 +113,10 @@ def _cholesky_solve(a, b, size):
 
 
 @njit(cache=True)
-def _patch_components(coef, m, n, order, iy0, iy1, ix0, ix1, samples, values, stack, label):
-    """Connected components of f > 0 and of f <= 0 on a sampled patch of knot intervals.
+def _patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, values):
+    """f sampled on knot intervals ``iy0..iy1`` x ``ix0..ix1`` (``S`` samples each).
 
-    Intervals ``iy0..iy1`` x ``ix0..ix1`` (inclusive), ``S`` samples per interval
-    (``samples`` holds the ``S + 1`` local basis rows).  Returns ``(n_pos, n_neg)``.
+    ``samples`` holds the ``S + 1`` local basis rows.  Returns ``(ny, nx)``.
     """
     per = samples.shape[0] - 1
     ny = (iy1 - iy0 + 1) * per + 1
@@ -135,7 +134,14 @@ def _patch_components(coef, m, n, order, iy0, iy1, ix0, ix1, samples, values, st
                 for b in range(order):
                     acc += coef[row + b] * wa * samples[rx, b]
             values[r * nx + c] = acc
-            label[r * nx + c] = 0
+    return ny, nx
+
+
+@njit(cache=True)
+def _components(values, ny, nx, stack, label):
+    """Connected components of f > 0 (8-connected) and f <= 0 (4-connected), the dual pair."""
+    for i in range(ny * nx):
+        label[i] = 0
     counts = np.zeros(2, dtype=np.int64)
     for start in range(ny * nx):
         if label[start]:
@@ -150,7 +156,6 @@ def _patch_components(coef, m, n, order, iy0, iy1, ix0, ix1, samples, values, st
             top -= 1
             cell = stack[top]
             r, c = cell // nx, cell % nx
-            # 8-connected f > 0, 4-connected f <= 0 (the dual pair)
             for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)):
                 if not positive and dr != 0 and dc != 0:
                     continue
@@ -179,6 +184,7 @@ def calibrate_round(
     per = samples.shape[0] - 1
     patch_cap = ((3 * order) * per + 1) ** 2
     pvalues = np.empty(patch_cap)
+    pafter = np.empty(patch_cap)
     pstack = np.empty(patch_cap, dtype=np.int64)
     plabel = np.empty(patch_cap, dtype=np.int8)
     oldc = np.empty(16)
@@ -360,18 +366,24 @@ def calibrate_round(
                 tmax = max(tmax, sel[q] % n)
             iy0, iy1 = max(0, smin - order + 1), min(m - order, smax)
             ix0, ix1 = max(0, tmin - order + 1), min(n - order, tmax)
-            before = _patch_components(
-                coef, m, n, order, iy0, iy1, ix0, ix1, samples, pvalues, pstack, plabel
-            )
+            ny, nx = _patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, pvalues)
             for q in range(count):
                 oldc[q] = coef[sel[q]]
                 coef[sel[q]] = newc[q]
-            after = _patch_components(
-                coef, m, n, order, iy0, iy1, ix0, ix1, samples, pvalues, pstack, plabel
-            )
+            _patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, pafter)
             for q in range(count):
                 coef[sel[q]] = oldc[q]
-            if before[0] != after[0] or before[1] != after[1]:
+            # the same sign at every sample means the same components: count
+            # them only when some sample changed sign
+            changed = False
+            for i in range(ny * nx):
+                if (pvalues[i] > 0.0) != (pafter[i] > 0.0):
+                    changed = True
+                    break
+            if changed and (
+                _components(pvalues, ny, nx, pstack, plabel)
+                != _components(pafter, ny, nx, pstack, plabel)
+            ):
                 stats[DISCARDED] += 1
                 if not skip_accepted:
                     for q in range(count):
