@@ -154,13 +154,10 @@ class ImplicitBSpline:
     def _apply(self, points, derivative: int, combine) -> np.ndarray:
         pts = _as_points(points)
         out = []
-        for start in range(0, len(pts), _CHUNK):
+        # an empty array still goes through once, so the result has the right shape
+        for start in range(0, max(len(pts), 1), _CHUNK):
             block, bx, by = self._local(pts[start : start + _CHUNK], derivative)
             out.append(combine(block, bx, by))
-        if not out:
-            return combine(
-                np.zeros((0, self.order, self.order)), *[[np.zeros((0, self.order))] * 3] * 2
-            )
         return np.concatenate(out, axis=0)
 
     def __call__(self, points) -> np.ndarray:

@@ -142,10 +142,6 @@ def _zeros(coef: np.ndarray, layout: GridLayout):
     return zero_set(ImplicitBSpline(layout.order, layout.knots_x, layout.knots_y, coef))
 
 
-def _count(coef: np.ndarray, layout: GridLayout) -> int:
-    return _zeros(coef, layout).count
-
-
 def _keeps(coef: np.ndarray, layout: GridLayout, target: int, need_certified: bool) -> bool:
     """At most ``target`` components, certified if the start was."""
     zs = _zeros(coef, layout)
