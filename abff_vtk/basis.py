@@ -167,3 +167,28 @@ def gram_matrix(knots: np.ndarray, order: int, derivative: int) -> np.ndarray:
     for first in range(count - order + 1):
         gram[first : first + order, first : first + order] += local
     return gram
+
+
+def tensor_least_squares(ay: np.ndarray, ax: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Coefficients ``C`` minimising ``||A_y C A_x^T - V||`` for dense full-rank ``A_x``, ``A_y``.
+
+    The design matrix of a tensor grid is ``A_y (x) A_x``, so the solution is
+    two one-dimensional least-squares solves.  They use a QR factorisation:
+    LAPACK's SVD-based ``lstsq`` is a few times slower on these small matrices,
+    and with multithreaded OpenBLAS on busy cores (two fits in parallel on two
+    cores) it was measured five hundred times slower.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ax, ay = np.random.default_rng(0).random((2, 9, 4))
+    >>> c = np.arange(16.0).reshape(4, 4)
+    >>> bool(np.allclose(tensor_least_squares(ay, ax, ay @ c @ ax.T), c))
+    True
+    """
+
+    def solve(a, b):
+        q, r = np.linalg.qr(a)
+        return np.linalg.solve(r, q.T @ b)
+
+    return solve(ay, solve(ax, np.asarray(values, dtype=float).T).T)

@@ -70,6 +70,17 @@ def _crossing_count(points: np.ndarray) -> int:
     return count
 
 
+def _distinct_up_to_three(pts: np.ndarray) -> int:
+    """How many distinct points ``pts`` has, counting no further than 3 (O(N))."""
+    if not len(pts):
+        return 0
+    other = np.any(pts != pts[0], axis=1)
+    if not other.any():
+        return 1
+    second = pts[int(np.argmax(other))]
+    return 3 if np.any(other & np.any(pts != second, axis=1)) else 2
+
+
 def _clean_contour(raw, index: int) -> np.ndarray:
     try:
         pts = np.array(raw, dtype=float)
@@ -86,7 +97,7 @@ def _clean_contour(raw, index: int) -> np.ndarray:
         pts = pts[keep]
         if len(pts) > 1 and np.all(pts[-1] == pts[0]):
             pts = pts[:-1]
-    distinct = len(np.unique(pts, axis=0)) if len(pts) else 0
+    distinct = _distinct_up_to_three(pts)
     if distinct < 3:
         raise InputError(
             f"contour {index}: needs at least 3 distinct points, got {distinct}; "

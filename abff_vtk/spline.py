@@ -244,7 +244,7 @@ class ImplicitBSpline:
         points per knot interval; polynomials of degree below ``order`` are
         reproduced exactly.
         """
-        from .basis import uniform_knots
+        from .basis import tensor_least_squares, uniform_knots
 
         m, n = size
         kx = uniform_knots(domain[0], domain[1], n, order)
@@ -255,7 +255,7 @@ class ImplicitBSpline:
         values = np.asarray(func(X, Y), dtype=float)
         ax = collocation_matrix(xs, kx, order).toarray()
         ay = collocation_matrix(ys, ky, order).toarray()
-        coef = np.linalg.lstsq(ay, np.linalg.lstsq(ax, values.T, rcond=None)[0].T, rcond=None)[0]
+        coef = tensor_least_squares(ay, ax, values)
         return cls(order, kx, ky, coef)
 
     def with_coefficients(self, coefficients: np.ndarray) -> ImplicitBSpline:

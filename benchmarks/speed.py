@@ -16,7 +16,9 @@ import datetime
 import os
 import platform
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 
@@ -27,7 +29,7 @@ from abff_vtk.distance import signed_distance_grid
 from abff_vtk.fitting.calibration import calibrate
 from abff_vtk.fitting.dff import field_sampling, fit_distance_field
 from abff_vtk.fitting.layout import GridLayout
-from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY
+from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, LOCAL_STRATEGY
 from abff_vtk.points import Frame
 from abff_vtk.shapes import _closed_param
 from abff_vtk.spline import ImplicitBSpline
@@ -88,6 +90,44 @@ def stage_times(points: np.ndarray, size: int, strategy, repeats: int) -> dict[s
     return out
 
 
+_FIRST_CALL = """
+import time
+t0 = time.perf_counter()
+from abff_vtk import fit, load_shape
+t1 = time.perf_counter()
+fit(load_shape("cncv1").points)
+t2 = time.perf_counter()
+fit(load_shape("cncv1").points)
+t3 = time.perf_counter()
+print(t1 - t0, t2 - t1, t3 - t2)
+"""
+
+
+def first_call_lines() -> list[str]:
+    """The cost of numba's compilation: a fresh process with a cold, then a warm cache."""
+    rows = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for label in ("cold cache (compiles every kernel)", "warm cache (loads them)"):
+            out = subprocess.run(
+                [sys.executable, "-c", _FIRST_CALL], env=env, check=True,
+                capture_output=True, text=True,
+            ).stdout.split()  # fmt: skip
+            rows.append((label, *map(float, out)))
+    lines = [
+        "## The first call",
+        "",
+        "The calibration, zero set and distance kernels are numba-compiled with "
+        "`cache=True`. A fresh process (cache in a new folder, so the first row "
+        "compiles), fitting cncv1 with the default twice:",
+        "",
+        "| process | import (s) | first fit (s) | second fit (s) |",
+        "|---|---:|---:|---:|",
+    ]
+    lines += [f"| {label} | {a:.2f} | {b:.2f} | {c:.3f} |" for label, a, b, c in rows]
+    return lines + [""]
+
+
 def exponent(xs, ys) -> float:
     xs, ys = np.log(np.asarray(xs, float)), np.log(np.maximum(np.asarray(ys, float), 1e-9))
     return float(np.polyfit(xs, ys, 1)[0])
@@ -111,32 +151,42 @@ def main(argv=None) -> int:
     # ------------------------------------------------------------------ 300 points
     pts = load_shape("cncv1").points
     cases = {
-        "ABFF (default, geometric)": dict(method="abff"),
-        "ABFF (paper strategy)": dict(method="abff", strategy="paper"),
+        "ABFF default (`geometric`: sweep rounds)": dict(method="abff"),
+        "ABFF `fast` (2 cycles of sweep rounds)": dict(method="abff", strategy="fast"),
+        "ABFF `local` (point rounds: the default before sweep rounds)": dict(
+            method="abff", strategy="local"
+        ),
+        "ABFF `paper` strategy": dict(method="abff", strategy="paper"),
         "AF (w2 = 1e-6)": dict(method="af", omega2=1e-6),
         "DFF": dict(method="dff"),
     }
     rows = []
     for label, kw in cases.items():
-        fit_only = median_time(lambda kw=kw: fit(pts, measure=False, **kw), repeats)
-        end_to_end = median_time(lambda kw=kw: fit(pts, **kw), repeats)
+        slow = kw.get("strategy") == "local"
+        reps = max(3, repeats // 2) if slow else 3 * repeats
+        fit_only = median_time(lambda kw=kw: fit(pts, measure=False, **kw), reps)
+        end_to_end = median_time(lambda kw=kw: fit(pts, **kw), reps)
         mem = peak_memory(lambda kw=kw: fit(pts, **kw))
-        rows.append((label, fit_only, end_to_end, mem))
+        g = fit(pts, **kw).report.error.G * 1e6
+        rows.append((label, fit_only, end_to_end, mem, g))
         print(f"{label}: {fit_only:.4f} s fit, {end_to_end:.4f} s end to end", file=sys.stderr)
-    af_fit, af_all = rows[2][1], rows[2][2]
+    af_fit, af_all = rows[4][1], rows[4][2]
     lines += [
         "## ABFF against AF and DFF on a 300-point shape (cncv1, K = 3, m = n = 17)",
         "",
         "*fit* is `fit(..., measure=False)`: for ABFF it includes the DFF start and its "
         "certified branch checks; *end to end* adds the geometric error and the branch "
-        "report of the result, which every method gets.",
+        "report of the result, which every method gets. G is the result's geometric error "
+        "(units of 1e-6).",
         "",
-        "| method | fit (ms) | fit / AF | end to end (ms) | end to end / AF | peak memory (MiB) |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| method | fit (ms) | fit / AF | end to end (ms) | end to end / AF "
+        "| peak memory (MiB) | G |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
-    for label, f1, f2, mem in rows:
+    for label, f1, f2, mem, g in rows:
         lines.append(
-            f"| {label} | {1e3 * f1:.2f} | {f1 / af_fit:.2f} | {1e3 * f2:.2f} | {f2 / af_all:.2f} | {mem:.1f} |"
+            f"| {label} | {1e3 * f1:.2f} | {f1 / af_fit:.2f} | {1e3 * f2:.2f} "
+            f"| {f2 / af_all:.2f} | {mem:.1f} | {g:.4f} |"
         )
     lines.append("")
     detail = fit(pts)
@@ -146,12 +196,38 @@ def main(argv=None) -> int:
         + f"; {len(detail.report.rounds)} calibration rounds, stopped: {detail.report.stop_reason}.",
         "",
     ]
+    # ------------------------------------------------------------- the scale target
+    if not args.quick:
+        dense = dense_contour(100000)
+        lines += [
+            "## The scale target: N = 10^5 points, m = n = 65",
+            "",
+            "End to end (`fit(points, size=65)`: DFF, calibration, certified branch count, G "
+            "and the branch report); medians of 3 runs.",
+            "",
+            "| strategy | end to end (s) | calibration (s) | G evaluation (s) | rounds | G |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
+        for name in ("geometric", "fast", "paper"):
+            total = median_time(lambda name=name: fit(dense, size=65, strategy=name), 3)
+            result = fit(dense, size=65, strategy=name)
+            lines.append(
+                f"| `{name}` | {total:.3f} | {result.report.timings['calibration']:.3f} "
+                f"| {result.report.timings['measure']:.3f} | {len(result.report.rounds)} "
+                f"| {result.report.error.G * 1e6:.2e} |"
+            )
+            print(f"N=1e5, 65x65, {name}: {total:.3f} s", file=sys.stderr)
+        lines.append("")
+    # ------------------------------------------------------- numba's first call
+    lines += first_call_lines()
     # ------------------------------------------------------------------ scaling in N
     counts = [100, 1000, 10000] if args.quick else [100, 1000, 10000, 100000]
     grids = [9, 17, 33] if args.quick else [9, 17, 33, 65]
-    for strategy in (GEOMETRIC_STRATEGY, PAPER_STRATEGY):
+    for strategy in (GEOMETRIC_STRATEGY, PAPER_STRATEGY, LOCAL_STRATEGY):
+        # the point rounds of `local` cost about 0.3 s per 10^4 points: stop at 10^4
+        slow = strategy is LOCAL_STRATEGY
         table_n = {}
-        for count in counts:
+        for count in [c for c in counts if not (slow and c > 10000)]:
             table_n[count] = stage_times(
                 dense_contour(count), 17, strategy, 3 if count < 1e5 else 1
             )

@@ -112,11 +112,15 @@ def check_reports(strategy, starts, results):
         for i, r in enumerate(result.rounds):
             assert r.index == i
             assert r.accepted + r.discarded + r.modified == r.attempted, (name, order, r)
-            # every round visits every raw point at most once, calibrated or skipped;
-            # without the step guard a round is never cut short, so exactly once
-            assert r.attempted + r.skipped <= len(pts), (name, order, r)
-            if not strategy.guard:
-                assert r.attempted + r.skipped == len(pts), (name, order, r)
+            if r.selection == "SWEEP":
+                # a sweep round tries every coefficient at most once
+                assert r.attempted <= coef.size and r.skipped == 0, (name, order, r)
+            else:
+                # every round visits every raw point at most once, calibrated or skipped;
+                # without the step guard a round is never cut short, so exactly once
+                assert r.attempted + r.skipped <= len(pts), (name, order, r)
+                if not strategy.guard:
+                    assert r.attempted + r.skipped == len(pts), (name, order, r)
             assert r.selection == strategy.selection[i % strategy.rounds]
             assert r.decision == strategy.decision[i % strategy.rounds]
             assert r.algebraic_error >= 0 and r.first_order_error >= 0
@@ -309,7 +313,10 @@ def test_paper_strategy_is_the_papers_five_tuple():
     assert s.distance == "algebraic"
     assert get_strategy("paper") == s and STRATEGIES["paper"] is s
     assert get_strategy(None) == GEOMETRIC_STRATEGY
-    assert GEOMETRIC_STRATEGY.selection == s.selection and GEOMETRIC_STRATEGY.decision == s.decision
+    local = get_strategy("local")
+    assert local.selection == s.selection and local.decision == s.decision
+    assert local.distance == "geometric" and local.guard
+    assert GEOMETRIC_STRATEGY.selection == ("SWEEP",) * 3 and GEOMETRIC_STRATEGY.guard
 
 
 def test_strategy_is_a_value_object():

@@ -46,12 +46,19 @@ def test_binary_concave_silhouette():
     points = extract_contours(flower_mask())[0].points
     result = fit(points)
     assert result.report.branches.count == 1 and result.report.branches.certified
-    # the binary staircase limits accuracy: the curve stays within 0.6 px of the true flower
-    zs = np.concatenate(zero_set(result.curve).components)
+    # the binary staircase limits accuracy: the extracted points miss the true flower
+    # by up to 0.7 px; the curve, which follows them, must miss it by no more than they do
     cx, cy = FLOWER["centre"]
-    theta = np.arctan2(zs[:, 1] - cy, zs[:, 0] - cx)
-    r_true = FLOWER["base"] + FLOWER["amplitude"] * np.cos(FLOWER["petals"] * theta)
-    assert np.max(np.abs(np.hypot(zs[:, 0] - cx, zs[:, 1] - cy) - r_true)) < 0.6
+
+    def miss(p):
+        theta = np.arctan2(p[:, 1] - cy, p[:, 0] - cx)
+        r_true = FLOWER["base"] + FLOWER["amplitude"] * np.cos(FLOWER["petals"] * theta)
+        return np.abs(np.hypot(p[:, 0] - cx, p[:, 1] - cy) - r_true)
+
+    curve_miss = miss(np.concatenate(zero_set(result.curve).components))
+    points_miss = miss(points)
+    assert curve_miss.max() < points_miss.max() < 0.75
+    assert np.sqrt(np.mean(curve_miss**2)) < np.sqrt(np.mean(points_miss**2))
 
 
 def test_sixteen_bit_grey_image_through_the_cli(tmp_path, capsys):

@@ -148,6 +148,44 @@ def _keeps(coef: np.ndarray, layout: GridLayout, target: int, need_certified: bo
     return zs.count <= target and (zs.certified or not need_certified)
 
 
+def _spurious_coefficients(
+    good: np.ndarray, bad: np.ndarray, layout: GridLayout, target: int
+) -> np.ndarray | None:
+    """Coefficients under the zero-set components of ``bad`` that ``good`` does not have.
+
+    Every component of ``good`` votes, vertex by vertex, for the nearest
+    component of ``bad``; a component of ``bad`` that wins no vote is new.
+    Returns a flattened mask of the coefficients whose support meets a new
+    component's bounding box (grown by half a knot interval), or ``None`` when
+    ``bad`` has no more than ``target`` components (it failed on being
+    uncertified, which has no place).
+    """
+    from scipy.spatial import cKDTree
+
+    zb = _zeros(bad, layout)
+    if zb.count <= target:
+        return None
+    zg = _zeros(good, layout)
+    labels = np.concatenate([np.full(len(c), i) for i, c in enumerate(zb.components)])
+    tree = cKDTree(np.concatenate(zb.components))
+    won = np.zeros(zb.count, dtype=bool)
+    for comp in zg.components:
+        _, nearest = tree.query(comp)
+        won[np.bincount(labels[nearest], minlength=zb.count).argmax()] = True
+    m, n = layout.size
+    k = layout.order
+    kx, ky = layout.knots_x, layout.knots_y
+    hx, hy = layout.spacing
+    mask = np.zeros((m, n), dtype=bool)
+    for comp in (c for c, w in zip(zb.components, won, strict=True) if not w):
+        x0, y0 = comp.min(axis=0) - 0.5 * np.array([hx, hy])
+        x1, y1 = comp.max(axis=0) + 0.5 * np.array([hx, hy])
+        cols = (kx[k : n + k] > x0) & (kx[:n] < x1)
+        rows = (ky[k : m + k] > y0) & (ky[:m] < y1)
+        mask |= rows[:, None] & cols[None, :]
+    return mask.ravel()
+
+
 def _last_good(best, snapshots, start, layout, keeps) -> tuple[np.ndarray, int]:
     """The calibrated coefficients if ``keeps(coefficients)`` (the topology test).
 
@@ -330,7 +368,12 @@ def _fit_fixed(
             def certify(c):
                 return _keeps(c, layout, target, start_zeros.certified)
 
-            cal = calibrate(coef, layout, allpts, strat, seed=seed, track=track, certify=certify)
+            def locate(good, bad):
+                return _spurious_coefficients(good, bad, layout, target)
+
+            cal = calibrate(
+                coef, layout, allpts, strat, seed=seed, track=track, certify=certify, locate=locate
+            )
             timings["calibration"] = time.perf_counter() - t1
             rounds, stop_reason = cal.rounds, cal.stop_reason
             t1 = time.perf_counter()

@@ -14,12 +14,13 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy import ndimage
 
 from ..basis import collocation_matrix, greville_abscissae, knot_spans, local_basis
-from . import engine
+from . import engine, sweep
 from .layout import GridLayout
 from .selection import method_code
 from .strategy import Strategy
@@ -33,6 +34,11 @@ _NO_LIMIT = np.iinfo(np.int64).max
 MAX_FREEZES = 3
 #: Samples per knot interval of the local topology guard.
 GUARD_SAMPLES = 4
+#: Gauss–Seidel sweeps of a sweep round at most, the relative model gain that stops
+#: them, and their over-relaxation factor.
+MAX_SWEEPS = 50
+SWEEP_TOLERANCE = 1e-2
+SWEEP_RELAXATION = 1.5
 
 
 @dataclass(frozen=True)
@@ -89,30 +95,37 @@ class _PointTable:
         self.by = np.ascontiguousarray(local_basis(ty, k))
         self.dbx = np.ascontiguousarray(local_basis(tx, k, 1) / hx)
         self.dby = np.ascontiguousarray(local_basis(ty, k, 1) / hy)
-        npts = len(points)
-        a = np.repeat(np.arange(k), k)
-        b = np.tile(np.arange(k), k)
-        j = ((self.fy0[:, None] + a) * n + self.fx0[:, None] + b).ravel()
-        p = np.repeat(np.arange(npts), k * k)
-        order = np.argsort(j, kind="stable")
-        self.cp_pt = p[order].astype(np.int64)
-        self.cp_a = np.tile(a, npts)[order].astype(np.int64)
-        self.cp_b = np.tile(b, npts)[order].astype(np.int64)
-        self.cp_ptr = np.r_[0, np.cumsum(np.bincount(j, minlength=m * n))].astype(np.int64)
+        self.size = (m, n)
         self.gvx = greville_abscissae(kx, k)
         self.gvy = greville_abscissae(ky, k)
         self.fx0 = self.fx0.astype(np.int64)
         self.fy0 = self.fy0.astype(np.int64)
 
+    @cached_property
+    def incidence(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Coefficient -> points (CSR): ``(ptr, point, a, b)``; only point rounds need it."""
+        m, n = self.size
+        k = self.bx.shape[1]
+        npts = len(self.px)
+        a = np.repeat(np.arange(k), k)
+        b = np.tile(np.arange(k), k)
+        j = ((self.fy0[:, None] + a) * n + self.fx0[:, None] + b).ravel()
+        p = np.repeat(np.arange(npts), k * k)
+        order = np.argsort(j, kind="stable")
+        return (
+            np.r_[0, np.cumsum(np.bincount(j, minlength=m * n))].astype(np.int64),
+            p[order].astype(np.int64),
+            np.tile(a, npts)[order].astype(np.int64),
+            np.tile(b, npts)[order].astype(np.int64),
+        )
+
     def jet(self, coef: np.ndarray, m: int, n: int, k: int):
-        offs = np.arange(k)
-        block = coef.reshape(m, n)[
-            self.fy0[:, None, None] + offs[None, :, None],
-            self.fx0[:, None, None] + offs[None, None, :],
-        ]
-        f = np.einsum("na,nab,nb->n", self.by, block, self.bx)
-        gx = np.einsum("na,nab,nb->n", self.by, block, self.dbx)
-        gy = np.einsum("na,nab,nb->n", self.dby, block, self.bx)
+        """``f`` and ``grad f`` at the points (compiled, one pass)."""
+        f, gx, gy = (np.empty(len(self.px)) for _ in range(3))
+        sweep.point_jet(
+            np.ascontiguousarray(coef, dtype=float).ravel(), n, k, self.fy0, self.fx0,
+            self.by, self.bx, self.dby, self.dbx, f, gx, gy,
+        )  # fmt: skip
         return f, gx, gy
 
 
@@ -136,6 +149,7 @@ class _SignRegions:
         d = layout.domain
         # at most about PROBE_MAX nodes a side: a large grid is probed more coarsely
         per = max(2, min(self.PROBE_NODES, self.PROBE_MAX // max(m, n)))
+        self.per = per
         nx = per * (n - layout.order + 1) + 1
         ny = per * (m - layout.order + 1) + 1
         self.ax = collocation_matrix(np.linspace(d[0], d[1], nx), layout.knots_x, layout.order)
@@ -172,6 +186,7 @@ def calibrate(
     seed: int = 0,
     track: Callable[[np.ndarray], float] | None = None,
     certify: Callable[[np.ndarray], bool] | None = None,
+    locate: Callable[[np.ndarray, np.ndarray], np.ndarray | None] | None = None,
 ) -> CalibrationResult:
     """Run a calibration strategy on a coefficient grid (normalised frame).
 
@@ -194,6 +209,11 @@ def calibrate(
         ``certify(coefficients) -> bool`` run after every cycle (for example a
         certified branch count); a cycle that fails it is undone and the
         calibration stops with ``stop_reason="topology"``.
+    locate : callable, optional
+        ``locate(good, bad) -> mask or None``: for coefficients ``bad`` that
+        failed ``certify`` after ``good`` passed, the (flattened) coefficients
+        to freeze so that the failure cannot recur; ``None`` if it cannot tell.
+        Used for sweep rounds before the general bisection.
 
     Returns
     -------
@@ -232,21 +252,40 @@ def calibrate(
     geometric = strategy.distance == "geometric"
     probe = _SignRegions(layout)
     samples = local_basis(np.linspace(0.0, 1.0, GUARD_SAMPLES + 1), k)
+    # a sweep round guards its whole step on the probe's own grid
+    probe_samples = local_basis(np.linspace(0.0, 1.0, probe.per + 1), k)
     regions = probe(coef)
     reverted_in_row = 0
     careful = False  # certify every round while replaying a cycle that failed certification
     passed = None  # coefficients that last passed ``certify``
     frozen = np.zeros(m * n, dtype=np.bool_)  # coefficients whose step broke the topology
     stop_sel = np.full(16, -1, dtype=np.int64)
+    resting = np.zeros(m * n, dtype=np.bool_)  # held by the guard for the rest of a cycle
+
+    swept_regions = np.zeros(2, dtype=np.int64)
+    swept = [False]  # the last round was a sweep round: its regions are known
 
     def run_round(r: int, limit: int) -> np.ndarray:
-        stats = np.zeros(5, dtype=np.int64)
+        stats = np.zeros(6, dtype=np.int64)
+        swept[0] = False
+        if strategy.selection[r] == sweep.SWEEP:
+            swept_regions[:] = regions  # the round starts with the reference regions
+            sweep.sweep_round(
+                coef, ref_sign, m, n, k,
+                table.fy0, table.fx0, table.by, table.bx, table.dby, table.dbx,
+                f, gx, gy,
+                geometric, strategy.decision[r] == "modify", float(strategy.damping),
+                GRADIENT_FLOOR, stats, bool(strategy.guard), probe_samples, limit, frozen, stop_sel,
+                MAX_SWEEPS, SWEEP_TOLERANCE, SWEEP_RELAXATION, resting, swept_regions,
+            )  # fmt: skip
+            swept[0] = True
+            return stats
         engine.calibrate_round(
             coef, ref_sign, m, n, k,
             table.px, table.py, table.ux, table.uy, table.fy0, table.fx0,
             table.by, table.bx, table.dby, table.dbx,
             f, gx, gy,
-            table.cp_ptr, table.cp_pt, table.cp_a, table.cp_b,
+            *table.incidence,
             table.gvx, table.gvy,
             method_code(strategy.selection[r]),
             strategy.objective[r] == "influenced",
@@ -257,10 +296,12 @@ def calibrate(
             float(strategy.damping), GRADIENT_FLOOR, rng, stats,
             bool(strategy.guard), samples, limit, frozen, stop_sel,
         )  # fmt: skip
+        stats[engine.TRIED] = stats[engine.ATTEMPTED]
         return stats
 
     def topology_kept(careful: bool) -> bool:
-        changed = probe(coef) != regions
+        now = tuple(int(v) for v in swept_regions) if swept[0] else probe(coef)
+        changed = now != regions
         if certify is not None and (changed or careful):
             # the sampled probe can be fooled by slivers thinner than
             # its step: let the certified count decide
@@ -271,25 +312,40 @@ def calibrate(
         nonlocal f, gx, gy
         coef[:] = before
         rng[:] = rng_before
+        resting[:] = resting_before
         f, gx, gy = table.jet(coef, m, n, k)
 
     index = 0
     for cycle in range(int(strategy.cycles)):
         cycle_coef, cycle_rounds = coef.copy(), len(rounds)
+        resting[:] = False
         for r in range(strategy.rounds):
             t0 = time.perf_counter()
             before = coef.copy()
             rng_before = rng.copy()
+            resting_before = resting.copy()
 
             stats = run_round(r, _NO_LIMIT)
             reverted = not topology_kept(careful)
+            sweeping = strategy.selection[r] == sweep.SWEEP
+            for _ in range(MAX_FREEZES if sweeping and locate is not None else 0):
+                if not reverted:
+                    break
+                # freeze the coefficients under the new component and run the round again
+                mask = locate(before.reshape(m, n), coef.reshape(m, n))
+                if mask is None or not np.any(mask & ~frozen):
+                    break
+                frozen |= mask
+                restart(before, rng_before)
+                stats = run_round(r, _NO_LIMIT)
+                reverted = not topology_kept(careful)
             for _ in range(MAX_FREEZES if strategy.guard else 0):
                 if not reverted:
                     break
                 # find the first step that broke the topology (bisection over
                 # the number of attempted steps), freeze its coefficients for
                 # the rest of the calibration, and run the round again
-                lo, hi = 0, int(stats[engine.ATTEMPTED])
+                lo, hi = 0, int(stats[engine.TRIED])
                 while hi - lo > 1:
                     mid = (lo + hi) // 2
                     restart(before, rng_before)
@@ -344,6 +400,10 @@ def calibrate(
                 break
         if certify is not None and not careful and not certify(coef.reshape(m, n)):
             passed = None
+            if locate is not None and all(s == sweep.SWEEP for s in strategy.selection):
+                mask = locate(cycle_coef.reshape(m, n), coef.reshape(m, n))
+                if mask is not None:
+                    frozen |= mask
             # undo the cycle and replay it, certifying every round
             coef[:] = cycle_coef
             rounds[cycle_rounds:] = [

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..basis import collocation_matrix
+from ..basis import collocation_matrix, tensor_least_squares
 from ..distance import min_curvature_radius, signed_distance_grid
 from .layout import GridLayout
 
@@ -71,5 +71,4 @@ def fit_distance_field(
     field = signed_distance_grid(contours, sampling.xs, sampling.ys)
     ax = collocation_matrix(sampling.xs, layout.knots_x, layout.order).toarray()
     ay = collocation_matrix(sampling.ys, layout.knots_y, layout.order).toarray()
-    inner = np.linalg.lstsq(ax, field.T, rcond=None)[0]  # (n, Ny)
-    return np.linalg.lstsq(ay, inner.T, rcond=None)[0]  # (m, n)
+    return tensor_least_squares(ay, ax, field)

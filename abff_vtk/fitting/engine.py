@@ -12,8 +12,8 @@ from numba import njit
 
 from .selection import select
 
-# stats slots
-ATTEMPTED, ACCEPTED, DISCARDED, MODIFIED, SKIPPED = range(5)
+# stats slots; TRIED counts the changes tried against ``max_attempts`` (sweep rounds)
+ATTEMPTED, ACCEPTED, DISCARDED, MODIFIED, SKIPPED, TRIED = range(6)
 
 
 @njit(cache=True, inline="always")

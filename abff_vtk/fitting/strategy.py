@@ -6,12 +6,14 @@ from dataclasses import dataclass, replace
 
 from ..errors import InputError
 from .selection import SELECTION_METHODS, is_known_method
+from .sweep import SWEEP
 
 __all__ = [
     "Strategy",
     "PAPER_STRATEGY",
     "GEOMETRIC_STRATEGY",
     "FAST_STRATEGY",
+    "LOCAL_STRATEGY",
     "STRATEGIES",
     "get_strategy",
 ]
@@ -46,7 +48,10 @@ class Strategy:
     ----------
     selection : tuple of str
         ``C[N]``: coefficient-selection method of each round (see
-        :mod:`abff_vtk.fitting.selection`).
+        :mod:`abff_vtk.fitting.selection`), or ``"SWEEP"`` for a sweep round
+        (not in the paper, see :mod:`abff_vtk.fitting.sweep`): one
+        Gauss–Newton model of all points, solved one coefficient at a time.
+        ``order`` and ``objective`` do not apply to a sweep round.
     decision : tuple of str
         ``D[N]``: ``"discard"`` or ``"modify"`` a calibration that would flip a
         coefficient's sign.
@@ -84,6 +89,9 @@ class Strategy:
     ('4IOLR', '4IIOO', '1R', '4IOLR', '4IIOO', '2IO')
     >>> PAPER_STRATEGY.rounds
     6
+    >>> from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY
+    >>> GEOMETRIC_STRATEGY.selection, GEOMETRIC_STRATEGY.cycles
+    (('SWEEP', 'SWEEP', 'SWEEP'), 10)
     """
 
     selection: tuple[str, ...]
@@ -102,9 +110,12 @@ class Strategy:
         raw = (self.selection,) if isinstance(self.selection, str) else tuple(self.selection)
         if not raw:
             raise InputError("a strategy needs at least one round")
-        sel = tuple(s.upper() if s.upper() in SELECTION_METHODS else s for s in map(str, raw))
+        sel = tuple(
+            s.upper() if s.upper() in SELECTION_METHODS or s.upper() == SWEEP else s
+            for s in map(str, raw)
+        )
         for s in sel:
-            if not is_known_method(s):
+            if s != SWEEP and not is_known_method(s):
                 raise InputError(
                     f"unknown selection method {s!r}; choose from {', '.join(SELECTION_METHODS)} "
                     "or a method registered in the abff_vtk.selection_methods entry-point group"
@@ -155,18 +166,37 @@ PAPER_STRATEGY = Strategy(
     name="paper",
 )
 
-#: Our default: the paper's hybrid cycle on geometric residuals (damped
+#: The paper's hybrid cycle of point rounds on geometric residuals (damped
 #: Gauss–Newton), each step checked for a local topology change, repeated for
 #: up to 40 cycles (240 rounds) until a cycle improves the first-order
-#: geometric error by less than 0.2 %.
-GEOMETRIC_STRATEGY = PAPER_STRATEGY.with_(
-    distance="geometric", cycles=40, stop_ratio=1.002, damping=1e-4, guard=True, name="geometric"
+#: geometric error by less than 0.2 %.  Our default before sweep rounds: about
+#: as precise as the default, and far slower on many points.
+LOCAL_STRATEGY = PAPER_STRATEGY.with_(
+    distance="geometric", cycles=40, stop_ratio=1.002, damping=1e-4, guard=True, name="local"
 )
 
-#: The default's cycle run twice: about AF's time, less precise than the default.
+#: Our default: cycles of three sweep rounds on geometric residuals (see
+#: :mod:`abff_vtk.fitting.sweep`), a coefficient that would change sign set to
+#: zero, every change guarded against a topology change, for up to 10 cycles
+#: (30 rounds) until a cycle improves the first-order geometric error by less
+#: than 0.2 %.
+GEOMETRIC_STRATEGY = Strategy(
+    selection=(SWEEP,) * 3,
+    decision="modify",
+    distance="geometric",
+    cycles=10,
+    stop_ratio=1.002,
+    damping=1e-4,
+    guard=True,
+    name="geometric",
+)
+
+#: The default cut to two cycles: faster than AF, less precise than the default.
 FAST_STRATEGY = GEOMETRIC_STRATEGY.with_(cycles=2, name="fast")
 
-STRATEGIES = {s.name: s for s in (PAPER_STRATEGY, GEOMETRIC_STRATEGY, FAST_STRATEGY)}
+STRATEGIES = {
+    s.name: s for s in (PAPER_STRATEGY, GEOMETRIC_STRATEGY, FAST_STRATEGY, LOCAL_STRATEGY)
+}
 
 
 def get_strategy(strategy: Strategy | str | None) -> Strategy:

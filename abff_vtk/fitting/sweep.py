@@ -1,0 +1,453 @@
+"""The compiled sweep round: one Gauss–Newton model, solved one coefficient at a time.
+
+A *sweep round* linearises the residuals of all raw points once, at the
+round's starting coefficients, and solves the damped Gauss–Newton model
+
+.. math:: \\min_\\delta \\tfrac12 \\lVert r + J \\delta \\rVert^2 + \\tfrac{\\lambda}{2} \\lVert \\delta \\rVert^2
+
+by projected Gauss–Seidel: one coefficient at a time, a step that would give
+a coefficient the opposite of its reference sign is set to zero ("modify") or
+dropped ("discard"), exactly the paper's rule for local steps.  The model's
+normal matrix ``J^T J`` is kept in banded tensor form: ``(m n, (2K-1)^2)``, one
+column per offset between two coefficients whose supports overlap, so a
+sweep costs ``O(m n (2K-1)^2)`` whatever the number of points, and the points
+are visited once per round (``O(N K^4)``) instead of once per step.
+
+The model step is scaled back until the true objective falls, then applied
+coefficient by coefficient under the same local topology guard as the point
+rounds of :mod:`abff_vtk.fitting.engine`: the connected components of
+``f > 0`` and ``f <= 0`` sampled on the knot intervals a coefficient touches
+must not change in number, else that coefficient's change is discarded.
+
+Coefficients are flattened as ``j = s * n + t`` (``s`` the y index), as in the
+engine.  Everything here is numba-compiled and works on plain arrays; the
+documented side is :func:`abff_vtk.fitting.calibration.calibrate`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .engine import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, TRIED, _components
+
+__all__ = ["SWEEP", "sweep_round", "point_jet"]
+
+#: Name of the sweep round in a strategy's ``selection``.
+SWEEP = "SWEEP"
+#: Step halvings tried before a model step that does not lower the objective is dropped.
+LINE_SEARCH = 6
+#: Times a round solves its model again around coefficients the guard refused to change.
+GUARD_PASSES = 8
+#: Halvings of one coefficient's change tried before the guard holds it.
+GUARD_HALVINGS = 0
+
+
+@njit(cache=True)
+def point_jet(coef, n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv):
+    """``f`` and ``grad f`` at every point, in place."""
+    for p in range(fy0.shape[0]):
+        f = gx = gy = 0.0
+        for a in range(order):
+            row = (fy0[p] + a) * n + fx0[p]
+            fa = gxa = 0.0
+            for b in range(order):
+                c = coef[row + b]
+                fa += c * bx[p, b]
+                gxa += c * dbx[p, b]
+            f += by[p, a] * fa
+            gx += by[p, a] * gxa
+            gy += dby[p, a] * fa
+        fval[p], gxv[p], gyv[p] = f, gx, gy
+
+
+@njit(cache=True)
+def _normal_equations(n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv, geometric, floor,
+                      normal, rhs):  # fmt: skip
+    """Accumulate ``J^T J`` (banded) and ``J^T r``; return ``sum r^2``."""
+    w = 2 * order - 1
+    kk = order * order
+    jrow = np.empty(kk)
+    total = 0.0
+    for p in range(fy0.shape[0]):
+        f, gx, gy = fval[p], gxv[p], gyv[p]
+        g, slope = 1.0, False
+        if geometric:
+            norm = np.sqrt(gx * gx + gy * gy)
+            slope = norm > floor
+            g = norm if slope else floor
+        r = f / g
+        total += r * r
+        for a in range(order):
+            for b in range(order):
+                basis = by[p, a] * bx[p, b]
+                if slope:
+                    # d(f / |grad f|) = B / g - f (grad f . grad B) / g^3
+                    dgb = gx * by[p, a] * dbx[p, b] + gy * dby[p, a] * bx[p, b]
+                    jrow[a * order + b] = basis / g - f * dgb / (g * g * g)
+                else:
+                    jrow[a * order + b] = basis / g
+        base = fy0[p] * n + fx0[p]
+        for a in range(order):
+            for b in range(order):
+                v = jrow[a * order + b]
+                j = base + a * n + b
+                rhs[j] += v * r
+                for a2 in range(order):
+                    o = (a2 - a + order - 1) * w + order - 1 - b
+                    for b2 in range(order):
+                        normal[j, o + b2] += v * jrow[a2 * order + b2]
+    return total
+
+
+@njit(cache=True)
+def _objective(fval, gxv, gyv, dfv, dgxv, dgyv, t, geometric, floor):
+    """``sum r^2`` at the coefficients ``c + t delta`` (``df`` etc. the change at ``t = 1``)."""
+    total = 0.0
+    for p in range(fval.shape[0]):
+        f = fval[p] + t * dfv[p]
+        if geometric:
+            gx = gxv[p] + t * dgxv[p]
+            gy = gyv[p] + t * dgyv[p]
+            g = max(np.sqrt(gx * gx + gy * gy), floor)
+            f /= g
+        total += f * f
+    return total
+
+
+@njit(cache=True)
+def _sample_rows(count, order, per):
+    """Knot interval and local sample row of every sample along one axis."""
+    intervals = count - order + 1
+    size = intervals * per + 1
+    interval = np.empty(size, dtype=np.int64)
+    local = np.empty(size, dtype=np.int64)
+    for r in range(size):
+        i = min(r // per, intervals - 1)
+        interval[r] = i
+        local[r] = r - i * per
+    return interval, local
+
+
+@njit(cache=True)
+def _sample_grid(coef, m, n, order, samples, iy, ly, ix, lx):
+    """``f`` on the whole guard grid (``per`` samples per knot interval), axis by axis."""
+    nx = ix.shape[0]
+    rows = np.empty((m, nx))
+    for s in range(m):
+        for c in range(nx):
+            acc = 0.0
+            base = s * n + ix[c]
+            for b in range(order):
+                acc += coef[base + b] * samples[lx[c], b]
+            rows[s, c] = acc
+    grid = np.empty((iy.shape[0], nx))
+    for r in range(iy.shape[0]):
+        for c in range(nx):
+            acc = 0.0
+            for a in range(order):
+                acc += rows[iy[r] + a, c] * samples[ly[r], a]
+            grid[r, c] = acc
+    return grid
+
+
+@njit(cache=True)
+def _grid_components(grid):
+    """Sign components ``(f > 0, f <= 0)`` of a whole sample grid."""
+    ny, nx = grid.shape
+    size = ny * nx
+    return _components(
+        grid.ravel(), ny, nx, np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int8)
+    )
+
+
+@njit(cache=True)
+def _weight(index, first, local, samples, order):
+    """Value of basis function ``index`` at a sample (interval ``first``, row ``local``)."""
+    a = index - first
+    if a < 0 or a >= order:
+        return 0.0
+    return samples[local, a]
+
+
+@njit(cache=True)
+def _gauss_seidel(start, ref_sign, m, n, order, normal, rhs, damping, modify, active, count,
+                  held, delta, max_sweeps, tolerance, relaxation):  # fmt: skip
+    """Projected, over-relaxed Gauss–Seidel sweeps on the damped model, ``delta`` in place.
+
+    A coefficient that would take the opposite of its reference sign is set
+    to zero ("modify") or left as it is ("discard").  Stops when a sweep gains
+    less than ``tolerance`` times the model decrease so far; returns the
+    number of sweeps.
+    """
+    w = 2 * order - 1
+    centre = (order - 1) * w + order - 1
+    grad = np.empty(m * n)
+    _model_gradient(m, n, order, normal, rhs, damping, delta, grad)
+    gained = 0.0
+    sweeps = 0
+    for _ in range(max_sweeps):
+        sweeps += 1
+        gain = 0.0
+        for q in range(count):
+            j = active[q]
+            if held[j]:
+                continue
+            diag = normal[j, centre] + damping
+            new = delta[j] - relaxation * grad[j] / diag
+            if (start[j] + new) * ref_sign[j] < 0.0:
+                if not modify:
+                    continue
+                new = -start[j]
+            step = new - delta[j]
+            if step == 0.0:
+                continue
+            gain -= grad[j] * step + 0.5 * diag * step * step
+            delta[j] = new
+            grad[j] += damping * step
+            s, t = j // n, j % n
+            for da in range(max(-order + 1, -s), min(order, m - s)):
+                row = (s + da) * n + t
+                o = (da + order - 1) * w + order - 1
+                for db in range(max(-order + 1, -t), min(order, n - t)):
+                    grad[row + db] += normal[j, o + db] * step
+        gained += gain
+        if gain <= tolerance * gained:
+            break
+    return sweeps
+
+
+@njit(cache=True)
+def _model_gradient(m, n, order, normal, rhs, damping, delta, grad):
+    """``grad = rhs + (J^T J + damping) delta`` from scratch."""
+    w = 2 * order - 1
+    for j in range(m * n):
+        acc = rhs[j] + damping * delta[j]
+        s, t = j // n, j % n
+        for da in range(max(-order + 1, -s), min(order, m - s)):
+            row = (s + da) * n + t
+            o = (da + order - 1) * w + order - 1
+            for db in range(max(-order + 1, -t), min(order, n - t)):
+                acc += normal[j, o + db] * delta[row + db]
+        grad[j] = acc
+
+
+@njit(cache=True)
+def _patch_rows(s, count, order, per):
+    """First and last guard sample (one axis) where coefficient ``s`` has influence."""
+    return max(0, s - order + 1) * per, (min(count - order, s) + 1) * per
+
+
+@njit(cache=True)
+def _breaks_topology(grid, j, step, m, n, order, samples, iy, ly, ix, lx, pbefore, pafter,
+                     pstack, plabel):  # fmt: skip
+    """Whether changing coefficient ``j`` by ``step`` changes the sign components near it."""
+    per = samples.shape[0] - 1
+    s, t = j // n, j % n
+    r0, r1 = _patch_rows(s, m, order, per)
+    c0, c1 = _patch_rows(t, n, order, per)
+    ny, nx = r1 - r0 + 1, c1 - c0 + 1
+    changed = False
+    for r in range(r0, r1 + 1):
+        wy = _weight(s, iy[r], ly[r], samples, order)
+        for c in range(c0, c1 + 1):
+            old = grid[r, c]
+            new = old + step * wy * _weight(t, ix[c], lx[c], samples, order)
+            i = (r - r0) * nx + c - c0
+            pbefore[i] = old
+            pafter[i] = new
+            if (old > 0.0) != (new > 0.0):
+                changed = True
+    # the same sign at every sample means the same components: count them
+    # only when some sample changed sign
+    return changed and (
+        _components(pbefore, ny, nx, pstack, plabel) != _components(pafter, ny, nx, pstack, plabel)
+    )
+
+
+@njit(cache=True)
+def _add_to_grid(grid, j, step, m, n, order, samples, iy, ly, ix, lx):
+    per = samples.shape[0] - 1
+    s, t = j // n, j % n
+    r0, r1 = _patch_rows(s, m, order, per)
+    c0, c1 = _patch_rows(t, n, order, per)
+    for r in range(r0, r1 + 1):
+        wy = _weight(s, iy[r], ly[r], samples, order)
+        if wy == 0.0:
+            continue
+        for c in range(c0, c1 + 1):
+            grid[r, c] += step * wy * _weight(t, ix[c], lx[c], samples, order)
+
+
+@njit(cache=True)
+def sweep_round(
+    coef, ref_sign, m, n, order,
+    fy0, fx0, by, bx, dby, dbx,
+    fval, gxv, gyv,
+    geometric, modify, damping, floor, stats, guard, samples, max_attempts, frozen, stop_sel,
+    max_sweeps, tolerance, relaxation, resting, regions,
+):  # fmt: skip
+    """One sweep round on ``coef`` (flattened, in place); ``fval`` etc. are refreshed.
+
+    ``stats`` gets the counts of :mod:`abff_vtk.fitting.engine`; at most
+    ``max_attempts`` coefficient changes are applied, and ``stop_sel[0]`` is
+    the coefficient of the first change not applied because of that limit.
+    ``resting`` (in and out) marks coefficients the guard held earlier in the
+    cycle; ``regions`` holds the numbers of sign regions ``f > 0`` and
+    ``f <= 0`` on the guard grid at the start (in) and after the round (out).  Returns the number of
+    Gauss–Seidel sweeps run.
+    """
+    ncoef = m * n
+    w = 2 * order - 1
+    centre = (order - 1) * w + order - 1
+    normal = np.zeros((ncoef, w * w))
+    rhs = np.zeros(ncoef)
+    before = _normal_equations(n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv,
+                               geometric, floor, normal, rhs)  # fmt: skip
+    # coefficients whose change the guard refused (here or earlier in the cycle) stay put
+    held = frozen | resting
+    active = np.empty(ncoef, dtype=np.int64)
+    count = 0
+    for j in range(ncoef):
+        if normal[j, centre] > 0.0 and not held[j]:
+            active[count] = j
+            count += 1
+    npts = fy0.shape[0]
+    dfv = np.empty(npts)
+    dgxv = np.empty(npts)
+    dgyv = np.empty(npts)
+    per = samples.shape[0] - 1
+    iy, ly = _sample_rows(m, order, per)
+    ix, lx = _sample_rows(n, order, per)
+    grid = np.empty((iy.shape[0], ix.shape[0]))  # the guard grid, filled when first needed
+    ready = np.zeros(1, dtype=np.bool_)
+    patch_cap = (order * per + 1) ** 2
+    pbefore = np.empty(patch_cap)
+    pafter = np.empty(patch_cap)
+    pstack = np.empty(patch_cap, dtype=np.int64)
+    plabel = np.empty(patch_cap, dtype=np.int8)
+    start = coef.copy()
+    whole = True  # the last attempt went in as one step that kept the sign regions
+    delta = np.zeros(ncoef)  # the model step, relative to ``start``
+    sweeps = 0
+    base_accepted, base_modified = stats[ACCEPTED], stats[MODIFIED]
+    for attempt in range(GUARD_PASSES):
+        sweeps += _gauss_seidel(start, ref_sign, m, n, order, normal, rhs, damping, modify, active,
+                                count, held, delta, max_sweeps, tolerance, relaxation)  # fmt: skip
+        point_jet(delta, n, order, fy0, fx0, by, bx, dby, dbx, dfv, dgxv, dgyv)
+        # f / |grad f| is not linear in the coefficients: halve until the objective falls
+        scale = 1.0
+        for _ in range(LINE_SEARCH):
+            if _objective(fval, gxv, gyv, dfv, dgxv, dgyv, scale, geometric, floor) < before:
+                break
+            scale *= 0.5
+        else:
+            coef[:] = start  # no step helps: the round changes nothing
+            stats[ACCEPTED], stats[MODIFIED] = base_accepted, base_modified
+            break
+        refused, stopped, at_once = _apply(
+            coef, start, delta, scale, active, count, held, guard, grid, ready, regions,
+            m, n, order, samples, iy, ly, ix, lx, pbefore, pafter, pstack, plabel, stats,
+            max_attempts, stop_sel,
+        )  # fmt: skip
+        whole = at_once
+        if stopped or refused == 0 or attempt == GUARD_PASSES - 1:
+            break
+        # the guard held some coefficients: start over and solve the model around them
+        coef[:] = start
+        ready[0] = False
+        stats[ACCEPTED], stats[MODIFIED] = base_accepted, base_modified
+        delta[:] = 0.0  # from zero, every model step is a descent direction
+    resting |= held & ~frozen
+    point_jet(coef, n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv)
+    if _objective(fval, gxv, gyv, fval, gxv, gyv, 0.0, geometric, floor) >= before:
+        # what the guard let through no longer helps: undo the round
+        coef[:] = start
+        stats[DISCARDED] += stats[ACCEPTED] - base_accepted + stats[MODIFIED] - base_modified
+        stats[ACCEPTED], stats[MODIFIED] = base_accepted, base_modified
+        point_jet(coef, n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv)
+    # every coefficient counts once: changed, set to zero, or refused (held or undone)
+    stats[ATTEMPTED] = stats[ACCEPTED] + stats[MODIFIED] + stats[DISCARDED]
+    if not whole and np.any(coef != start):
+        # changed coefficient by coefficient: count the sign regions of the result
+        regions[0], regions[1] = _grid_components(
+            _sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
+        )
+    return sweeps
+
+
+@njit(cache=True)
+def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, regions, m, n,
+           order, samples, iy, ly, ix, lx, pbefore, pafter, pstack, plabel, stats, max_attempts,
+           stop_sel):  # fmt: skip
+    """Apply ``start + scale * delta`` under the topology guard.
+
+    First as one step, kept if the sign regions of the guard grid are still
+    ``regions``; else one coefficient at a time, a change the guard refuses
+    halved up to ``GUARD_HALVINGS`` times, then dropped and its coefficient
+    held.  ``grid`` holds ``f`` on the guard grid once ``ready[0]``.  Returns
+    ``(refused, stopped, at_once)``.
+    """
+    refused = 0
+    if guard and max_attempts >= stats[TRIED] + count:
+        # the whole step at once, if the sign components of the guard grid stay the same
+        trial = coef.copy()
+        for q in range(count):
+            j = active[q]
+            if not held[j]:
+                trial[j] = start[j] + scale * delta[j]
+        after = _sample_grid(trial, m, n, order, samples, iy, ly, ix, lx)
+        if not ready[0]:
+            grid[:] = _sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
+            ready[0] = True
+        # no sample changed sign: the same regions, without counting them
+        same = not np.any((grid > 0.0) != (after > 0.0))
+        if not same:
+            positive, other = _grid_components(after)
+            same = positive == regions[0] and other == regions[1]
+        if same:
+            for q in range(count):
+                j = active[q]
+                if held[j] or trial[j] == coef[j]:
+                    continue
+                stats[TRIED] += 1
+                if trial[j] == 0.0 and coef[j] != 0.0:
+                    stats[MODIFIED] += 1
+                else:
+                    stats[ACCEPTED] += 1
+            coef[:] = trial
+            grid[:] = after
+            ready[0] = True
+            return 0, False, True
+    if guard and not ready[0]:
+        grid[:] = _sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
+        ready[0] = True
+    for q in range(count):
+        j = active[q]
+        step = start[j] + scale * delta[j] - coef[j]
+        if held[j] or step == 0.0:
+            continue
+        if stats[TRIED] >= max_attempts:
+            stop_sel[:] = -1
+            stop_sel[0] = j
+            return refused, True, False
+        stats[TRIED] += 1
+        if guard:
+            for _ in range(GUARD_HALVINGS + 1):
+                if not _breaks_topology(grid, j, step, m, n, order, samples, iy, ly, ix, lx,
+                                        pbefore, pafter, pstack, plabel):  # fmt: skip
+                    break
+                step *= 0.5
+            else:
+                stats[DISCARDED] += 1
+                held[j] = True
+                refused += 1
+                continue
+        if coef[j] + step == 0.0 and coef[j] != 0.0:
+            stats[MODIFIED] += 1
+        else:
+            stats[ACCEPTED] += 1
+        coef[j] += step
+        if guard:
+            _add_to_grid(grid, j, step, m, n, order, samples, iy, ly, ix, lx)
+    return refused, False, False

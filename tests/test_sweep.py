@@ -1,0 +1,173 @@
+"""Sweep rounds: the banded Gauss–Newton model, its solver, the sign rule and the guard."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from abff_vtk.basis import local_basis
+from abff_vtk.fitting import sweep
+from abff_vtk.fitting.calibration import GRADIENT_FLOOR, _PointTable, _SignRegions, calibrate
+from abff_vtk.fitting.dff import fit_distance_field
+from abff_vtk.fitting.engine import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED
+from abff_vtk.fitting.layout import GridLayout
+from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, Strategy
+from abff_vtk.points import Frame
+from abff_vtk.shapes import load_shape
+
+
+def start(name: str, order: int, size: int = 9):
+    pts = load_shape(name).points
+    local = Frame.of([pts]).to_normalised(pts)
+    layout = GridLayout.around([local], order=order, size=(size, size), margin=0.1)
+    return fit_distance_field([local], layout).ravel().copy(), layout, local
+
+
+def residuals(coef, table, layout, geometric=True):
+    m, n = layout.size
+    f, gx, gy = table.jet(coef, m, n, layout.order)
+    if not geometric:
+        return f
+    return f / np.maximum(np.hypot(gx, gy), GRADIENT_FLOOR)
+
+
+def dense_from_banded(normal, m, n, order):
+    w = 2 * order - 1
+    dense = np.zeros((m * n, m * n))
+    for j in range(m * n):
+        s, t = divmod(j, n)
+        for da in range(-order + 1, order):
+            for db in range(-order + 1, order):
+                if 0 <= s + da < m and 0 <= t + db < n:
+                    dense[j, (s + da) * n + t + db] = normal[j, (da + order - 1) * w + db + order - 1]
+    return dense
+
+
+@pytest.mark.parametrize("order", [3, 4])
+@pytest.mark.parametrize("geometric", [True, False])
+def test_banded_normal_equations_are_those_of_the_jacobian(order, geometric):
+    coef, layout, pts = start("cncv1", order)
+    m, n = layout.size
+    table = _PointTable(pts, layout)
+    f, gx, gy = table.jet(coef, m, n, order)
+    w = 2 * order - 1
+    normal = np.zeros((m * n, w * w))
+    rhs = np.zeros(m * n)
+    total = sweep._normal_equations(
+        n, order, table.fy0, table.fx0, table.by, table.bx, table.dby, table.dbx,
+        f, gx, gy, geometric, GRADIENT_FLOOR, normal, rhs,
+    )  # fmt: skip
+    r = residuals(coef, table, layout, geometric)
+    # the Jacobian by central differences (the residual is smooth away from the floor)
+    h = 1e-6
+    jac = np.empty((len(pts), m * n))
+    for j in range(m * n):
+        e = np.zeros(m * n)
+        e[j] = h
+        jac[:, j] = (
+            residuals(coef + e, table, layout, geometric)
+            - residuals(coef - e, table, layout, geometric)
+        ) / (2 * h)
+    assert total == pytest.approx(np.sum(r * r), rel=1e-12)
+    np.testing.assert_allclose(rhs, jac.T @ r, rtol=0, atol=1e-7 * np.abs(rhs).max())
+    dense = dense_from_banded(normal, m, n, order)
+    expected = jac.T @ jac
+    np.testing.assert_allclose(dense, expected, rtol=0, atol=1e-6 * np.abs(expected).max())
+    np.testing.assert_array_equal(dense, dense.T)  # symmetric by construction
+
+
+def test_gauss_seidel_solves_the_unconstrained_damped_model():
+    coef, layout, pts = start("crown1", 3)
+    m, n = layout.size
+    k = layout.order
+    table = _PointTable(pts, layout)
+    f, gx, gy = table.jet(coef, m, n, k)
+    w = 2 * k - 1
+    normal = np.zeros((m * n, w * w))
+    rhs = np.zeros(m * n)
+    sweep._normal_equations(n, k, table.fy0, table.fx0, table.by, table.bx, table.dby,
+                            table.dbx, f, gx, gy, True, GRADIENT_FLOOR, normal, rhs)  # fmt: skip
+    centre = (k - 1) * w + k - 1
+    active = np.flatnonzero(normal[:, centre] > 0)
+    damping = 1e-3
+    delta = np.zeros(m * n)
+    held = np.zeros(m * n, dtype=bool)
+    no_sign = np.zeros(m * n)  # no reference sign: nothing constrains the step
+    sweeps = sweep._gauss_seidel(coef, no_sign, m, n, k, normal, rhs, damping, True, active,
+                                 len(active), held, delta, 20000, 0.0, 1.0)  # fmt: skip
+    assert sweeps > 1
+    a = dense_from_banded(normal, m, n, k)[np.ix_(active, active)] + damping * np.eye(len(active))
+    expected = np.linalg.solve(a, -rhs[active])
+    np.testing.assert_allclose(delta[active], expected, rtol=0, atol=1e-8 * np.abs(expected).max())
+    assert np.all(delta[np.setdiff1d(np.arange(m * n), active)] == 0)
+
+
+def run_sweep(coef, layout, pts, *, modify=True, guard=True, frozen=None):
+    m, n = layout.size
+    k = layout.order
+    table = _PointTable(pts, layout)
+    f, gx, gy = table.jet(coef, m, n, k)
+    probe = _SignRegions(layout)
+    samples = local_basis(np.linspace(0.0, 1.0, probe.per + 1), k)
+    stats = np.zeros(6, dtype=np.int64)
+    regions = np.array(probe(coef), dtype=np.int64)  # in: the regions at the start
+    out = coef.copy()
+    sweep.sweep_round(
+        out, np.sign(coef), m, n, k, table.fy0, table.fx0, table.by, table.bx, table.dby,
+        table.dbx, f, gx, gy, True, modify, 1e-4, GRADIENT_FLOOR, stats, guard, samples,
+        np.iinfo(np.int64).max,
+        np.zeros(m * n, dtype=bool) if frozen is None else frozen,
+        np.full(16, -1, dtype=np.int64), 50, 1e-2, 1.5, np.zeros(m * n, dtype=bool), regions,
+    )  # fmt: skip
+    # the round refreshed f and grad f to its result
+    np.testing.assert_allclose(f, table.jet(out, m, n, k)[0], rtol=0, atol=1e-14)
+    return out, stats, tuple(int(v) for v in regions), probe
+
+
+@pytest.mark.parametrize("name", ["cncv1", "crown2", "triangle"])
+@pytest.mark.parametrize("modify", [True, False])
+def test_a_sweep_round_keeps_signs_lowers_the_error_and_reports_its_regions(name, modify):
+    coef, layout, pts = start(name, 3, 17)
+    out, stats, regions, probe = run_sweep(coef, layout, pts, modify=modify)
+    table = _PointTable(pts, layout)
+    before = np.sum(residuals(coef, table, layout) ** 2)
+    after = np.sum(residuals(out, table, layout) ** 2)
+    assert after < 0.9 * before
+    assert np.all(out * np.sign(coef) >= 0)  # no coefficient took the opposite sign
+    zeroed = int(np.sum((out == 0) & (coef != 0)))
+    assert stats[MODIFIED] == zeroed
+    if not modify:
+        assert zeroed == 0
+    assert stats[ATTEMPTED] == stats[ACCEPTED] + stats[MODIFIED] + stats[DISCARDED]
+    # the guard kept the sign regions of the probe, and the round says what they are
+    assert regions == probe(out) == probe(coef)
+
+
+def test_frozen_coefficients_do_not_move():
+    coef, layout, pts = start("cncv1", 3, 17)
+    frozen = np.zeros(coef.size, dtype=bool)
+    frozen[::3] = True
+    out, stats, _, _ = run_sweep(coef, layout, pts, frozen=frozen)
+    np.testing.assert_array_equal(out[frozen], coef[frozen])
+    assert np.any(out[~frozen] != coef[~frozen])
+
+
+def test_sweep_strategy_beats_its_start_by_far_and_keeps_the_topology():
+    coef, layout, pts = start("xinzang", 3, 17)
+    result = calibrate(coef.reshape(17, 17), layout, pts, GEOMETRIC_STRATEGY)
+    table = _PointTable(pts, layout)
+    before = np.mean(residuals(coef, table, layout) ** 2)
+    after = np.mean(residuals(result.coefficients.ravel(), table, layout) ** 2)
+    assert after < before / 100
+    probe = _SignRegions(layout)
+    assert probe(result.coefficients.ravel()) == probe(coef)
+    assert {r.selection for r in result.rounds} == {"SWEEP"}
+
+
+def test_sweep_is_a_known_round_name_and_mixes_with_point_rounds():
+    s = Strategy(selection=("sweep", "4IOLR"), distance="geometric", damping=1e-4)
+    assert s.selection == ("SWEEP", "4IOLR")
+    coef, layout, pts = start("cncv1", 3)
+    result = calibrate(coef.reshape(layout.size), layout, pts, s.with_(cycles=2))
+    assert [r.selection for r in result.rounds] == ["SWEEP", "4IOLR"] * 2
+    assert result.rounds[-1].first_order_error < result.rounds[0].first_order_error
