@@ -47,6 +47,7 @@ import numpy as np
 
 import abff_vtk
 from abff_vtk import GEOMETRIC_STRATEGY, PAPER_STRATEGY, Strategy, shape_suite
+from abff_vtk.fitting.strategy import LOCAL_STRATEGY
 from abff_vtk.shapes import EXTRA_SHAPES, PAPER_SHAPES
 
 UNIT = 1e-6  # the paper's tables are in units of 1e-6
@@ -265,7 +266,7 @@ class FitCache:
             kw.update(omega1=OMEGA1, omega2=w2, normalize_sums=normalize)
         if method == "abff":
             # short strategies record the true G after every round (needed by
-            # Table 2, cheap at 6 rounds); our 240-round default does not
+            # Table 2, cheap at 6 rounds); our 30-round default does not
             kw.update(strategy=strategy, track_error=strategy.rounds * strategy.cycles <= 12)
         t0 = time.perf_counter()
         result = abff_vtk.fit(self.shapes[name].points, **kw)
@@ -546,6 +547,7 @@ def plot_table1(variants, abff, path: Path) -> None:
 # --------------------------------------------------------------------------
 T3_COLUMNS = [(f"AF {fmt_w2(w)}", "af", dict(w2=w)) for w in T3_W2] + [
     ("ABFF default", "abff", dict(strategy=GEOMETRIC_STRATEGY)),
+    ("ABFF local", "abff", dict(strategy=LOCAL_STRATEGY)),
     ("ABFF paper", "abff", dict(strategy=PAPER_STRATEGY)),
     ("DFF", "dff", {}),
 ]
@@ -558,8 +560,9 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
         "Table 1 shows both readings). G = mean squared distance of the raw points to the curve, "
         "units 1e-6. `*`: the fit has additional branches (`?`: branch count not certified). "
         "GAG-geo: geometric mean over the shapes (the paper's GAG); mean-ari: arithmetic mean. "
-        "ABFF default = `GEOMETRIC_STRATEGY` (geometric residuals, guarded, cycles until it stops "
-        "paying); "
+        "ABFF default = `GEOMETRIC_STRATEGY` (sweep rounds on geometric residuals, guarded, "
+        "cycles until they stop paying); ABFF local = `LOCAL_STRATEGY` (the paper's hybrid "
+        "cycle of point rounds on geometric residuals, the default before sweep rounds); "
         "ABFF paper = the paper's 6-round hybrid exactly.\n"
     )
     summary = {}
@@ -605,7 +608,7 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
         af6 = means["AF 1e-6"]
         af6n_m = (gmean([f.G for f in af6n.values()]), amean([f.G for f in af6n.values()]))
         lines = []
-        for lab in ("ABFF default", "ABFF paper"):
+        for lab in ("ABFF default", "ABFF local", "ABFF paper"):
             g, a = means[lab]
             lines.append(
                 [
@@ -657,7 +660,7 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
         wins = sum(cols["ABFF default"][n].G < cols["AF 1e-6"][n].G for n in PAPER_SHAPES)
         paper_wins = sum(pap[n][3] < pap[n][1] for n in PAPER_SHAPES)
         af6G = {n: cols["AF 1e-6"][n].G for n in PAPER_SHAPES}
-        for lab in ("ABFF default", "ABFF paper"):
+        for lab in ("ABFF default", "ABFF local", "ABFF paper"):
             G = {n: cols[lab][n].G for n in PAPER_SHAPES}
             g, a = means[lab]
             w = sum(G[n] < af6G[n] for n in PAPER_SHAPES)
@@ -692,7 +695,7 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
             if means["DFF"][0] < 0.1 * pgeo[4]
             else f"- K = {K}: DFF GAG-geo {fmt(means['DFF'][0])} vs the paper's {fmt(pgeo[4])}.\n"
         )
-        for lab in ("ABFF default", "ABFF paper", "DFF"):
+        for lab in ("ABFF default", "ABFF local", "ABFF paper", "DFF"):
             bad = [n for n in PAPER_SHAPES + EXTRA_SHAPES if cols[lab][n].additional]
             if bad:
                 why = []

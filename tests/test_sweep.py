@@ -171,3 +171,23 @@ def test_sweep_is_a_known_round_name_and_mixes_with_point_rounds():
     result = calibrate(coef.reshape(layout.size), layout, pts, s.with_(cycles=2))
     assert [r.selection for r in result.rounds] == ["SWEEP", "4IOLR"] * 2
     assert result.rounds[-1].first_order_error < result.rounds[0].first_order_error
+
+
+def test_locate_names_the_coefficients_under_a_new_component():
+    from abff_vtk.fitting.api import _spurious_coefficients, _zeros
+
+    pts = load_shape("circle").points
+    local = Frame.of([pts]).to_normalised(pts)
+    # a wide margin: the circle sits in the middle of the grid, the corners are far
+    layout = GridLayout.around([local], order=3, size=(17, 17), margin=0.6)
+    good = fit_distance_field([local], layout)
+    bad = good.copy()
+    bad[2:4, 12:14] = -1.0  # a small inside-region far from the circle, near a corner
+    assert _zeros(good, layout).count == 1 and _zeros(bad, layout).count == 2
+    mask = _spurious_coefficients(good, bad, layout, target=1).reshape(17, 17)
+    assert mask[2:4, 12:14].all()
+    # nothing near the circle itself is frozen
+    assert not mask[6:11, 6:11].any()
+    assert mask.sum() <= 36
+    # a failure that adds no component has no place to freeze
+    assert _spurious_coefficients(good, good, layout, target=1) is None

@@ -1,10 +1,13 @@
 """Local topology-preserving calibration (sections 3.2 to 3.4 of the paper).
 
-Starting from the DFF coefficients, every round visits the raw points in the
-round's order; for each it selects a few coefficients, computes a damped
-Gauss–Newton step of the local least-squares problem (normal equation (11)),
-and keeps, modifies or discards the step depending on whether a coefficient
-would change sign.  Signs are judged against the *reference sign*, the sign of
+Starting from the DFF coefficients, every *point round* visits the raw points
+in the round's order; for each it selects a few coefficients, computes a
+damped Gauss–Newton step of the local least-squares problem (normal equation
+(11)), and keeps, modifies or discards the step depending on whether a
+coefficient would change sign (:mod:`abff_vtk.fitting.engine`).  A *sweep
+round* (not in the paper, :mod:`abff_vtk.fitting.sweep`) linearises all points
+once and calibrates every coefficient in turn on that one model, under the
+same sign rule.  Signs are judged against the *reference sign*, the sign of
 each coefficient when calibration starts, so a coefficient that "modify" set
 to zero can later grow back only with its original sign.
 """
@@ -234,7 +237,11 @@ def calibrate(
     ``strategy.guard``, every single step is also checked before it is applied:
     the connected components of ``f > 0`` and ``f <= 0`` sampled on the knot
     intervals the step touches (``GUARD_SAMPLES`` per interval) must not change
-    in number, else the step is discarded.
+    in number, else the step is discarded.  A sweep round guards its whole
+    step on the probe's own grid (and reports the regions it leaves, so the
+    probe is not run again); when a sweep round or a cycle of them fails
+    ``certify``, ``locate`` names the coefficients under the new component,
+    which are frozen before the round or cycle runs again.
     """
     m, n = layout.size
     k = layout.order
