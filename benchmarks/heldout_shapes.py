@@ -11,7 +11,8 @@ the diffeomorphism ``(x + e1 sin(w y), y + e2 sin(w x))``, and star polygons
 of 3 to 8 random vertices (sharp corners).  Every method fits every shape at
 K = 3 and 4, m = n = 17; the table gives G (units 1e-6) and its ratio to
 AF(w2 = 1e-6) on the same shape, averaged both ways, with the additional
-branches and the total fit time.  Run time: about a minute.
+branches and the total fit time (after one warm-up fit).  Run time: about a
+minute.
 """
 
 from __future__ import annotations
@@ -101,6 +102,7 @@ def main(argv=None) -> int:
     for order in (3, 4):
         results = {}
         for label, kw in METHODS.items():
+            fit(next(iter(shapes.values())), order=order, **kw)  # warm-up (numba's cache)
             t0 = time.perf_counter()
             results[label] = {n: fit(p, order=order, **kw).report for n, p in shapes.items()}
             seconds = time.perf_counter() - t0

@@ -5,7 +5,7 @@ round's starting coefficients, and solves the damped Gauss–Newton model
 
 .. math:: \\min_\\delta \\tfrac12 \\lVert r + J \\delta \\rVert^2 + \\tfrac{\\lambda}{2} \\lVert \\delta \\rVert^2
 
-by projected Gauss–Seidel: one coefficient at a time, a step that would give
+by projected, over-relaxed Gauss–Seidel: one coefficient at a time, a step that would give
 a coefficient the opposite of its reference sign is set to zero ("modify") or
 dropped ("discard"), exactly the paper's rule for local steps.  The model's
 normal matrix ``J^T J`` is kept in banded tensor form: ``(m n, (2K-1)^2)``, one
@@ -14,10 +14,20 @@ sweep costs ``O(m n (2K-1)^2)`` whatever the number of points, and the points
 are visited once per round (``O(N K^4)``) instead of once per step.
 
 The model step is scaled back until the true objective falls, then applied
-coefficient by coefficient under the same local topology guard as the point
-rounds of :mod:`abff_vtk.fitting.engine`: the connected components of
-``f > 0`` and ``f <= 0`` sampled on the knot intervals a coefficient touches
-must not change in number, else that coefficient's change is discarded.
+under a topology guard.  First as a whole: kept if the connected components
+of ``f > 0`` and ``f <= 0`` sampled on the calibration's probe grid are still
+those at the start.  Else coefficient by coefficient under the local guard of
+the point rounds of :mod:`abff_vtk.fitting.engine` (the components sampled on
+the knot intervals a coefficient touches must not change in number); a
+coefficient whose change is refused is held, and the model is solved again
+from zero around the held coefficients (at most ``GUARD_PASSES`` times).  A
+round whose result, after all that, is no better than its start is undone.
+
+The over-relaxed Gauss–Seidel sweeps stop early (``tolerance``, at most
+``max_sweeps``): the model is nearly singular along the curve, and a cut-off
+solve is a well-damped step; the exact solution of the model (conjugate
+gradients were tried) takes large steps in those directions that the line
+search and the guard then refuse, and fits worse.
 
 Coefficients are flattened as ``j = s * n + t`` (``s`` the y index), as in the
 engine.  Everything here is numba-compiled and works on plain arrays; the
@@ -39,8 +49,6 @@ SWEEP = "SWEEP"
 LINE_SEARCH = 6
 #: Times a round solves its model again around coefficients the guard refused to change.
 GUARD_PASSES = 8
-#: Halvings of one coefficient's change tried before the guard holds it.
-GUARD_HALVINGS = 0
 
 
 @njit(cache=True)
@@ -294,8 +302,8 @@ def sweep_round(
     the coefficient of the first change not applied because of that limit.
     ``resting`` (in and out) marks coefficients the guard held earlier in the
     cycle; ``regions`` holds the numbers of sign regions ``f > 0`` and
-    ``f <= 0`` on the guard grid at the start (in) and after the round (out).  Returns the number of
-    Gauss–Seidel sweeps run.
+    ``f <= 0`` on the guard grid at the start (in) and after the round (out).
+    Returns the number of Gauss–Seidel sweeps run.
     """
     ncoef = m * n
     w = 2 * order - 1
@@ -384,8 +392,7 @@ def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, r
 
     First as one step, kept if the sign regions of the guard grid are still
     ``regions``; else one coefficient at a time, a change the guard refuses
-    halved up to ``GUARD_HALVINGS`` times, then dropped and its coefficient
-    held.  ``grid`` holds ``f`` on the guard grid once ``ready[0]``.  Returns
+    dropped and its coefficient held.  ``grid`` holds ``f`` on the guard grid once ``ready[0]``.  Returns
     ``(refused, stopped, at_once)``.
     """
     refused = 0
@@ -432,17 +439,13 @@ def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, r
             stop_sel[0] = j
             return refused, True, False
         stats[TRIED] += 1
-        if guard:
-            for _ in range(GUARD_HALVINGS + 1):
-                if not _breaks_topology(grid, j, step, m, n, order, samples, iy, ly, ix, lx,
-                                        pbefore, pafter, pstack, plabel):  # fmt: skip
-                    break
-                step *= 0.5
-            else:
-                stats[DISCARDED] += 1
-                held[j] = True
-                refused += 1
-                continue
+        if guard and _breaks_topology(grid, j, step, m, n, order, samples, iy, ly, ix, lx,
+                                      pbefore, pafter, pstack, plabel):  # fmt: skip
+            # refused: hold the coefficient; the next attempt solves the model around it
+            stats[DISCARDED] += 1
+            held[j] = True
+            refused += 1
+            continue
         if coef[j] + step == 0.0 and coef[j] != 0.0:
             stats[MODIFIED] += 1
         else:
