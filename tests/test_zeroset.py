@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from abff_vtk import ImplicitBSpline, zero_set
+from abff_vtk import ImplicitBSpline, zero_set, zeroset
+from abff_vtk.zeroset import bernstein_maps
 
 DOMAIN = (-1.0, 1.0, -1.0, 1.0)  # a domain of size 2
 MAIN = (0.013, -0.021, 0.47)  # the main circle (centre, radius)
@@ -190,3 +191,153 @@ def test_segments_are_chords_of_the_components():
     assert len(starts) == sum(len(c) for c in zs.components)  # closed: one chord per vertex
     chord = np.hypot(*(ends - starts).T)
     assert np.max(chord) < max(curve.spacing)  # vertices lie on sub-cell edges
+
+
+# --- the compiled kernels reproduce the numpy formulation they replaced
+
+
+def grid_curve(seed, order, size, kind):
+    """A seeded random coefficient grid on [-1, 1]^2: small integers (many exact zeros),
+    or values spread over 30 decades with a fifth of them zero."""
+    rng = np.random.default_rng(seed)
+    if kind == "integers":
+        coef = rng.integers(-2, 3, size=size).astype(float)
+    else:
+        coef = rng.standard_normal(size) * 10.0 ** rng.integers(-30, 1, size=size)
+        coef[rng.random(size) < 0.2] = 0.0
+    knots = []
+    for count in (size[1], size[0]):
+        inner = np.linspace(-1, 1, count - order + 2)
+        h = inner[1] - inner[0]
+        knots.append(np.r_[inner[0] - h * np.arange(order - 1, 0, -1), inner,
+                           inner[-1] + h * np.arange(1, order)])  # fmt: skip
+    return ImplicitBSpline(order, knots[0], knots[1], coef)
+
+
+REFERENCE = {
+    # name: (curve, keywords), (count, certified, level, unresolved, sizes, closed, checksums)
+    # recorded from the numpy implementation the compiled kernels replaced
+    "circle and two ovals": (
+        (lambda: make(("big", "small-b")), {}),
+        (3, True, 4, 0, (104, 24, 8), (True,) * 3, (5.174607199, -47.878136197, 25.491443231)),
+    ),
+    "two tiny ovals, order 3": (
+        (lambda: make(("tiny-b", "tiny-a"), order=3), {}),
+        (3, True, 4, 0, (112, 8, 10), (True,) * 3, (5.335398199, 25.313220112, -19.38282431)),
+    ),
+    "integer grid, order 4": (
+        (lambda: grid_curve(1, 4, (13, 11), "integers"), {}),
+        (10, True, 3, 0, (2, 3, 16, 6, 44, 20, 58, 11, 44, 13), (False,) * 9 + (True,),
+         (-19.706700225, -11.231600769, -51.687034618, 23.419166556, -220.166603132,
+          122.807369418, 130.198052837, -77.077653685, -185.513505963, 51.17459063)),
+    ),
+    "integer grid, order 3": (
+        (lambda: grid_curve(2, 3, (9, 12), "integers"), {}),
+        (10, True, 3, 0, (8, 29, 13, 10, 11, 26, 27, 82, 16, 60), (False,) * 9 + (True,),
+         (-30.489682616, 108.782442056, 104.246513771, -39.557700138, 41.297477361,
+          147.742799052, -18.098504909, -190.419397835, -140.894124549, -329.162583916)),
+    ),
+    "values over 30 decades": (
+        (lambda: grid_curve(3, 4, (12, 12), "tiny"), {}),
+        (5, False, 7, 3, (43, 414, 4, 281, 74), (False, False, True, False, False),
+         (16.445826233, 1809.76011751, -13.340448361, 655.468441123, -454.426869806)),
+    ),
+    "levels 0 to 3": (
+        (lambda: make(("big",)), {"min_level": 0, "max_level": 3}),
+        (2, True, 1, 0, (28, 8), (True, True), (0.393140141, -14.58400528)),
+    ),
+    "min level above max level": (
+        (lambda: make(("small-b",)), {"min_level": 3, "max_level": 2}),
+        (2, False, 3, 1, (212, 4), (True, True), (10.533637453, 12.655372588)),
+    ),
+    "one level, unresolved left": (
+        (lambda: grid_curve(1, 4, (13, 11), "integers"), {"min_level": 1, "max_level": 1}),
+        (11, False, 1, 9, (2, 13, 5, 2, 8, 3, 11, 29, 24, 2, 6), (False,) * 9 + (True, True),
+         (-19.706700225, -59.744133714, -35.336260481, -7.628880355, -25.990799454,
+          11.789904067, 67.376280763, 65.278569002, -121.022247584, -5.624815326,
+          23.673110947)),
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", list(REFERENCE))
+def test_same_components_as_the_reference_implementation(case):
+    (build, keywords), expected = REFERENCE[case]
+    count, certified, level, unresolved, sizes, closed, checksums = expected
+    zs = zero_set(build(), **keywords)
+    assert (zs.count, zs.certified) == (count, certified)
+    assert (zs.level, zs.unresolved) == (level, unresolved)
+    assert tuple(len(c) for c in zs.components) == sizes
+    assert zs.closed == closed
+    sums = [np.sum(7.0 * c[:, 0] + 3.0 * c[:, 1]) for c in zs.components]
+    np.testing.assert_allclose(sums, checksums, rtol=1e-9, atol=1e-9)
+
+
+def lone_bisection(power, lo, hi, positive):
+    """The bisection of one root, step by step as in the original per-root loop."""
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        value = 0.0
+        for c in power[::-1]:
+            value = value * mid + c
+        if (value >= 0.0) == positive:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@pytest.mark.parametrize("order", [3, 4])
+def test_batched_bisection_is_a_lone_bisection_per_root(order):
+    rng = np.random.default_rng(order)
+    n = 200
+    tasks = np.zeros((n, zeroset._COEF + order))
+    scale = 10.0 ** rng.integers(-8, 8, (n, 1))
+    tasks[:, zeroset._COEF :] = rng.standard_normal((n, order)) * scale
+    lo = rng.uniform(0, 0.5, n)
+    tasks[:, zeroset._LO], tasks[:, zeroset._HI] = lo, lo + rng.uniform(1e-9, 0.5, n)
+    tasks[:, zeroset._POS] = rng.random(n) < 0.5
+    roots = zeroset._bisect(tasks)
+    for t in range(n):
+        expected = lone_bisection(tasks[t, zeroset._COEF :], tasks[t, zeroset._LO],
+                                  tasks[t, zeroset._HI], bool(tasks[t, zeroset._POS]))  # fmt: skip
+        assert roots[t] == expected  # bit for bit
+
+
+@pytest.mark.parametrize("order", [3, 4])
+@pytest.mark.parametrize("level", [0, 2, 5])
+def test_bernstein_nets_match_the_einsum_formulation(order, level):
+    # bit for bit where numpy's BLAS accumulates with fused multiply-adds (x86-64 OpenBLAS);
+    # to rounding elsewhere
+    rng = np.random.default_rng(level)
+    coef = rng.standard_normal((7, 8)) * 10.0 ** rng.integers(-6, 6, (7, 8))
+    ci, cj = np.array([0, 2, 3]), np.array([1, 4, 0])
+    blocks = np.array([coef[i : i + order, j : j + order] for i, j in zip(ci, cj, strict=True)])
+    m0 = bernstein_maps(order, 1)[0]
+    scale = np.max(np.abs(coef))
+    expected = np.einsum("ap,uab,bq->upq", m0, blocks, m0)
+    np.testing.assert_allclose(zeroset._knot_cell_nets(coef, ci, cj, m0), expected,
+                               rtol=1e-14, atol=1e-15 * scale)  # fmt: skip
+    pieces = 1 << level
+    maps = bernstein_maps(order, pieces)
+    expected = np.einsum("yap,uab,xbq->uyxpq", maps, blocks, maps, optimize=True)
+    tmp, nets = np.empty((pieces, order, order)), np.empty((pieces, pieces, order, order))
+    for u in range(len(ci)):
+        zeroset._sub_nets(coef, ci[u], cj[u], maps, pieces, tmp, nets)
+        np.testing.assert_allclose(nets, expected[u], rtol=1e-14, atol=1e-15 * scale)
+
+
+@pytest.mark.parametrize(
+    "values,positive,clear",
+    [
+        ([1.0, 0.5, 2.0], True, True),
+        ([1.0, 1e-11, 1.0], True, True),
+        ([1.0, 1e-13, 1.0], True, False),  # within the rounding margin: not clear
+        ([1.0, 0.0, 1.0], True, False),
+        ([1.0, 0.5, 2.0], False, False),  # the wrong sign
+        ([-1.0, -0.5, -2.0, -1.0], False, True),
+        ([1e-290, 2e-290, 1e-290], True, False),  # too close to underflow to judge
+    ],
+)
+def test_clear_of_zero_margin(values, positive, clear):
+    assert zeroset._clear_of_zero(np.array(values), positive) == clear
