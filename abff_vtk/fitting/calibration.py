@@ -167,8 +167,9 @@ class _SignRegions:
 
 
 def _errors(f, gx, gy) -> tuple[float, float]:
-    g = np.maximum(np.hypot(gx, gy), GRADIENT_FLOOR)
-    return float(np.mean(f * f)), float(np.mean((f / g) ** 2))
+    """Mean squared algebraic and first-order geometric residuals (compiled, one pass)."""
+    algebraic, first_order = sweep.mean_errors(f, gx, gy, GRADIENT_FLOOR)
+    return float(algebraic), float(first_order)
 
 
 def _best_of(rounds, snapshots, start_error, start):

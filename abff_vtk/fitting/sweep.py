@@ -41,7 +41,7 @@ from numba import njit
 
 from .engine import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, TRIED, _components
 
-__all__ = ["SWEEP", "sweep_round", "point_jet"]
+__all__ = ["SWEEP", "sweep_round", "point_jet", "mean_errors"]
 
 #: Name of the sweep round in a strategy's ``selection``.
 SWEEP = "SWEEP"
@@ -67,6 +67,19 @@ def point_jet(coef, n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv):
             gx += by[p, a] * gxa
             gy += dby[p, a] * fa
         fval[p], gxv[p], gyv[p] = f, gx, gy
+
+
+@njit(cache=True)
+def mean_errors(fval, gxv, gyv, floor):
+    """Mean of ``f^2`` and of ``(f / max(|grad f|, floor))^2`` over the points."""
+    algebraic = first_order = 0.0
+    for p in range(fval.shape[0]):
+        f = fval[p]
+        g = max(np.sqrt(gxv[p] * gxv[p] + gyv[p] * gyv[p]), floor)
+        algebraic += f * f
+        first_order += (f / g) ** 2
+    count = max(fval.shape[0], 1)
+    return algebraic / count, first_order / count
 
 
 @njit(cache=True)
