@@ -163,7 +163,7 @@ def main(argv=None) -> int:
     rows = []
     for label, kw in cases.items():
         slow = kw.get("strategy") == "local"
-        reps = max(3, repeats // 2) if slow else 3 * repeats
+        reps = max(5, repeats // 2) if slow else 3 * repeats
         fit_only = median_time(lambda kw=kw: fit(pts, measure=False, **kw), reps)
         end_to_end = median_time(lambda kw=kw: fit(pts, **kw), reps)
         mem = peak_memory(lambda kw=kw: fit(pts, **kw))
