@@ -150,7 +150,22 @@ class Strategy:
         return len(self.selection)
 
     def with_(self, **changes) -> Strategy:
-        """A copy with some fields changed."""
+        """A copy with some fields changed.
+
+        With a new ``selection`` of another length, a per-round field that is
+        the same in every round and not changed too keeps that one value.
+
+        Examples
+        --------
+        >>> from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY
+        >>> GEOMETRIC_STRATEGY.with_(selection=("SWEEP",) * 5).decision
+        ('modify', 'modify', 'modify', 'modify', 'modify')
+        """
+        if "selection" in changes:
+            for field in ("decision", "order", "objective"):
+                values = getattr(self, field)
+                if field not in changes and len(set(values)) == 1:
+                    changes[field] = values[0]
         return replace(self, **changes)
 
 

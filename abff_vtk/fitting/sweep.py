@@ -192,6 +192,38 @@ def _weight(index, first, local, samples, order):
 
 
 @njit(cache=True)
+def _active_couplings(normal, active, count, m, n, order):
+    """The banded normal matrix restricted to the active coefficients, as CSR.
+
+    Row ``q`` (the ``q``-th active coefficient) lists the active coefficients
+    whose supports overlap its own, itself included, by position in
+    ``active``, with their entries of ``J^T J``.
+    """
+    w = 2 * order - 1
+    where = np.full(m * n, -1, dtype=np.int64)
+    for q in range(count):
+        where[active[q]] = q
+    ptr = np.zeros(count + 1, dtype=np.int64)
+    cols = np.empty(count * w * w, dtype=np.int64)
+    vals = np.empty(count * w * w)
+    e = 0
+    for q in range(count):
+        j = active[q]
+        s, t = j // n, j % n
+        for da in range(max(-order + 1, -s), min(order, m - s)):
+            row = (s + da) * n + t
+            o = (da + order - 1) * w + order - 1
+            for db in range(max(-order + 1, -t), min(order, n - t)):
+                other = where[row + db]
+                if other >= 0:
+                    cols[e] = other
+                    vals[e] = normal[j, o + db]
+                    e += 1
+        ptr[q + 1] = e
+    return ptr, cols, vals
+
+
+@njit(cache=True)
 def _gauss_seidel(start, ref_sign, m, n, order, normal, rhs, damping, modify, active, count,
                   held, delta, max_sweeps, tolerance, relaxation):  # fmt: skip
     """Projected, over-relaxed Gauss–Seidel sweeps on the damped model, ``delta`` in place.
@@ -199,42 +231,55 @@ def _gauss_seidel(start, ref_sign, m, n, order, normal, rhs, damping, modify, ac
     A coefficient that would take the opposite of its reference sign is set
     to zero ("modify") or left as it is ("discard").  Stops when a sweep gains
     less than ``tolerance`` times the model decrease so far; returns the
-    number of sweeps.
+    number of sweeps.  The sweeps run on the active coefficients only, in
+    their own compact numbering (an inactive coefficient never moves, so its
+    gradient is never needed).
     """
     w = 2 * order - 1
     centre = (order - 1) * w + order - 1
-    grad = np.empty(m * n)
-    _model_gradient(m, n, order, normal, rhs, damping, delta, grad)
+    full = np.empty(m * n)
+    _model_gradient(m, n, order, normal, rhs, damping, delta, full)
+    ptr, cols, vals = _active_couplings(normal, active, count, m, n, order)
+    grad = np.empty(count)
+    step_of = np.empty(count)  # the compact delta
+    diag = np.empty(count)
+    base = np.empty(count)
+    sign = np.empty(count)
+    free = np.empty(count, dtype=np.bool_)
+    for q in range(count):
+        j = active[q]
+        grad[q] = full[j]
+        step_of[q] = delta[j]
+        diag[q] = normal[j, centre] + damping
+        base[q] = start[j]
+        sign[q] = ref_sign[j]
+        free[q] = not held[j]
     gained = 0.0
     sweeps = 0
     for _ in range(max_sweeps):
         sweeps += 1
         gain = 0.0
         for q in range(count):
-            j = active[q]
-            if held[j]:
+            if not free[q]:
                 continue
-            diag = normal[j, centre] + damping
-            new = delta[j] - relaxation * grad[j] / diag
-            if (start[j] + new) * ref_sign[j] < 0.0:
+            new = step_of[q] - relaxation * grad[q] / diag[q]
+            if (base[q] + new) * sign[q] < 0.0:
                 if not modify:
                     continue
-                new = -start[j]
-            step = new - delta[j]
+                new = -base[q]
+            step = new - step_of[q]
             if step == 0.0:
                 continue
-            gain -= grad[j] * step + 0.5 * diag * step * step
-            delta[j] = new
-            grad[j] += damping * step
-            s, t = j // n, j % n
-            for da in range(max(-order + 1, -s), min(order, m - s)):
-                row = (s + da) * n + t
-                o = (da + order - 1) * w + order - 1
-                for db in range(max(-order + 1, -t), min(order, n - t)):
-                    grad[row + db] += normal[j, o + db] * step
+            gain -= grad[q] * step + 0.5 * diag[q] * step * step
+            step_of[q] = new
+            grad[q] += damping * step
+            for e in range(ptr[q], ptr[q + 1]):
+                grad[cols[e]] += vals[e] * step
         gained += gain
         if gain <= tolerance * gained:
             break
+    for q in range(count):
+        delta[active[q]] = step_of[q]
     return sweeps
 
 
