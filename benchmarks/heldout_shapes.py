@@ -25,6 +25,7 @@ import sys
 import time
 
 import numpy as np
+from markdown_report import write_markdown
 
 from abff_vtk import fit
 
@@ -131,9 +132,7 @@ def main(argv=None) -> int:
                 + f" | {extra} | {res['_seconds']:.1f} |"
             )
         lines.append("")
-    with open(os.path.join(args.outdir, "heldout_shapes.md"), "w", encoding="utf-8") as fh:
-        fh.write("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_markdown(args.outdir, "heldout_shapes.md", lines)
     return 0
 
 

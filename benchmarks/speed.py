@@ -23,6 +23,7 @@ import time
 import tracemalloc
 
 import numpy as np
+from markdown_report import write_markdown
 
 from abff_vtk import PAPER_STRATEGY, fit, geometric_error, load_shape, zero_set
 from abff_vtk.distance import signed_distance_grid
@@ -282,9 +283,7 @@ def main(argv=None) -> int:
                     plt.close(fig)
             except ImportError:
                 print("matplotlib not installed: no plots", file=sys.stderr)
-    with open(os.path.join(args.outdir, "speed.md"), "w", encoding="utf-8") as fh:
-        fh.write("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_markdown(args.outdir, "speed.md", lines)
     return 0
 
 
