@@ -266,7 +266,7 @@ class FitCache:
             kw.update(omega1=OMEGA1, omega2=w2, normalize_sums=normalize)
         if method == "abff":
             # short strategies record the true G after every round (needed by
-            # Table 2, cheap at 6 rounds); our 30-round default does not
+            # Table 2, cheap at 6 rounds); our 60-round default does not
             kw.update(strategy=strategy, track_error=strategy.rounds * strategy.cycles <= 12)
         t0 = time.perf_counter()
         result = abff_vtk.fit(self.shapes[name].points, **kw)

@@ -91,7 +91,7 @@ class Strategy:
     6
     >>> from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY
     >>> GEOMETRIC_STRATEGY.selection, GEOMETRIC_STRATEGY.cycles
-    (('SWEEP', 'SWEEP', 'SWEEP'), 10)
+    (('SWEEP', 'SWEEP', 'SWEEP'), 20)
     """
 
     selection: tuple[str, ...]
@@ -192,14 +192,15 @@ LOCAL_STRATEGY = PAPER_STRATEGY.with_(
 
 #: Our default: cycles of three sweep rounds on geometric residuals (see
 #: :mod:`abff_vtk.fitting.sweep`), a coefficient that would change sign set to
-#: zero, every change guarded against a topology change, for up to 10 cycles
-#: (30 rounds) until a cycle improves the first-order geometric error by less
-#: than 0.2 %.
+#: zero, every change guarded against a topology change, for up to 20 cycles
+#: (60 rounds) until a cycle improves the first-order geometric error by less
+#: than 0.2 %.  (From 10 to 20 cycles G falls by about a quarter on seeded
+#: random shapes, ``benchmarks/heldout_shapes.py``, for twice the time.)
 GEOMETRIC_STRATEGY = Strategy(
     selection=(SWEEP,) * 3,
     decision="modify",
     distance="geometric",
-    cycles=10,
+    cycles=20,
     stop_ratio=1.002,
     damping=1e-4,
     guard=True,
