@@ -23,6 +23,7 @@ __all__ = [
     "local_basis",
     "knot_spans",
     "collocation_matrix",
+    "collocation_array",
     "greville_abscissae",
     "uniform_knots",
     "gram_matrix",
@@ -125,18 +126,40 @@ def local_basis(tau: np.ndarray, order: int, derivative: int = 0) -> np.ndarray:
     return monomials @ coeff
 
 
-def collocation_matrix(
-    x: np.ndarray, knots: np.ndarray, order: int, derivative: int = 0
-) -> sp.csr_matrix:
-    """Sparse matrix ``A[j, t] = N_t^{(derivative)}(x_j)`` on uniform knots."""
+def _collocation_entries(x, knots, order, derivative):
+    """First non-zero column, the ``K`` values of each row, and the column count."""
     x = np.asarray(x, dtype=float)
     count = knots.size - order
     spacing = (knots[-1] - knots[0]) / (knots.size - 1)
     first, tau = knot_spans(x, knots[0], spacing, count, order)
-    values = local_basis(tau, order, derivative) / spacing**derivative
-    rows = np.repeat(np.arange(x.size), order)
+    return first, local_basis(tau, order, derivative) / spacing**derivative, count
+
+
+def collocation_matrix(
+    x: np.ndarray, knots: np.ndarray, order: int, derivative: int = 0
+) -> sp.csr_matrix:
+    """Sparse matrix ``A[j, t] = N_t^{(derivative)}(x_j)`` on uniform knots."""
+    first, values, count = _collocation_entries(x, knots, order, derivative)
+    rows = np.repeat(np.arange(first.size), order)
     cols = (first[:, None] + np.arange(order)).ravel()
-    return sp.csr_matrix((values.ravel(), (rows, cols)), shape=(x.size, count))
+    return sp.csr_matrix((values.ravel(), (rows, cols)), shape=(first.size, count))
+
+
+def collocation_array(
+    x: np.ndarray, knots: np.ndarray, order: int, derivative: int = 0
+) -> np.ndarray:
+    """:func:`collocation_matrix` as a dense array (cheaper to build for short ``x``).
+
+    Examples
+    --------
+    >>> knots = uniform_knots(0.0, 1.0, 4, 3)
+    >>> collocation_array([0.25], knots, 3)
+    array([[0.125, 0.75 , 0.125, 0.   ]])
+    """
+    first, values, count = _collocation_entries(x, knots, order, derivative)
+    dense = np.zeros((first.size, count))
+    np.put_along_axis(dense, first[:, None] + np.arange(order), values, axis=1)
+    return dense
 
 
 def greville_abscissae(knots: np.ndarray, order: int) -> np.ndarray:

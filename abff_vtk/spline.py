@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .basis import SUPPORTED_ORDERS, collocation_matrix, knot_spans, local_basis
+from .basis import SUPPORTED_ORDERS, collocation_array, collocation_matrix, knot_spans, local_basis
 from .errors import CurveFormatError, InputError
 
 __all__ = ["ImplicitBSpline", "FORMAT_NAME", "FORMAT_VERSION"]
@@ -112,6 +112,17 @@ class ImplicitBSpline:
         object.__setattr__(self, "coefficients", coef)
         object.__setattr__(self, "metadata", dict(self.metadata))
         object.__setattr__(self, "_spacing", (hx, hy))
+
+    @classmethod
+    def _unchecked(cls, order: int, knots_x, knots_y, coefficients, spacing) -> ImplicitBSpline:
+        """A curve from trusted parts, without validation or copies (internal, transient use)."""
+        curve = object.__new__(cls)
+        for name, value in (
+            ("order", order), ("knots_x", knots_x), ("knots_y", knots_y),
+            ("coefficients", coefficients), ("metadata", {}), ("_spacing", spacing),
+        ):  # fmt: skip
+            object.__setattr__(curve, name, value)
+        return curve
 
     # ------------------------------------------------------------------ shape
     @property
@@ -253,8 +264,8 @@ class ImplicitBSpline:
         ys = np.linspace(domain[2], domain[3], 4 * (m - order + 1) + 1)
         X, Y = np.meshgrid(xs, ys)
         values = np.asarray(func(X, Y), dtype=float)
-        ax = collocation_matrix(xs, kx, order).toarray()
-        ay = collocation_matrix(ys, ky, order).toarray()
+        ax = collocation_array(xs, kx, order)
+        ay = collocation_array(ys, ky, order)
         coef = tensor_least_squares(ay, ax, values)
         return cls(order, kx, ky, coef)
 

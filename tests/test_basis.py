@@ -8,6 +8,7 @@ from scipy.interpolate import BSpline
 
 from abff_vtk import ImplicitBSpline
 from abff_vtk.basis import (
+    collocation_array,
     collocation_matrix,
     gram_matrix,
     greville_abscissae,
@@ -92,6 +93,8 @@ def test_collocation_matrix_matches_scipy(order, derivative, rng, scipy_basis):
     np.testing.assert_allclose(ours.toarray(), scipy_basis(x, knots, order, derivative),
                                atol=1e-11 / h**derivative)  # fmt: skip
     assert np.any(x < lo) and np.any(x > hi)
+    # the dense builder holds the same numbers
+    np.testing.assert_array_equal(collocation_array(x, knots, order, derivative), ours.toarray())
 
 
 @pytest.mark.parametrize("order", ORDERS)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from abff_vtk.basis import local_basis
+from abff_vtk.basis import UNIFORM_BASIS
 from abff_vtk.fitting import sweep
 from abff_vtk.fitting.calibration import GRADIENT_FLOOR, _PointTable, _SignRegions, calibrate
 from abff_vtk.fitting.dff import fit_distance_field
@@ -102,33 +102,41 @@ def test_gauss_seidel_solves_the_unconstrained_damped_model():
     assert np.all(delta[np.setdiff1d(np.arange(m * n), active)] == 0)
 
 
-def run_sweep(coef, layout, pts, *, modify=True, guard=True, frozen=None):
+def run_sweep(coef, layout, pts, *, modify=True, guard=True, frozen=None, exact_damping=0.0):
     m, n = layout.size
     k = layout.order
     table = _PointTable(pts, layout)
     f, gx, gy = table.jet(coef, m, n, k)
     probe = _SignRegions(layout)
-    samples = local_basis(np.linspace(0.0, 1.0, probe.per + 1), k)
     stats = np.zeros(6, dtype=np.int64)
     regions = np.array(probe(coef), dtype=np.int64)  # in: the regions at the start
+    grid = np.empty((len(probe.rows[0]), len(probe.columns[0])))
+    outcome = np.array([-1.0, 0.0, 0.0, 0.0])
+    frame = (layout.knots_x[0], layout.knots_y[0], *layout.spacing, UNIFORM_BASIS[k])
     out = coef.copy()
     sweep.sweep_round(
         out, np.sign(coef), m, n, k, table.fy0, table.fx0, table.by, table.bx, table.dby,
-        table.dbx, f, gx, gy, True, modify, 1e-4, GRADIENT_FLOOR, stats, guard, samples,
-        np.iinfo(np.int64).max,
-        np.zeros(m * n, dtype=bool) if frozen is None else frozen,
-        np.full(16, -1, dtype=np.int64), 50, 1e-2, 1.5, np.zeros(m * n, dtype=bool), regions,
+        table.dbx, table.px, table.py, f, gx, gy, frame, True, modify, 1e-4, exact_damping,
+        GRADIENT_FLOOR, guard, probe.samples, np.iinfo(np.int64).max, 50, 1e-2, 1.5,
+        np.zeros(m * n, dtype=bool) if frozen is None else frozen, np.zeros(m * n, dtype=bool),
+        regions, grid, np.zeros(1, dtype=bool), True, stats, np.full(16, -1, dtype=np.int64),
+        outcome,
     )  # fmt: skip
     # the round refreshed f and grad f to its result
     np.testing.assert_allclose(f, table.jet(out, m, n, k)[0], rtol=0, atol=1e-14)
-    return out, stats, tuple(int(v) for v in regions), probe
+    return out, stats, tuple(int(v) for v in regions), probe, outcome
 
 
 @pytest.mark.parametrize("name", ["cncv1", "crown2", "triangle"])
 @pytest.mark.parametrize("modify", [True, False])
-def test_a_sweep_round_keeps_signs_lowers_the_error_and_reports_its_regions(name, modify):
+@pytest.mark.parametrize("exact_damping", [0.0, 1e-4])
+def test_a_sweep_round_keeps_signs_lowers_the_error_and_reports_its_regions(
+    name, modify, exact_damping
+):
     coef, layout, pts = start(name, 3, 17)
-    out, stats, regions, probe = run_sweep(coef, layout, pts, modify=modify)
+    out, stats, regions, probe, outcome = run_sweep(
+        coef, layout, pts, modify=modify, exact_damping=exact_damping
+    )
     table = _PointTable(pts, layout)
     before = np.sum(residuals(coef, table, layout) ** 2)
     after = np.sum(residuals(out, table, layout) ** 2)
@@ -147,7 +155,7 @@ def test_frozen_coefficients_do_not_move():
     coef, layout, pts = start("cncv1", 3, 17)
     frozen = np.zeros(coef.size, dtype=bool)
     frozen[::3] = True
-    out, stats, _, _ = run_sweep(coef, layout, pts, frozen=frozen)
+    out, stats, _, _, _ = run_sweep(coef, layout, pts, frozen=frozen)
     np.testing.assert_array_equal(out[frozen], coef[frozen])
     assert np.any(out[~frozen] != coef[~frozen])
 

@@ -139,7 +139,10 @@ def _to_input(
 
 
 def _zeros(coef: np.ndarray, layout: GridLayout):
-    return zero_set(ImplicitBSpline(layout.order, layout.knots_x, layout.knots_y, coef))
+    # the layout's knots are uniform by construction; a fit calls this once per cycle
+    kx, ky = layout.knots_x, layout.knots_y
+    spacing = ((kx[-1] - kx[0]) / (kx.size - 1), (ky[-1] - ky[0]) / (ky.size - 1))
+    return zero_set(ImplicitBSpline._unchecked(layout.order, kx, ky, coef, spacing))
 
 
 def _keeps(coef: np.ndarray, layout: GridLayout, target: int, need_certified: bool) -> bool:

@@ -20,9 +20,8 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy import ndimage
 
-from ..basis import collocation_matrix, greville_abscissae, knot_spans, local_basis
+from ..basis import UNIFORM_BASIS, greville_abscissae, knot_spans, local_basis
 from . import engine, sweep
 from .layout import GridLayout
 from .selection import method_code
@@ -42,6 +41,13 @@ GUARD_SAMPLES = 4
 MAX_SWEEPS = 50
 SWEEP_TOLERANCE = 1e-2
 SWEEP_RELAXATION = 1.5
+#: Exact sweep steps (Levenberg–Marquardt): the damping falls by this factor after
+#: a whole exact step, rises by its inverse after a cut-back one, and stays
+#: above the floor; an exact step that fails at the strategy's damping ends them.
+EXACT_DAMPING_FACTOR = 0.1
+EXACT_DAMPING_FLOOR = 1e-8
+#: A cycle of exact steps that lowers neither error by this factor is at an optimum.
+EXACT_STOP_RATIO = 1.05
 
 
 @dataclass(frozen=True)
@@ -68,6 +74,9 @@ class RoundReport:
     geometric_error: float | None
     seconds: float
     reverted: bool = False
+    #: mean squared distance from the points to ``f = 0`` along Newton steps on
+    #: ``grad f`` (:func:`abff_vtk.fitting.sweep.projected_error`); it picks the result
+    distance_error: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -132,9 +141,6 @@ class _PointTable:
         return f, gx, gy
 
 
-_EIGHT = np.ones((3, 3), dtype=bool)
-
-
 class _SignRegions:
     """Cheap topology probe: connected regions of f > 0 and f < 0 on a sampled grid.
 
@@ -149,21 +155,26 @@ class _SignRegions:
 
     def __init__(self, layout: GridLayout):
         m, n = layout.size
-        d = layout.domain
+        k = layout.order
         # at most about PROBE_MAX nodes a side: a large grid is probed more coarsely
-        per = max(2, min(self.PROBE_NODES, self.PROBE_MAX // max(m, n)))
-        self.per = per
-        nx = per * (n - layout.order + 1) + 1
-        ny = per * (m - layout.order + 1) + 1
-        self.ax = collocation_matrix(np.linspace(d[0], d[1], nx), layout.knots_x, layout.order)
-        self.ay = collocation_matrix(np.linspace(d[2], d[3], ny), layout.knots_y, layout.order)
+        self.per = max(2, min(self.PROBE_NODES, self.PROBE_MAX // max(m, n)))
+        #: the ``K`` basis values at the ``per + 1`` nodes of a knot interval
+        self.samples = local_basis(np.linspace(0.0, 1.0, self.per + 1), k)
+        self.rows = sweep.sample_rows(m, k, self.per)
+        self.columns = sweep.sample_rows(n, k, self.per)
         self.shape = (m, n)
+        self.order = k
 
     def __call__(self, coef: np.ndarray) -> tuple[int, int]:
-        grid = np.asarray(self.ay @ (self.ax @ coef.reshape(self.shape).T).T)
+        m, n = self.shape
+        grid = sweep.sample_grid(
+            np.ascontiguousarray(coef, dtype=float).ravel(), m, n, self.order, self.samples,
+            *self.rows, *self.columns,
+        )  # fmt: skip
         # 8-connected f > 0 against 4-connected f <= 0: the dual pair of digital
         # topology, so a curve passing between diagonal nodes does not flicker
-        return ndimage.label(grid > 0, _EIGHT)[1], ndimage.label(grid <= 0)[1]
+        positive, other = sweep.grid_components(grid)
+        return int(positive), int(other)
 
 
 def _errors(f, gx, gy) -> tuple[float, float]:
@@ -172,12 +183,24 @@ def _errors(f, gx, gy) -> tuple[float, float]:
     return float(algebraic), float(first_order)
 
 
+def _next_exact_damping(damping: float, taken: bool, whole: bool, start: float) -> float:
+    """Levenberg–Marquardt: lower after a whole exact step, higher after a cut-back one.
+
+    An exact step that was not taken at all at the ``start`` damping ends them (0).
+    """
+    if taken and whole:
+        return max(damping * EXACT_DAMPING_FACTOR, EXACT_DAMPING_FLOOR)
+    if taken or damping < start:
+        return min(damping / EXACT_DAMPING_FACTOR, start)
+    return 0.0
+
+
 def _best_of(rounds, snapshots, start_error, start):
-    """The kept snapshot with the smallest first-order error (or the start)."""
+    """The kept snapshot with the smallest error (or the start)."""
     best_error, best = start_error, np.ascontiguousarray(start, dtype=float).ravel().copy()
     for r, snap in zip(rounds, snapshots, strict=True):
-        if not r.reverted and r.first_order_error < best_error:
-            best_error, best = r.first_order_error, snap.ravel().copy()
+        if not r.reverted and r.distance_error < best_error:
+            best_error, best = r.distance_error, snap.ravel().copy()
     return best_error, best
 
 
@@ -253,25 +276,52 @@ def calibrate(
     rng = np.array([(int(seed) * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
     rounds: list[RoundReport] = []
     snapshots: list[np.ndarray] = []
-    _, start_error = _errors(f, gx, gy)
+    # projected error of ``coef`` when known (else -1), line-search scale, exact step taken
+    outcome = np.array([-1.0, 0.0, 0.0, 0.0])
+
+    frame = (
+        float(layout.knots_x[0]), float(layout.knots_y[0]), *map(float, layout.spacing),
+        UNIFORM_BASIS[k],
+    )  # fmt: skip
+
+    def distance_of() -> float:
+        if outcome[0] >= 0.0:  # the sweep round measured it
+            return float(outcome[0])
+        return float(sweep.projected_error(
+            coef, m, n, k, table.px, table.py, f, gx, gy, f, gx, gy, 0.0, *frame, GRADIENT_FLOOR,
+        ))  # fmt: skip
+
+    _, start_first_order = _errors(f, gx, gy)
+    start_error = distance_of()
     best_error, best_coef = start_error, coef.copy()
-    cycle_start_error = start_error
+    # a cycle must lower one of the two errors by ``stop_ratio`` to go on
+    cycle_start_errors = (start_first_order, start_error)
     stop_reason = "max_rounds"
     geometric = strategy.distance == "geometric"
     probe = _SignRegions(layout)
     samples = local_basis(np.linspace(0.0, 1.0, GUARD_SAMPLES + 1), k)
     # a sweep round guards its whole step on the probe's own grid
-    probe_samples = local_basis(np.linspace(0.0, 1.0, probe.per + 1), k)
+    probe_samples = probe.samples
     regions = probe(coef)
     reverted_in_row = 0
     careful = False  # certify every round while replaying a cycle that failed certification
     passed = None  # coefficients that last passed ``certify``
+    safe_coef, safe_rounds = coef.copy(), 0  # the last certified state (the start passes)
+    safe_errors = cycle_start_errors  # and the stop rule's reference there
+    cycle_quiet = [True]  # no probe sample changed sign in this cycle's sweep rounds
     frozen = np.zeros(m * n, dtype=np.bool_)  # coefficients whose step broke the topology
     stop_sel = np.full(16, -1, dtype=np.int64)
     resting = np.zeros(m * n, dtype=np.bool_)  # held by the guard for the rest of a cycle
 
     swept_regions = np.zeros(2, dtype=np.int64)
+    # ``f`` on the probe grid, kept from one sweep round to the next while valid
+    guard_grid = np.empty((len(probe.rows[0]), len(probe.columns[0])))
+    guard_ready = np.zeros(1, dtype=np.bool_)
+    at_reference = [True]  # the probe regions of ``coef`` are the start's
     swept = [False]  # the last round was a sweep round: its regions are known
+    # damping of the exact model steps of sweep rounds (Levenberg–Marquardt); 0: off
+    exact_damping = [float(strategy.damping) if strategy.exact_steps else 0.0]
+    all_exact = [False]  # every round of the cycle took its exact model step
 
     def run_round(r: int, limit: int) -> np.ndarray:
         stats = np.zeros(6, dtype=np.int64)
@@ -281,13 +331,21 @@ def calibrate(
             sweep.sweep_round(
                 coef, ref_sign, m, n, k,
                 table.fy0, table.fx0, table.by, table.bx, table.dby, table.dbx,
-                f, gx, gy,
+                table.px, table.py, f, gx, gy, frame,
                 geometric, strategy.decision[r] == "modify", float(strategy.damping),
-                GRADIENT_FLOOR, stats, bool(strategy.guard), probe_samples, limit, frozen, stop_sel,
-                MAX_SWEEPS, SWEEP_TOLERANCE, SWEEP_RELAXATION, resting, swept_regions,
+                # a replay cut at ``limit`` changes must follow the sweeps' order
+                exact_damping[0] if limit == _NO_LIMIT else 0.0,
+                GRADIENT_FLOOR, bool(strategy.guard), probe_samples,
+                limit, MAX_SWEEPS, SWEEP_TOLERANCE, SWEEP_RELAXATION,
+                frozen, resting, swept_regions, guard_grid, guard_ready, at_reference[0],
+                stats, stop_sel, outcome,
             )  # fmt: skip
             swept[0] = True
+            cycle_quiet[0] &= outcome[3] == 1.0
             return stats
+        outcome[0] = -1.0  # point rounds do not measure it, nor keep the guard grid
+        cycle_quiet[0] = False
+        guard_ready[0] = False
         engine.calibrate_round(
             coef, ref_sign, m, n, k,
             table.px, table.py, table.ux, table.uy, table.fy0, table.fx0,
@@ -310,6 +368,7 @@ def calibrate(
     def topology_kept(careful: bool) -> bool:
         now = tuple(int(v) for v in swept_regions) if swept[0] else probe(coef)
         changed = now != regions
+        at_reference[0] = not changed  # (the round is undone if this is not kept)
         if certify is not None and (changed or careful):
             # the sampled probe can be fooled by slivers thinner than
             # its step: let the certified count decide
@@ -319,13 +378,18 @@ def calibrate(
     def restart(before: np.ndarray, rng_before: np.ndarray) -> None:
         nonlocal f, gx, gy
         coef[:] = before
+        outcome[0] = -1.0
+        guard_ready[0] = False
+        at_reference[0] = False  # not known: count the regions
         rng[:] = rng_before
         resting[:] = resting_before
         f, gx, gy = table.jet(coef, m, n, k)
 
     index = 0
     for cycle in range(int(strategy.cycles)):
+        cycle_quiet[0] = True
         cycle_coef, cycle_rounds = coef.copy(), len(rounds)
+        all_exact[0] = exact_damping[0] > 0.0
         resting[:] = False
         for r in range(strategy.rounds):
             t0 = time.perf_counter()
@@ -371,6 +435,12 @@ def calibrate(
                 reverted = not topology_kept(careful)
             if reverted:
                 restart(before, rng_before)
+            if exact_damping[0] > 0.0 and sweeping:
+                exact_damping[0] = _next_exact_damping(
+                    exact_damping[0], not reverted and outcome[2] == 1.0, outcome[1] == 1.0,
+                    float(strategy.damping),
+                )
+                all_exact[0] &= not reverted and outcome[2] == 1.0
             if reverted:
                 reverted_in_row += 1
             else:
@@ -380,6 +450,8 @@ def calibrate(
                 # grad f incrementally; once a cycle this also clears any drift)
                 f, gx, gy = table.jet(coef, m, n, k)
             algebraic, first_order = _errors(f, gx, gy)
+            distance = distance_of()
+            outcome[0] = distance
             seconds = time.perf_counter() - t0
             tracked = track(coef.reshape(m, n).copy()) if track is not None else None
             rounds.append(
@@ -397,46 +469,68 @@ def calibrate(
                     tracked,
                     seconds,
                     bool(reverted),
+                    distance,
                 )  # fmt: skip
             )
             snapshots.append(coef.reshape(m, n).copy())
-            if first_order < best_error and not reverted:
-                best_error, best_coef = first_order, coef.copy()
+            if distance < best_error and not reverted:
+                best_error, best_coef = distance, coef.copy()
             index += 1
             if reverted_in_row >= strategy.rounds:
                 stop_reason = "topology"
                 break
-        if certify is not None and not careful and not certify(coef.reshape(m, n)):
+        # a cycle in which no probe sample changed sign is certified with a later one
+        # (the result is always certified: here, or by ``fit`` at the end)
+        checked = certify is not None and not careful and not cycle_quiet[0]
+        if checked and not certify(coef.reshape(m, n)):
             passed = None
+            if safe_rounds < cycle_rounds and certify(cycle_coef.reshape(m, n)):
+                # the uncertified cycles before this one were fine: undo this one only
+                safe_coef, safe_rounds, safe_errors = cycle_coef, cycle_rounds, cycle_start_errors
             if locate is not None and all(s == sweep.SWEEP for s in strategy.selection):
-                mask = locate(cycle_coef.reshape(m, n), coef.reshape(m, n))
+                mask = locate(safe_coef.reshape(m, n), coef.reshape(m, n))
                 if mask is not None:
                     frozen |= mask
-            # undo the cycle and replay it, certifying every round
-            coef[:] = cycle_coef
-            rounds[cycle_rounds:] = [
-                RoundReport(**{**r.__dict__, "reverted": True}) for r in rounds[cycle_rounds:]
+            # undo the cycles since the last certified state and replay, certifying every round
+            coef[:] = safe_coef
+            cycle_start_errors = safe_errors
+            outcome[0] = -1.0
+            guard_ready[0] = False
+            at_reference[0] = False
+            rounds[safe_rounds:] = [
+                RoundReport(**{**r.__dict__, "reverted": True}) for r in rounds[safe_rounds:]
             ]
-            for i in range(cycle_rounds, len(snapshots)):
-                snapshots[i] = cycle_coef.reshape(m, n).copy()
+            for i in range(safe_rounds, len(snapshots)):
+                snapshots[i] = safe_coef.reshape(m, n).copy()
             best_error, best_coef = _best_of(rounds, snapshots, start_error, coefficients)
             f, gx, gy = table.jet(coef, m, n, k)
             careful = True
             reverted_in_row = 0
             continue
+        if checked or careful:
+            # certified now (a careful cycle certified every round it kept)
+            passed = coef.copy()
+            safe_coef, safe_rounds = coef.copy(), len(rounds)
+            safe_errors = None  # this cycle's errors, set below
         careful = False  # the replayed cycle passed round by round: back to cycle checks
-        passed = coef.copy() if certify is not None else None
         if stop_reason == "topology":
             break
-        cycle_error = rounds[-1].first_order_error
+        cycle_errors = (rounds[-1].first_order_error, rounds[-1].distance_error)
         if strategy.stop_ratio is not None and cycle < strategy.cycles - 1:
-            if (
-                cycle_error <= 0
-                or cycle_start_error / max(cycle_error, 1e-300) < strategy.stop_ratio
+            # exact rounds solve their models: gaining less than EXACT_STOP_RATIO
+            # in a cycle of them is a (local) optimum, not a slow descent
+            ratio = strategy.stop_ratio
+            if all_exact[0]:
+                ratio = max(ratio, EXACT_STOP_RATIO)
+            if all(
+                now <= 0 or was / max(now, 1e-300) < ratio
+                for was, now in zip(cycle_start_errors, cycle_errors, strict=True)
             ):
                 stop_reason = "converged"
                 break
-        cycle_start_error = min(cycle_start_error, cycle_error)
+        cycle_start_errors = tuple(map(min, cycle_start_errors, cycle_errors))
+        if safe_errors is None:
+            safe_errors = cycle_start_errors
     certified = passed is not None and np.array_equal(passed, best_coef)
     return CalibrationResult(
         best_coef.reshape(m, n), tuple(rounds), tuple(snapshots), stop_reason, certified

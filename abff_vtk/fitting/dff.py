@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..basis import collocation_matrix, tensor_least_squares
+from ..basis import collocation_array, tensor_least_squares
 from ..distance import min_curvature_radius, signed_distance_grid
 from .layout import GridLayout
 
@@ -69,6 +69,6 @@ def fit_distance_field(
     """
     sampling = sampling or field_sampling(contours, layout)
     field = signed_distance_grid(contours, sampling.xs, sampling.ys)
-    ax = collocation_matrix(sampling.xs, layout.knots_x, layout.order).toarray()
-    ay = collocation_matrix(sampling.ys, layout.knots_y, layout.order).toarray()
+    ax = collocation_array(sampling.xs, layout.knots_x, layout.order)
+    ay = collocation_array(sampling.ys, layout.knots_y, layout.order)
     return tensor_least_squares(ay, ax, field)

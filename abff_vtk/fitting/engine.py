@@ -137,37 +137,64 @@ def _patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, values):
     return ny, nx
 
 
+@njit(cache=True, inline="always")
+def _root(parent, a):
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
 @njit(cache=True)
 def _components(values, ny, nx, stack, label):
-    """Connected components of f > 0 (8-connected) and f <= 0 (4-connected), the dual pair."""
-    for i in range(ny * nx):
-        label[i] = 0
-    counts = np.zeros(2, dtype=np.int64)
-    for start in range(ny * nx):
-        if label[start]:
-            continue
-        positive = values[start] > 0.0
-        counts[0 if positive else 1] += 1
-        label[start] = 1
-        top = 0
-        stack[top] = start
-        top += 1
-        while top > 0:
-            top -= 1
-            cell = stack[top]
-            r, c = cell // nx, cell % nx
-            for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)):
-                if not positive and dr != 0 and dc != 0:
-                    continue
-                rr, cc = r + dr, c + dc
-                if rr < 0 or rr >= ny or cc < 0 or cc >= nx:
-                    continue
-                nb = rr * nx + cc
-                if label[nb] == 0 and (values[nb] > 0.0) == positive:
-                    label[nb] = 1
-                    stack[top] = nb
-                    top += 1
-    return counts[0], counts[1]
+    """Connected components of f > 0 (8-connected) and f <= 0 (4-connected), the dual pair.
+
+    Row by row in runs of one sign, each run joined (union-find) to the runs of
+    the row above that touch it: sharing a column for ``f <= 0``, or a column
+    or a corner for ``f > 0``.  ``stack`` (``ny * nx`` integers) holds the
+    union-find parents and ``label`` (``ny * nx`` bytes) the runs' signs.
+    """
+    first = np.empty(ny * nx, dtype=np.int64)
+    last = np.empty(ny * nx, dtype=np.int64)
+    row_start = np.empty(ny + 1, dtype=np.int64)
+    runs = 0
+    for r in range(ny):
+        row_start[r] = runs
+        c = 0
+        while c < nx:
+            positive = values[r * nx + c] > 0.0
+            e = c
+            while e + 1 < nx and (values[r * nx + e + 1] > 0.0) == positive:
+                e += 1
+            first[runs] = c
+            last[runs] = e
+            label[runs] = 1 if positive else 0
+            stack[runs] = runs
+            runs += 1
+            c = e + 1
+    row_start[ny] = runs
+    for r in range(1, ny):
+        j0 = row_start[r - 1]
+        for a in range(row_start[r], row_start[r + 1]):
+            reach = 1 if label[a] else 0  # a corner joins f > 0
+            while j0 < row_start[r] and last[j0] < first[a] - 1:
+                j0 += 1
+            b = j0
+            while b < row_start[r] and first[b] <= last[a] + reach:
+                if label[b] == label[a] and last[b] >= first[a] - reach:
+                    ra, rb = _root(stack, a), _root(stack, b)
+                    if ra != rb:
+                        stack[ra] = rb
+                b += 1
+    positive_count = 0
+    other_count = 0
+    for a in range(runs):
+        if stack[a] == a:
+            if label[a]:
+                positive_count += 1
+            else:
+                other_count += 1
+    return positive_count, other_count
 
 
 @njit(cache=True)

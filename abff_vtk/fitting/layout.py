@@ -4,12 +4,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from ..basis import uniform_knots
 
 __all__ = ["GridLayout"]
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
 
 
 @dataclass(frozen=True)
@@ -34,13 +40,13 @@ class GridLayout:
         pad = margin * float(np.max(hi - lo))
         return cls(order, size, (lo[0] - pad, hi[0] + pad, lo[1] - pad, hi[1] + pad))
 
-    @property
+    @cached_property
     def knots_x(self) -> np.ndarray:
-        return uniform_knots(self.domain[0], self.domain[1], self.size[1], self.order)
+        return _frozen(uniform_knots(self.domain[0], self.domain[1], self.size[1], self.order))
 
-    @property
+    @cached_property
     def knots_y(self) -> np.ndarray:
-        return uniform_knots(self.domain[2], self.domain[3], self.size[0], self.order)
+        return _frozen(uniform_knots(self.domain[2], self.domain[3], self.size[0], self.order))
 
     @property
     def spacing(self) -> tuple[float, float]:

@@ -12,6 +12,7 @@ __all__ = [
     "Strategy",
     "PAPER_STRATEGY",
     "GEOMETRIC_STRATEGY",
+    "SWEEPS_STRATEGY",
     "FAST_STRATEGY",
     "LOCAL_STRATEGY",
     "STRATEGIES",
@@ -68,14 +69,19 @@ class Strategy:
     cycles : int
         Largest number of repetitions of the cycle.
     stop_ratio : float or None
-        Stop after a cycle that improved the first-order geometric error by a
-        factor smaller than this (``None``: run all cycles).
+        Stop after a cycle that improved neither the first-order geometric
+        error nor the projected distance error by a factor of this (``None``:
+        run all cycles); a cycle of exact steps stops below a factor of
+        ``EXACT_STOP_RATIO`` (:mod:`abff_vtk.fitting.calibration`).
     damping : float
         Tikhonov damping added to the diagonal of every local normal equation
         (in the normalised frame, where the points' bounding box has size 1).
     guard : bool
         Check every step for a local change of topology before applying it
         (see :func:`abff_vtk.fitting.calibration.calibrate`); not in the paper.
+    exact_steps : bool
+        Sweep rounds first try the exact minimiser of their damped model
+        (Levenberg–Marquardt, see :mod:`abff_vtk.fitting.sweep`); not in the paper.
     skip : str
         The paper's skip rule "all selected coefficients were calibrated in the
         current round": ``"attempted"`` or ``"accepted"``.
@@ -104,6 +110,7 @@ class Strategy:
     damping: float = 0.0
     skip: str = "attempted"
     guard: bool = False
+    exact_steps: bool = False
     name: str = "custom"
 
     def __post_init__(self) -> None:
@@ -191,11 +198,11 @@ LOCAL_STRATEGY = PAPER_STRATEGY.with_(
 )
 
 #: Our default: cycles of three sweep rounds on geometric residuals (see
-#: :mod:`abff_vtk.fitting.sweep`), a coefficient that would change sign set to
-#: zero, every change guarded against a topology change, for up to 20 cycles
-#: (60 rounds) until a cycle improves the first-order geometric error by less
-#: than 0.2 %.  (From 10 to 20 cycles G falls by about a quarter on seeded
-#: random shapes, ``benchmarks/heldout_shapes.py``, for twice the time.)
+#: :mod:`abff_vtk.fitting.sweep`), each trying the exact step of its model
+#: first (Levenberg–Marquardt) and Gauss–Seidel sweeps when that fails, a
+#: coefficient that would change sign set to zero, every change guarded
+#: against a topology change, for up to 20 cycles (60 rounds) until a cycle
+#: stops paying.
 GEOMETRIC_STRATEGY = Strategy(
     selection=(SWEEP,) * 3,
     decision="modify",
@@ -204,14 +211,20 @@ GEOMETRIC_STRATEGY = Strategy(
     stop_ratio=1.002,
     damping=1e-4,
     guard=True,
+    exact_steps=True,
     name="geometric",
 )
 
-#: The default cut to two cycles: faster than AF, less precise than the default.
+#: The default with Gauss–Seidel sweeps only (the default of the second
+#: session): kept for comparison; less precise, and slower on smooth shapes.
+SWEEPS_STRATEGY = GEOMETRIC_STRATEGY.with_(exact_steps=False, name="sweeps")
+
+#: The default cut to two cycles: faster, less precise.
 FAST_STRATEGY = GEOMETRIC_STRATEGY.with_(cycles=2, name="fast")
 
 STRATEGIES = {
-    s.name: s for s in (PAPER_STRATEGY, GEOMETRIC_STRATEGY, FAST_STRATEGY, LOCAL_STRATEGY)
+    s.name: s
+    for s in (PAPER_STRATEGY, GEOMETRIC_STRATEGY, SWEEPS_STRATEGY, FAST_STRATEGY, LOCAL_STRATEGY)
 }
 
 

@@ -41,7 +41,10 @@ from numba import njit
 
 from .engine import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, TRIED, _components
 
-__all__ = ["SWEEP", "sweep_round", "point_jet", "mean_errors"]
+__all__ = [
+    "SWEEP", "sweep_round", "point_jet", "mean_errors", "projected_error", "sample_rows",
+    "sample_grid", "grid_components",
+]  # fmt: skip
 
 #: Name of the sweep round in a strategy's ``selection``.
 SWEEP = "SWEEP"
@@ -49,6 +52,13 @@ SWEEP = "SWEEP"
 LINE_SEARCH = 6
 #: Times a round solves its model again around coefficients the guard refused to change.
 GUARD_PASSES = 8
+#: Active-set passes of the exact model solve at most.
+ACTIVE_SET_PASSES = 6
+#: Newton steps of the projection onto ``f = 0`` in :func:`projected_error` at most.
+PROJECTION_STEPS = 1
+#: An exact step is tried only if the objective falls by at least this share of
+#: what the model predicts (the trust-region ratio).
+MIN_AGREEMENT = 0.75
 
 
 @njit(cache=True)
@@ -80,6 +90,92 @@ def mean_errors(fval, gxv, gyv, floor):
         first_order += (f / g) ** 2
     count = max(fval.shape[0], 1)
     return algebraic / count, first_order / count
+
+
+@njit(cache=True)
+def _local_jet(u, count, order, monomial, value, slope):
+    """First basis index at knot coordinate ``u``, values and ``d/du`` of the ``K`` functions."""
+    span = min(max(np.floor(u), order - 1.0), count - 1.0)
+    t = u - span
+    for b in range(order):
+        v = d = 0.0
+        power = 1.0
+        for p in range(order):
+            v += monomial[p, b] * power
+            if p + 1 < order:
+                d += (p + 1) * monomial[p + 1, b] * power
+            power *= t
+        value[b] = v
+        slope[b] = d
+    return int(span) - order + 1
+
+
+@njit(cache=True)
+def _value_gradient(coef, m, n, order, x, y, origin_x, origin_y, hx, hy, monomial, wx, dx, wy, dy):
+    """``f``, ``df/dx``, ``df/dy`` at one point (extrapolated outside the domain)."""
+    fx0 = _local_jet((x - origin_x) / hx, n, order, monomial, wx, dx)
+    fy0 = _local_jet((y - origin_y) / hy, m, order, monomial, wy, dy)
+    f = gx = gy = 0.0
+    for a in range(order):
+        row = (fy0 + a) * n + fx0
+        fa = ga = 0.0
+        for b in range(order):
+            c = coef[row + b]
+            fa += c * wx[b]
+            ga += c * dx[b]
+        f += wy[a] * fa
+        gx += wy[a] * ga
+        gy += dy[a] * fa
+    return f, gx / hx, gy / hy
+
+
+@njit(cache=True)
+def projected_error(coef, m, n, order, px, py, fval, gxv, gyv, dfv, dgxv, dgyv, t, origin_x,
+                    origin_y, hx, hy, monomial, floor):  # fmt: skip
+    """Mean squared distance from the points to ``f = 0`` along Newton steps on ``grad f``.
+
+    ``coef`` are the coefficients judged; ``f`` and ``grad f`` at the points
+    are ``fval + t * dfv`` etc. (known to the caller, so the first step costs
+    nothing).  From each point, ``x <- x - f grad f / |grad f|^2`` (at most half
+    a knot interval), ``PROJECTION_STEPS`` times or until ``|f| / |grad f|`` is
+    below ``1e-9`` of a knot interval; the distance is the path's chord plus
+    what is left of ``|f| / |grad f|``.  Unlike ``f / |grad f|`` at the point,
+    it cannot be fooled by a gradient that is steep at the points and flat at
+    the curve, which an exact model step finds.  A path that ends where
+    ``|grad f|`` is below ``floor`` counts at least half a knot interval.
+    """
+    wx = np.empty(order)
+    dx = np.empty(order)
+    wy = np.empty(order)
+    dy = np.empty(order)
+    limit = 0.5 * min(hx, hy)
+    total = 0.0
+    for p in range(px.shape[0]):
+        f = fval[p] + t * dfv[p]
+        gx = gxv[p] + t * dgxv[p]
+        gy = gyv[p] + t * dgyv[p]
+        x, y = px[p], py[p]
+        g = max(np.sqrt(gx * gx + gy * gy), floor)
+        rest = abs(f) / g
+        for _ in range(PROJECTION_STEPS):
+            if rest <= 1e-9 * limit:
+                break
+            step = min(rest, limit) * np.sign(f) / g
+            x -= step * gx
+            y -= step * gy
+            f, gx, gy = _value_gradient(coef, m, n, order, x, y, origin_x, origin_y, hx, hy,
+                                        monomial, wx, dx, wy, dy)  # fmt: skip
+            g = max(np.sqrt(gx * gx + gy * gy), floor)
+            rest = abs(f) / g
+        ddx = x - px[p]
+        ddy = y - py[p]
+        d = np.sqrt(ddx * ddx + ddy * ddy) + rest
+        if gx * gx + gy * gy < floor * floor:
+            # f is flat where the path ends (as on a patch of zero coefficients,
+            # where f = 0 is an area, not a curve): no curve to measure to
+            d = max(d, limit)
+        total += d * d
+    return total / max(px.shape[0], 1)
 
 
 @njit(cache=True)
@@ -137,7 +233,7 @@ def _objective(fval, gxv, gyv, dfv, dgxv, dgyv, t, geometric, floor):
 
 
 @njit(cache=True)
-def _sample_rows(count, order, per):
+def sample_rows(count, order, per):
     """Knot interval and local sample row of every sample along one axis."""
     intervals = count - order + 1
     size = intervals * per + 1
@@ -151,7 +247,7 @@ def _sample_rows(count, order, per):
 
 
 @njit(cache=True)
-def _sample_grid(coef, m, n, order, samples, iy, ly, ix, lx):
+def sample_grid(coef, m, n, order, samples, iy, ly, ix, lx):
     """``f`` on the whole guard grid (``per`` samples per knot interval), axis by axis."""
     nx = ix.shape[0]
     rows = np.empty((m, nx))
@@ -173,13 +269,68 @@ def _sample_grid(coef, m, n, order, samples, iy, ly, ix, lx):
 
 
 @njit(cache=True)
-def _grid_components(grid):
+def grid_components(grid):
     """Sign components ``(f > 0, f <= 0)`` of a whole sample grid."""
     ny, nx = grid.shape
     size = ny * nx
     return _components(
         grid.ravel(), ny, nx, np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int8)
     )
+
+
+@njit(cache=True, inline="always")
+def _positive_at(signs, r, c):
+    return 1 if signs[r, c] else 0
+
+
+@njit(cache=True)
+def is_simple(signs, r, c):
+    """Whether flipping sample ``(r, c)`` keeps the sign regions (an interior sample).
+
+    ``signs`` is ``f > 0`` on a grid; the regions are those of :func:`grid_components`
+    (``f > 0`` 8-connected, ``f <= 0`` 4-connected).  The sample is *simple*
+    (Rosenfeld) when Yokoi's 8-connectivity number of its neighbourhood is 1:
+    flipping it then changes no region count, whatever the rest of the grid.
+    """
+    x = np.empty(9, dtype=np.int64)  # E, NE, N, NW, W, SW, S, SE, E
+    x[0] = _positive_at(signs, r, c + 1)
+    x[1] = _positive_at(signs, r - 1, c + 1)
+    x[2] = _positive_at(signs, r - 1, c)
+    x[3] = _positive_at(signs, r - 1, c - 1)
+    x[4] = _positive_at(signs, r, c - 1)
+    x[5] = _positive_at(signs, r + 1, c - 1)
+    x[6] = _positive_at(signs, r + 1, c)
+    x[7] = _positive_at(signs, r + 1, c + 1)
+    x[8] = x[0]
+    number = 0
+    for k in range(0, 8, 2):
+        a = 1 - x[k]
+        b = 1 - x[k + 1]
+        d = 1 - x[(k + 2) % 8]
+        number += a - a * b * d
+    return number == 1
+
+
+@njit(cache=True)
+def flips_are_simple(before, after):
+    """Whether the sign changes from ``before`` to ``after`` keep the sign regions, by a local test.
+
+    The changed samples are flipped one by one; ``True`` when each is simple
+    (:func:`is_simple`) when its turn comes, so the region counts of
+    ``after`` are those of ``before``.  ``False`` means "cannot tell here" (a
+    flip that is not simple, or one on the grid's edge): count the regions.
+    """
+    ny, nx = before.shape
+    signs = before > 0.0
+    for r in range(ny):
+        for c in range(nx):
+            now = after[r, c] > 0.0
+            if now == signs[r, c]:
+                continue
+            if r == 0 or c == 0 or r == ny - 1 or c == nx - 1 or not is_simple(signs, r, c):
+                return False
+            signs[r, c] = now
+    return True
 
 
 @njit(cache=True)
@@ -254,7 +405,10 @@ def _gauss_seidel(start, ref_sign, m, n, order, normal, rhs, damping, modify, ac
         base[q] = start[j]
         sign[q] = ref_sign[j]
         free[q] = not held[j]
+    # the model decrease the starting step already brings (zero from zero)
     gained = 0.0
+    for j in range(m * n):
+        gained -= 0.5 * (rhs[j] + full[j]) * delta[j]
     sweeps = 0
     for _ in range(max_sweeps):
         sweeps += 1
@@ -281,6 +435,125 @@ def _gauss_seidel(start, ref_sign, m, n, order, normal, rhs, damping, modify, ac
     for q in range(count):
         delta[active[q]] = step_of[q]
     return sweeps
+
+
+@njit(cache=True)
+def _envelope_solve(ptr, cols, vals, damping, free, rhs_c, x):
+    """Solve ``(A + damping I) x = rhs_c`` on the ``free`` rows by envelope Cholesky.
+
+    ``A`` is the CSR ``(ptr, cols, vals)`` of :func:`_active_couplings` (columns
+    ascending, compact numbering); rows that are not free keep ``x`` and enter
+    the right-hand side with their value.  The compact numbering follows the
+    coefficient grid row by row, so the envelope of a row reaches back at most
+    ``2K - 2`` grid rows of active coefficients: the factor costs about
+    ``count * band^2``, never ``count^3``.
+    """
+    count = free.shape[0]
+    where = np.full(count, -1, dtype=np.int64)
+    order = np.empty(count, dtype=np.int64)
+    size = 0
+    for q in range(count):
+        if free[q]:
+            where[q] = size
+            order[size] = q
+            size += 1
+    if size == 0:
+        return
+    first = np.empty(size, dtype=np.int64)
+    start = np.empty(size + 1, dtype=np.int64)
+    b = np.empty(size)
+    start[0] = 0
+    for i in range(size):
+        q = order[i]
+        lo = i
+        acc = rhs_c[q]
+        for e in range(ptr[q], ptr[q + 1]):
+            c = cols[e]
+            wc = where[c]
+            if wc >= 0:
+                if wc < lo:
+                    lo = wc
+            else:
+                acc -= vals[e] * x[c]
+        first[i] = lo
+        start[i + 1] = start[i] + i - lo + 1
+        b[i] = acc
+    env = np.zeros(start[size])
+    for i in range(size):
+        q = order[i]
+        for e in range(ptr[q], ptr[q + 1]):
+            wc = where[cols[e]]
+            if wc >= 0 and wc <= i:
+                env[start[i] + wc - first[i]] += vals[e]
+        env[start[i] + i - first[i]] += damping
+    # row-oriented Cholesky inside the envelope
+    for i in range(size):
+        fi = first[i]
+        si = start[i] - fi
+        for j in range(fi, i):
+            fj = first[j]
+            sj = start[j] - fj
+            acc = env[si + j]
+            for k in range(max(fi, fj), j):
+                acc -= env[si + k] * env[sj + k]
+            env[si + j] = acc / env[sj + j]
+        acc = env[si + i]
+        for k in range(fi, i):
+            acc -= env[si + k] * env[si + k]
+        env[si + i] = np.sqrt(max(acc, 1e-300))
+    for i in range(size):  # L y = b
+        fi = first[i]
+        si = start[i] - fi
+        acc = b[i]
+        for k in range(fi, i):
+            acc -= env[si + k] * b[k]
+        b[i] = acc / env[si + i]
+    for i in range(size - 1, -1, -1):  # L^T x = y
+        si = start[i] - first[i]
+        b[i] /= env[si + i]
+        v = b[i]
+        for k in range(first[i], i):
+            b[k] -= env[si + k] * v
+    for i in range(size):
+        x[order[i]] = b[i]
+
+
+@njit(cache=True)
+def _exact_start(start, ref_sign, m, n, order, normal, rhs, damping, active, count, held, delta):
+    """The damped model's minimiser with the coefficients that would change sign held.
+
+    Solves ``(J^T J + damping) delta = -J^T r`` (:func:`_envelope_solve`) on the
+    active coefficients not ``held``; a coefficient whose solution takes the
+    opposite of its reference sign is held at its value and the rest solved
+    again, at most ``ACTIVE_SET_PASSES`` times.  ``delta`` (full numbering)
+    gets the result; the projected Gauss–Seidel sweeps that follow apply the
+    round's decision ("modify" sets such a coefficient to zero) and release
+    a hold that should not be one.  Returns the number of solves.
+    """
+    ptr, cols, vals = _active_couplings(normal, active, count, m, n, order)
+    free = np.empty(count, dtype=np.bool_)
+    x = np.zeros(count)
+    rhs_c = np.empty(count)
+    for q in range(count):
+        j = active[q]
+        free[q] = not held[j]
+        rhs_c[q] = -rhs[j]
+    passes = 0
+    for _ in range(ACTIVE_SET_PASSES):
+        passes += 1
+        _envelope_solve(ptr, cols, vals, damping, free, rhs_c, x)
+        bound = False
+        for q in range(count):
+            j = active[q]
+            if free[q] and (start[j] + x[q]) * ref_sign[j] < 0.0:
+                free[q] = False
+                x[q] = 0.0
+                bound = True
+        if not bound:
+            break
+    for q in range(count):
+        delta[active[q]] = x[q]
+    return passes
 
 
 @njit(cache=True)
@@ -348,21 +621,36 @@ def _add_to_grid(grid, j, step, m, n, order, samples, iy, ly, ix, lx):
 @njit(cache=True)
 def sweep_round(
     coef, ref_sign, m, n, order,
-    fy0, fx0, by, bx, dby, dbx,
-    fval, gxv, gyv,
-    geometric, modify, damping, floor, stats, guard, samples, max_attempts, frozen, stop_sel,
-    max_sweeps, tolerance, relaxation, resting, regions,
+    fy0, fx0, by, bx, dby, dbx, px, py,
+    fval, gxv, gyv, frame,
+    geometric, modify, damping, exact_damping, floor, guard, samples,
+    max_attempts, max_sweeps, tolerance, relaxation,
+    frozen, resting, regions, grid, ready, at_reference,
+    stats, stop_sel, outcome,
 ):  # fmt: skip
     """One sweep round on ``coef`` (flattened, in place); ``fval`` etc. are refreshed.
+
+    The points are given by their knot spans and basis values (``fy0`` to
+    ``dbx``, as in :mod:`abff_vtk.fitting.engine`) and coordinates ``px, py``;
+    ``frame`` is ``(origin_x, origin_y, hx, hy, monomial)``: the first knots,
+    the knot spacing and ``UNIFORM_BASIS[order]``.  With ``exact_damping > 0``
+    the round first tries the exact model step at that damping (see the
+    module's notes), else it runs Gauss–Seidel sweeps at ``damping``.
 
     ``stats`` gets the counts of :mod:`abff_vtk.fitting.engine`; at most
     ``max_attempts`` coefficient changes are applied, and ``stop_sel[0]`` is
     the coefficient of the first change not applied because of that limit.
     ``resting`` (in and out) marks coefficients the guard held earlier in the
     cycle; ``regions`` holds the numbers of sign regions ``f > 0`` and
-    ``f <= 0`` on the guard grid at the start (in) and after the round (out).
-    Returns the number of Gauss–Seidel sweeps run.
+    ``f <= 0`` on the guard grid at the start (in) and after the round (out);
+    ``grid`` is ``f`` on the guard grid when ``ready[0]`` (in and out), and
+    ``at_reference`` says the regions at the start are the reference ones.
+    ``outcome`` (in and out): ``[0]`` the projected error of ``coef``
+    (:func:`projected_error`) when known, else ``-1``; out, ``[1]`` the
+    line-search scale of the step taken (0: none), ``[2]`` 1 if the exact
+    step was taken, ``[3]`` 1 if no guard sample changed sign.
     """
+    origin_x, origin_y, hx, hy, monomial = frame
     ncoef = m * n
     w = 2 * order - 1
     centre = (order - 1) * w + order - 1
@@ -383,10 +671,8 @@ def sweep_round(
     dgxv = np.empty(npts)
     dgyv = np.empty(npts)
     per = samples.shape[0] - 1
-    iy, ly = _sample_rows(m, order, per)
-    ix, lx = _sample_rows(n, order, per)
-    grid = np.empty((iy.shape[0], ix.shape[0]))  # the guard grid, filled when first needed
-    ready = np.zeros(1, dtype=np.bool_)
+    iy, ly = sample_rows(m, order, per)
+    ix, lx = sample_rows(n, order, per)
     patch_cap = (order * per + 1) ** 2
     pbefore = np.empty(patch_cap)
     pafter = np.empty(patch_cap)
@@ -395,29 +681,78 @@ def sweep_round(
     start = coef.copy()
     whole = True  # the last attempt went in as one step that kept the sign regions
     delta = np.zeros(ncoef)  # the model step, relative to ``start``
-    sweeps = 0
     base_accepted, base_modified = stats[ACCEPTED], stats[MODIFIED]
-    for attempt in range(GUARD_PASSES):
-        sweeps += _gauss_seidel(start, ref_sign, m, n, order, normal, rhs, damping, modify, active,
-                                count, held, delta, max_sweeps, tolerance, relaxation)  # fmt: skip
+    exact = exact_damping > 0.0
+    lam = exact_damping if exact else damping
+    taken = 0.0
+    quiet = True  # no guard sample changed sign
+    trial = np.empty(ncoef)
+    full = np.empty(ncoef)
+    before_distance = outcome[0]
+    if exact and before_distance < 0.0:
+        before_distance = projected_error(start, m, n, order, px, py, fval, gxv, gyv, fval, gxv,
+                                          gyv, 0.0, origin_x, origin_y, hx, hy, monomial,
+                                          floor)  # fmt: skip
+    after_distance = before_distance
+    for attempt in range(GUARD_PASSES + 1):
+        if exact:
+            _exact_start(start, ref_sign, m, n, order, normal, rhs, lam, active, count, held,
+                         delta)  # fmt: skip
+        _gauss_seidel(start, ref_sign, m, n, order, normal, rhs, lam, modify, active, count, held,
+                      delta, max_sweeps, tolerance, relaxation)  # fmt: skip
         point_jet(delta, n, order, fy0, fx0, by, bx, dby, dbx, dfv, dgxv, dgyv)
-        # f / |grad f| is not linear in the coefficients: halve until the objective falls
+        if exact:
+            # the ratio of the objective's decrease to the model's: far from 1,
+            # the model is no guide to large steps, so this round only sweeps
+            _model_gradient(m, n, order, normal, rhs, lam, delta, full)
+            predicted = 0.0
+            for j in range(ncoef):
+                predicted -= (rhs[j] + full[j]) * delta[j]  # twice the model's decrease
+            actual = before - _objective(fval, gxv, gyv, dfv, dgxv, dgyv, 1.0, geometric, floor)
+            if actual < MIN_AGREEMENT * predicted:
+                exact = False
+                lam = damping
+                delta[:] = 0.0
+                continue
+        # the objective is not linear in the coefficients: halve until it falls
         scale = 1.0
+        found = False
         for _ in range(LINE_SEARCH):
-            if _objective(fval, gxv, gyv, dfv, dgxv, dgyv, scale, geometric, floor) < before:
+            if exact:
+                # judged by the distance along the gradient, which a steep
+                # gradient at the points cannot fool (an exact step finds such
+                # gradients; the sweeps are too short to)
+                for j in range(ncoef):
+                    trial[j] = start[j] + scale * delta[j]
+                after_distance = projected_error(trial, m, n, order, px, py, fval, gxv, gyv, dfv,
+                                                 dgxv, dgyv, scale, origin_x, origin_y, hx, hy,
+                                                 monomial, floor)  # fmt: skip
+                found = after_distance < before_distance
+            else:
+                found = _objective(fval, gxv, gyv, dfv, dgxv, dgyv, scale, geometric, floor) < before
+            if found:
                 break
             scale *= 0.5
-        else:
+        if not found:
+            after_distance = before_distance
+            if exact:  # the exact step does not help: this round only sweeps
+                exact = False
+                lam = damping
+                delta[:] = 0.0
+                continue
             coef[:] = start  # no step helps: the round changes nothing
             stats[ACCEPTED], stats[MODIFIED] = base_accepted, base_modified
+            taken = 0.0
             break
-        refused, stopped, at_once = _apply(
+        taken = scale
+        refused, stopped, at_once, flipped = _apply(
             coef, start, delta, scale, active, count, held, guard, grid, ready, regions,
             m, n, order, samples, iy, ly, ix, lx, pbefore, pafter, pstack, plabel, stats,
-            max_attempts, stop_sel,
+            max_attempts, stop_sel, at_reference,
         )  # fmt: skip
+        quiet = quiet and not flipped
         whole = at_once
-        if stopped or refused == 0 or attempt == GUARD_PASSES - 1:
+        if stopped or refused == 0 or attempt >= GUARD_PASSES - 1:
             break
         # the guard held some coefficients: start over and solve the model around them
         coef[:] = start
@@ -426,32 +761,50 @@ def sweep_round(
         delta[:] = 0.0  # from zero, every model step is a descent direction
     resting |= held & ~frozen
     point_jet(coef, n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv)
-    if _objective(fval, gxv, gyv, fval, gxv, gyv, 0.0, geometric, floor) >= before:
+    if exact and not whole and taken > 0.0:
+        # went in coefficient by coefficient: measure what went in
+        after_distance = projected_error(coef, m, n, order, px, py, fval, gxv, gyv, fval, gxv,
+                                         gyv, 0.0, origin_x, origin_y, hx, hy, monomial,
+                                         floor)  # fmt: skip
+    if (
+        after_distance >= before_distance
+        if exact
+        else _objective(fval, gxv, gyv, fval, gxv, gyv, 0.0, geometric, floor) >= before
+    ) and taken > 0.0:
         # what the guard let through no longer helps: undo the round
         coef[:] = start
+        ready[0] = False
+        taken = 0.0
+        after_distance = before_distance
         stats[DISCARDED] += stats[ACCEPTED] - base_accepted + stats[MODIFIED] - base_modified
         stats[ACCEPTED], stats[MODIFIED] = base_accepted, base_modified
         point_jet(coef, n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv)
     # every coefficient counts once: changed, set to zero, or refused (held or undone)
     stats[ATTEMPTED] = stats[ACCEPTED] + stats[MODIFIED] + stats[DISCARDED]
-    if not whole and np.any(coef != start):
+    changed = np.any(coef != start)
+    if not whole and changed:
         # changed coefficient by coefficient: count the sign regions of the result
-        regions[0], regions[1] = _grid_components(
-            _sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
-        )
-    return sweeps
+        if not ready[0]:
+            grid[:] = sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
+            ready[0] = True
+        regions[0], regions[1] = grid_components(grid)
+    outcome[0] = after_distance if exact else -1.0
+    outcome[1] = taken
+    outcome[2] = 1.0 if exact and taken > 0.0 else 0.0
+    outcome[3] = 1.0 if quiet or not changed else 0.0
 
 
 @njit(cache=True)
 def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, regions, m, n,
            order, samples, iy, ly, ix, lx, pbefore, pafter, pstack, plabel, stats, max_attempts,
-           stop_sel):  # fmt: skip
+           stop_sel, at_reference):  # fmt: skip
     """Apply ``start + scale * delta`` under the topology guard.
 
     First as one step, kept if the sign regions of the guard grid are still
     ``regions``; else one coefficient at a time, a change the guard refuses
-    dropped and its coefficient held.  ``grid`` holds ``f`` on the guard grid once ``ready[0]``.  Returns
-    ``(refused, stopped, at_once)``.
+    dropped and its coefficient held.  ``grid`` holds ``f`` on the guard grid once
+    ``ready[0]``.  Returns ``(refused, stopped, at_once, flipped)``; ``flipped``:
+    some guard sample may have changed sign.
     """
     refused = 0
     if guard and max_attempts >= stats[TRIED] + count:
@@ -461,14 +814,18 @@ def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, r
             j = active[q]
             if not held[j]:
                 trial[j] = start[j] + scale * delta[j]
-        after = _sample_grid(trial, m, n, order, samples, iy, ly, ix, lx)
+        after = sample_grid(trial, m, n, order, samples, iy, ly, ix, lx)
         if not ready[0]:
-            grid[:] = _sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
+            grid[:] = sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
             ready[0] = True
         # no sample changed sign: the same regions, without counting them
         same = not np.any((grid > 0.0) != (after > 0.0))
+        flipped = not same
+        if not same and at_reference:
+            # samples changed sign one at a time without changing the regions
+            same = flips_are_simple(grid, after)
         if not same:
-            positive, other = _grid_components(after)
+            positive, other = grid_components(after)
             same = positive == regions[0] and other == regions[1]
         if same:
             for q in range(count):
@@ -483,9 +840,9 @@ def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, r
             coef[:] = trial
             grid[:] = after
             ready[0] = True
-            return 0, False, True
+            return 0, False, True, flipped
     if guard and not ready[0]:
-        grid[:] = _sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
+        grid[:] = sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
         ready[0] = True
     for q in range(count):
         j = active[q]
@@ -495,7 +852,7 @@ def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, r
         if stats[TRIED] >= max_attempts:
             stop_sel[:] = -1
             stop_sel[0] = j
-            return refused, True, False
+            return refused, True, False, True
         stats[TRIED] += 1
         if guard and _breaks_topology(grid, j, step, m, n, order, samples, iy, ly, ix, lx,
                                       pbefore, pafter, pstack, plabel):  # fmt: skip
@@ -511,4 +868,4 @@ def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, r
         coef[j] += step
         if guard:
             _add_to_grid(grid, j, step, m, n, order, samples, iy, ly, ix, lx)
-    return refused, False, False
+    return refused, False, False, True

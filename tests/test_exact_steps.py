@@ -1,0 +1,234 @@
+"""Exact sweep steps: the envelope solve, the sign-held model minimiser, the projected
+distance, the local topology test, the damping schedule and what they buy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from abff_vtk import ImplicitBSpline, fit, geometric_error
+from abff_vtk.basis import UNIFORM_BASIS
+from abff_vtk.fitting import sweep
+from abff_vtk.fitting.calibration import (
+    EXACT_DAMPING_FLOOR,
+    GRADIENT_FLOOR,
+    _next_exact_damping,
+    _PointTable,
+    calibrate,
+)
+from abff_vtk.fitting.dff import fit_distance_field
+from abff_vtk.fitting.engine import _components
+from abff_vtk.fitting.layout import GridLayout
+from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, SWEEPS_STRATEGY
+from abff_vtk.points import Frame
+from abff_vtk.shapes import load_shape
+
+from .test_sweep import dense_from_banded, start
+
+
+def model(name="cncv1", order=3, size=17):
+    coef, layout, pts = start(name, order, size)
+    m, n = layout.size
+    table = _PointTable(pts, layout)
+    f, gx, gy = table.jet(coef, m, n, order)
+    w = 2 * order - 1
+    normal = np.zeros((m * n, w * w))
+    rhs = np.zeros(m * n)
+    sweep._normal_equations(n, order, table.fy0, table.fx0, table.by, table.bx, table.dby,
+                            table.dbx, f, gx, gy, True, GRADIENT_FLOOR, normal, rhs)  # fmt: skip
+    active = np.flatnonzero(normal[:, (order - 1) * w + order - 1] > 0).astype(np.int64)
+    return coef, layout, normal, rhs, active
+
+
+@pytest.mark.parametrize("order", [3, 4])
+def test_the_envelope_solve_is_the_dense_solve_on_the_free_rows(order):
+    coef, layout, normal, rhs, active = model(order=order)
+    m, n = layout.size
+    ptr, cols, vals = sweep._active_couplings(normal, active, len(active), m, n, order)
+    rng = np.random.default_rng(7)
+    free = rng.random(len(active)) < 0.8
+    x = np.where(free, 0.0, rng.normal(size=len(active)))  # fixed rows keep their value
+    b = rng.normal(size=len(active))
+    fixed_values = x.copy()
+    damping = 1e-6
+    sweep._envelope_solve(ptr, cols, vals, damping, free, b, x)
+    a = dense_from_banded(normal, m, n, order)[np.ix_(active, active)]
+    a += damping * np.eye(len(active))
+    f, c = np.flatnonzero(free), np.flatnonzero(~free)
+    expected = np.linalg.solve(a[np.ix_(f, f)], b[f] - a[np.ix_(f, c)] @ fixed_values[c])
+    np.testing.assert_allclose(x[f], expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+    np.testing.assert_array_equal(x[c], fixed_values[c])
+
+
+def test_the_exact_start_solves_the_model_and_holds_what_would_change_sign():
+    coef, layout, normal, rhs, active = model("crown2")
+    m, n = layout.size
+    held = np.zeros(m * n, dtype=bool)
+    delta = np.zeros(m * n)
+    # no reference sign: nothing constrains the step, one solve is the model's minimiser
+    passes = sweep._exact_start(coef, np.zeros(m * n), m, n, 3, normal, rhs, 1e-6, active,
+                                len(active), held, delta)  # fmt: skip
+    assert passes == 1
+    a = dense_from_banded(normal, m, n, 3)[np.ix_(active, active)] + 1e-6 * np.eye(len(active))
+    expected = np.linalg.solve(a, -rhs[active])
+    np.testing.assert_allclose(delta[active], expected, atol=1e-8 * np.abs(expected).max())
+    # with the reference signs, no coefficient crosses to the other sign
+    sign = np.sign(coef)
+    crossing = (coef + delta) * sign < 0
+    assert crossing.any()  # the unconstrained minimiser would flip some
+    sweep._exact_start(coef, sign, m, n, 3, normal, rhs, 1e-6, active, len(active), held, delta)
+    assert np.all((coef + delta) * sign >= 0)
+    assert np.all(delta[np.setdiff1d(np.arange(m * n), active)] == 0)
+
+
+def circle_curve(order=3):
+    # x^2 + y^2 - 0.09 is a quadratic: an order-3 spline holds it exactly
+    return ImplicitBSpline.from_function(
+        lambda x, y: x * x + y * y - 0.09, order=order, size=(11, 11), domain=(-1, 1, -1, 1)
+    )
+
+
+def projected(curve, pts, coef=None):
+    c = curve.coefficients.ravel().copy() if coef is None else coef
+    m, n = curve.shape
+    k = curve.order
+    f = curve.evaluate(pts)
+    g = curve.gradient(pts)
+    frame = (curve.knots_x[0], curve.knots_y[0], *curve.spacing, UNIFORM_BASIS[k])
+    px, py = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    gx, gy = np.ascontiguousarray(g[:, 0]), np.ascontiguousarray(g[:, 1])
+    return sweep.projected_error(c, m, n, k, px, py, f, gx, gy, f, gx, gy, 0.0, *frame,
+                                 GRADIENT_FLOOR)  # fmt: skip
+
+
+def test_the_projected_error_is_the_distance_where_the_first_order_one_is_not():
+    curve = circle_curve()
+    angles = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    for distance in (1e-4, 0.02):
+        pts = np.c_[np.cos(angles), np.sin(angles)] * (0.3 + distance)
+        # radial Newton steps on a circle: exact up to the second order of the last step
+        assert projected(curve, pts) == pytest.approx(distance**2, rel=1e-2 * distance / 1e-4)
+    # farther from the circle, f / |grad f| is off by 14 %; one Newton step by 0.4 %
+    pts = np.c_[np.cos(angles), np.sin(angles)] * 0.42
+    f = curve.evaluate(pts)
+    first_order = np.mean((f / np.hypot(*curve.gradient(pts).T)) ** 2)
+    assert first_order == pytest.approx((0.0864 / 0.84) ** 2, rel=1e-9)
+    assert projected(curve, pts) == pytest.approx(0.12**2, rel=0.01)
+    true = geometric_error(curve, pts).G
+    assert abs(projected(curve, pts) - true) < 0.05 * abs(first_order - true)
+
+
+def test_the_projected_error_counts_a_flat_patch_as_far():
+    curve = circle_curve()
+    pts = np.array([[0.6, 0.6], [0.65, 0.62]])
+    coef = curve.coefficients.copy()
+    coef[7:11, 7:11] = 0.0  # f = 0 on an area around the points: no curve there
+    flat = projected(curve, pts, np.ascontiguousarray(coef.ravel()))
+    assert flat >= (0.5 * min(curve.spacing)) ** 2
+
+
+def test_run_based_components_are_those_of_a_flood_fill():
+    rng = np.random.default_rng(11)
+    eight = np.ones((3, 3), dtype=bool)
+    for trial in range(400):
+        ny, nx = rng.integers(1, 25, 2)
+        grid = rng.normal(size=(ny, nx)) + rng.normal(scale=0.7)
+        if trial % 3 == 0:
+            grid = np.round(grid)  # exact zeros belong to f <= 0
+        expected = (ndimage.label(grid > 0, eight)[1], ndimage.label(grid <= 0)[1])
+        got = _components(grid.ravel(), ny, nx, np.empty(ny * nx, np.int64),
+                          np.empty(ny * nx, np.int8))  # fmt: skip
+        assert tuple(int(v) for v in got) == expected
+
+
+def test_a_simple_sample_is_exactly_one_whose_flip_keeps_the_region_counts():
+    rng = np.random.default_rng(5)
+    simple_seen = other_seen = 0
+    for _ in range(3000):
+        ny, nx = rng.integers(3, 9, 2)
+        grid = np.where(rng.random((ny, nx)) < rng.random(), 1.0, -1.0)
+        r, c = rng.integers(1, ny - 1), rng.integers(1, nx - 1)
+        flipped = grid.copy()
+        flipped[r, c] = -flipped[r, c]
+        keeps = sweep.grid_components(grid) == sweep.grid_components(flipped)
+        simple = sweep.is_simple(grid > 0, r, c)
+        assert simple == keeps
+        assert sweep.flips_are_simple(grid, flipped) == keeps
+        simple_seen += simple
+        other_seen += not simple
+    assert simple_seen > 500 and other_seen > 500
+
+
+def test_several_flips_are_judged_in_turn_and_edges_are_left_to_the_count():
+    grid = -np.ones((7, 7))
+    grid[2:5, 2:5] = 1.0
+    grown = grid.copy()
+    grown[2:5, 5] = 1.0  # the square grows by a column: one simple flip after another
+    assert sweep.flips_are_simple(grid, grown)
+    split = grid.copy()
+    split[3, 2:5] = -1.0  # cut in two: the middle flip is not simple
+    assert not sweep.flips_are_simple(grid, split)
+    assert sweep.grid_components(split) != sweep.grid_components(grid)
+    edge = grid.copy()
+    edge[0, 3] = 1.0  # on the edge: not judged here, even though it adds a region
+    assert not sweep.flips_are_simple(grid, edge)
+
+
+def test_the_damping_schedule():
+    start_damping = 1e-4
+    assert _next_exact_damping(1e-4, True, True, start_damping) == pytest.approx(1e-5)
+    assert _next_exact_damping(EXACT_DAMPING_FLOOR, True, True, start_damping) == (
+        EXACT_DAMPING_FLOOR
+    )
+    assert _next_exact_damping(1e-6, True, False, start_damping) == pytest.approx(1e-5)
+    assert _next_exact_damping(1e-4, True, False, start_damping) == start_damping
+    assert _next_exact_damping(1e-6, False, False, start_damping) == pytest.approx(1e-5)
+    assert _next_exact_damping(1e-4, False, False, start_damping) == 0.0  # no more exact steps
+
+
+@pytest.mark.parametrize("order", [3, 4])
+def test_exact_steps_fit_a_smooth_shape_far_better_than_sweeps_alone(order):
+    pts = load_shape("cncv1").points
+    exact = fit(pts, order=order, strategy=GEOMETRIC_STRATEGY).report
+    sweeps = fit(pts, order=order, strategy=SWEEPS_STRATEGY).report
+    assert exact.error.G < 0.5 * sweeps.error.G
+    assert exact.branches.additional == 0 and exact.branches.certified
+    assert len(exact.rounds) < len(sweeps.rounds)
+
+
+def test_a_failed_certificate_undoes_back_to_the_last_certified_state():
+    pts = load_shape("cncv1").points
+    local = Frame.of([pts]).to_normalised(pts)
+    layout = GridLayout.around([local], order=3, size=(17, 17), margin=0.1)
+    coef = fit_distance_field([local], layout)
+    calls = []
+
+    def certify(c):
+        calls.append(c.copy())
+        return len(calls) != 1  # the first certificate fails, whatever it is asked
+
+    result = calibrate(coef, layout, local, GEOMETRIC_STRATEGY, certify=certify)
+    reverted = [r.reverted for r in result.rounds]
+    cycle = GEOMETRIC_STRATEGY.rounds
+    assert reverted[:cycle] == [True] * cycle and not any(reverted[cycle:])
+    # undone to the start (the last certified state), which the snapshots show
+    assert all(np.array_equal(s, coef) for s in result.snapshots[:cycle])
+    # the replayed cycle certified every round it kept (a quiet cycle after
+    # it may leave its certificate to ``fit``)
+    assert len(calls) >= 1 + cycle
+    assert result.rounds[-1].distance_error < result.rounds[0].distance_error
+
+
+def test_quiet_cycles_leave_their_certificate_to_the_fit_which_gives_it():
+    calls = []
+    pts = load_shape("cncv1").points
+    local = Frame.of([pts]).to_normalised(pts)
+    layout = GridLayout.around([local], order=3, size=(17, 17), margin=0.1)
+    coef = fit_distance_field([local], layout)
+    result = calibrate(coef, layout, local, GEOMETRIC_STRATEGY,
+                       certify=lambda c: calls.append(1) or True)  # fmt: skip
+    cycles = len(result.rounds) // GEOMETRIC_STRATEGY.rounds
+    assert len(calls) < cycles  # some cycle changed no probe sample's sign
+    report = fit(pts).report
+    assert report.branches.certified and report.branches.additional == 0
