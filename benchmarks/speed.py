@@ -30,7 +30,7 @@ from abff_vtk.distance import signed_distance_grid
 from abff_vtk.fitting.calibration import calibrate
 from abff_vtk.fitting.dff import field_sampling, fit_distance_field
 from abff_vtk.fitting.layout import GridLayout
-from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, LOCAL_STRATEGY
+from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, LOCAL_STRATEGY, SWEEPS_STRATEGY
 from abff_vtk.points import Frame
 from abff_vtk.shapes import _closed_param
 from abff_vtk.spline import ImplicitBSpline
@@ -46,12 +46,71 @@ def median_time(func, repeats: int) -> float:
     return statistics.median(times)
 
 
+def paired_ratio(func, reference, repeats: int) -> tuple[float, float, float]:
+    """Median of ``time(func) / time(reference)`` over calls made in turn, and both medians.
+
+    Calling the two alternately, pair by pair, keeps slow spells of a shared
+    machine out of the ratio.
+    """
+    func()
+    reference()
+    ratios, ours, theirs = [], [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        reference()
+        t1 = time.perf_counter()
+        func()
+        t2 = time.perf_counter()
+        ratios.append((t2 - t1) / (t1 - t0))
+        ours.append(t2 - t1)
+        theirs.append(t1 - t0)
+    return statistics.median(ratios), statistics.median(ours), statistics.median(theirs)
+
+
 def peak_memory(func) -> float:
     tracemalloc.start()
     func()
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return peak / 2**20
+
+
+def shape_ratio_lines(repeats: int) -> list[str]:
+    """Default ABFF / AF, time and G, on every shape of the suite and the held-out set."""
+    from heldout_shapes import heldout_shapes
+
+    from abff_vtk import shape_suite
+    from abff_vtk.shapes import SHAPE_NAMES
+
+    shapes = {s.name: s.points for s in list(shape_suite(SHAPE_NAMES))[:16]}
+    shapes.update(heldout_shapes(2026, 8))
+    time_ratios, g_ratios, rounds = [], [], []
+    for points in shapes.values():
+        ratio, _, _ = paired_ratio(
+            lambda p=points: fit(p, measure=False),
+            lambda p=points: fit(p, measure=False, method="af"),
+            repeats,
+        )
+        time_ratios.append(ratio)
+        ours = fit(points).report
+        g_ratios.append(ours.error.G / fit(points, method="af").report.error.G)
+        rounds.append(len(ours.rounds))
+    q = lambda v, p: float(np.percentile(v, p))  # noqa: E731
+    faster = sum(r <= 1 for r in time_ratios)
+    return [
+        f"## Default ABFF / AF on all {len(shapes)} shapes (16 paper shapes and 24 held-out ones)",
+        "",
+        f"K = 3, m = n = 17, fit only, {repeats} alternating pairs per shape. ABFF is at "
+        f"least as fast as AF on {faster} of {len(shapes)} shapes.",
+        "",
+        "| | min | quartile | median | quartile | max |",
+        "|---|---:|---:|---:|---:|---:|",
+        "| time / AF | " + " | ".join(f"{q(time_ratios, p):.2f}" for p in (0, 25, 50, 75, 100))
+        + " |",
+        "| G / AF | " + " | ".join(f"{q(g_ratios, p):.4f}" for p in (0, 25, 50, 75, 100)) + " |",
+        "| rounds | " + " | ".join(f"{q(rounds, p):.0f}" for p in (0, 25, 50, 75, 100)) + " |",
+        "",
+    ]
 
 
 def dense_contour(count: int) -> np.ndarray:
@@ -152,7 +211,10 @@ def main(argv=None) -> int:
     # ------------------------------------------------------------------ 300 points
     pts = load_shape("cncv1").points
     cases = {
-        "ABFF default (`geometric`: sweep rounds)": dict(method="abff"),
+        "ABFF default (`geometric`: sweep rounds with exact steps)": dict(method="abff"),
+        "ABFF `sweeps` (sweep rounds without exact steps: the previous default)": dict(
+            method="abff", strategy="sweeps"
+        ),
         "ABFF `fast` (2 cycles of sweep rounds)": dict(method="abff", strategy="fast"),
         "ABFF `local` (point rounds: the default before sweep rounds)": dict(
             method="abff", strategy="local"
@@ -171,7 +233,7 @@ def main(argv=None) -> int:
         g = fit(pts, **kw).report.error.G * 1e6
         rows.append((label, fit_only, end_to_end, mem, g))
         print(f"{label}: {fit_only:.4f} s fit, {end_to_end:.4f} s end to end", file=sys.stderr)
-    af_fit, af_all = rows[4][1], rows[4][2]
+    af_fit, af_all = rows[5][1], rows[5][2]
     lines += [
         "## ABFF against AF and DFF on a 300-point shape (cncv1, K = 3, m = n = 17)",
         "",
@@ -190,6 +252,18 @@ def main(argv=None) -> int:
             f"| {f2 / af_all:.2f} | {mem:.1f} | {g:.4f} |"
         )
     lines.append("")
+    af = dict(method="af", omega2=1e-6)
+    fit_ratio, _, _ = paired_ratio(
+        lambda: fit(pts, measure=False), lambda: fit(pts, measure=False, **af), 10 * repeats
+    )
+    all_ratio, _, _ = paired_ratio(lambda: fit(pts), lambda: fit(pts, **af), 10 * repeats)
+    lines += [
+        f"Default ABFF / AF timed in alternating pairs ({10 * repeats} pairs, median of the "
+        f"pair ratios): **{fit_ratio:.2f}** fit only, **{all_ratio:.2f}** end to end.",
+        "",
+    ]
+    print(f"paired default/AF: fit {fit_ratio:.3f}, end to end {all_ratio:.3f}", file=sys.stderr)
+    lines += shape_ratio_lines(repeats)
     detail = fit(pts)
     lines += [
         "Stages of the default ABFF fit above (seconds, one run): "
@@ -209,7 +283,7 @@ def main(argv=None) -> int:
             "| strategy | end to end (s) | calibration (s) | G evaluation (s) | rounds | G |",
             "|---|---:|---:|---:|---:|---:|",
         ]
-        for name in ("geometric", "fast", "paper"):
+        for name in ("geometric", "sweeps", "fast", "paper"):
             total = median_time(lambda name=name: fit(dense, size=65, strategy=name), 3)
             result = fit(dense, size=65, strategy=name)
             lines.append(
@@ -224,7 +298,7 @@ def main(argv=None) -> int:
     # ------------------------------------------------------------------ scaling in N
     counts = [100, 1000, 10000] if args.quick else [100, 1000, 10000, 100000]
     grids = [9, 17, 33] if args.quick else [9, 17, 33, 65]
-    for strategy in (GEOMETRIC_STRATEGY, PAPER_STRATEGY, LOCAL_STRATEGY):
+    for strategy in (GEOMETRIC_STRATEGY, SWEEPS_STRATEGY, PAPER_STRATEGY, LOCAL_STRATEGY):
         # the point rounds of `local` cost about 0.3 s per 10^4 points: stop at 10^4
         slow = strategy is LOCAL_STRATEGY
         table_n = {}

@@ -54,6 +54,8 @@ LINE_SEARCH = 6
 GUARD_PASSES = 8
 #: Active-set passes of the exact model solve at most.
 ACTIVE_SET_PASSES = 6
+#: Coefficients an exact solve holds at most (each costs one more substitution).
+MAX_HOLDS = 64
 #: Newton steps of the projection onto ``f = 0`` in :func:`projected_error` at most.
 PROJECTION_STEPS = 1
 #: An exact step is tried only if the objective falls by at least this share of
@@ -438,15 +440,17 @@ def _gauss_seidel(start, ref_sign, m, n, order, normal, rhs, damping, modify, ac
 
 
 @njit(cache=True)
-def _envelope_solve(ptr, cols, vals, damping, free, rhs_c, x):
-    """Solve ``(A + damping I) x = rhs_c`` on the ``free`` rows by envelope Cholesky.
+def _envelope_factor(ptr, cols, vals, damping, free):
+    """Cholesky factor of ``A + damping I`` on the ``free`` rows, in its envelope.
 
     ``A`` is the CSR ``(ptr, cols, vals)`` of :func:`_active_couplings` (columns
-    ascending, compact numbering); rows that are not free keep ``x`` and enter
-    the right-hand side with their value.  The compact numbering follows the
+    ascending, compact numbering).  The compact numbering follows the
     coefficient grid row by row, so the envelope of a row reaches back at most
     ``2K - 2`` grid rows of active coefficients: the factor costs about
-    ``count * band^2``, never ``count^3``.
+    ``count * band^2``, never ``count^3``.  Returns ``(where, order, first,
+    start, env)``: the position of each compact row among the free ones (-1:
+    not free) and back, and row ``i`` of the factor, columns ``first[i]`` to
+    ``i``, at ``env[start[i]:start[i + 1]]``.
     """
     count = free.shape[0]
     where = np.full(count, -1, dtype=np.int64)
@@ -457,33 +461,23 @@ def _envelope_solve(ptr, cols, vals, damping, free, rhs_c, x):
             where[q] = size
             order[size] = q
             size += 1
-    if size == 0:
-        return
     first = np.empty(size, dtype=np.int64)
-    start = np.empty(size + 1, dtype=np.int64)
-    b = np.empty(size)
-    start[0] = 0
+    start = np.zeros(size + 1, dtype=np.int64)
     for i in range(size):
         q = order[i]
         lo = i
-        acc = rhs_c[q]
         for e in range(ptr[q], ptr[q + 1]):
-            c = cols[e]
-            wc = where[c]
-            if wc >= 0:
-                if wc < lo:
-                    lo = wc
-            else:
-                acc -= vals[e] * x[c]
+            wc = where[cols[e]]
+            if 0 <= wc < lo:
+                lo = wc
         first[i] = lo
         start[i + 1] = start[i] + i - lo + 1
-        b[i] = acc
     env = np.zeros(start[size])
     for i in range(size):
         q = order[i]
         for e in range(ptr[q], ptr[q + 1]):
             wc = where[cols[e]]
-            if wc >= 0 and wc <= i:
+            if 0 <= wc <= i:
                 env[start[i] + wc - first[i]] += vals[e]
         env[start[i] + i - first[i]] += damping
     # row-oriented Cholesky inside the envelope
@@ -501,6 +495,13 @@ def _envelope_solve(ptr, cols, vals, damping, free, rhs_c, x):
         for k in range(fi, i):
             acc -= env[si + k] * env[si + k]
         env[si + i] = np.sqrt(max(acc, 1e-300))
+    return where, order[:size], first, start, env
+
+
+@njit(cache=True)
+def _envelope_substitute(first, start, env, b):
+    """Solve ``L L^T x = b`` in place with the factor of :func:`_envelope_factor`."""
+    size = first.shape[0]
     for i in range(size):  # L y = b
         fi = first[i]
         si = start[i] - fi
@@ -514,6 +515,25 @@ def _envelope_solve(ptr, cols, vals, damping, free, rhs_c, x):
         v = b[i]
         for k in range(first[i], i):
             b[k] -= env[si + k] * v
+
+
+@njit(cache=True)
+def _envelope_solve(ptr, cols, vals, damping, free, rhs_c, x):
+    """Solve ``(A + damping I) x = rhs_c`` on the ``free`` rows (others keep ``x``).
+
+    The rows that are not free enter the right-hand side with their value.
+    """
+    where, order, first, start, env = _envelope_factor(ptr, cols, vals, damping, free)
+    size = first.shape[0]
+    b = np.empty(size)
+    for i in range(size):
+        q = order[i]
+        acc = rhs_c[q]
+        for e in range(ptr[q], ptr[q + 1]):
+            if where[cols[e]] < 0:
+                acc -= vals[e] * x[cols[e]]
+        b[i] = acc
+    _envelope_substitute(first, start, env, b)
     for i in range(size):
         x[order[i]] = b[i]
 
@@ -522,37 +542,87 @@ def _envelope_solve(ptr, cols, vals, damping, free, rhs_c, x):
 def _exact_start(start, ref_sign, m, n, order, normal, rhs, damping, active, count, held, delta):
     """The damped model's minimiser with the coefficients that would change sign held.
 
-    Solves ``(J^T J + damping) delta = -J^T r`` (:func:`_envelope_solve`) on the
-    active coefficients not ``held``; a coefficient whose solution takes the
-    opposite of its reference sign is held at its value and the rest solved
-    again, at most ``ACTIVE_SET_PASSES`` times.  ``delta`` (full numbering)
-    gets the result; the projected Gauss–Seidel sweeps that follow apply the
-    round's decision ("modify" sets such a coefficient to zero) and release
-    a hold that should not be one.  Returns the number of solves.
+    Solves ``(J^T J + damping) delta = -J^T r`` on the active coefficients not
+    ``held``; a coefficient whose solution takes the opposite of its reference
+    sign is held at its value and the rest solved again, at most
+    ``ACTIVE_SET_PASSES`` times.  One factor serves the passes while few are
+    held: holding the set ``H`` is solving ``A x = b + E_H y`` with ``y``
+    chosen so that ``x_H = 0``, a ``|H| x |H|`` system on the columns
+    ``A^{-1} E_H``; past ``MAX_HOLDS`` the held ones leave the factor.
+    ``delta`` (full numbering) gets the result; the projected Gauss–Seidel
+    sweeps that follow apply the round's decision ("modify" sets such a
+    coefficient to zero) and release a hold that should not be one.  Returns
+    the number of passes.
     """
     ptr, cols, vals = _active_couplings(normal, active, count, m, n, order)
     free = np.empty(count, dtype=np.bool_)
-    x = np.zeros(count)
-    rhs_c = np.empty(count)
     for q in range(count):
-        j = active[q]
-        free[q] = not held[j]
-        rhs_c[q] = -rhs[j]
+        free[q] = not held[active[q]]
     passes = 0
-    for _ in range(ACTIVE_SET_PASSES):
+    x = np.zeros(0)
+    rows = np.zeros(0, dtype=np.int64)
+    while passes < ACTIVE_SET_PASSES:
+        where, rows, first, offsets, env = _envelope_factor(ptr, cols, vals, damping, free)
+        size = first.shape[0]
+        base = np.empty(size)
+        for i in range(size):
+            base[i] = -rhs[active[rows[i]]]
+        _envelope_substitute(first, offsets, env, base)
+        x = base.copy()
         passes += 1
-        _envelope_solve(ptr, cols, vals, damping, free, rhs_c, x)
-        bound = False
-        for q in range(count):
-            j = active[q]
-            if free[q] and (start[j] + x[q]) * ref_sign[j] < 0.0:
-                free[q] = False
-                x[q] = 0.0
-                bound = True
-        if not bound:
+        columns = np.empty((MAX_HOLDS, size))  # A^{-1} e_h for the held rows h
+        hold = np.empty(MAX_HOLDS, dtype=np.int64)
+        is_held = np.zeros(size, dtype=np.bool_)
+        k = 0
+        refactor = False
+        while True:
+            fresh = 0
+            for i in range(size):
+                j = active[rows[i]]
+                if not is_held[i] and (start[j] + x[i]) * ref_sign[j] < 0.0:
+                    fresh += 1
+                    if k + fresh > MAX_HOLDS:
+                        refactor = True
+                    else:
+                        hold[k + fresh - 1] = i
+            if fresh == 0 or passes >= ACTIVE_SET_PASSES:
+                break
+            if refactor:
+                # too many to hold with one factor: they leave it
+                for i in range(size):
+                    j = active[rows[i]]
+                    if is_held[i] or (start[j] + x[i]) * ref_sign[j] < 0.0:
+                        free[rows[i]] = False
+                break
+            for a in range(k, k + fresh):
+                i = hold[a]
+                is_held[i] = True
+                columns[a, :] = 0.0
+                columns[a, i] = 1.0
+                _envelope_substitute(first, offsets, env, columns[a])
+            k += fresh
+            passes += 1
+            # y from (E^T A^{-1} E) y = -E^T A^{-1} b, then x = A^{-1} b + A^{-1} E y
+            capacitance = np.empty((k, k))
+            target = np.empty(k)
+            for a in range(k):
+                target[a] = -base[hold[a]]
+                for b in range(k):
+                    capacitance[a, b] = columns[b, hold[a]]
+            y = np.linalg.solve(capacitance, target)
+            for i in range(size):
+                acc = base[i]
+                for b in range(k):
+                    acc += columns[b, i] * y[b]
+                x[i] = acc
+            for a in range(k):
+                x[hold[a]] = 0.0  # exactly, not up to rounding
+        if not refactor:
             break
     for q in range(count):
-        delta[active[q]] = x[q]
+        delta[active[q]] = 0.0
+    for i in range(rows.shape[0]):
+        delta[active[rows[i]]] = x[i]
     return passes
 
 
