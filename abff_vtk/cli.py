@@ -37,7 +37,9 @@ def _add_fit_options(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     group.add_argument("--max-size", type=int, default=65, help="with --size auto: largest m or n")
     group.add_argument(
-        "--strategy", default=None, help="ABFF strategy: geometric (default), fast, local or paper"
+        "--strategy",
+        default=None,
+        help="ABFF strategy: geometric (default), sweeps, fast, local or paper",
     )
     group.add_argument("--omega1", type=float, default=1e-4, help="AF normal-term weight")
     group.add_argument("--omega2", type=float, default=1e-6, help="AF thin-plate weight")

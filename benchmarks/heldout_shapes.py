@@ -69,6 +69,7 @@ def heldout_shapes(seed: int, count: int, points: int = 300) -> dict[str, np.nda
 METHODS = {
     "AF (w2 = 1e-6)": dict(method="af", omega2=1e-6),
     "ABFF default (`geometric`)": dict(method="abff"),
+    "ABFF `sweeps` (previous default)": dict(method="abff", strategy="sweeps"),
     "ABFF `fast`": dict(method="abff", strategy="fast"),
     "ABFF `local`": dict(method="abff", strategy="local"),
     "ABFF `paper`": dict(method="abff", strategy="paper"),

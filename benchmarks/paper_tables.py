@@ -47,7 +47,7 @@ import numpy as np
 
 import abff_vtk
 from abff_vtk import GEOMETRIC_STRATEGY, PAPER_STRATEGY, Strategy, shape_suite
-from abff_vtk.fitting.strategy import LOCAL_STRATEGY
+from abff_vtk.fitting.strategy import LOCAL_STRATEGY, SWEEPS_STRATEGY
 from abff_vtk.shapes import EXTRA_SHAPES, PAPER_SHAPES
 
 UNIT = 1e-6  # the paper's tables are in units of 1e-6
@@ -547,6 +547,7 @@ def plot_table1(variants, abff, path: Path) -> None:
 # --------------------------------------------------------------------------
 T3_COLUMNS = [(f"AF {fmt_w2(w)}", "af", dict(w2=w)) for w in T3_W2] + [
     ("ABFF default", "abff", dict(strategy=GEOMETRIC_STRATEGY)),
+    ("ABFF sweeps", "abff", dict(strategy=SWEEPS_STRATEGY)),
     ("ABFF local", "abff", dict(strategy=LOCAL_STRATEGY)),
     ("ABFF paper", "abff", dict(strategy=PAPER_STRATEGY)),
     ("DFF", "dff", {}),
@@ -560,9 +561,11 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
         "Table 1 shows both readings). G = mean squared distance of the raw points to the curve, "
         "units 1e-6. `*`: the fit has additional branches (`?`: branch count not certified). "
         "GAG-geo: geometric mean over the shapes (the paper's GAG); mean-ari: arithmetic mean. "
-        "ABFF default = `GEOMETRIC_STRATEGY` (sweep rounds on geometric residuals, guarded, "
-        "cycles until they stop paying); ABFF local = `LOCAL_STRATEGY` (the paper's hybrid "
-        "cycle of point rounds on geometric residuals, the default before sweep rounds); "
+        "ABFF default = `GEOMETRIC_STRATEGY` (sweep rounds on geometric residuals with exact "
+        "Levenberg–Marquardt steps, guarded, cycles until they stop paying); ABFF sweeps = "
+        "`SWEEPS_STRATEGY` (the same without exact steps: the default of the second session); "
+        "ABFF local = `LOCAL_STRATEGY` (the paper's hybrid "
+        "cycle of point rounds on geometric residuals, the first session's default); "
         "ABFF paper = the paper's 6-round hybrid exactly.\n"
     )
     summary = {}
@@ -608,7 +611,7 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
         af6 = means["AF 1e-6"]
         af6n_m = (gmean([f.G for f in af6n.values()]), amean([f.G for f in af6n.values()]))
         lines = []
-        for lab in ("ABFF default", "ABFF local", "ABFF paper"):
+        for lab in ("ABFF default", "ABFF sweeps", "ABFF local", "ABFF paper"):
             g, a = means[lab]
             lines.append(
                 [
@@ -660,7 +663,7 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
         wins = sum(cols["ABFF default"][n].G < cols["AF 1e-6"][n].G for n in PAPER_SHAPES)
         paper_wins = sum(pap[n][3] < pap[n][1] for n in PAPER_SHAPES)
         af6G = {n: cols["AF 1e-6"][n].G for n in PAPER_SHAPES}
-        for lab in ("ABFF default", "ABFF local", "ABFF paper"):
+        for lab in ("ABFF default", "ABFF sweeps", "ABFF local", "ABFF paper"):
             G = {n: cols[lab][n].G for n in PAPER_SHAPES}
             g, a = means[lab]
             w = sum(G[n] < af6G[n] for n in PAPER_SHAPES)
@@ -695,7 +698,7 @@ def table3(fits: FitCache, outdir: Path, orders) -> dict:
             if means["DFF"][0] < 0.1 * pgeo[4]
             else f"- K = {K}: DFF GAG-geo {fmt(means['DFF'][0])} vs the paper's {fmt(pgeo[4])}.\n"
         )
-        for lab in ("ABFF default", "ABFF local", "ABFF paper", "DFF"):
+        for lab in ("ABFF default", "ABFF sweeps", "ABFF local", "ABFF paper", "DFF"):
             bad = [n for n in PAPER_SHAPES + EXTRA_SHAPES if cols[lab][n].additional]
             if bad:
                 why = []

@@ -46,6 +46,19 @@ def median_time(func, repeats: int) -> float:
     return statistics.median(times)
 
 
+def round_robin(funcs: dict, repeats: int) -> dict[str, float]:
+    """Median time of each function, calling them in turn ``repeats`` times after a warm-up."""
+    times = {label: [] for label in funcs}
+    for func in funcs.values():
+        func()
+    for _ in range(repeats):
+        for label, func in funcs.items():
+            t0 = time.perf_counter()
+            func()
+            times[label].append(time.perf_counter() - t0)
+    return {label: statistics.median(v) for label, v in times.items()}
+
+
 def paired_ratio(func, reference, repeats: int) -> tuple[float, float, float]:
     """Median of ``time(func) / time(reference)`` over calls made in turn, and both medians.
 
@@ -223,16 +236,20 @@ def main(argv=None) -> int:
         "AF (w2 = 1e-6)": dict(method="af", omega2=1e-6),
         "DFF": dict(method="dff"),
     }
+    # round robin over the cases, so that a slow spell of the machine hits them all
+    fit_times = round_robin(
+        {label: (lambda kw=kw: fit(pts, measure=False, **kw)) for label, kw in cases.items()},
+        3 * repeats,
+    )
+    all_times = round_robin(
+        {label: (lambda kw=kw: fit(pts, **kw)) for label, kw in cases.items()}, 3 * repeats
+    )
     rows = []
     for label, kw in cases.items():
-        slow = kw.get("strategy") == "local"
-        reps = max(5, repeats // 2) if slow else 3 * repeats
-        fit_only = median_time(lambda kw=kw: fit(pts, measure=False, **kw), reps)
-        end_to_end = median_time(lambda kw=kw: fit(pts, **kw), reps)
         mem = peak_memory(lambda kw=kw: fit(pts, **kw))
         g = fit(pts, **kw).report.error.G * 1e6
-        rows.append((label, fit_only, end_to_end, mem, g))
-        print(f"{label}: {fit_only:.4f} s fit, {end_to_end:.4f} s end to end", file=sys.stderr)
+        rows.append((label, fit_times[label], all_times[label], mem, g))
+        print(f"{label}: {rows[-1][1]:.4f} s fit, {rows[-1][2]:.4f} s end to end", file=sys.stderr)
     af_fit, af_all = rows[5][1], rows[5][2]
     lines += [
         "## ABFF against AF and DFF on a 300-point shape (cncv1, K = 3, m = n = 17)",
@@ -249,7 +266,7 @@ def main(argv=None) -> int:
     for label, f1, f2, mem, g in rows:
         lines.append(
             f"| {label} | {1e3 * f1:.2f} | {f1 / af_fit:.2f} | {1e3 * f2:.2f} "
-            f"| {f2 / af_all:.2f} | {mem:.1f} | {g:.4f} |"
+            f"| {f2 / af_all:.2f} | {mem:.1f} | {g:.3g} |"
         )
     lines.append("")
     af = dict(method="af", omega2=1e-6)

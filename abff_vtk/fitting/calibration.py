@@ -233,9 +233,11 @@ def calibrate(
         ``track(coefficients) -> G`` evaluated after every round, recorded as
         :attr:`RoundReport.geometric_error` (costly; for studies).
     certify : callable, optional
-        ``certify(coefficients) -> bool`` run after every cycle (for example a
-        certified branch count); a cycle that fails it is undone and the
-        calibration stops with ``stop_reason="topology"``.
+        ``certify(coefficients) -> bool`` run after every cycle in which some
+        probe sample changed sign (for example a certified branch count); a
+        failure undoes the rounds since the last state that passed and replays
+        them with every round certified.  The result is certified only if
+        :attr:`CalibrationResult.certified` says so (else the caller checks it).
     locate : callable, optional
         ``locate(good, bad) -> mask or None``: for coefficients ``bad`` that
         failed ``certify`` after ``good`` passed, the (flattened) coefficients
@@ -245,16 +247,22 @@ def calibrate(
     Returns
     -------
     CalibrationResult
-        Final coefficients (the round with the smallest first-order error),
-        per-round reports, per-round coefficient snapshots and why it stopped.
+        Final coefficients (the kept round with the smallest projected distance
+        error, :attr:`RoundReport.distance_error`), per-round reports, per-round
+        coefficient snapshots and why it stopped.
 
     Notes
     -----
     After every round a sampled probe compares the connected sign regions of
     ``f`` with those at the start; a round that changed them is undone
     (reported with ``reverted=True``), and a whole cycle of undone rounds
-    stops the calibration (``stop_reason="topology"``).  With ``certify``, a
-    cycle that fails it is undone and replayed with every round certified; a
+    stops the calibration (``stop_reason="topology"``).  The probe's regions
+    are counted by runs, and a step whose changed samples are each *simple*
+    (Rosenfeld: flipping it keeps the regions) is judged without counting.
+    With ``certify``, a cycle in which no probe sample changed sign is not
+    certified on its own: the next check (or the caller) covers it.  A check
+    that fails undoes the rounds since the last certified state (the start of
+    the failing cycle when that still passes) and replays them certified; a
     round that fails is cut back to its steps before the first that broke the
     topology, whose coefficients are frozen for the rest of the calibration,
     and run again (at most ``MAX_FREEZES`` times, then undone).  With
@@ -265,7 +273,12 @@ def calibrate(
     step on the probe's own grid (and reports the regions it leaves, so the
     probe is not run again); when a sweep round or a cycle of them fails
     ``certify``, ``locate`` names the coefficients under the new component,
-    which are frozen before the round or cycle runs again.
+    which are frozen before the round or cycle runs again.  With
+    ``strategy.exact_steps`` sweep rounds try exact model steps first
+    (:mod:`abff_vtk.fitting.sweep`), with a damping that falls after a whole
+    step and rises after a cut-back one (:func:`_next_exact_damping`); a cycle
+    of exact steps that lowers neither error by ``EXACT_STOP_RATIO`` ends the
+    calibration (``stop_reason="converged"``).
     """
     m, n = layout.size
     k = layout.order

@@ -25,9 +25,32 @@ round whose result, after all that, is no better than its start is undone.
 
 The over-relaxed Gauss–Seidel sweeps stop early (``tolerance``, at most
 ``max_sweeps``): the model is nearly singular along the curve, and a cut-off
-solve is a well-damped step; the exact solution of the model (conjugate
-gradients were tried) takes large steps in those directions that the line
-search and the guard then refuse, and fits worse.
+solve is a well-damped step.  It converges slowly, though: on a smooth shape
+each round gains a few per cent.
+
+*Exact steps* (``exact_damping > 0``; the default strategy) go for the
+model's minimiser instead, a Levenberg–Marquardt step:
+
+* **Solve.**  ``(J^T J + lambda) delta = -J^T r`` on the active coefficients by
+  Cholesky in the envelope of the banded matrix (:func:`_envelope_factor`),
+  never a dense ``(m n)^2`` one; a coefficient that would change sign is held
+  and the rest solved again (:func:`_exact_start`); the Gauss–Seidel sweeps
+  then start from that solution and apply the round's decision.
+* **Trust.**  The step is tried only if the first-order objective falls by at
+  least ``MIN_AGREEMENT`` of what the model predicts.  Where the model is no
+  guide (sharp corners: large residuals, strong nonlinearity), this round
+  sweeps from zero instead, and the calibration raises ``lambda``.
+* **Judge by distance.**  Its line search and its acceptance use
+  :func:`projected_error`, the distance along Newton steps to ``f = 0``: an
+  exact step can make ``|grad f|`` steep at the points and flat at the curve,
+  which lowers ``f / |grad f|`` but not the distance.
+
+The calibration lowers ``lambda`` tenfold after a whole exact step (down to
+``1e-8``), raises it after a cut-back one, and ends exact steps when one
+fails at the strategy's damping
+(:func:`abff_vtk.fitting.calibration.calibrate`).  On smooth shapes a few
+exact rounds reach what the sweeps reach in sixty, and go further; on sharp
+ones the trust test sends the rounds back to sweeps, which fit them better.
 
 Coefficients are flattened as ``j = s * n + t`` (``s`` the y index), as in the
 engine.  Everything here is numba-compiled and works on plain arrays; the
