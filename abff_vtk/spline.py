@@ -31,6 +31,12 @@ def _readonly(array: np.ndarray) -> np.ndarray:
     return array
 
 
+def _readonly_view(array: np.ndarray) -> np.ndarray:
+    view = array.view()
+    view.setflags(write=False)
+    return view
+
+
 def _uniform_spacing(knots: np.ndarray, name: str) -> float:
     steps = np.diff(knots)
     spacing = (knots[-1] - knots[0]) / (knots.size - 1)
@@ -115,8 +121,15 @@ class ImplicitBSpline:
 
     @classmethod
     def _unchecked(cls, order: int, knots_x, knots_y, coefficients, spacing) -> ImplicitBSpline:
-        """A curve from trusted parts, without validation or copies (internal, transient use)."""
+        """A curve from trusted parts, without validation or copies (internal, transient use).
+
+        The arrays are given as read-only views, like those of a checked curve, so
+        that compiled kernels see one array type (and compile once).
+        """
         curve = object.__new__(cls)
+        knots_x, knots_y, coefficients = (
+            _readonly_view(np.asarray(a, dtype=float)) for a in (knots_x, knots_y, coefficients)
+        )
         for name, value in (
             ("order", order), ("knots_x", knots_x), ("knots_y", knots_y),
             ("coefficients", coefficients), ("metadata", {}), ("_spacing", spacing),

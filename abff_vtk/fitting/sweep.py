@@ -562,6 +562,31 @@ def _envelope_solve(ptr, cols, vals, damping, free, rhs_c, x):
 
 
 @njit(cache=True)
+def _small_spd_solve(mat, rhs):
+    """``mat^{-1} rhs`` for a small symmetric positive definite ``mat`` (Cholesky, in place)."""
+    k = rhs.shape[0]
+    for i in range(k):
+        for j in range(i + 1):
+            acc = mat[i, j]
+            for p in range(j):
+                acc -= mat[i, p] * mat[j, p]
+            if i == j:
+                mat[i, i] = np.sqrt(max(acc, 1e-300))
+            else:
+                mat[i, j] = acc / mat[j, j]
+    y = rhs.copy()
+    for i in range(k):
+        for p in range(i):
+            y[i] -= mat[i, p] * y[p]
+        y[i] /= mat[i, i]
+    for i in range(k - 1, -1, -1):
+        for p in range(i + 1, k):
+            y[i] -= mat[p, i] * y[p]
+        y[i] /= mat[i, i]
+    return y
+
+
+@njit(cache=True)
 def _exact_start(start, ref_sign, m, n, order, normal, rhs, damping, active, count, held, delta):
     """The damped model's minimiser with the coefficients that would change sign held.
 
@@ -570,7 +595,7 @@ def _exact_start(start, ref_sign, m, n, order, normal, rhs, damping, active, cou
     sign is held at its value and the rest solved again, at most
     ``ACTIVE_SET_PASSES`` times.  One factor serves the passes while few are
     held: holding the set ``H`` is solving ``A x = b + E_H y`` with ``y``
-    chosen so that ``x_H = 0``, a ``|H| x |H|`` system on the columns
+    chosen so that ``x_H = 0``, a ``|H| x |H|`` positive definite system on the columns
     ``A^{-1} E_H``; past ``MAX_HOLDS`` the held ones leave the factor.
     ``delta`` (full numbering) gets the result; the projected Gauss–Seidel
     sweeps that follow apply the round's decision ("modify" sets such a
@@ -632,7 +657,7 @@ def _exact_start(start, ref_sign, m, n, order, normal, rhs, damping, active, cou
                 target[a] = -base[hold[a]]
                 for b in range(k):
                     capacitance[a, b] = columns[b, hold[a]]
-            y = np.linalg.solve(capacitance, target)
+            y = _small_spd_solve(capacitance, target)
             for i in range(size):
                 acc = base[i]
                 for b in range(k):
