@@ -14,7 +14,6 @@ from abff_vtk.fitting.calibration import (
     EXACT_DAMPING_FLOOR,
     GRADIENT_FLOOR,
     _next_exact_damping,
-    _PointTable,
     calibrate,
 )
 from abff_vtk.fitting.dff import fit_distance_field
@@ -24,21 +23,11 @@ from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, SWEEPS_STRATEGY
 from abff_vtk.points import Frame
 from abff_vtk.shapes import load_shape
 
-from .test_sweep import dense_from_banded, start
+from .test_sweep import damped_model, dense_from_banded
 
 
 def model(name="cncv1", order=3, size=17):
-    coef, layout, pts = start(name, order, size)
-    m, n = layout.size
-    table = _PointTable(pts, layout)
-    f, gx, gy = table.jet(coef, m, n, order)
-    w = 2 * order - 1
-    normal = np.zeros((m * n, w * w))
-    rhs = np.zeros(m * n)
-    sweep._normal_equations(n, order, table.fy0, table.fx0, table.by, table.bx, table.dby,
-                            table.dbx, f, gx, gy, True, GRADIENT_FLOOR, normal, rhs)  # fmt: skip
-    active = np.flatnonzero(normal[:, (order - 1) * w + order - 1] > 0).astype(np.int64)
-    return coef, layout, normal, rhs, active
+    return damped_model(name, order, size)
 
 
 @pytest.mark.parametrize("order", [3, 4])

@@ -76,19 +76,25 @@ def test_banded_normal_equations_are_those_of_the_jacobian(order, geometric):
     np.testing.assert_array_equal(dense, dense.T)  # symmetric by construction
 
 
-def test_gauss_seidel_solves_the_unconstrained_damped_model():
-    coef, layout, pts = start("crown1", 3)
+def damped_model(name: str, order: int, size: int = 9):
+    """The DFF start of a shape and the banded Gauss–Newton model there."""
+    coef, layout, pts = start(name, order, size)
     m, n = layout.size
-    k = layout.order
     table = _PointTable(pts, layout)
-    f, gx, gy = table.jet(coef, m, n, k)
-    w = 2 * k - 1
+    f, gx, gy = table.jet(coef, m, n, order)
+    w = 2 * order - 1
     normal = np.zeros((m * n, w * w))
     rhs = np.zeros(m * n)
-    sweep._normal_equations(n, k, table.fy0, table.fx0, table.by, table.bx, table.dby,
+    sweep._normal_equations(n, order, table.fy0, table.fx0, table.by, table.bx, table.dby,
                             table.dbx, f, gx, gy, True, GRADIENT_FLOOR, normal, rhs)  # fmt: skip
-    centre = (k - 1) * w + k - 1
-    active = np.flatnonzero(normal[:, centre] > 0)
+    active = np.flatnonzero(normal[:, (order - 1) * w + order - 1] > 0).astype(np.int64)
+    return coef, layout, normal, rhs, active
+
+
+def test_gauss_seidel_solves_the_unconstrained_damped_model():
+    coef, layout, normal, rhs, active = damped_model("crown1", 3)
+    m, n = layout.size
+    k = layout.order
     damping = 1e-3
     delta = np.zeros(m * n)
     held = np.zeros(m * n, dtype=bool)
