@@ -56,9 +56,13 @@ class RoundReport:
 
     ``first_order_error`` is the mean of ``(f / |grad f|)^2`` over the raw
     points (normalised frame), a cheap stand-in for the geometric error that is
-    exact to first order; ``geometric_error`` is the true ``G`` when the fit was
-    asked to track it, else ``None``.  ``reverted`` says the round was undone
-    because it changed the topology of the zero set.
+    exact to first order; ``distance_error`` the mean squared distance along
+    a Newton step on ``grad f`` to ``f = 0`` (normalised frame,
+    :func:`abff_vtk.fitting.sweep.projected_error`), closer to ``G`` where the
+    gradient varies, and what picks the result; ``geometric_error`` is the
+    true ``G`` when the fit was asked to track it, else ``None``.
+    ``reverted`` says the round was undone because it changed the topology of
+    the zero set.
     """
 
     index: int
