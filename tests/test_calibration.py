@@ -342,6 +342,7 @@ def test_strategy_is_a_value_object():
         dict(selection=("1O",), cycles=0),
         dict(selection=("1O",), damping=-1.0),
         dict(selection=("1O",), stop_ratio=0.5),
+        dict(selection=("SWEEP",), exact_steps=True, exact_stop_ratio=0.9),
     ],
 )
 def test_bad_strategies_raise_input_error(kwargs):

@@ -221,3 +221,12 @@ def test_quiet_cycles_leave_their_certificate_to_the_fit_which_gives_it():
     assert len(calls) < cycles  # some cycle changed no probe sample's sign
     report = fit(pts).report
     assert report.branches.certified and report.branches.additional == 0
+
+
+def test_a_lower_exact_stop_ratio_buys_precision_with_rounds():
+    pts = load_shape("cncv1").points
+    default = fit(pts).report
+    patient = fit(pts, strategy=GEOMETRIC_STRATEGY.with_(exact_stop_ratio=1.002)).report
+    assert len(patient.rounds) > len(default.rounds)
+    assert patient.error.G < default.error.G
+    assert patient.branches.additional == 0

@@ -46,8 +46,6 @@ SWEEP_RELAXATION = 1.5
 #: above the floor; an exact step that fails at the strategy's damping ends them.
 EXACT_DAMPING_FACTOR = 0.1
 EXACT_DAMPING_FLOOR = 1e-8
-#: A cycle of exact steps that lowers neither error by this factor is at an optimum.
-EXACT_STOP_RATIO = 1.05
 
 
 @dataclass(frozen=True)
@@ -281,7 +279,7 @@ def calibrate(
     ``strategy.exact_steps`` sweep rounds try exact model steps first
     (:mod:`abff_vtk.fitting.sweep`), with a damping that falls after a whole
     step and rises after a cut-back one (:func:`_next_exact_damping`); a cycle
-    of exact steps that lowers neither error by ``EXACT_STOP_RATIO`` ends the
+    of exact steps that lowers neither error by ``strategy.exact_stop_ratio`` ends the
     calibration (``stop_reason="converged"``).
     """
     m, n = layout.size
@@ -534,11 +532,11 @@ def calibrate(
             break
         cycle_errors = (rounds[-1].first_order_error, rounds[-1].distance_error)
         if strategy.stop_ratio is not None and cycle < strategy.cycles - 1:
-            # exact rounds solve their models: gaining less than EXACT_STOP_RATIO
+            # exact rounds solve their models: gaining less than exact_stop_ratio
             # in a cycle of them is a (local) optimum, not a slow descent
             ratio = strategy.stop_ratio
             if all_exact[0]:
-                ratio = max(ratio, EXACT_STOP_RATIO)
+                ratio = max(ratio, strategy.exact_stop_ratio)
             if all(
                 now <= 0 or was / max(now, 1e-300) < ratio
                 for was, now in zip(cycle_start_errors, cycle_errors, strict=True)

@@ -71,8 +71,7 @@ class Strategy:
     stop_ratio : float or None
         Stop after a cycle that improved neither the first-order geometric
         error nor the projected distance error by a factor of this (``None``:
-        run all cycles); a cycle of exact steps stops below a factor of
-        ``EXACT_STOP_RATIO`` (:mod:`abff_vtk.fitting.calibration`).
+        run all cycles); a cycle of exact steps stops below ``exact_stop_ratio``.
     damping : float
         Tikhonov damping added to the diagonal of every local normal equation
         (in the normalised frame, where the points' bounding box has size 1).
@@ -82,6 +81,10 @@ class Strategy:
     exact_steps : bool
         Sweep rounds first try the exact minimiser of their damped model
         (Levenberg–Marquardt, see :mod:`abff_vtk.fitting.sweep`); not in the paper.
+    exact_stop_ratio : float
+        The ``stop_ratio`` of a cycle in which every round took its exact step
+        (such a cycle is at an optimum of its models, not in a slow descent):
+        lower it towards 1 for the last digits, at the price of more rounds.
     skip : str
         The paper's skip rule "all selected coefficients were calibrated in the
         current round": ``"attempted"`` or ``"accepted"``.
@@ -111,6 +114,7 @@ class Strategy:
     skip: str = "attempted"
     guard: bool = False
     exact_steps: bool = False
+    exact_stop_ratio: float = 1.05
     name: str = "custom"
 
     def __post_init__(self) -> None:
@@ -146,6 +150,11 @@ class Strategy:
             raise InputError(f"cycles must be at least 1, got {self.cycles!r}")
         if not self.damping >= 0:
             raise InputError(f"damping must be >= 0, got {self.damping!r}")
+        if not self.exact_stop_ratio >= 1.0:
+            raise InputError(
+                "exact_stop_ratio must be >= 1 (an improvement factor), "
+                f"got {self.exact_stop_ratio!r}"
+            )
         if self.stop_ratio is not None and not self.stop_ratio >= 1.0:
             raise InputError(
                 f"stop_ratio must be >= 1 (an improvement factor), got {self.stop_ratio!r}"
