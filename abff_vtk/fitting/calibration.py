@@ -291,7 +291,8 @@ def calibrate(
     rng = np.array([(int(seed) * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
     rounds: list[RoundReport] = []
     snapshots: list[np.ndarray] = []
-    # projected error of ``coef`` when known (else -1), line-search scale, exact step taken
+    # from the last sweep round: projected error of ``coef`` when known (else -1), its
+    # line-search scale, whether it took the exact step, whether it was quiet
     outcome = np.array([-1.0, 0.0, 0.0, 0.0])
 
     frame = (
