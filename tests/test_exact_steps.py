@@ -31,23 +31,26 @@ def model(name="cncv1", order=3, size=17):
 
 
 @pytest.mark.parametrize("order", [3, 4])
-def test_the_envelope_solve_is_the_dense_solve_on_the_free_rows(order):
+def test_the_envelope_factor_solves_the_free_block_of_the_damped_matrix(order):
     coef, layout, normal, rhs, active = model(order=order)
     m, n = layout.size
     ptr, cols, vals = sweep._active_couplings(normal, active, len(active), m, n, order)
     rng = np.random.default_rng(7)
     free = rng.random(len(active)) < 0.8
-    x = np.where(free, 0.0, rng.normal(size=len(active)))  # fixed rows keep their value
-    b = rng.normal(size=len(active))
-    fixed_values = x.copy()
     damping = 1e-6
-    sweep._envelope_solve(ptr, cols, vals, damping, free, b, x)
+    where, rows, first, offsets, env = sweep._envelope_factor(ptr, cols, vals, damping, free)
+    f = np.flatnonzero(free)
+    np.testing.assert_array_equal(rows, f)  # the free rows, in order
+    assert np.all(where[f] == np.arange(f.size)) and np.all(where[~free] == -1)
+    # the envelope is far smaller than the dense triangle
+    assert env.size < 0.5 * f.size * (f.size + 1) / 2
+    b = rng.normal(size=f.size)
+    x = b.copy()
+    sweep._envelope_substitute(first, offsets, env, x)
     a = dense_from_banded(normal, m, n, order)[np.ix_(active, active)]
     a += damping * np.eye(len(active))
-    f, c = np.flatnonzero(free), np.flatnonzero(~free)
-    expected = np.linalg.solve(a[np.ix_(f, f)], b[f] - a[np.ix_(f, c)] @ fixed_values[c])
-    np.testing.assert_allclose(x[f], expected, rtol=0, atol=1e-9 * np.abs(expected).max())
-    np.testing.assert_array_equal(x[c], fixed_values[c])
+    expected = np.linalg.solve(a[np.ix_(f, f)], b)
+    np.testing.assert_allclose(x, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
 
 
 def test_the_exact_start_solves_the_model_and_holds_what_would_change_sign():

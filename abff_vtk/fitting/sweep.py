@@ -541,27 +541,6 @@ def _envelope_substitute(first, start, env, b):
 
 
 @njit(cache=True)
-def _envelope_solve(ptr, cols, vals, damping, free, rhs_c, x):
-    """Solve ``(A + damping I) x = rhs_c`` on the ``free`` rows (others keep ``x``).
-
-    The rows that are not free enter the right-hand side with their value.
-    """
-    where, order, first, start, env = _envelope_factor(ptr, cols, vals, damping, free)
-    size = first.shape[0]
-    b = np.empty(size)
-    for i in range(size):
-        q = order[i]
-        acc = rhs_c[q]
-        for e in range(ptr[q], ptr[q + 1]):
-            if where[cols[e]] < 0:
-                acc -= vals[e] * x[cols[e]]
-        b[i] = acc
-    _envelope_substitute(first, start, env, b)
-    for i in range(size):
-        x[order[i]] = b[i]
-
-
-@njit(cache=True)
 def _small_spd_solve(mat, rhs):
     """``mat^{-1} rhs`` for a small symmetric positive definite ``mat`` (Cholesky, in place)."""
     k = rhs.shape[0]
