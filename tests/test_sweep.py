@@ -31,6 +31,22 @@ def residuals(coef, table, layout, geometric=True):
     return f / np.maximum(np.hypot(gx, gy), GRADIENT_FLOOR)
 
 
+def normal_equations(coef, layout, pts, geometric):
+    """The point table and the banded ``J^T J``, ``J^T r`` and ``sum r^2`` at ``coef``."""
+    m, n = layout.size
+    order = layout.order
+    table = _PointTable(pts, layout)
+    f, gx, gy = table.jet(coef, m, n, order)
+    w = 2 * order - 1
+    normal = np.zeros((m * n, w * w))
+    rhs = np.zeros(m * n)
+    total = sweep._normal_equations(
+        n, order, table.fy0, table.fx0, table.by, table.bx, table.dby, table.dbx,
+        f, gx, gy, geometric, GRADIENT_FLOOR, normal, rhs,
+    )  # fmt: skip
+    return table, normal, rhs, total
+
+
 def dense_from_banded(normal, m, n, order):
     w = 2 * order - 1
     dense = np.zeros((m * n, m * n))
@@ -48,15 +64,7 @@ def dense_from_banded(normal, m, n, order):
 def test_banded_normal_equations_are_those_of_the_jacobian(order, geometric):
     coef, layout, pts = start("cncv1", order)
     m, n = layout.size
-    table = _PointTable(pts, layout)
-    f, gx, gy = table.jet(coef, m, n, order)
-    w = 2 * order - 1
-    normal = np.zeros((m * n, w * w))
-    rhs = np.zeros(m * n)
-    total = sweep._normal_equations(
-        n, order, table.fy0, table.fx0, table.by, table.bx, table.dby, table.dbx,
-        f, gx, gy, geometric, GRADIENT_FLOOR, normal, rhs,
-    )  # fmt: skip
+    table, normal, rhs, total = normal_equations(coef, layout, pts, geometric)
     r = residuals(coef, table, layout, geometric)
     # the Jacobian by central differences (the residual is smooth away from the floor)
     h = 1e-6
@@ -79,14 +87,8 @@ def test_banded_normal_equations_are_those_of_the_jacobian(order, geometric):
 def damped_model(name: str, order: int, size: int = 9):
     """The DFF start of a shape and the banded Gauss–Newton model there."""
     coef, layout, pts = start(name, order, size)
-    m, n = layout.size
-    table = _PointTable(pts, layout)
-    f, gx, gy = table.jet(coef, m, n, order)
+    _, normal, rhs, _ = normal_equations(coef, layout, pts, True)
     w = 2 * order - 1
-    normal = np.zeros((m * n, w * w))
-    rhs = np.zeros(m * n)
-    sweep._normal_equations(n, order, table.fy0, table.fx0, table.by, table.bx, table.dby,
-                            table.dbx, f, gx, gy, True, GRADIENT_FLOOR, normal, rhs)  # fmt: skip
     active = np.flatnonzero(normal[:, (order - 1) * w + order - 1] > 0).astype(np.int64)
     return coef, layout, normal, rhs, active
 
