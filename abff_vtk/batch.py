@@ -36,9 +36,18 @@ Outputs
     ``metadata`` holds the extraction's coordinate description and a
     ``"batch"`` record (item key, options fingerprint, measures), which is how
     ``resume`` recognises a finished item.  ``<name>`` is derived from the
-    input's file name by :func:`sanitize_name` and never leaves ``OUTDIR``.
+    input's file name by :func:`sanitize_name` and never leaves ``OUTDIR``;
+    names are unique per item over the whole plan, ignoring case (see
+    :func:`plan_batch`: ``scan.npy`` slice 1 and ``scan_z0001.png`` get
+    different files).
 ``OUTDIR/results.csv`` and ``OUTDIR/results.jsonl``
     one row per item (:data:`COLUMNS`), in plan order whatever the engine.
+
+Before any work, OUTDIR is checked (a folder, writable, not full:
+:func:`abff_vtk.files.check_output_folder`), locked against a second batch
+(``fcntl.flock`` on :data:`LOCK_NAME`, non-blocking: the second one is refused
+with the pid of the first), and every output that would replace an input (the
+same file, by inode) or something that is not a regular file is refused.
 
 Results are identical to the last bit whatever the engine and the number of
 workers: every fit is deterministic for a given ``seed``, and the files are
@@ -48,6 +57,12 @@ Failures
 --------
 An item that cannot be read, has no contour, is refused (too many points or
 pixels) or whose fit raises is recorded with its error and the batch goes on.
+A volume slice with nothing to contour (nothing above the level: the ends of a
+stack) is ``"skipped"`` with the reason ``"no contour: ..."``, not failed.
+An output that cannot be written (a full disk) stops the batch: the files
+written so far are complete, the results table lists exactly them, and
+:class:`BatchStopped` says so.  Pool workers exit when the calling process
+dies, even by ``kill -9``.
 A worker process that dies (killed, out of memory, a crash in compiled code)
 breaks a process pool: the pool is recreated and every unit that was in flight
 is re-run alone, so that the unit that kills its worker again is identified and
@@ -58,8 +73,11 @@ handled the same way.
 from __future__ import annotations
 
 import argparse
+import asyncio
 import concurrent.futures as cf
 import csv
+import ctypes
+import errno
 import hashlib
 import inspect
 import io
@@ -70,8 +88,10 @@ import os
 import re
 import signal
 import socket
+import stat
 import struct
 import sys
+import threading
 import time
 import unicodedata
 import urllib.parse
@@ -84,8 +104,12 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import atomic_path
-from .errors import AbffError, CurveFormatError, InputError
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not on POSIX: no lock on OUTDIR
+    fcntl = None  # type: ignore[assignment]
+
+from .errors import AbffError, CurveFormatError, ExtractionError, InputError, OutputFileError
 from .extract import (
     IMAGE_SUFFIXES,
     VOLUME_SUFFIXES,
@@ -97,6 +121,13 @@ from .extract import (
     read_image,
     read_volume,
     volume_slice,
+)
+from .files import (
+    atomic_path,
+    check_input_file,
+    check_output_file,
+    check_output_folder,
+    check_outputs,
 )
 from .fitting import METHODS, fit
 from .fitting.api import parse_size
@@ -115,6 +146,10 @@ __all__ = [
     "BatchPlan",
     "ItemResult",
     "BatchSummary",
+    "BatchOptionError",
+    "BatchStopped",
+    "DEFAULT_DASK_TIMEOUT",
+    "LOCK_NAME",
     "sanitize_name",
     "plan_batch",
     "run_batch",
@@ -159,16 +194,51 @@ POINT_SUFFIXES = (".csv", ".txt", ".xy", ".npy")
 
 RESULTS_CSV = "results.csv"
 RESULTS_JSONL = "results.jsonl"
+#: The lock file a running batch holds (``fcntl.flock``) in OUTDIR; removed at the end.
+LOCK_NAME = ".abff-batch.lock"
+#: Seconds to wait for a Dask scheduler to answer, and for its first worker.
+DEFAULT_DASK_TIMEOUT = 10.0
 _STATUSES = ("done", "failed", "skipped")
+_NO_CONTOUR = "no contour"
 _NAME_LIMIT = 80
 _WINDOWS_RESERVED = {"con", "prn", "aux", "nul"} | {
     f"{p}{i}" for p in ("com", "lpt") for i in range(1, 10)
 }
-_TMP_PATTERN = re.compile(r"^\..+\.(json|csv|jsonl)\.[A-Za-z0-9_]+\.tmp$")
+# Temporary files of atomic_path: ".<name>.<random>.tmp" (older) or ".<name>.<random>.tmp.<suffix>"
+_TMP_PATTERN = re.compile(
+    r"^\..+\.(json|csv|jsonl|png|vti|vtp)\.[A-Za-z0-9_]+\.tmp(\.(json|csv|jsonl|png|vti|vtp))?$"
+)
+#: Exit statuses of ``abff-vtk batch`` (those of ``abff-vtk fit``, plus Ctrl-C).
+EXIT_ERROR, EXIT_USAGE, EXIT_STRICT, EXIT_INTERRUPTED = 1, 2, 3, 130
 _DIED = (
     "the worker process died while working on this item (killed, out of memory, or a crash "
     "in compiled code); it was retried alone and died again, so it was left out"
 )
+
+
+class BatchOptionError(InputError):
+    """An option of the batch is invalid (a usage error: ``abff-vtk batch`` exits with 2)."""
+
+
+class BatchStopped(OutputFileError):
+    """The batch stopped part-way because OUTDIR could not be written (full, read-only, gone).
+
+    The files written before the stop are complete, and the results table lists
+    them (when the table itself could still be written; otherwise the table of
+    the previous run is left as it was).  :attr:`summary` is what was done.
+    """
+
+    def __init__(self, message: str, summary: BatchSummary | None = None) -> None:
+        super().__init__(message)
+        self.summary = summary
+
+
+class _Stop(Exception):
+    """Raised inside the run loop when an output cannot be written: stop the batch."""
+
+    def __init__(self, error: OutputFileError) -> None:
+        super().__init__(str(error))
+        self.error = error
 
 
 # ------------------------------------------------------------------ slices
@@ -334,6 +404,8 @@ class BatchPlan:
 
     units: tuple[WorkUnit, ...]
     data: tuple[Any, ...] = ()
+    #: Every input given as a path (files of folders included, unusable ones too).
+    paths: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         return len(self.units)
@@ -344,8 +416,10 @@ class ItemResult:
     """One row of the results table.
 
     ``status`` is ``"done"`` (fitted and written), ``"failed"`` (``error`` says
-    why) or ``"skipped"`` (``resume`` found a valid output; the measures come
-    from that file).  ``time`` is the seconds spent fitting the item in this
+    why) or ``"skipped"``: either ``resume`` found a valid output (the measures
+    come from that file), or a volume slice has nothing to contour (nothing
+    above the level; ``contour`` is None and ``error`` starts with
+    ``"no contour"``).  ``time`` is the seconds spent fitting the item in this
     run; ``output`` the curve's file name in OUTDIR.
     """
 
@@ -439,8 +513,22 @@ class BatchSummary:
 
     @property
     def skipped(self) -> int:
-        """Items whose valid output was kept (``resume``)."""
+        """Items whose valid output was kept (``resume``), and empty slices."""
         return self._count("skipped")
+
+    @property
+    def empty(self) -> int:
+        """Volume slices skipped because they have nothing to contour."""
+        return sum(1 for r in self.rows if r.status == "skipped" and r.contour is None)
+
+    @property
+    def flagged(self) -> tuple[ItemResult, ...]:
+        """Done or kept rows whose curve has additional branches (``--strict`` fails on them)."""
+        return tuple(
+            r
+            for r in self.rows
+            if r.status in ("done", "skipped") and (r.additional_branches or 0) > 0
+        )
 
     @property
     def failures(self) -> tuple[ItemResult, ...]:
@@ -460,12 +548,25 @@ class BatchSummary:
     @property
     def exit_code(self) -> int:
         """0 when everything is done or skipped, 1 when something failed, 130 if interrupted."""
-        return 130 if self.interrupted else (0 if self.failed == 0 else 1)
+        return self.exit_status()
+
+    def exit_status(self, strict: bool = False) -> int:
+        """The command's exit status: 130 interrupted, 1 something failed, 3 with ``strict``
+        when a curve has additional branches, else 0 (as ``abff-vtk fit``)."""
+        if self.interrupted:
+            return EXIT_INTERRUPTED
+        if self.failed:
+            return EXIT_ERROR
+        if strict and self.flagged:
+            return EXIT_STRICT
+        return 0
 
     def __str__(self) -> str:
+        empty = self.empty
         return (
-            f"{self.done} done, {self.failed} failed, {self.skipped} skipped "
-            f"({self.units} picture(s)) in {self.total_time:.2f} s, "
+            f"{self.done} done, {self.failed} failed, {self.skipped} skipped"
+            + (f" ({empty} with no contour)" if empty else "")
+            + f" ({self.units} picture(s)) in {self.total_time:.2f} s, "
             f"{self.throughput:.1f} fits/s on {self.engine}; results in {self.table_csv}"
             + (" [interrupted]" if self.interrupted else "")
         )
@@ -511,6 +612,84 @@ def _stem(path: str) -> str:
         if lower.endswith(suffix) and len(base) > len(suffix):
             return base[: -len(suffix)]
     return base
+
+
+def _extension(path: str) -> str:
+    """What :func:`_stem` strips from a file name (``"png"``, ``"nii_gz"``), or ``""``."""
+    base = os.path.basename(os.path.normpath(path))
+    stem = _stem(path)
+    return base[len(stem) :].lstrip(".").replace(".", "_") if base != stem else ""
+
+
+_LEVELS = 4  # plain name, + extension, + 8-digit hash of the path, + 16-digit hash
+
+
+def _unit_names(raw: Sequence[Mapping[str, Any]], from_paths: set[str]) -> list[str]:
+    """Output stems, one per unit, distinct over the whole plan (ignoring case).
+
+    Every unit's name is its sanitised stem plus, for a volume slice,
+    ``_<axis><index>``.  Where two sources would share a name (``scan.npy``
+    slice 1 and ``scan_z0001.png``; ``a/scan.png`` and ``b/scan.png``; ``scan.png``
+    and ``scan.csv``), every source involved moves up one level, and again
+    until no name is shared: first the input's extension is appended to the
+    stem (``scan_npy_z0001``, ``scan_z0001_png``), then a short hash of its
+    absolute path (``scan-1f2e3d4c``).  The names depend only on the set of
+    inputs and slices, not on their order, so a rerun (``--resume``) finds the
+    same files.  Within one unit, contour ``k`` is ``<name>_c<kk>.json``, and
+    that map is injective too (the digits after the last ``_c`` are the contour).
+    """
+    sources: dict[str, dict[str, Any]] = {}
+    for r in raw:
+        source = r["source"]
+        if source not in sources:
+            key = os.path.abspath(source) if source in from_paths else source
+            sources[source] = {
+                "stem": r["stem"],
+                "ext": _extension(source) if source in from_paths else "",
+                "key": key.encode("utf-8", "surrogatepass"),
+                "level": 0,
+            }
+
+    def base(info: Mapping[str, Any]) -> str:
+        level = info["level"]
+        stem = info["stem"]
+        if level == 1 and info["ext"]:
+            stem = f"{stem}_{info['ext']}"
+        name = sanitize_name(stem)
+        if level >= 2:
+            digest = hashlib.sha1(info["key"]).hexdigest()[: 8 if level == 2 else 16]
+            name = f"{name[: _NAME_LIMIT - 1 - len(digest)]}-{digest}"
+        return name
+
+    def names() -> list[str]:
+        out = []
+        for r in raw:
+            name = base(sources[r["source"]])
+            sl = r.get("slice")
+            if sl is not None:
+                name = f"{name}_{sl[0]}{sl[1]:0{max(4, r['width'])}d}"
+            out.append(name)
+        return out
+
+    while True:
+        current = names()
+        owners: dict[str, set[str]] = {}
+        for r, name in zip(raw, current, strict=True):
+            owners.setdefault(name.casefold(), set()).add(r["source"])
+        clashing = {s for group in owners.values() if len(group) > 1 for s in group}
+        movable = [s for s in clashing if sources[s]["level"] < _LEVELS - 1]
+        if not movable:
+            break
+        for s in movable:
+            sources[s]["level"] += 1
+    if clashing:  # pragma: no cover - needs a 64-bit hash collision
+        seen: set[str] = set()
+        for i, name in enumerate(current):
+            while name.casefold() in seen:
+                name = f"{name}-{i}"
+            seen.add(name.casefold())
+            current[i] = name
+    return current
 
 
 def _inside(outdir: str, filename: str) -> str:
@@ -601,7 +780,12 @@ def plan_batch(
     -------
     BatchPlan
         Inputs that cannot be planned (missing, unsupported, unreadable
-        volumes) become units of kind ``"error"``, recorded as failures.
+        volumes, FIFOs and devices) become units of kind ``"error"``, recorded
+        as failures.  Every unit's :attr:`~WorkUnit.name` is distinct from the
+        others (ignoring case): where two inputs would share one, the input's
+        extension is appended to each (``scan_npy_z0001``, ``scan_z0001_png``),
+        then, if needed, a short hash of its path (``scan-1f2e3d4c``).  The
+        names depend on the set of inputs, not on their order.
 
     Examples
     --------
@@ -678,6 +862,11 @@ def plan_batch(
             data.append(volume)
             add_volume_slices(source, stem, volume.shape, kind="volume", data=len(data) - 1)
             return
+        try:  # a FIFO or a device is refused before anything opens it (sizes: the readers)
+            check_input_file(source, error=InputError, what="input", max_bytes=sys.maxsize)
+        except InputError as exc:
+            add(kind="error", source=source, stem=stem, error=str(exc))
+            return
         kind = _suffix_kind(source)
         if kind == "image":
             add(kind="image", source=source, stem=stem, path=source)
@@ -743,18 +932,10 @@ def plan_batch(
         data.append(volume)
         add_volume_slices(source, source, volume.shape, kind="volume", data=len(data) - 1)
 
-    # Output names: sanitised stems, made unique when different sources share one.
-    stems: dict[str, set[str]] = {}
-    for r in raw:
-        stems.setdefault(sanitize_name(r["stem"]), set()).add(r["source"])
+    names = _unit_names(raw, from_paths)
     units = []
-    for position, r in enumerate(raw):
-        base = sanitize_name(r["stem"])
-        if len(stems[base]) > 1:
-            digest = hashlib.sha1(os.path.abspath(r["source"]).encode("utf-8", "surrogatepass"))
-            base = f"{base}-{digest.hexdigest()[:8]}"
+    for position, (r, name) in enumerate(zip(raw, names, strict=True)):
         sl = r.get("slice")
-        name = base if sl is None else f"{base}_{sl[0]}{sl[1]:0{max(4, r['width'])}d}"
         units.append(
             WorkUnit(
                 position,
@@ -768,7 +949,7 @@ def plan_batch(
                 _stamp(r["source"]) if r["source"] in from_paths and r["kind"] != "error" else None,
             )
         )
-    return BatchPlan(tuple(units), tuple(data))
+    return BatchPlan(tuple(units), tuple(data), tuple(sorted(from_paths)))
 
 
 # ------------------------------------------------------------ worker side
@@ -868,17 +1049,55 @@ def _pictures(task: _Task, job: _Job) -> tuple[list[tuple[np.ndarray, bool]], di
         _refuse_pixels(
             image.shape[0], image.shape[1], f"slice {axis}:{index} of {unit.source}", job.max_pixels
         )
-        result = extract_contours(
-            image,
-            pixel_spacing=picture.pixel_spacing,
-            origin=picture.origin,
-            source=f"{unit.source} slice {axis}:{index}",
-            **options,
-        )
+        try:
+            result = extract_contours(
+                image,
+                pixel_spacing=picture.pixel_spacing,
+                origin=picture.origin,
+                source=f"{unit.source} slice {axis}:{index}",
+                **options,
+            )
+        except ExtractionError as exc:
+            if _empty_slice(image, options):
+                raise _NoContour(str(exc)) from None
+            raise
         result = replace(result, slice=(axis, int(index)))
     else:
         raise InputError(unit.error or f"cannot process a unit of kind {unit.kind!r}")
     return [(c.points, c.is_hole) for c in result], result.metadata()
+
+
+class _NoContour(Exception):
+    """A volume slice has nothing to contour: the unit is skipped, not failed."""
+
+
+def _empty_slice(image: np.ndarray, options: Mapping[str, Any]) -> bool:
+    """Whether a slice has no foreground at all for these extraction options.
+
+    Nothing above ``level`` (below, with ``invert``), a ``label`` that does not
+    occur, or a constant slice with Otsu's threshold: the ends of a volume,
+    gaps between objects.  Anything else that yields no contour (contours
+    below ``min_area``, a level below every pixel) is a failure.
+    """
+    plane = np.asarray(image)
+    if (
+        plane.ndim != 2
+        or plane.size == 0
+        or not (np.issubdtype(plane.dtype, np.number) or plane.dtype == bool)
+    ):
+        return False
+    if np.issubdtype(plane.dtype, np.floating) and not np.isfinite(plane).all():
+        return False
+    invert = bool(options.get("invert"))
+    label = options.get("label")
+    if label is not None:
+        return not invert and not bool((plane == label).any())
+    vmin, vmax = float(plane.min()), float(plane.max())
+    level = options.get("level")
+    if level is None:
+        return vmin == vmax
+    level = float(level)
+    return level <= vmin if invert else level >= vmax
 
 
 def _message(exc: BaseException) -> str:
@@ -948,6 +1167,18 @@ def _run_task(task: _Task, job: _Job) -> _Outcome:
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         pictures, meta = _pictures(task, job)
+    except _NoContour as exc:
+        row = ItemResult(
+            unit.source,
+            unit.slice_label,
+            None,
+            "skipped",
+            error=f"{_NO_CONTOUR}: {exc}",
+            time=time.perf_counter() - t0,
+        )
+        return _Outcome(
+            unit.position, (row,), {}, None, time.perf_counter() - t0, time.process_time() - c0
+        )
     except Exception as exc:  # noqa: BLE001 - a picture that fails is recorded
         row = ItemResult(
             unit.source,
@@ -983,9 +1214,50 @@ def _run_chunk(tasks: Sequence[_Task], job: _Job) -> list[_Outcome]:
     return [_run_task(task, job) for task in tasks]
 
 
-def _worker_init() -> None:
-    # Ctrl-C is the parent's business: it stops submitting and writes the table.
+_PR_SET_PDEATHSIG = 1
+_WATCH_INTERVAL = 0.5
+
+
+def _worker_init(parent: int | None = None) -> None:
+    """Initializer of the pool's workers.
+
+    Ctrl-C is the parent's business (it stops submitting and writes the table),
+    so workers ignore SIGINT.  A worker must not outlive the batch: when the
+    parent is killed (``kill -9``, the OOM killer) its workers get SIGTERM from
+    the kernel (Linux ``prctl(PR_SET_PDEATHSIG)``), and a watchdog thread exits
+    the worker as soon as it is reparented (every platform).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    ppid = os.getppid()
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)  # the process's own symbols: libc's
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the watchdog does it
+            pass
+    if parent is not None and ppid != parent and not _alive(parent):
+        os._exit(1)  # the batch died before the worker started (before prctl took effect)
+    threading.Thread(
+        target=_watch_parent, args=(ppid,), name="abff-batch-parent-watch", daemon=True
+    ).start()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, but belongs to someone else
+        return True
+    return True
+
+
+def _watch_parent(ppid: int) -> None:
+    """Exit this worker when its parent is gone (it has been reparented)."""
+    while True:
+        time.sleep(_WATCH_INTERVAL)
+        if os.getppid() != ppid:
+            os._exit(1)
 
 
 # ----------------------------------------------------------------- engines
@@ -1005,7 +1277,10 @@ class _PoolEngine:
 
     def _new(self) -> cf.ProcessPoolExecutor:
         return cf.ProcessPoolExecutor(
-            self.capacity, mp_context=self.context, initializer=_worker_init
+            self.capacity,
+            mp_context=self.context,
+            initializer=_worker_init,
+            initargs=(os.getpid(),),
         )
 
     def submit(self, tasks, job):
@@ -1074,12 +1349,18 @@ class _SerialEngine:
 
 
 class _DaskEngine:
-    """A Dask distributed cluster: an existing Client, an address, or a LocalCluster."""
+    """A Dask distributed cluster: an existing Client, an address, or a LocalCluster.
+
+    Nothing here waits without a bound: an address is probed first (a TCP
+    connection, then Dask's handshake and an ``identity`` request, all within
+    ``timeout`` seconds), and a cluster without workers is given ``timeout``
+    seconds for the first one to join.
+    """
 
     breaks_all = False
     restarts = 0
 
-    def __init__(self, scheduler: Any, workers: int | None) -> None:
+    def __init__(self, scheduler: Any, workers: int | None, timeout: float) -> None:
         try:
             import distributed
         except ImportError:
@@ -1091,6 +1372,7 @@ class _DaskEngine:
         if isinstance(scheduler, distributed.Client):
             self.client = scheduler
             where = f"Dask client {scheduler.scheduler.address}"
+            address = scheduler.scheduler.address
         elif scheduler == "local-dask":
             cluster = distributed.LocalCluster(
                 n_workers=workers or _cpu_count(),
@@ -1102,21 +1384,40 @@ class _DaskEngine:
             self.owned.append(cluster)
             self.client = distributed.Client(cluster)
             self.owned.insert(0, self.client)
-            where = "Dask LocalCluster"
+            where = address = "Dask LocalCluster"
+            timeout = max(timeout, 60.0)  # its worker processes are starting
+        elif not isinstance(scheduler, str):
+            raise BatchOptionError(
+                "scheduler must be None, 'local-dask', 'serial', a Dask address or a "
+                f"dask.distributed.Client; got {type(scheduler).__name__}"
+            )
         else:
-            _probe(scheduler)
+            address = scheduler
+            security = _dask_security(distributed, address)
+            _probe(address, timeout, security)
             try:
-                self.client = distributed.Client(scheduler, timeout="10s")
+                self.client = distributed.Client(address, timeout=f"{timeout}s", security=security)
             except (OSError, TimeoutError, ValueError) as exc:
                 raise InputError(
-                    f"cannot connect to the Dask scheduler {scheduler!r}: {exc}"
+                    f"cannot connect to the Dask scheduler {address!r}: {exc}"
                 ) from exc
             self.owned.append(self.client)
-            where = f"Dask cluster {scheduler}"
-        threads = sum(self.client.nthreads().values())
-        if threads == 0:
-            self.client.wait_for_workers(1, timeout=60)
+            where = f"Dask cluster {address}"
+        try:
             threads = sum(self.client.nthreads().values())
+            if threads == 0:
+                try:
+                    self.client.wait_for_workers(1, timeout=timeout)
+                except (TimeoutError, asyncio.TimeoutError):
+                    raise InputError(
+                        f"the Dask scheduler {address!r} has no workers: none joined within "
+                        f"{timeout:g} s; start some with `dask worker {address}`, or wait "
+                        "longer with --dask-timeout"
+                    ) from None
+                threads = sum(self.client.nthreads().values())
+        except BaseException:
+            self.close()
+            raise
         self.capacity = max(1, threads)
         self.description = f"{where} ({self.capacity} worker thread{'s' if threads != 1 else ''})"
         try:
@@ -1166,20 +1467,114 @@ class _DaskEngine:
                 logger.debug("closing %r failed", thing, exc_info=True)
 
 
-def _probe(address: str) -> None:
-    """Fail fast, with a clear message, when nothing listens at a tcp:// address."""
+#: Address schemes of Dask schedulers that ``scheduler=`` accepts as a string.
+_DASK_SCHEMES = ("tcp", "tls", "inproc")
+
+
+def _dask_address(address: str) -> str:
+    """Check the form of a scheduler address (a usage error when it is wrong)."""
     parts = urllib.parse.urlsplit(address)
-    if parts.scheme != "tcp" or parts.hostname is None:
-        return
-    try:
-        port = parts.port or 8786
-        socket.create_connection((parts.hostname, port), timeout=5).close()
-    except (OSError, ValueError) as exc:
+    if parts.scheme not in _DASK_SCHEMES:
+        raise BatchOptionError(
+            f"the Dask scheduler address must be tcp://HOST:PORT (or tls://HOST:PORT with "
+            f"certificates in Dask's configuration), got {address!r}"
+        )
+    if parts.scheme != "inproc":
+        try:
+            port = parts.port
+        except ValueError:
+            port = -1
+        if not parts.hostname or port == -1 or parts.path not in ("", "/"):
+            raise BatchOptionError(
+                f"the Dask scheduler address must be {parts.scheme}://HOST:PORT, got {address!r}"
+            )
+    return address
+
+
+def _dask_security(distributed: Any, address: str) -> Any:
+    """The TLS settings for a ``tls://`` address (from Dask's configuration), else None."""
+    if not address.startswith("tls://"):
+        return None
+    security = distributed.Security()
+    if not (security.tls_ca_file and (security.tls_client_cert or security.tls_cert)):
+        raise BatchOptionError(
+            f"the Dask scheduler {address!r} uses TLS, which needs certificates that "
+            "`abff-vtk batch` does not take as options: set distributed.comm.tls.ca-file and "
+            "distributed.comm.tls.client.cert/key in Dask's configuration (or the "
+            "DASK_DISTRIBUTED__COMM__TLS__* variables), or, in Python, pass "
+            "run_batch(scheduler=distributed.Client(address, security=...))"
+        )
+    return security
+
+
+def _probe(address: str, timeout: float = DEFAULT_DASK_TIMEOUT, security: Any = None) -> None:
+    """Fail fast, with a clear message, unless a Dask scheduler answers at ``address``.
+
+    A TCP connection first (nothing listening is refused at once), then Dask's
+    handshake and an ``identity`` request, within ``timeout`` seconds: a
+    listener that never answers, or that speaks another protocol, or a Dask
+    worker's address, is an error instead of a hang.
+    """
+    parts = urllib.parse.urlsplit(address)
+    if parts.scheme in ("tcp", "tls") and parts.hostname is not None:
+        try:
+            port = parts.port or 8786
+            socket.create_connection((parts.hostname, port), timeout=min(5.0, timeout)).close()
+        except (OSError, ValueError) as exc:
+            raise InputError(
+                f"cannot connect to the Dask scheduler {address!r}: {exc}; start one with "
+                "`dask scheduler` (and workers with `dask worker ADDRESS`), or use "
+                "--scheduler local-dask"
+            ) from exc
+    import distributed.comm
+
+    async def ask() -> Any:
+        kwargs = security.get_connection_args("client") if security is not None else {}
+        comm = await distributed.comm.connect(address, timeout=timeout, **kwargs)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    box: dict[str, Any] = {}
+
+    def run() -> None:  # a thread of its own: the caller may be inside an event loop
+        try:
+            box["answer"] = asyncio.run(asyncio.wait_for(ask(), timeout))
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            box["error"] = exc
+
+    thread = threading.Thread(target=run, name="abff-batch-dask-probe", daemon=True)
+    thread.start()
+    thread.join(timeout + 5.0)
+    answer, error = box.get("answer"), box.get("error")
+    if thread.is_alive() or isinstance(error, (TimeoutError, asyncio.TimeoutError)):
         raise InputError(
-            f"cannot connect to the Dask scheduler {address!r}: {exc}; start one with "
-            "`dask scheduler` (and workers with `dask worker ADDRESS`), or use "
-            "--scheduler local-dask"
-        ) from exc
+            f"something listens at {address!r}, but it did not answer as a Dask scheduler "
+            f"within {timeout:g} s: check the address (a scheduler's port is 8786 by "
+            "default), or wait longer with --dask-timeout"
+        )
+    if error is not None:
+        why = (
+            "it closed the connection"
+            if isinstance(error, OSError)
+            else "it speaks another protocol"
+        )
+        raise InputError(
+            f"{address!r} does not answer as a Dask scheduler ({why}): check the address "
+            "(a scheduler's port is 8786 by default)"
+        )
+    kind = answer.get("type") if isinstance(answer, Mapping) else None
+    if kind != "Scheduler":
+        what = (
+            f"a Dask {kind.lower()}, not a scheduler"
+            if isinstance(kind, str)
+            else ("not a Dask scheduler")
+        )
+        raise InputError(
+            f"{address!r} is {what}: pass the scheduler's address (`dask scheduler` prints it)"
+        )
 
 
 def _cpu_count() -> int:
@@ -1189,26 +1584,51 @@ def _cpu_count() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _make_engine(scheduler: Any, workers: int | None, mp_context: Any):
+def _check_engine(scheduler: Any, workers: Any, timeout: Any) -> None:
+    """Check the engine options before any work (usage errors)."""
     if workers is not None and (
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
-        raise InputError(f"workers must be a positive integer, got {workers!r}")
+        raise BatchOptionError(f"workers must be a positive integer, got {workers!r}")
+    if (
+        isinstance(timeout, bool)
+        or not isinstance(timeout, (int, float))
+        or not (0 < timeout < 1e6)
+    ):
+        raise BatchOptionError(
+            f"dask_timeout must be a positive number of seconds, got {timeout!r}"
+        )
+    if scheduler is None or (isinstance(scheduler, str) and scheduler in ("serial", "local-dask")):
+        return
+    if not isinstance(scheduler, str):
+        if not (hasattr(scheduler, "submit") and hasattr(scheduler, "scheduler")):
+            raise BatchOptionError(
+                "scheduler must be None, 'local-dask', 'serial', a Dask address or a "
+                f"dask.distributed.Client; got {type(scheduler).__name__}"
+            )
+    else:
+        if "://" not in scheduler:
+            raise BatchOptionError(
+                "scheduler must be 'local-dask', 'serial', a Dask address such as "
+                f"tcp://HOST:8786, or a dask.distributed.Client; got {scheduler!r}"
+            )
+        _dask_address(scheduler)
+
+
+def _make_engine(
+    scheduler: Any, workers: int | None, mp_context: Any, timeout: float = DEFAULT_DASK_TIMEOUT
+):
+    _check_engine(scheduler, workers, timeout)
     if scheduler is None:
         return _PoolEngine(workers or _cpu_count(), mp_context)
-    if scheduler == "serial":
+    if isinstance(scheduler, str) and scheduler == "serial":
         return _SerialEngine()
-    if isinstance(scheduler, str) and scheduler != "local-dask" and "://" not in scheduler:
-        raise InputError(
-            f"scheduler must be 'local-dask', 'serial', a Dask address such as tcp://HOST:8786, "
-            f"or a dask.distributed.Client; got {scheduler!r}"
-        )
-    return _DaskEngine(scheduler, workers)
+    return _DaskEngine(scheduler, workers, float(timeout))
 
 
 # ------------------------------------------------------------ parent side
 def _atomic_write(path: str, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (:func:`abff_vtk.atomic.atomic_path`)."""
+    """Write ``text`` to ``path`` atomically (:func:`abff_vtk.files.atomic_path`)."""
     with atomic_path(path) as temporary:
         with open(temporary, "w", encoding="utf-8", newline="") as stream:
             stream.write(text)
@@ -1218,11 +1638,18 @@ def _atomic_write(path: str, text: str) -> None:
 EXTRA_OUTPUTS = ("png", "vti", "vtp")
 
 
-def _write_extras(curve_dict: Mapping[str, Any], json_path: str, outputs: Sequence[str]) -> None:
-    """The picture (PNG) and VTK files of one fitted curve, atomically, beside its JSON."""
+def _write_extras(
+    curve: Mapping[str, Any] | ImplicitBSpline, json_path: str, outputs: Sequence[str]
+) -> None:
+    """The picture (PNG) and VTK files of one fitted curve, atomically, beside its JSON.
+
+    Every writer goes through :func:`abff_vtk.files.atomic_path`: a full disk
+    or a read-only folder is an :class:`~abff_vtk.errors.OutputFileError`.
+    """
     if not outputs:
         return
-    curve = ImplicitBSpline.from_dict(curve_dict)
+    if not isinstance(curve, ImplicitBSpline):
+        curve = ImplicitBSpline.from_dict(curve)
     stem = os.path.splitext(json_path)[0]
     for kind in outputs:
         target = f"{stem}.{kind}"
@@ -1234,8 +1661,151 @@ def _write_extras(curve_dict: Mapping[str, Any], json_path: str, outputs: Sequen
         else:
             from .vtk_bridge import write_vti, write_vtp
 
-            with atomic_path(target) as temporary:
-                (write_vti if kind == "vti" else write_vtp)(curve, temporary)
+            (write_vti if kind == "vti" else write_vtp)(curve, target)
+
+
+def _missing_extras(json_path: str, outputs: Sequence[str]) -> list[str]:
+    """The extra outputs of a kept curve that are missing or older than its JSON."""
+    if not outputs:
+        return []
+    try:
+        written = os.stat(json_path).st_mtime_ns
+    except OSError:
+        return list(outputs)
+    stem = os.path.splitext(json_path)[0]
+    missing = []
+    for kind in outputs:
+        try:
+            info = os.stat(f"{stem}.{kind}")
+        except OSError:
+            missing.append(kind)
+            continue
+        if not stat.S_ISREG(info.st_mode) or info.st_mtime_ns < written:
+            missing.append(kind)
+    return missing
+
+
+class _OutdirLock:
+    """An exclusive, non-blocking ``flock`` on ``OUTDIR/.abff-batch.lock``.
+
+    The holder writes its pid into the file (for the message a second batch
+    gets) and removes the file when it releases the lock.  A batch that opened
+    the file just before it was removed checks, once it holds the lock, that
+    the name still leads to the file it locked, and starts over otherwise.
+    The kernel drops the lock when the holder dies, whatever the cause.
+    """
+
+    def __init__(self, root: str, shown: str) -> None:
+        self.path = os.path.join(root, LOCK_NAME)
+        self.shown = shown
+        self.fd: int | None = None
+
+    def acquire(self) -> None:
+        if fcntl is None:  # pragma: no cover - not on POSIX
+            logger.warning("no file locking here: do not run two batches into one OUTDIR")
+            return
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+            except OSError as exc:
+                raise OutputFileError(
+                    f"cannot create the lock file {self.path!r} in OUTDIR {self.shown!r}: "
+                    f"{exc.strerror or exc}"
+                ) from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                os.close(fd)
+                if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EACCES):
+                    raise OutputFileError(
+                        f"OUTDIR {self.shown!r} is in use by another batch (pid {self._holder()}): "
+                        "wait for it to finish, or write to another folder"
+                    ) from None
+                logger.warning(  # a file system without flock (some network mounts)
+                    "cannot lock OUTDIR %r (%s): do not run two batches into it at once",
+                    self.shown,
+                    exc.strerror or exc,
+                )
+                return
+            try:
+                current = os.stat(self.path)
+            except FileNotFoundError:
+                current = None
+            held = os.fstat(fd)
+            if current is None or (current.st_dev, current.st_ino) != (held.st_dev, held.st_ino):
+                os.close(fd)  # released and removed by its previous holder meanwhile
+                continue
+            try:
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+            except OSError:  # a full disk: the pid is only for the message
+                pass
+            self.fd = fd
+            return
+
+    def _holder(self) -> str:
+        try:
+            with open(self.path, encoding="ascii", errors="replace") as stream:
+                text = stream.read(32).strip()
+        except OSError:
+            text = ""
+        return text if text.isdigit() else "unknown"
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        try:
+            os.remove(self.path)
+        except OSError:
+            pass
+        os.close(self.fd)  # releases the lock
+        self.fd = None
+
+
+_FLAGS = {"png": "--png", "vti": "--vtk", "vtp": "--vtp"}
+_OUTPUT_NAME = re.compile(r"^(?P<name>.+)_c\d{2,}\.(?P<kind>json|png|vti|vtp)$")
+
+
+def _check_destinations(
+    plan: BatchPlan, root: str, outputs: Sequence[str], tables: Sequence[tuple[str, str]]
+) -> None:
+    """Refuse, before any work, a destination that is an input or not a regular file.
+
+    The results tables are checked with :func:`abff_vtk.files.check_outputs`.
+    The curve files and their extras are not known one by one before the
+    extraction (how many contours?), so the entries of OUTDIR that such an
+    output could replace are found by name (``<unit name>_c<kk>.<kind>``) and
+    each suspicious one (an input, by inode; a FIFO, a device) is handed to
+    :func:`abff_vtk.files.check_output_file` for the verdict and the message.
+    """
+    inputs = list(plan.paths)
+    check_outputs(tables, inputs=inputs)
+    by_inode: dict[tuple[int, int], list[str]] = {}
+    for source in inputs:
+        try:
+            info = os.stat(source)
+        except OSError:
+            continue
+        if stat.S_ISREG(info.st_mode):
+            by_inode.setdefault((info.st_dev, info.st_ino), []).append(source)
+    names = {u.name for u in plan.units}
+    kinds = {"json", *outputs}
+    try:
+        entries = list(os.scandir(root))
+    except OSError as exc:
+        raise OutputFileError(f"cannot list OUTDIR {root!r}: {exc.strerror or exc}") from None
+    for entry in entries:
+        match = _OUTPUT_NAME.match(entry.name)
+        if not match or match["kind"] not in kinds or match["name"] not in names:
+            continue
+        try:
+            info = os.stat(entry.path)
+        except OSError:
+            continue
+        same = by_inode.get((info.st_dev, info.st_ino), [])
+        if same or not stat.S_ISREG(info.st_mode):
+            what = "curve JSON" if match["kind"] == "json" else f"{_FLAGS[match['kind']]} output"
+            check_output_file(entry.path, inputs=same, what=what)
 
 
 def _curve_text(curve: Mapping[str, Any]) -> str:
@@ -1329,15 +1899,19 @@ def _csv_value(value: Any) -> str:
 
 
 def _write_tables(rows: Sequence[ItemResult], csv_path: str, jsonl_path: str) -> None:
+    """Both tables, or neither: each is written to a temporary file, and the two are
+    renamed into place only once both are complete (a full disk leaves the old pair)."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(COLUMNS)
     for row in rows:
         values = row.to_row()
         writer.writerow([_csv_value(values[c]) for c in COLUMNS])
-    _atomic_write(csv_path, buffer.getvalue())
     lines = "".join(json.dumps(row.to_row(), allow_nan=True) + "\n" for row in rows)
-    _atomic_write(jsonl_path, lines)
+    with atomic_path(csv_path) as csv_temporary, atomic_path(jsonl_path) as jsonl_temporary:
+        for temporary, text in ((csv_temporary, buffer.getvalue()), (jsonl_temporary, lines)):
+            with open(temporary, "w", encoding="utf-8", newline="") as stream:
+                stream.write(text)
 
 
 def _progress(total: int, quiet: bool):
@@ -1378,14 +1952,21 @@ _EXTRACT_PARAMETERS = tuple(
 
 
 def _check_fit_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
-    options = dict(options or {})
+    try:
+        options = dict(options or {})
+    except (TypeError, ValueError):
+        raise BatchOptionError(
+            f"fit_options must be a mapping, got {type(options).__name__}"
+        ) from None
     unknown = sorted(set(options) - set(_FIT_PARAMETERS))
     if unknown:
-        raise InputError(
+        raise BatchOptionError(
             f"unknown fit option(s) {', '.join(unknown)}; fit accepts {', '.join(_FIT_PARAMETERS)}"
         )
     if "method" in options and str(options["method"]).lower() not in METHODS:
-        raise InputError(f"method must be one of {', '.join(METHODS)}; got {options['method']!r}")
+        raise BatchOptionError(
+            f"method must be one of {', '.join(METHODS)}; got {options['method']!r}"
+        )
     if "size" in options:
         options["size"] = parse_size(options["size"])
     if options.get("strategy") is not None:
@@ -1394,11 +1975,16 @@ def _check_fit_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
 
 
 def _check_extraction_options(options: Mapping[str, Any] | None) -> tuple[dict[str, Any], Any]:
-    options = dict(options or {})
+    try:
+        options = dict(options or {})
+    except (TypeError, ValueError):
+        raise BatchOptionError(
+            f"extraction_options must be a mapping, got {type(options).__name__}"
+        ) from None
     single = options.pop("slice", None)
     unknown = sorted(set(options) - set(_EXTRACT_PARAMETERS))
     if unknown:
-        raise InputError(
+        raise BatchOptionError(
             f"unknown extraction option(s) {', '.join(unknown)}; "
             f"extraction accepts {', '.join(_EXTRACT_PARAMETERS)}"
         )
@@ -1450,6 +2036,7 @@ def run_batch(
     max_pixels: int = DEFAULT_MAX_PIXELS,
     mp_context: Any = None,
     outputs: Sequence[str] = (),
+    dask_timeout: float = DEFAULT_DASK_TIMEOUT,
 ) -> BatchSummary:
     """Fit every contour of many pictures; write one curve per contour and a results table.
 
@@ -1498,6 +2085,11 @@ def run_batch(
     outputs : sequence of {"png", "vti", "vtp"}
         Also write, beside each curve JSON, a picture of the fit (OpenCV) and the
         sampled field / the branches as VTK files (atomically, like the JSON).
+        With ``resume``, those missing beside a kept curve (or older than it)
+        are written from the kept file.
+    dask_timeout : float
+        Seconds to wait for a Dask scheduler to answer (``tcp://`` addresses)
+        and for a cluster without workers to get its first one.
 
     Returns
     -------
@@ -1505,10 +2097,23 @@ def run_batch(
 
     Raises
     ------
+    BatchOptionError
+        Invalid options (a usage error): no inputs, unknown fit or extraction
+        options, a malformed scheduler address, ``tls://`` without
+        certificates in Dask's configuration.
     InputError
-        No inputs, unknown options, an output folder that is a file, an
-        unreachable Dask scheduler.  Per-item problems are never raised: they
-        are rows with ``status == "failed"``.
+        An unreachable Dask scheduler, something at the address that is not
+        one, a cluster without workers after ``dask_timeout`` seconds.
+    OutputFileError
+        Before any work: OUTDIR is a file, cannot be created, is read-only or
+        full, is in use by another batch (a lock), or one of the outputs would
+        replace an input (the same file, by inode) or something that is not a
+        regular file.
+    BatchStopped
+        An output could not be written part-way (a full disk): the batch
+        stopped; the finished files are complete and the results table lists
+        them.  Per-item problems are never raised: they are rows with
+        ``status == "failed"``, and the other items still run.
     KeyboardInterrupt
         After the finished items' files and the table have been written.
 
@@ -1529,40 +2134,102 @@ def run_batch(
     True
     """
     started = time.perf_counter()
+    # Option values the fit and the extraction check themselves (a --size that is not
+    # a size) are InputErrors, exit status 1 as with `abff-vtk fit`; what only the
+    # batch takes, or what a command line cannot even express, is a usage error.
     fit_opts = _check_fit_options(fit_options)
     ext_opts, single = _check_extraction_options(extraction_options)
-    if slices is None and single is not None:
-        slices = SliceSelection.parse(
-            single if isinstance(single, str) else f"{single[0]}:{single[1]}"
-        )
-    for name, value in (("max_points", max_points), ("max_pixels", max_pixels)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise InputError(f"{name} must be a positive integer, got {value!r}")
-    if chunk_size is not None and (
-        isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1
-    ):
-        raise InputError(f"chunk_size must be a positive integer, got {chunk_size!r}")
-    outdir = os.fspath(outdir)
+    try:
+        if slices is None and single is not None:
+            slices = SliceSelection.parse(
+                single if isinstance(single, str) else f"{single[0]}:{single[1]}"
+            )
+        elif slices is not None:
+            slices = SliceSelection.parse(slices)
+        for name, value in (("max_points", max_points), ("max_pixels", max_pixels)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise InputError(f"{name} must be a positive integer, got {value!r}")
+        if chunk_size is not None and (
+            isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1
+        ):
+            raise InputError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+        if isinstance(outputs, str):
+            outputs = (outputs,)
+        try:
+            outputs = tuple(str(o).lower().lstrip(".") for o in outputs)
+        except TypeError:
+            raise InputError(f"outputs must be a sequence of {EXTRA_OUTPUTS}") from None
+        for kind in outputs:
+            if kind not in EXTRA_OUTPUTS:
+                raise InputError(f"outputs must be among {EXTRA_OUTPUTS}, got {kind!r}")
+        _check_engine(scheduler, workers, dask_timeout)
+        try:
+            outdir = os.fspath(outdir)
+        except TypeError:
+            raise InputError(f"outdir must be a path, got {type(outdir).__name__}") from None
+    except BatchOptionError:
+        raise
+    except InputError as exc:
+        raise BatchOptionError(str(exc)) from exc
+
     if os.path.exists(outdir) and not os.path.isdir(outdir):
-        raise InputError(f"the output folder {outdir!r} is a file: choose a folder")
+        raise OutputFileError(f"the output folder {outdir!r} is a file: choose a folder")
     try:
         os.makedirs(outdir, exist_ok=True)
     except OSError as exc:
-        raise InputError(f"cannot create the output folder {outdir!r}: {exc}") from exc
+        raise OutputFileError(
+            f"cannot create the output folder {outdir!r}: {exc.strerror or exc}"
+        ) from None
     root = os.path.realpath(outdir)
-    plan = plan_batch(inputs, slices=slices, outdir=root)
-    fingerprint = _fingerprint(fit_opts, ext_opts)
-    outputs = tuple(str(o).lower().lstrip(".") for o in outputs)
-    for kind in outputs:
-        if kind not in EXTRA_OUTPUTS:
-            raise InputError(f"outputs must be among {EXTRA_OUTPUTS}, got {kind!r}")
-    job = _Job(fit_opts, ext_opts, int(max_points), int(max_pixels), fingerprint)
-    if resume:
-        removed = _remove_stale_temporaries(root)
-        if removed:
-            logger.info("removed %d temporary file(s) left by an interrupted run", removed)
+    check_output_folder(root, what="batch")
+    lock = _OutdirLock(root, outdir)
+    lock.acquire()
+    try:
+        try:
+            plan = plan_batch(inputs, slices=slices, outdir=root)
+        except BatchOptionError:
+            raise
+        except InputError as exc:
+            raise BatchOptionError(str(exc)) from exc
+        fingerprint = _fingerprint(fit_opts, ext_opts)
+        job = _Job(fit_opts, ext_opts, int(max_points), int(max_pixels), fingerprint)
+        tables = (os.path.join(root, RESULTS_CSV), os.path.join(root, RESULTS_JSONL))
+        _check_destinations(plan, root, outputs, [("results table", t) for t in tables])
+        if resume:
+            removed = _remove_stale_temporaries(root)
+            if removed:
+                logger.info("removed %d temporary file(s) left by an interrupted run", removed)
+        engine = _make_engine(scheduler, workers, mp_context, dask_timeout)
+        return _execute(
+            plan,
+            engine,
+            job,
+            root,
+            tables,
+            resume=resume,
+            outputs=outputs,
+            chunk_size=chunk_size,
+            quiet=quiet,
+            started=started,
+        )
+    finally:
+        lock.release()
 
-    engine = _make_engine(scheduler, workers, mp_context)
+
+def _execute(
+    plan: BatchPlan,
+    engine: Any,
+    job: _Job,
+    root: str,
+    tables: tuple[str, str],
+    *,
+    resume: bool,
+    outputs: tuple[str, ...],
+    chunk_size: int | None,
+    quiet: bool,
+    started: float,
+) -> BatchSummary:
+    """Run a checked plan on an engine: the parent's loop (submit, collect, write)."""
     capacity = engine.capacity
     if chunk_size is None:
         sizes = lambda remaining: _guided(remaining, capacity)  # noqa: E731
@@ -1586,6 +2253,22 @@ def run_batch(
 
     resumed: dict[int, dict[int, ItemResult]] = {}
 
+    def keep_extras(kept: dict[int, ItemResult]) -> OutputFileError | None:
+        """Write the extra outputs missing beside kept curves (``--png`` added on a rerun)."""
+        for k, row in sorted(kept.items()):
+            path = os.path.join(root, row.output)
+            missing = _missing_extras(path, outputs)
+            if not missing:
+                continue
+            try:
+                _write_extras(ImplicitBSpline.load(path), path, missing)
+            except OutputFileError as exc:
+                kept[k] = replace(row, status="failed", error=_extras_error(row, missing, exc))
+                return exc
+            except (AbffError, OSError, ValueError) as exc:
+                kept[k] = replace(row, status="failed", error=_extras_error(row, missing, exc))
+        return None
+
     def make_task(unit: WorkUnit) -> _Task | None:
         if unit.kind == "error":
             finish(
@@ -1595,9 +2278,12 @@ def run_batch(
             return None
         done: dict[int, ItemResult] = {}
         if resume:
-            complete, done = _resume_state(unit, root, fingerprint)
-            if complete:
+            complete, done = _resume_state(unit, root, job.fingerprint)
+            stop = keep_extras(done)
+            if complete or stop is not None:
                 finish(unit.position, [done[k] for k in sorted(done)])
+                if stop is not None:
+                    raise _Stop(stop)
                 return None
             resumed[unit.position] = done
         payload = None
@@ -1606,6 +2292,24 @@ def run_batch(
             payload = volume_slice(held, *unit.slice) if isinstance(held, Volume) else held
         return _Task(unit, payload, frozenset(done))
 
+    def write(row: ItemResult, curve: Mapping[str, Any]):
+        """Write one fitted item: ``(row, the error that stops the batch or None)``."""
+        try:
+            path = _inside(root, row.output)
+            _atomic_write(path, _curve_text(curve))
+        except OutputFileError as exc:
+            return replace(row, status="failed", output=None, error=str(exc)), exc
+        except (OSError, ValueError) as exc:
+            error = f"cannot write {row.output!r}: {_message(exc)}"
+            return replace(row, status="failed", output=None, error=error), None
+        try:
+            _write_extras(curve, path, outputs)
+        except OutputFileError as exc:
+            return replace(row, status="failed", error=_extras_error(row, outputs, exc)), exc
+        except (AbffError, OSError, ValueError) as exc:
+            return replace(row, status="failed", error=_extras_error(row, outputs, exc)), None
+        return row, None
+
     def accept(outcome: _Outcome) -> None:
         nonlocal compute, cpu
         compute += outcome.seconds
@@ -1613,25 +2317,25 @@ def run_batch(
         unit = plan.units[outcome.position]
         kept = resumed.pop(outcome.position, {})
         new = []
+        stop = None
         for row in outcome.rows:
             if row.status == "done":
-                try:
-                    _atomic_write(
-                        _inside(root, row.output), _curve_text(outcome.curves[row.contour])
-                    )
-                    _write_extras(outcome.curves[row.contour], _inside(root, row.output), outputs)
-                except (OSError, ValueError) as exc:
+                if stop is None:
+                    row, stop = write(row, outcome.curves[row.contour])
+                else:
                     row = replace(
                         row,
                         status="failed",
                         output=None,
-                        error=f"cannot write {row.output!r}: {exc}",
+                        error=f"not written: the batch stopped ({stop})",
                     )
             new.append(row)
         if outcome.contours is not None:
             new.extend(kept[k] for k in kept if k < outcome.contours)
         new.sort(key=lambda r: -1 if r.contour is None else r.contour)
         finish(unit.position, new)
+        if stop is not None:
+            raise _Stop(stop)
 
     def fail(tasks: Iterable[_Task], message: str) -> None:
         for task in tasks:
@@ -1646,6 +2350,8 @@ def run_batch(
     in_flight: dict[Any, tuple[list[_Task], bool]] = {}
     suspects: deque[_Task] = deque()
     interrupted = False
+    stopped: OutputFileError | None = None
+    table_error: OutputFileError | None = None
     try:
         exhausted = False
         while True:
@@ -1693,6 +2399,9 @@ def run_batch(
                         suspects.extend(tasks)
                 in_flight.clear()
                 engine.recover()
+    except _Stop as exc:  # an output could not be written: stop, keep what is done
+        stopped = exc.error
+        engine.close(cancel=True)
     except BaseException as exc:  # Ctrl-C, or a bug: stop the workers, keep what is done
         interrupted = isinstance(exc, KeyboardInterrupt)
         engine.close(cancel=True)
@@ -1703,8 +2412,13 @@ def run_batch(
         if bar is not None:
             bar.close()
         ordered = tuple(r for position in sorted(rows) for r in rows[position])
-        csv_path, jsonl_path = os.path.join(root, RESULTS_CSV), os.path.join(root, RESULTS_JSONL)
-        _write_tables(ordered, csv_path, jsonl_path)
+        csv_path, jsonl_path = tables
+        try:
+            _write_tables(ordered, csv_path, jsonl_path)
+        except OutputFileError as exc:  # the previous tables are left as they were
+            table_error = exc
+            if interrupted:  # otherwise BatchStopped below says it
+                logger.warning("the results table could not be written: %s", exc)
         summary = BatchSummary(
             ordered,
             root,
@@ -1723,7 +2437,39 @@ def run_batch(
         )
         if interrupted:
             logger.warning("batch interrupted: %s", summary)
+    if stopped is not None or table_error is not None:
+        raise BatchStopped(_stopped_message(summary, stopped, table_error), summary)
     return summary
+
+
+def _extras_error(row: ItemResult, kinds: Sequence[str], exc: BaseException) -> str:
+    flags = ", ".join(_FLAGS.get(k, k) for k in kinds)
+    return f"{row.output!r} is written, but not its {flags} output: {_message(exc)}"
+
+
+def _stopped_message(
+    summary: BatchSummary, stopped: OutputFileError | None, table_error: OutputFileError | None
+) -> str:
+    finished = summary.done + summary.skipped
+    if stopped is not None:
+        text = f"the batch stopped: {stopped}; "
+        if table_error is None:
+            text += (
+                f"the {finished} item(s) finished before are complete and listed in "
+                f"{summary.table_csv}"
+            )
+        else:
+            text += (
+                f"the results table could not be written either ({table_error}), so "
+                f"{summary.table_csv} is still that of the previous run (if any); the curve "
+                "files written are complete"
+            )
+        return text + "; make room in OUTDIR (or make it writable), then run again with --resume"
+    return (
+        f"every item was processed, but the results table could not be written: {table_error}; "
+        f"{summary.table_csv} is still that of the previous run (if any); make room, then run "
+        "again with --resume"
+    )
 
 
 # -------------------------------------------------------------------- CLI
@@ -1734,6 +2480,16 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not 0 < value < 1e6:
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
     return value
 
 
@@ -1793,6 +2549,14 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, fit_arguments: bool 
         metavar="ADDRESS",
         help="run on Dask: 'local-dask' starts a LocalCluster for the run, tcp://HOST:PORT "
         "uses a running cluster (default: a local process pool)",
+    )
+    engine.add_argument(
+        "--dask-timeout",
+        type=_positive_float,
+        default=DEFAULT_DASK_TIMEOUT,
+        metavar="SECONDS",
+        help="seconds to wait for a Dask scheduler to answer, and for its first worker "
+        f"(default {DEFAULT_DASK_TIMEOUT:g})",
     )
     engine.add_argument(
         "--slices",
@@ -1859,6 +2623,11 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, fit_arguments: bool 
         fitting.add_argument(
             "--max-size", type=int, default=None, help="with --size auto: largest grid side tried"
         )
+        fitting.add_argument(
+            "--strict",
+            action="store_true",
+            help=f"exit with status {EXIT_STRICT} when a curve has additional branches",
+        )
     add_extraction_arguments(parser)
 
 
@@ -1891,8 +2660,11 @@ def batch_options(args: argparse.Namespace | Mapping[str, Any]) -> dict[str, Any
         "fit_options": fit_opts,
         "extraction_options": extraction_options(values),
         "outputs": tuple(
-            kind for kind, flag in (("png", "png"), ("vti", "vtk"), ("vtp", "vtp")) if values.get(flag)
+            kind
+            for kind, flag in (("png", "png"), ("vti", "vtk"), ("vtp", "vtp"))
+            if values.get(flag)
         ),
+        "dask_timeout": values.get("dask_timeout") or DEFAULT_DASK_TIMEOUT,
     }
 
 
@@ -1900,25 +2672,42 @@ def main_batch(args: argparse.Namespace | Mapping[str, Any]) -> int:
     """Run ``abff-vtk batch`` from parsed options; return the exit status.
 
     Prints the summary (unless ``--quiet``) and the first ten failures (to
-    stderr, even with ``--quiet``).
-    Returns 0 when every item is done or skipped, 1 when some item failed,
-    2 when the batch could not start (bad options, unreachable scheduler),
-    130 when interrupted with Ctrl-C (finished files and the table are kept;
-    run again with ``--resume``).
+    stderr, even with ``--quiet``).  The exit statuses are those of
+    ``abff-vtk fit``: 0 when every item is done or skipped; 1 on an error:
+    some item failed (its row says why; the others ran), or the batch could
+    not start or had to stop (unreachable scheduler, OUTDIR read-only, full or
+    in use by another batch, an output that would replace an input); 2 on a
+    usage error (invalid options); 3 with ``--strict`` when everything ran but
+    a curve has additional branches; 130 when interrupted with Ctrl-C
+    (finished files and the table are kept; run again with ``--resume``).
     """
-    options = batch_options(args)
+    values = dict(args) if isinstance(args, Mapping) else vars(args)
+    strict = bool(values.get("strict", False))
+    try:
+        options = batch_options(values)
+    except (KeyError, TypeError, ValueError) as exc:
+        print(f"abff-vtk batch: error: invalid options: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     quiet = options["quiet"]
     try:
         summary = run_batch(options.pop("inputs"), options.pop("outdir"), **options)
+    except BatchOptionError as exc:
+        print(f"abff-vtk batch: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except BatchStopped as exc:
+        print(f"abff-vtk batch: error: {exc}", file=sys.stderr)
+        if exc.summary is not None and not quiet:
+            print(f"abff-vtk batch: {exc.summary}")
+        return EXIT_ERROR
     except AbffError as exc:
         print(f"abff-vtk batch: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_ERROR
     except KeyboardInterrupt:
         print(
             "abff-vtk batch: interrupted; finished outputs are kept, run again with --resume",
             file=sys.stderr,
         )
-        return 130
+        return EXIT_INTERRUPTED
     if not quiet:
         print(f"abff-vtk batch: {summary}")
     for row in summary.failures[:10]:
@@ -1927,4 +2716,13 @@ def main_batch(args: argparse.Namespace | Mapping[str, Any]) -> int:
         print(f"  failed: {where}: {row.error}", file=sys.stderr)
     if summary.failed > 10:
         print(f"  ... and {summary.failed - 10} more (see {summary.table_csv})", file=sys.stderr)
-    return summary.exit_code
+    if strict and not summary.failed:
+        flagged = summary.flagged
+        for row in flagged[:10]:
+            where = row.source + (f" slice {row.slice}" if row.slice else "")
+            print(
+                f"  additional branches: {where} contour {row.contour}: "
+                f"{row.additional_branches} (--strict)",
+                file=sys.stderr,
+            )
+    return summary.exit_status(strict)

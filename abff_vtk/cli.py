@@ -1,27 +1,80 @@
 """The ``abff-vtk`` command line: argument parsing only; the work is done by the API.
 
-Exit status: 0 success; 1 an error (bad input, unreadable file, failed fit);
-3 with ``--strict`` when a fitted curve has additional branches (or misses one).
+Exit status: 0 success; 1 an error (bad input, unreadable file, an output that
+cannot be written safely, failed fit); 2 a usage error (unknown option, bad
+choice); 3 with ``--strict`` when a fitted curve has additional branches (or
+misses one).
+
+Outputs destroy nothing.  Every command checks all the files it will write
+before any work (:func:`abff_vtk.files.check_outputs`): an output that is the
+input (the same file, by inode), that is not a regular file (a device, a FIFO),
+that another output of the command also names, or whose folder is missing, not
+a folder, read-only or full, is an error before anything is read or fitted.  The
+files are then written beside their destinations under temporary names and
+renamed into place together once all of them are complete, so a failure (a full
+disk, Ctrl-C, a fit that fails on the third contour) leaves every destination as
+it was.  Each file written is printed (``wrote c.json``), or listed under
+``"outputs"`` in the ``--json`` summary.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 
 from . import __version__
-from .errors import AbffError
+from .errors import AbffError, ExtractionError, InputError, OutputFileError
+from .files import atomic_path, check_output_folder, check_outputs
 
 __all__ = ["main", "build_parser"]
 
 POINT_SUFFIXES = (".csv", ".txt", ".xy", ".dat", ".npy")
 EXIT_ERROR = 1
+EXIT_USAGE = 2
 EXIT_BRANCHES = 3
+
+
+class _UsageError(Exception):
+    """A combination of arguments that argparse cannot refuse by itself (exit status 2)."""
+
+
+class _Outputs:
+    """The files one command writes, staged and then renamed into place together.
+
+    ``with _Outputs() as outputs:`` then, for each file, ``with outputs.file(name)
+    as temporary:`` and write ``temporary``.  When the outer block ends without an
+    exception every temporary is renamed to its destination; on an exception all
+    of them are removed and no destination changes.
+    """
+
+    def __init__(self) -> None:
+        self._stack = contextlib.ExitStack()
+        self.names: list[str] = []
+
+    def __enter__(self) -> _Outputs:
+        self._stack.__enter__()
+        return self
+
+    def __exit__(self, *exc_info) -> bool:
+        return bool(self._stack.__exit__(*exc_info))
+
+    @contextlib.contextmanager
+    def file(self, name: str) -> Iterator[str]:
+        temporary = self._stack.enter_context(atomic_path(name))
+        try:
+            yield temporary
+        except AbffError as exc:  # name the destination, not the temporary
+            text = str(exc)
+            if temporary not in text:
+                raise
+            raise type(exc)(text.replace(temporary, name)) from exc
+        self.names.append(name)
 
 
 def _add_fit_options(parser: argparse.ArgumentParser) -> None:
@@ -72,9 +125,24 @@ def _load_contours(path: str, args) -> tuple[list[np.ndarray], dict]:
     from .extract import contours_from_file, extraction_options
 
     result = contours_from_file(path, **extraction_options(args))
-    for item in result.skipped:
-        print(f"skipped a contour of {path}: {item.reason}", file=sys.stderr)
+    _report_extraction(path, result)
+    if len(result) == 0:
+        raise ExtractionError(f"no contour was found in {path!r}: check the extraction options")
     return [c.points for c in result], result.metadata()
+
+
+def _report_extraction(path: str, result) -> None:
+    """One line on stderr: what was kept, dropped below the minimum area, and skipped."""
+    unit = "px^2" if result.coordinates == "pixel" else "units^2"
+    holes = sum(c.is_hole for c in result)
+    line = (
+        f"{path}: {len(result) - holes} outline(s) and {holes} hole(s) kept; "
+        f"{result.dropped} below the minimum area {result.min_area:.6g} {unit} dropped "
+        "(--min-area sets it)"
+    )
+    if result.skipped:
+        line += f"; {len(result.skipped)} unusable skipped, the first: {result.skipped[0].reason}"
+    print(line, file=sys.stderr)
 
 
 def _summary(label: str, npts: int, report) -> dict:
@@ -108,49 +176,105 @@ def _print_summary(s: dict) -> None:
         print(f"  note: {note}")
 
 
-def _output_names(out: str, count: int) -> list[str]:
+def _output_names(out: str, count: int, default_suffix: str = ".json") -> list[str]:
+    """``out`` for one contour, else ``STEM_0.EXT``, ``STEM_1.EXT``... (one per contour)."""
     if count == 1:
         return [out]
     stem, ext = os.path.splitext(out)
-    return [f"{stem}_{i}{ext or '.json'}" for i in range(count)]
+    return [f"{stem}_{i}{ext or default_suffix}" for i in range(count)]
+
+
+#: The files ``fit`` writes per curve: (key, what for messages, option attribute).
+_FIT_OUTPUTS = (
+    ("curve", "curve JSON (-o)", "output"),
+    ("png", "picture (--png)", "png"),
+    ("vtk", "field (--vtk)", "vtk"),
+    ("vtp", "curve polylines (--vtp)", "vtp"),
+)
+
+
+def _fit_outputs(args, count: int) -> list[dict[str, tuple[str, str]]]:
+    """Per curve, ``{key: (what, file name)}`` of every file ``fit`` writes."""
+    per: list[dict[str, tuple[str, str]]] = [{} for _ in range(count)]
+    for key, what, attribute in _FIT_OUTPUTS:
+        base = getattr(args, attribute)
+        if base is None:
+            continue
+        for files, name in zip(per, _output_names(base, count), strict=True):
+            files[key] = (what, name)
+    return per
+
+
+def _check_fit_outputs(args, count: int) -> list[dict[str, tuple[str, str]]]:
+    """Check every destination of ``fit`` for ``count`` curves, before any work."""
+    if count == 1:  # the names themselves: their suffixes
+        if args.png is not None:
+            from .picture import check_picture_name
+
+            check_picture_name(args.png)
+        for option, suffix in (("vtk", ".vti"), ("vtp", ".vtp")):
+            name = getattr(args, option)
+            if name is not None and not name.lower().endswith(suffix):
+                raise InputError(f"--{option} {name!r}: the file name must end in {suffix}")
+    per = _fit_outputs(args, count)
+    check_outputs([item for files in per for item in files.values()], inputs=[args.input])
+    return per
 
 
 def _cmd_fit(args) -> int:
     from .fitting import fit
 
+    _check_fit_outputs(args, 1)
     contours, metadata = _load_contours(args.input, args)
     groups = [contours] if (args.one_curve or len(contours) == 1) else [[c] for c in contours]
-    names = _output_names(args.output, len(groups))
+    # the number of curves is known now: check their numbered names, still before fitting
+    per = _check_fit_outputs(args, len(groups)) if len(groups) > 1 else _fit_outputs(args, 1)
+    y_down = metadata.get("coordinates") == "pixel"
     strict_failed = False
     summaries = []
-    for i, (group, name) in enumerate(zip(groups, names, strict=True)):
-        label = "curve" if len(groups) == 1 else f"contour {i}"
-        result = fit(group if len(group) > 1 else group[0], metadata=metadata, **fit_keywords(args))
-        result.curve.save(name)
-        points = np.concatenate(group)
-        s = _summary(label, len(points), result.report)
-        s["output"] = name
-        summaries.append(s)
-        if not args.json:
-            _print_summary(s)
-        if result.report.branches is not None and not result.report.branches.ok:
-            strict_failed = True
-        if args.png:
-            from .picture import draw_fit
+    with _Outputs() as outputs:
+        for i, (group, files) in enumerate(zip(groups, per, strict=True)):
+            label = "curve" if len(groups) == 1 else f"contour {i}"
+            result = fit(
+                group if len(group) > 1 else group[0], metadata=metadata, **fit_keywords(args)
+            )
+            points = np.concatenate(group)
+            with outputs.file(files["curve"][1]) as temporary:
+                result.curve.save(temporary)
+            if "png" in files:
+                from .picture import draw_fit
 
-            draw_fit(result.curve, points, filename=_output_names(args.png, len(groups))[i],
-                     branches=result.report.branches,
-                     y_down=metadata.get("coordinates") == "pixel")  # fmt: skip
-        if args.vtk or args.vtp:
-            from .vtk_bridge import write_vti, write_vtp
+                with outputs.file(files["png"][1]) as temporary:
+                    draw_fit(result.curve, points, filename=temporary,
+                             branches=result.report.branches, y_down=y_down)  # fmt: skip
+            if "vtk" in files or "vtp" in files:
+                from .vtk_bridge import write_vti, write_vtp
 
-            if args.vtk:
-                write_vti(result.curve, _output_names(args.vtk, len(groups))[i])
-            if args.vtp:
-                write_vtp(result.curve, _output_names(args.vtp, len(groups))[i], points=points)
+                if "vtk" in files:
+                    with outputs.file(files["vtk"][1]) as temporary:
+                        write_vti(result.curve, temporary)
+                if "vtp" in files:
+                    with outputs.file(files["vtp"][1]) as temporary:
+                        write_vtp(result.curve, temporary, points=points)
+            s = _summary(label, len(points), result.report)
+            s["output"] = files["curve"][1]
+            s["outputs"] = [name for _, name in files.values()]
+            summaries.append(s)
+            if not args.json:
+                _print_summary(s)
+            if result.report.branches is not None and not result.report.branches.ok:
+                strict_failed = True
+    # every file is in place now
     if args.json:
         print(json.dumps(summaries if len(summaries) > 1 else summaries[0], indent=1))
+    else:
+        _print_written(outputs.names)
     return EXIT_BRANCHES if (args.strict and strict_failed) else 0
+
+
+def _print_written(names: Sequence[str]) -> None:
+    for name in names:
+        print(f"wrote {name}")
 
 
 def _cmd_eval(args) -> int:
@@ -160,6 +284,8 @@ def _cmd_eval(args) -> int:
 
     curve = ImplicitBSpline.load(args.curve)
     contours, _ = _load_contours(args.input, args)
+    if not contours:
+        raise ExtractionError(f"no contour was found in {args.input!r}")
     points = np.concatenate(contours)
     zeros = zero_set(curve)
     branches = branch_report(curve, expected=len(contours), points=points, zeros=zeros)
@@ -184,15 +310,31 @@ def _cmd_eval(args) -> int:
 def _cmd_extract(args) -> int:
     from .extract import contours_from_file, extraction_options, write_points_csv
 
+    what = "points CSV (-o)"
+    check_outputs([(what, args.output)], inputs=[args.input])
     result = contours_from_file(args.input, **extraction_options(args))
-    names = _output_names(args.output, len(result))
+    if len(result) == 0:
+        raise ExtractionError(f"no contour was found in {args.input!r}")
+    names = _output_names(args.output, len(result), ".csv")
+    if len(names) > 1:  # still before writing anything
+        check_outputs([(what, name) for name in names], inputs=[args.input])
+    with _Outputs() as outputs:
+        for contour, name in zip(result, names, strict=True):
+            with outputs.file(name) as temporary:
+                write_points_csv(temporary, contour.points)
     for contour, name in zip(result, names, strict=True):
-        write_points_csv(name, contour.points)
         kind = "hole" if contour.is_hole else "outline"
-        print(f"{name}: {len(contour.points)} points ({kind}, area {contour.area:.6g})")
-    for item in result.skipped:
-        print(f"skipped a contour: {item.reason}", file=sys.stderr)
+        print(f"wrote {name}: {len(contour.points)} points ({kind}, area {contour.area:.6g})")
+    _report_extraction(args.input, result)
     return 0
+
+
+def _nearest_folder(path: str) -> str:
+    """The nearest existing ancestor of ``path`` (the folder ``makedirs`` would write in)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    while not os.path.lexists(folder) and os.path.dirname(folder) != folder:
+        folder = os.path.dirname(folder)
+    return folder
 
 
 def _cmd_demo(args) -> int:
@@ -200,15 +342,40 @@ def _cmd_demo(args) -> int:
     from .picture import draw_fit
     from .shapes import load_shape
 
-    os.makedirs(args.output, exist_ok=True)
+    folder = args.output
+    what = "demo output folder (-o)"
+    if not folder:
+        raise InputError(f"{what}: the name is empty")
     shape = load_shape(args.shape)
+    curve_path = os.path.join(folder, f"{shape.name}.json")
+    picture_path = os.path.join(folder, f"{shape.name}.png")
+    exists = os.path.lexists(folder)
+    if exists and not os.path.isdir(folder):
+        raise OutputFileError(f"{what} {folder!r} exists and is not a folder; choose another -o")
+    if exists:
+        check_outputs([("demo curve JSON", curve_path), ("demo picture", picture_path)])
+    else:  # made after the fit; check where it will be made
+        check_output_folder(_nearest_folder(folder), what=what, path=folder)
     result = fit(shape.points, order=args.order)
-    curve_path = os.path.join(args.output, f"{shape.name}.json")
-    picture_path = os.path.join(args.output, f"{shape.name}.png")
-    result.curve.save(curve_path)
-    draw_fit(result.curve, shape.points, filename=picture_path, branches=result.report.branches)
+    if not exists:
+        try:
+            os.makedirs(folder)
+        except OSError as exc:
+            raise OutputFileError(f"cannot make {what} {folder!r}: {exc.strerror or exc}") from None
+    try:
+        with _Outputs() as outputs:
+            with outputs.file(curve_path) as temporary:
+                result.curve.save(temporary)
+            with outputs.file(picture_path) as temporary:
+                draw_fit(result.curve, shape.points, filename=temporary,
+                         branches=result.report.branches)  # fmt: skip
+    except BaseException:
+        if not exists:  # leave no empty folder behind
+            with contextlib.suppress(OSError):
+                os.rmdir(folder)
+        raise
     _print_summary(_summary(shape.name, len(shape.points), result.report))
-    print(f"wrote {curve_path} and {picture_path}")
+    _print_written(outputs.names)
     return 0
 
 
@@ -217,10 +384,18 @@ def _cmd_shape(args) -> int:
     from .shapes import SHAPE_NAMES, load_shape
 
     if args.name is None:
+        if args.output is not None:
+            raise _UsageError("shape: -o needs a shape NAME (abff-vtk shape NAME -o FILE)")
         for name in SHAPE_NAMES:
             print(f"{name}: {load_shape(name).description}")
         return 0
-    write_points_csv(args.output or f"{args.name}.csv", load_shape(args.name).points)
+    out = args.output or f"{args.name}.csv"
+    check_outputs([("points CSV (-o)", out)])
+    points = load_shape(args.name).points
+    with _Outputs() as outputs:
+        with outputs.file(out) as temporary:
+            write_points_csv(temporary, points)
+    _print_written(outputs.names)
     return 0
 
 
@@ -289,18 +464,53 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _describe_os_error(exc: OSError) -> str:
+    """``"No space left on device: 'c.json'"``: the system's reason and the file(s)."""
+    text = exc.strerror or str(exc) or type(exc).__name__
+    names = [n for n in (exc.filename, exc.filename2) if n is not None]
+    if names:
+        text += ": " + " -> ".join(repr(os.fsdecode(n)) for n in names)
+    return text
+
+
+def _silence_stdout() -> None:
+    """After a broken pipe, send what is left of stdout nowhere (no error at exit)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, AttributeError, ValueError):  # stdout is not a real file (tests)
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``abff-vtk`` console script."""
+    """Entry point of the ``abff-vtk`` console script; returns the exit status.
+
+    Errors of the toolkit, and operating-system errors (a file that cannot be
+    read or written), print ``abff-vtk: error: ...`` and give status 1; usage
+    errors give status 2 (argparse exits with it).  Anything else is a bug and
+    keeps its traceback.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.run(args) or 0)
+        code = int(args.run(args) or 0)
+        sys.stdout.flush()  # a closed pipe fails here, not at exit
+        return code
+    except _UsageError as exc:
+        parser.error(str(exc))  # exits with status 2
     except AbffError as exc:
         print(f"abff-vtk: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except BrokenPipeError:  # the reader went away (abff-vtk shape | head -1)
+        _silence_stdout()
+        return EXIT_ERROR
+    except OSError as exc:
+        print(f"abff-vtk: error: {_describe_os_error(exc)}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:
         print("abff-vtk: interrupted", file=sys.stderr)
         return 130
+    return EXIT_USAGE  # not reached: parser.error exits
 
 
 if __name__ == "__main__":  # pragma: no cover

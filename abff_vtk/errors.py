@@ -16,6 +16,7 @@ __all__ = [
     "ExtractionError",
     "PointsFileError",
     "ImageFileError",
+    "OutputFileError",
 ]
 
 
@@ -37,6 +38,11 @@ class PointsFileError(AbffError, OSError):
 
 class ImageFileError(AbffError, OSError):
     """An image or volume file cannot be read, or does not hold a usable picture."""
+
+
+class OutputFileError(AbffError, OSError):
+    """An output cannot be written safely: it is an input, not a regular file, or its folder
+    is missing, read-only or full."""
 
 
 class FitError(AbffError, RuntimeError):

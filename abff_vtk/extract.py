@@ -32,6 +32,20 @@ How a contour is made
 6. Optional resampling to a number of points or a point spacing, uniformly in
    arc length along the closed polyline.
 
+Bounded inputs
+--------------
+Every file is checked with :func:`abff_vtk.files.check_input_file` before it is
+opened (FIFOs, devices and oversized files are refused, nothing blocks).  The
+size of a picture is read from its header (:func:`image_header_shape`,
+:func:`read_volume_header`) and refused before decoding when it exceeds
+:data:`MAX_PIXELS` pixels or :data:`MAX_VOXELS` voxels (``max_pixels`` and
+``max_voxels`` raise them).  Files holding several images (multi-page TIFF,
+animated PNG/WebP/GIF, 4-D NIfTI or MetaImage) are refused with the number of
+pages or frames, never read from the first one silently.  Loops that collapse
+onto pixel centres (pixels exactly at the level) are skipped with a reason
+(:class:`SkippedContour`); every contour returned is a simple closed polygon
+(resampling to few points, an option, can make it cross itself or others).
+
 Coordinates
 -----------
 *Pixel* coordinates (the default): ``x`` is the column, ``y`` is the row, the
@@ -53,6 +67,8 @@ import argparse
 import logging
 import math
 import os
+import re
+import struct
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
@@ -61,8 +77,8 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .atomic import atomic_path
 from .errors import ExtractionError, ImageFileError, InputError, PointsFileError
+from .files import atomic_path, check_input_file
 
 __all__ = [
     "Contour",
@@ -70,9 +86,16 @@ __all__ = [
     "ExtractionResult",
     "Volume",
     "VolumeSlice",
+    "VolumeHeader",
     "IMAGE_SUFFIXES",
     "VOLUME_SUFFIXES",
+    "MAX_PIXELS",
+    "MAX_VOXELS",
+    "MAX_NUM_POINTS",
+    "MAX_MASK_SMOOTHING",
+    "image_header_shape",
     "read_image",
+    "read_volume_header",
     "read_volume",
     "extract_contours",
     "volume_slice",
@@ -97,6 +120,38 @@ IMAGE_SUFFIXES = (
 
 VOLUME_SUFFIXES = (".vti", ".mha", ".mhd", ".nii", ".nii.gz")
 """File suffixes read as 3-D volumes (with VTK); a folder is read as a DICOM series."""
+
+MAX_PIXELS = 25_000_000
+"""Largest picture (rows x columns) read or extracted by default.
+
+Extraction needs about 36 bytes per pixel (a 10000 x 10000 mask: 3.5 GB), so a
+file whose header claims more pixels is refused before it is decoded.  Raise it
+with the ``max_pixels`` keyword of :func:`read_image` and :func:`contours_from_file`."""
+
+MAX_VOXELS = 1 << 29
+#: Default minimum area of a contour, in pixels (a 4 x 4 speck).
+DEFAULT_MIN_AREA_PIXELS = 16.0
+#: Default minimum area of a contour, as a fraction of the largest outer boundary's area.
+DEFAULT_MIN_AREA_FRACTION = 1e-3
+"""Largest volume (voxels x values per voxel) read by default: 536,870,912, for
+example 1024 x 1024 x 512.  Checked from the file's header before any voxel is
+read; raise it with the ``max_voxels`` keyword of :func:`read_volume` and
+:func:`contours_from_file`."""
+
+MAX_NUM_POINTS = 100_000
+"""Most points a contour may be resampled to (``num_points``, or what ``spacing`` gives)."""
+
+MAX_MASK_SMOOTHING = 500
+"""Most Taubin smoothing passes (``mask_smoothing``) for binary-mask outlines."""
+
+# World coordinates (and pixel spacings) are kept within these magnitudes, so
+# that areas and perimeters stay finite and normal floating-point numbers.
+_MAX_WORLD = 1e150
+_MIN_SPACING = 1e-150
+# A pixel must stay resolvable next to the largest world coordinate.
+_MIN_RELATIVE_SPACING = 1e-10
+# Marching-squares crossings stay this far (in pixels) from the pixel centres.
+_EDGE_MARGIN = 1e-6
 
 _TAUBIN_LAMBDA = 0.5
 _TAUBIN_MU = -0.53
@@ -214,6 +269,10 @@ class ExtractionResult(Sequence):
     skipped : tuple of SkippedContour
         Contours that were found but could not be kept (for example fewer than
         3 points after resampling), with the reason.
+    min_area : float
+        The minimum area that was applied (output units squared).
+    dropped : int
+        How many outer boundaries and holes enclosed less than ``min_area``.
     level : float
         Threshold used, in image units (the label value for label images).
     coordinates : {"pixel", "world"}
@@ -244,6 +303,8 @@ class ExtractionResult(Sequence):
 
     contours: tuple[Contour, ...]
     skipped: tuple[SkippedContour, ...] = ()
+    min_area: float = 0.0
+    dropped: int = 0
     level: float = math.nan
     coordinates: str = "pixel"
     pixel_spacing: tuple[float, float] = (1.0, 1.0)
@@ -355,13 +416,398 @@ def world_to_pixel(
 
 
 # ---------------------------------------------------------------- images
-def read_image(path: str | os.PathLike[str]) -> np.ndarray:
+def _limit(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise InputError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def _file_name(path: Any, what: str) -> str:
+    try:
+        name = os.fspath(path)
+    except TypeError:
+        raise ImageFileError(
+            f"{what} path must be a string or path-like, got {type(path).__name__}"
+        ) from None
+    if isinstance(name, bytes):
+        name = os.fsdecode(name)
+    if "\0" in name:
+        raise ImageFileError(f"{what} path {name!r} contains a NUL character: check the path")
+    return name
+
+
+class _Header(NamedTuple):
+    """What an image file's header says: format, size of the first image, images."""
+
+    format: str
+    rows: int
+    cols: int
+    pages: int = 1  # full-resolution pages or animation frames; 0 when not known
+
+
+class _Reader:
+    """Bounded random access to the first bytes of a file (never more than asked)."""
+
+    def __init__(self, stream: Any, size: int) -> None:
+        self.stream, self.size = stream, size
+
+    def at(self, offset: int, count: int) -> bytes:
+        if offset < 0 or offset >= self.size:
+            return b""
+        self.stream.seek(offset)
+        return self.stream.read(count)
+
+
+_MAX_CHUNKS = 100_000  # chunks, segments or directories walked in one header
+
+
+def _png_header(read: _Reader) -> _Header | None:
+    head = read.at(0, 24)
+    if len(head) < 24 or head[12:16] != b"IHDR":
+        return None
+    width, height = struct.unpack(">II", head[16:24])
+    frames, offset = 1, 8
+    for _ in range(_MAX_CHUNKS):  # an acTL chunk (animated PNG) comes before IDAT
+        chunk = read.at(offset, 16)
+        if len(chunk) < 8 or chunk[4:8] in (b"IDAT", b"IEND"):
+            break
+        length = struct.unpack(">I", chunk[:4])[0]
+        if chunk[4:8] == b"acTL" and len(chunk) >= 12:
+            frames = max(1, struct.unpack(">I", chunk[8:12])[0])
+            break
+        offset += 12 + length
+    return _Header("PNG", height, width, frames)
+
+
+_JPEG_SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
+
+
+def _jpeg_header(read: _Reader) -> _Header | None:
+    offset = 2
+    for _ in range(_MAX_CHUNKS):
+        head = read.at(offset, 9)
+        if len(head) < 2 or head[0] != 0xFF:
+            return None
+        marker = head[1]
+        if marker == 0xFF:  # fill byte
+            offset += 1
+            continue
+        if marker == 0x01 or 0xD0 <= marker <= 0xD8:  # no length
+            offset += 2
+            continue
+        if marker in (0xD9, 0xDA) or len(head) < 4:  # end of image, start of scan
+            return None
+        length = struct.unpack(">H", head[2:4])[0]
+        if marker in _JPEG_SOF:
+            if len(head) < 9:
+                return None
+            height, width = struct.unpack(">HH", head[5:9])
+            return _Header("JPEG", height, width) if height else None  # 0: set by a DNL later
+        if length < 2:
+            return None
+        offset += 2 + length
+    return None
+
+
+def _bmp_header(read: _Reader) -> _Header | None:
+    head = read.at(0, 26)
+    if len(head) < 18:
+        return None
+    size = struct.unpack("<I", head[14:18])[0]
+    if size == 12 and len(head) >= 22:  # OS/2 BITMAPCOREHEADER
+        width, height = struct.unpack("<HH", head[18:22])
+    elif size >= 40 and len(head) >= 26:
+        width, height = struct.unpack("<ii", head[18:26])
+    else:
+        return None
+    return _Header("BMP", abs(height), abs(width))
+
+
+_TIFF_TYPES = {3: ("H", 2), 4: ("I", 4), 16: ("Q", 8), 8: ("h", 2), 9: ("i", 4), 1: ("B", 1)}
+
+
+def _tiff_header(read: _Reader) -> _Header | None:
+    head = read.at(0, 16)
+    order = "<" if head[:2] == b"II" else ">"
+    big = struct.unpack(order + "H", head[2:4])[0] == 43
+    if big:
+        if len(head) < 16:
+            return None
+        offset = struct.unpack(order + "Q", head[8:16])[0]
+        count_format, entry_size, offset_format = "Q", 20, "Q"
+    else:
+        offset = struct.unpack(order + "I", head[4:8])[0]
+        count_format, entry_size, offset_format = "H", 12, "I"
+    count_size = struct.calcsize(order + count_format)
+    value_size = struct.calcsize(order + offset_format)
+    first: tuple[int, int] | None = None
+    pages, seen = 0, set()
+    while offset and offset not in seen and len(seen) < _MAX_CHUNKS:
+        seen.add(offset)
+        raw = read.at(offset, count_size)
+        if len(raw) < count_size:
+            break
+        entries = struct.unpack(order + count_format, raw)[0]
+        if entries > 65535:  # no real directory has more tags
+            break
+        table = read.at(offset + count_size, entries * entry_size + value_size)
+        if len(table) < entries * entry_size:
+            break
+        tags: dict[int, int] = {}
+        for i in range(entries):
+            entry = table[i * entry_size : (i + 1) * entry_size]
+            tag, kind = struct.unpack(order + "HH", entry[:4])
+            if tag not in (254, 255, 256, 257) or kind not in _TIFF_TYPES:
+                continue
+            code, size = _TIFF_TYPES[kind]
+            start = 12 if big else 8  # after the tag, type and count
+            tags[tag] = struct.unpack(order + code, entry[start : start + size])[0]
+        if 256 in tags and 257 in tags:
+            reduced = bool(tags.get(254, 0) & 1) or tags.get(255) == 2
+            if first is None:
+                first = (int(tags[257]), int(tags[256]))
+            if not reduced or pages == 0:
+                pages += 1
+        rest = table[entries * entry_size : entries * entry_size + value_size]
+        if len(rest) < value_size:
+            break
+        offset = struct.unpack(order + offset_format, rest)[0]
+    if first is None:
+        return None
+    return _Header("TIFF", first[0], first[1], max(pages, 1))
+
+
+def _pnm_header(read: _Reader) -> _Header | None:
+    text = read.at(0, 4096)
+    kind = text[:2]
+    if kind == b"P7":  # PAM: WIDTH and HEIGHT lines before ENDHDR
+        width = re.search(rb"^\s*WIDTH\s+(\d+)", text, re.MULTILINE)
+        height = re.search(rb"^\s*HEIGHT\s+(\d+)", text, re.MULTILINE)
+        if width is None or height is None:
+            return None
+        return _Header("PAM", int(height.group(1)), int(width.group(1)))
+    body = re.sub(rb"#[^\n\r]*", b" ", text[2:])  # comments
+    numbers = re.match(rb"\s+(\d+)\s+(\d+)", body)
+    if numbers is None:
+        return None
+    return _Header("PNM", int(numbers.group(2)), int(numbers.group(1)))
+
+
+def _webp_header(read: _Reader) -> _Header | None:
+    head = read.at(0, 30)
+    if len(head) < 30:
+        return None
+    kind = head[12:16]
+    if kind == b"VP8 " and head[23:26] == b"\x9d\x01\x2a":
+        width, height = struct.unpack("<HH", head[26:30])
+        return _Header("WebP", height & 0x3FFF, width & 0x3FFF)
+    if kind == b"VP8L" and head[20] == 0x2F:
+        bits = struct.unpack("<I", head[21:25])[0]
+        return _Header("WebP", ((bits >> 14) & 0x3FFF) + 1, (bits & 0x3FFF) + 1)
+    if kind == b"VP8X":
+        width = int.from_bytes(head[24:27], "little") + 1
+        height = int.from_bytes(head[27:30], "little") + 1
+        frames = 1
+        if head[20] & 0x02:  # animation: count the ANMF chunks
+            frames, offset = 0, 12
+            for _ in range(_MAX_CHUNKS):
+                chunk = read.at(offset, 8)
+                if len(chunk) < 8:
+                    break
+                frames += chunk[:4] == b"ANMF"
+                offset += 8 + ((struct.unpack("<I", chunk[4:8])[0] + 1) & ~1)
+            frames = max(frames, 1)
+        return _Header("WebP", height, width, frames)
+    return None
+
+
+def _jpeg2000_header(read: _Reader) -> _Header | None:
+    head = read.at(0, 12)
+    if head[:4] == b"\xff\x4f\xff\x51":  # raw codestream: the SIZ segment
+        siz = read.at(0, 24)
+        if len(siz) < 24:
+            return None
+        xsiz, ysiz, xo, yo = struct.unpack(">IIII", siz[8:24])
+        return _Header("JPEG 2000", max(ysiz - yo, 0), max(xsiz - xo, 0))
+    offset, end = 0, read.size
+    for _ in range(_MAX_CHUNKS):  # boxes: jp2h holds ihdr (height, width)
+        box = read.at(offset, 16)
+        if len(box) < 8:
+            return None
+        length, kind = struct.unpack(">I4s", box[:8])
+        header = 8
+        if length == 1 and len(box) >= 16:
+            length, header = struct.unpack(">Q", box[8:16])[0], 16
+        elif length == 0:
+            length = end - offset
+        if kind == b"jp2h":  # a super box: look inside
+            offset += header
+            continue
+        if kind == b"ihdr":
+            size = read.at(offset + header, 8)
+            if len(size) < 8:
+                return None
+            height, width = struct.unpack(">II", size)
+            return _Header("JPEG 2000", height, width)
+        if length < header:
+            return None
+        offset += length
+    return None
+
+
+def _gif_header(read: _Reader) -> _Header | None:
+    head = read.at(0, 10)
+    if len(head) < 10:
+        return None
+    width, height = struct.unpack("<HH", head[6:10])
+    return _Header("GIF", height, width, 0)  # frames: counted by OpenCV after the size check
+
+
+def _sun_header(read: _Reader) -> _Header | None:
+    head = read.at(0, 12)
+    if len(head) < 12:
+        return None
+    width, height = struct.unpack(">II", head[4:12])
+    return _Header("Sun raster", height, width)
+
+
+_SIGNATURES = (
+    (b"\x89PNG\r\n\x1a\n", _png_header),
+    (b"\xff\xd8", _jpeg_header),
+    (b"BM", _bmp_header),
+    (b"II*\x00", _tiff_header),
+    (b"MM\x00*", _tiff_header),
+    (b"II+\x00", _tiff_header),
+    (b"MM\x00+", _tiff_header),
+    (b"\xff\x4f\xff\x51", _jpeg2000_header),
+    (b"\x00\x00\x00\x0cjP  ", _jpeg2000_header),
+    (b"GIF87a", _gif_header),
+    (b"GIF89a", _gif_header),
+    (b"\x59\xa6\x6a\x95", _sun_header),
+)
+
+
+def _image_header(name: str, size: int) -> _Header | None:
+    try:
+        with open(name, "rb") as stream:
+            read = _Reader(stream, size)
+            head = read.at(0, 16)
+            parser = next((f for magic, f in _SIGNATURES if head.startswith(magic)), None)
+            if parser is None and head[:4] == b"RIFF" and head[8:12] == b"WEBP":
+                parser = _webp_header
+            if parser is None and len(head) > 2 and head[:1] == b"P" and head[1:2] in b"1234567":
+                parser = _pnm_header
+            if parser is None:
+                return None
+            header = parser(read)
+    except (OSError, struct.error, ValueError, IndexError, OverflowError):
+        return None  # a damaged header: the size is checked after decoding
+    if header is None or header.rows <= 0 or header.cols <= 0:
+        return None
+    return header
+
+
+def image_header_shape(path: str | os.PathLike[str]) -> tuple[int, int] | None:
+    """``(rows, columns)`` of an image file, read from its header without decoding it.
+
+    Understands PNG (animated or not), JPEG, BMP, TIFF and BigTIFF (the first
+    page), WebP, JPEG 2000, GIF, PBM/PGM/PPM/PAM and Sun raster files,
+    recognised by their first bytes whatever the file's suffix (as OpenCV
+    does).  Reads a few bytes only (a JPEG's segment headers, a TIFF's
+    directories), so it is cheap on any file, however large the image it claims.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The image file.  It is checked first with
+        :func:`abff_vtk.files.check_input_file`, so a FIFO, a device or a folder
+        is refused instead of blocking.
+
+    Returns
+    -------
+    (int, int) or None
+        The height and width of the (first) image, or None when the format is
+        not one of the above or its header is damaged; the size is then known
+        only after decoding (OpenCV refuses more than ``CV_IO_MAX_IMAGE_PIXELS``
+        pixels, 2**30 by default).
+
+    Raises
+    ------
+    ImageFileError
+        The path is missing, not a regular file, unreadable or larger than
+        :data:`abff_vtk.files.MAX_INPUT_BYTES`.
+
+    See Also
+    --------
+    read_image : refuses pictures of more than ``max_pixels`` with this size.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import cv2, numpy as np
+    >>> from abff_vtk.extract import image_header_shape
+    >>> folder = tempfile.mkdtemp()
+    >>> for suffix in (".png", ".jpg", ".bmp", ".tif"):
+    ...     path = os.path.join(folder, "wide" + suffix)
+    ...     _ = cv2.imwrite(path, np.zeros((30, 70), np.uint8))
+    ...     print(suffix, image_header_shape(path))
+    .png (30, 70)
+    .jpg (30, 70)
+    .bmp (30, 70)
+    .tif (30, 70)
+    >>> text = os.path.join(folder, "notes.png")
+    >>> _ = open(text, "w").write("not a picture")
+    >>> print(image_header_shape(text))
+    None
+    """
+    name = _file_name(path, "image file")
+    info = check_input_file(name, error=ImageFileError, what="image file")
+    header = _image_header(name, info.st_size)
+    return None if header is None else (header.rows, header.cols)
+
+
+def _too_many_pixels(rows: int, cols: int, source: str, limit: int, when: str) -> ImageFileError:
+    count = rows * cols
+    return ImageFileError(
+        f"{source} is {cols} x {rows} = {count:,} pixels{when}, more than the limit of "
+        f"{limit:,} (extraction needs about 36 bytes per pixel, {36 * count / 1e9:.1f} GB "
+        "here): downsample or crop the picture, or raise max_pixels (--max-pixels on the "
+        "command line)"
+    )
+
+
+def _many_images(name: str, header: _Header) -> ImageFileError:
+    what = "pages" if header.format == "TIFF" else "frames"
+    if header.format == "TIFF":
+        how = (
+            "split it into single-page files (for example with libtiff's tiffsplit, or in "
+            "Python: ok, pages = cv2.imreadmulti(path, flags=cv2.IMREAD_UNCHANGED); "
+            "cv2.imwrite('page0.tif', pages[0]))"
+        )
+    else:
+        how = (
+            "save the frame you want as a still image (for example in Python: "
+            "cv2.imreadanimation(path) gives the frames; cv2.imwrite('frame0.png', frame))"
+        )
+    kind = "a multi-page TIFF" if header.format == "TIFF" else f"an animated {header.format}"
+    return ImageFileError(
+        f"{name!r} is {kind} with {header.pages} {what}; only single images are read "
+        f"(OpenCV would silently take the first of the {header.pages}): {how}"
+    )
+
+
+def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_PIXELS) -> np.ndarray:
     """Read an image file as OpenCV does, without any conversion.
 
     Parameters
     ----------
     path : str or path-like
-        A PNG, JPEG, TIFF, BMP, ... file.
+        A PNG, JPEG, TIFF, BMP, ... file (one image: multi-page TIFFs and
+        animated PNG, WebP or GIF files are refused).
+    max_pixels : int
+        Refuse pictures with more pixels (rows x columns) than this, from the
+        file's header before decoding when :func:`image_header_shape` knows the
+        format, after decoding otherwise.  Default :data:`MAX_PIXELS`.
 
     Returns
     -------
@@ -373,7 +819,11 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
     Raises
     ------
     ImageFileError
-        The file does not exist, is empty or is not an image OpenCV can decode.
+        The file does not exist, is not a regular file (a FIFO, a device, a
+        folder), is empty, too large, holds several images, has more than
+        ``max_pixels`` pixels or is not an image OpenCV can decode.
+    InputError
+        ``max_pixels`` is not a positive integer.
 
     Examples
     --------
@@ -386,21 +836,40 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
     >>> image = read_image(path)
     >>> image.shape, image.dtype.name, int(image.max())
     ((4, 5), 'uint16', 40000)
+    >>> try:
+    ...     read_image(path, max_pixels=10)
+    ... except Exception as exc:
+    ...     print(str(exc).split("grey16.png' ")[1].split(",")[0])
+    is 5 x 4 = 20 pixels (from its header)
     """
-    name = os.fspath(path)
-    if not os.path.exists(name):
-        raise ImageFileError(f"image file {name!r} does not exist: check the path")
+    limit = _limit(max_pixels, "max_pixels")
+    name = _file_name(path, "image file")
     if os.path.isdir(name):
         raise ImageFileError(
             f"{name!r} is a folder, not an image: pass an image file, or a volume "
             "(DICOM folders are read with --slice AXIS:INDEX)"
         )
+    info = check_input_file(name, error=ImageFileError, what="image file")
+    if info.st_size == 0:
+        raise ImageFileError(f"image file {name!r} is empty")
+    header = _image_header(name, info.st_size)
+    if header is not None:
+        if header.rows * header.cols > limit:
+            raise _too_many_pixels(
+                header.rows, header.cols, repr(name), limit, " (from its header)"
+            )
+        pages = header.pages
+        if pages == 0 and hasattr(cv2, "imcount"):  # GIF: OpenCV counts the frames
+            try:
+                pages = int(cv2.imcount(name))
+            except cv2.error:
+                pages = 1
+        if pages > 1:
+            raise _many_images(name, header._replace(pages=pages))
     try:
         data = np.fromfile(name, dtype=np.uint8)
     except OSError as exc:
         raise ImageFileError(f"cannot read image file {name!r}: {exc}") from exc
-    if data.size == 0:
-        raise ImageFileError(f"image file {name!r} is empty")
     try:
         image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
     except cv2.error as exc:  # e.g. a header claiming more pixels than OpenCV allows
@@ -413,6 +882,8 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
             f"{name!r} is not an image OpenCV can read (PNG, JPEG, TIFF, BMP, ...): "
             "check the file, or convert it to PNG"
         )
+    if image.shape[0] * image.shape[1] > limit:
+        raise _too_many_pixels(image.shape[0], image.shape[1], repr(name), limit, "")
     return image
 
 
@@ -633,6 +1104,7 @@ class _Loops:
     points: np.ndarray  # (n, 2) crossing points, grouped by loop, in loop order
     bounds: np.ndarray  # (k + 1,) loop i is points[bounds[i]:bounds[i + 1]]
     area: np.ndarray  # (k,) signed areas (foreground on the left: outer > 0)
+    perimeter: np.ndarray  # (k,) lengths
     fore: np.ndarray  # (k,) flat index of a foreground pixel next to the loop
     back: np.ndarray  # (k,) flat index of the background pixel across the same edge
 
@@ -650,6 +1122,20 @@ def _marching_squares(values: np.ndarray, level: float, inside: np.ndarray) -> _
     a, b = values[vr, vc], values[vr + 1, vc]
     tv = (level - a) / (b - a)
     edge_id = np.concatenate([hr * (cols - 1) + hc, n_horizontal + vr * cols + vc])
+    # A crossing at a pixel centre (a pixel at, or within rounding of, the level)
+    # would be shared by up to four edges: outlines would touch themselves or each
+    # other there.  Keeping every crossing strictly inside its edge keeps all loops
+    # simple and disjoint; it moves a point by at most _EDGE_MARGIN pixels.  The
+    # unmoved crossings (raw) give the areas and lengths that tell the loops that
+    # collapse onto pixel centres (see _degenerate).
+    raw = np.concatenate(
+        [
+            np.column_stack([hc + th, hr.astype(float)]),
+            np.column_stack([vc.astype(float), vr + tv]),
+        ]
+    )
+    th = np.clip(th, _EDGE_MARGIN, 1.0 - _EDGE_MARGIN)
+    tv = np.clip(tv, _EDGE_MARGIN, 1.0 - _EDGE_MARGIN)
     xy = np.concatenate(
         [
             np.column_stack([hc + th, hr.astype(float)]),
@@ -708,12 +1194,15 @@ def _marching_squares(values: np.ndarray, level: float, inside: np.ndarray) -> _
     starts_at = np.flatnonzero(np.r_[True, label[order][1:] != label[order][:-1]])
     bounds = np.r_[starts_at, n]
     points = xy[order]
+    raw = raw[order]
     nxt = np.roll(np.arange(n), -1)
     nxt[bounds[1:] - 1] = bounds[:-1]
-    cross = points[:, 0] * points[nxt, 1] - points[nxt, 0] * points[:, 1]
+    cross = raw[:, 0] * raw[nxt, 1] - raw[nxt, 0] * raw[:, 1]
     area = 0.5 * np.add.reduceat(cross, bounds[:-1]) if n else np.zeros(0)
+    steps = np.hypot(*(raw[nxt] - raw).T)
+    perimeter = np.add.reduceat(steps, bounds[:-1]) if n else np.zeros(0)
     heads = order[bounds[:-1]]
-    return _Loops(points, bounds, area, fore[heads], back[heads])
+    return _Loops(points, bounds, area, perimeter, fore[heads], back[heads])
 
 
 # --------------------------------------------------------- contour shapes
@@ -724,6 +1213,21 @@ def _clean(points: np.ndarray) -> np.ndarray:
     step = np.abs(np.vstack([points[1:], points[:1]]) - points).max(axis=1)
     tolerance = 1e-12 * max(1.0, float(np.abs(points).max()))
     return points if step.min() > tolerance else points[step > tolerance]
+
+
+def _degenerate(area: float, perimeter: float) -> str:
+    """Why a marching-squares loop is unusable ("" when it is fine).
+
+    ``area`` and ``perimeter`` are those of the loop through the unmoved
+    crossings.  A loop collapses when its crossings fall on pixel centres (pixels
+    at the level): onto one point (a speck or a one-pixel hole) or onto a line
+    (a row of such pixels).
+    """
+    if not perimeter > 16 * _EDGE_MARGIN:
+        return "it collapses onto one pixel centre"
+    if not abs(area) > 1e-12 * perimeter * perimeter:
+        return "it collapses onto a line of pixel centres"
+    return ""
 
 
 def _smooth_mask_outlines(outlines: list[np.ndarray], passes: int) -> list[np.ndarray]:
@@ -773,11 +1277,12 @@ def resample_contour(
     points : array_like
         ``(N, 2)`` points of a closed curve (first point not repeated).
     num_points : int, optional
-        Number of output points (at least 3).
+        Number of output points, 3 to :data:`MAX_NUM_POINTS`.
     spacing : float, optional
         Target distance between consecutive points, in the units of
         ``points``; the count is ``round(perimeter / spacing)``, which may be
-        below 3 for a small contour.  Give ``num_points`` or ``spacing``.
+        below 3 for a small contour, and may not exceed :data:`MAX_NUM_POINTS`.
+        Give ``num_points`` or ``spacing``.
 
     Returns
     -------
@@ -795,23 +1300,35 @@ def resample_contour(
            [4., 0.]])
     >>> len(resample_contour(square, spacing=0.5))
     32
+
+    Raises
+    ------
+    InputError
+        Both or neither of ``num_points`` and ``spacing``, values out of range,
+        a spacing that would give more than :data:`MAX_NUM_POINTS` points, or
+        points that are not finite.
     """
     array = _points_array(points)
     if (num_points is None) == (spacing is None):
         raise InputError("give exactly one of num_points and spacing")
+    if not np.all(np.isfinite(array)):
+        raise InputError("points must be finite numbers (no NaN or infinity)")
     closed = np.vstack([array, array[:1]])
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(closed, axis=0).T))])
     perimeter = float(arc[-1])
+    if not math.isfinite(perimeter):
+        raise InputError("the contour's perimeter overflows: rescale the points")
     if num_points is not None:
-        if isinstance(num_points, bool) or int(num_points) != num_points or num_points < 3:
-            raise InputError(f"num_points must be an integer >= 3, got {num_points!r}")
-        count = int(num_points)
+        count = _check_num_points(num_points)
     else:
-        if not (
-            isinstance(spacing, (int, float, np.number)) and math.isfinite(spacing) and spacing > 0
-        ):
-            raise InputError(f"spacing must be a positive number, got {spacing!r}")
-        count = int(round(perimeter / float(spacing)))
+        step = _check_spacing(spacing)
+        if perimeter > step * (MAX_NUM_POINTS + 0.5):
+            raise InputError(
+                f"spacing {_fmt(step)} on a contour of perimeter {_fmt(perimeter)} gives about "
+                f"{perimeter / step:.3g} points, more than the limit of {MAX_NUM_POINTS}: use a "
+                f"spacing of at least {_fmt(perimeter / MAX_NUM_POINTS)}"
+            )
+        count = int(round(perimeter / step))
     if count <= 0 or perimeter <= 0:
         return np.zeros((0, 2))
     where = np.arange(count) * (perimeter / count)
@@ -858,6 +1375,31 @@ def _hole_background(contour: np.ndarray, inside: np.ndarray, back_labels: np.nd
     return -1
 
 
+def _check_num_points(num_points: Any) -> int:
+    if (
+        isinstance(num_points, bool)
+        or not isinstance(num_points, (int, float, np.integer, np.floating))
+        or not math.isfinite(num_points)
+        or int(num_points) != num_points
+        or not 3 <= num_points <= MAX_NUM_POINTS
+    ):
+        raise InputError(
+            f"num_points must be an integer from 3 to {MAX_NUM_POINTS}, got {num_points!r}"
+        )
+    return int(num_points)
+
+
+def _check_spacing(spacing: Any) -> float:
+    if (
+        isinstance(spacing, bool)
+        or not isinstance(spacing, (int, float, np.integer, np.floating))
+        or not math.isfinite(spacing)
+        or spacing <= 0
+    ):
+        raise InputError(f"spacing must be a positive finite number, got {spacing!r}")
+    return float(spacing)
+
+
 def _validate_options(
     contours: str,
     min_area: float,
@@ -867,26 +1409,61 @@ def _validate_options(
 ) -> None:
     if contours not in ("largest", "all"):
         raise InputError(f"contours must be 'largest' or 'all', got {contours!r}")
-    if not (
-        isinstance(min_area, (int, float, np.number)) and math.isfinite(min_area) and min_area >= 0
+    if min_area is not None and (
+        isinstance(min_area, bool)
+        or not isinstance(min_area, (int, float, np.integer, np.floating))
+        or not math.isfinite(min_area)
+        or min_area < 0
     ):
-        raise InputError(f"min_area must be a number >= 0, got {min_area!r}")
+        raise InputError(f"min_area must be a finite number >= 0, got {min_area!r}")
     if num_points is not None and spacing is not None:
         raise InputError("give either num_points or spacing, not both")
-    if num_points is not None and (
-        isinstance(num_points, bool) or int(num_points) != num_points or num_points < 3
-    ):
-        raise InputError(f"num_points must be an integer >= 3, got {num_points!r}")
-    if spacing is not None and not (
-        isinstance(spacing, (int, float, np.number)) and math.isfinite(spacing) and spacing > 0
-    ):
-        raise InputError(f"spacing must be a positive number, got {spacing!r}")
+    if num_points is not None:
+        _check_num_points(num_points)
+    if spacing is not None:
+        _check_spacing(spacing)
     if (
         isinstance(mask_smoothing, bool)
+        or not isinstance(mask_smoothing, (int, float, np.integer, np.floating))
+        or not math.isfinite(mask_smoothing)
         or int(mask_smoothing) != mask_smoothing
-        or mask_smoothing < 0
+        or not 0 <= mask_smoothing <= MAX_MASK_SMOOTHING
     ):
-        raise InputError(f"mask_smoothing must be an integer >= 0, got {mask_smoothing!r}")
+        raise InputError(
+            f"mask_smoothing must be an integer from 0 to {MAX_MASK_SMOOTHING} (passes), "
+            f"got {mask_smoothing!r}"
+        )
+
+
+def _world_map(
+    pixel_spacing: Any, origin: Any, shape: tuple[int, int], name: str
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Checked ``(scale, offset)``: every world coordinate, length and area stays finite."""
+    scale = _pair(1.0 if pixel_spacing is None else pixel_spacing, "pixel_spacing", positive=True)
+    offset = _pair((0.0, 0.0) if origin is None else origin, "origin", positive=False)
+    rows, cols = shape
+    # Python floats: a product too large is inf (no exception), which compares fine.
+    reach_x = abs(offset[0]) + scale[0] * (cols + 1)
+    reach_y = abs(offset[1]) + scale[1] * (rows + 1)
+    reach = max(reach_x, reach_y)
+    if not reach <= _MAX_WORLD:
+        raise InputError(
+            f"pixel_spacing {scale} and origin {offset} put the world coordinates of {name} "
+            f"({cols} x {rows} pixels) beyond +-{_MAX_WORLD:.0e}, where areas and lengths "
+            "overflow: express them in larger units (a smaller spacing and origin)"
+        )
+    if min(scale) < _MIN_SPACING:
+        raise InputError(
+            f"pixel_spacing {scale} is below {_MIN_SPACING:.0e}, where areas underflow to "
+            "zero: express it in smaller units (a larger spacing)"
+        )
+    if scale[0] < _MIN_RELATIVE_SPACING * reach_x or scale[1] < _MIN_RELATIVE_SPACING * reach_y:
+        raise InputError(
+            f"pixel_spacing {scale} is too small next to the origin {offset}: world "
+            f"coordinates up to {reach:.6g} cannot resolve a pixel (about 16 significant "
+            "digits): move the origin closer to the picture, or give a larger spacing"
+        )
+    return scale, offset
 
 
 def extract_contours(
@@ -897,7 +1474,7 @@ def extract_contours(
     label: int | None = None,
     invert: bool = False,
     contours: str = "largest",
-    min_area: float = 0.0,
+    min_area: float | None = None,
     holes: bool = True,
     num_points: int | None = None,
     spacing: float | None = None,
@@ -929,9 +1506,13 @@ def extract_contours(
     contours : {"largest", "all"}
         ``"largest"``: the outer boundary with the largest area, with its
         holes; ``"all"``: every outer boundary (islands inside holes included).
-    min_area : float
+    min_area : float, optional
         Contours enclosing less than this area (in the output units, pixel**2
         or world**2) are left out, an outer boundary together with its holes.
+        By default the larger of :data:`DEFAULT_MIN_AREA_PIXELS` pixels and
+        :data:`DEFAULT_MIN_AREA_FRACTION` of the largest outer boundary's area:
+        specks and holes of pixel noise are dropped, the largest object never
+        is.  Pass ``0`` to keep every contour.
     holes : bool
         Keep the boundaries of holes.
     num_points, spacing : optional
@@ -983,8 +1564,6 @@ def extract_contours(
     name = "the image" if source is None else source
     _validate_options(contours, min_area, num_points, spacing, mask_smoothing)
     world = pixel_spacing is not None or origin is not None
-    scale = _pair(1.0 if pixel_spacing is None else pixel_spacing, "pixel_spacing", positive=True)
-    offset = _pair((0.0, 0.0) if origin is None else origin, "origin", positive=False)
     try:
         array = np.asarray(image)
     except (TypeError, ValueError) as exc:
@@ -996,6 +1575,7 @@ def extract_contours(
         )
     if array.shape[0] < 1 or array.shape[1] < 1:
         raise InputError(f"{name} is empty (shape {array.shape})")
+    scale, offset = _world_map(pixel_spacing, origin, array.shape[:2], name)
     prepared = _prepare_field(
         array, level=level, channel=channel, label=label, invert=invert, source=name
     )
@@ -1032,7 +1612,11 @@ def extract_contours(
 
     outers = [k for k in range(len(found)) if depth[k] % 2 == 0]
     outer_area = {k: abs(loops.area[outer_loop[component_of(k)]]) * area_factor for k in outers}
+    if min_area is None:
+        largest = max(outer_area.values(), default=0.0)
+        min_area = max(DEFAULT_MIN_AREA_PIXELS * area_factor, DEFAULT_MIN_AREA_FRACTION * largest)
     kept_outers = [k for k in outers if outer_area[k] >= min_area]
+    dropped = len(outers) - len(kept_outers)
     if not kept_outers:
         largest = max(outer_area.values())
         unit = "world units**2" if world else "pixels**2"
@@ -1074,24 +1658,55 @@ def extract_contours(
             area = abs(loops.area[hole_loop[back]]) * area_factor
             if area >= min_area:
                 hole_items.append((h, hole_loop[back], area))
+            else:
+                dropped += 1
         hole_items.sort(key=lambda item: -item[2])
         chosen.extend(hole_items)
 
-    outlines = [_clean(loops.loop(i) - 1.0) for _, i, _ in chosen]
+    coordinates = "world" if world else "pixel"
+    skipped_count = len(skipped)
+
+    def skip(hole: bool, area: float, reason: str) -> None:
+        logger.debug("skipped: %s", reason)
+        skipped.append(SkippedContour(hole, float(area), reason))
+
+    # Degenerate outlines (fewer than 3 distinct points, or no area: a speck or a
+    # one-pixel hole whose crossings all fall on one pixel centre, when its value
+    # is within rounding of the level) are skipped, never returned.
+    usable: list[tuple[int, float, np.ndarray]] = []
+    for k, i, area in chosen:
+        points = _clean(loops.loop(i) - 1.0)
+        problem = _degenerate(float(loops.area[i]), float(loops.perimeter[i]))
+        if not problem and points.shape[0] < 3:
+            problem = f"{points.shape[0]} distinct point(s)"
+        hole = bool(depth[k] % 2)
+        if problem:
+            what = "hole" if hole else "contour"
+            skip(
+                hole,
+                area,
+                f"{what} of area {_fmt(area)} in {name} is degenerate ({problem}, as its "
+                "pixels are at the level): raise --min-area to drop such contours, or change "
+                "--level",
+            )
+            continue
+        usable.append((k, area, points))
+    outlines = [points for _, _, points in usable]
     if prepared.binary:
         outlines = _smooth_mask_outlines(outlines, int(mask_smoothing))
-    coordinates = "world" if world else "pixel"
+    resampled = num_points is not None or spacing is not None
     result: list[Contour] = []
     final_index: dict[int, int] = {}
-    for (k, _, area), points in zip(chosen, outlines, strict=True):
+    for (k, area, _), points in zip(usable, outlines, strict=True):
         if world:
             points = np.asarray(offset) + np.asarray(scale) * points
-        outline_area = abs(_signed_area(points))
+        signed = _signed_area(points)
+        outline_area = abs(signed)
         hole = bool(depth[k] % 2)
-        if num_points is not None or spacing is not None:
+        what = "hole" if hole else "contour"
+        if resampled:
             points = _clean(resample_contour(points, num_points=num_points, spacing=spacing))
         if points.shape[0] < 3:
-            what = "hole" if hole else "contour"
             if spacing is not None:
                 hint = (
                     f"spacing {_fmt(spacing)} is too coarse for it: use a smaller --spacing "
@@ -1099,12 +1714,32 @@ def extract_contours(
                 )
             else:
                 hint = "raise --min-area to drop it"
-            reason = (
+            skip(
+                hole,
+                area,
                 f"{what} of area {_fmt(area)} in {name} has {points.shape[0]} point(s) "
-                f"after filtering, fewer than 3: {hint}"
+                f"after filtering, fewer than 3: {hint}",
             )
-            logger.warning("skipped: %s", reason)
-            skipped.append(SkippedContour(hole, float(area), reason))
+            continue
+        if resampled:
+            signed = _signed_area(points)
+        # Resampling to few points, or smoothing a tiny mask outline, can leave no
+        # area or turn the outline the other way: such a contour is not returned.
+        if not (math.isfinite(signed) and abs(signed) > 1e-9 * outline_area and outline_area > 0):
+            problem = "no area left"
+        elif (signed < 0) != hole:
+            problem = "it turns the other way: too few points for its shape"
+        else:
+            problem = ""
+        if problem:
+            skip(
+                hole,
+                area,
+                f"{what} of area {_fmt(area)} in {name} is degenerate after "
+                f"{'resampling' if resampled else 'smoothing'} ({problem}): raise --min-area "
+                "to drop it, or "
+                + ("resample to more points" if resampled else "lower --mask-smoothing"),
+            )
             continue
         parent = None
         ancestor = int(parents[k])
@@ -1124,12 +1759,24 @@ def extract_contours(
                 coordinates=coordinates,
             )
         )
+    fresh = skipped[skipped_count:]
+    if fresh:
+        logger.warning(
+            "skipped %d contour(s) of %s; the first: %s", len(fresh), name, fresh[0].reason
+        )
     if not result:
-        reasons = "; ".join(item.reason for item in skipped)
-        raise ExtractionError(f"no usable contour in {name}: {reasons}")
+        first = skipped[0].reason if skipped else "no contour"
+        more = f" (and {len(skipped) - 1} more)" if len(skipped) > 1 else ""
+        raise ExtractionError(
+            f"no usable contour in {name}: {len(skipped)} found, none usable; the first: "
+            f"{first}{more}. Try another --level (or none, for Otsu's threshold), --invert for "
+            "dark objects on a light background, or a smaller --min-area or --spacing"
+        )
     return ExtractionResult(
         contours=tuple(result),
         skipped=tuple(skipped),
+        min_area=float(min_area),
+        dropped=dropped,
         level=prepared.reported_level,
         coordinates=coordinates,
         pixel_spacing=scale,
@@ -1246,6 +1893,35 @@ class _VtkErrors:
         algorithm.AddObserver("WarningEvent", on_warning)
 
 
+class VolumeHeader(NamedTuple):
+    """What a volume file's header says, read without its voxels.
+
+    Attributes
+    ----------
+    shape : (int, int, int)
+        ``(nz, ny, nx)`` of one frame, in :class:`Volume`'s ``[z, y, x]`` order
+        (a file with fewer than three axes has 1 for the missing ones).
+    frames : int
+        Samples along a fourth axis (NIfTI time points, a 4-D MetaImage's last
+        axis); 1 for a 3-D volume.
+    components : int
+        Values per voxel (1 for a scalar volume).
+    format : str
+        ``"NIfTI"``, ``"MetaImage"``, ``"VTK XML image"``, ``"DICOM"`` or ``"npy"``.
+    """
+
+    shape: tuple[int, int, int]
+    frames: int = 1
+    components: int = 1
+    format: str = ""
+
+    @property
+    def voxels(self) -> int:
+        """Values in one frame: ``nz * ny * nx * components``."""
+        nz, ny, nx = self.shape
+        return int(nz) * int(ny) * int(nx) * int(self.components)
+
+
 def _volume_kind(name: str) -> str | None:
     lower = name.lower()
     if os.path.isdir(name):
@@ -1256,7 +1932,7 @@ def _volume_kind(name: str) -> str | None:
     return None
 
 
-def _image_data_to_array(data: Any, name: str) -> np.ndarray:
+def _image_data_to_array(data: Any, name: str, *, copy: bool = True) -> np.ndarray:
     from vtkmodules.util.numpy_support import vtk_to_numpy
 
     scalars = data.GetPointData().GetScalars()
@@ -1265,12 +1941,17 @@ def _image_data_to_array(data: Any, name: str) -> np.ndarray:
     if scalars is None:
         raise ImageFileError(f"{name!r} holds no point-data array to slice")
     if scalars.GetNumberOfComponents() != 1:
-        raise ImageFileError(
-            f"{name!r} has {scalars.GetNumberOfComponents()} values per voxel (a vector, colour "
-            "or 4-D volume): only scalar 3-D volumes can be sliced"
-        )
+        raise _not_scalar(name, scalars.GetNumberOfComponents())
     nx, ny, nz = data.GetDimensions()
-    return vtk_to_numpy(scalars).reshape(nz, ny, nx).copy()
+    array = vtk_to_numpy(scalars).reshape(nz, ny, nx)
+    return array.copy() if copy else array
+
+
+def _not_scalar(name: str, components: int) -> ImageFileError:
+    return ImageFileError(
+        f"{name!r} has {components} values per voxel (a vector, colour or 4-D volume): only "
+        "scalar 3-D volumes can be sliced"
+    )
 
 
 def _not_3d(name: str, dims: tuple[int, int, int]) -> ImageFileError:
@@ -1280,24 +1961,241 @@ def _not_3d(name: str, dims: tuple[int, int, int]) -> ImageFileError:
     )
 
 
-def _read_vtk_file(name: str, kind: str) -> Volume:
+def _npy_volume_header(name: str, size: int) -> VolumeHeader:
+    fmt = np.lib.format
+    try:
+        with open(name, "rb") as stream:
+            version = fmt.read_magic(stream)
+            if version == (1, 0):
+                shape, fortran, dtype = fmt.read_array_header_1_0(stream)
+            elif version == (2, 0):
+                shape, fortran, dtype = fmt.read_array_header_2_0(stream)
+            else:
+                shape, fortran, dtype = fmt._read_array_header(stream, version)
+            offset = stream.tell()
+    except Exception as exc:  # noqa: BLE001 - a damaged header raises many kinds
+        raise ImageFileError(f"cannot read {name!r} as a .npy array: {exc}") from None
+    if dtype.hasobject:
+        raise ImageFileError(
+            f"{name!r} holds Python objects (dtype {dtype}), not numbers: save a numeric array"
+        )
+    if len(shape) != 3:
+        raise ImageFileError(
+            f"{name!r} holds an array of shape {tuple(shape)}, not a 3-D [z, y, x] volume"
+        )
+    needed = offset + math.prod(int(v) for v in shape) * dtype.itemsize
+    if needed > size:
+        raise ImageFileError(
+            f"{name!r} is truncated: its header describes {shape} values of {dtype} "
+            f"({needed:,} bytes), the file has {size:,}"
+        )
+    return VolumeHeader(tuple(int(v) for v in shape), 1, 1, "npy")  # type: ignore[arg-type]
+
+
+def _meta_fields(name: str) -> dict[str, str]:
+    """The ``key = value`` lines of a MetaImage header, up to ``ElementDataFile``."""
+    fields: dict[str, str] = {}
+    with open(name, "rb") as stream:
+        text = stream.read(65536)
+    for raw in text.split(b"\n"):
+        key, sep, value = raw.partition(b"=")
+        if not sep:
+            continue
+        key_text = key.strip().decode("latin-1")
+        fields[key_text] = value.strip().decode("latin-1")
+        if key_text == "ElementDataFile":
+            break
+    return fields
+
+
+def _check_meta_data_files(name: str, fields: Mapping[str, str]) -> None:
+    """Check the separate data file of a ``.mhd`` header like any input file."""
+    data = fields.get("ElementDataFile", "").strip()
+    if not data or data.upper() in ("LOCAL", "LIST") or " " in data or "%" in data:
+        return
+    folder = os.path.dirname(name)
+    path = data if os.path.isabs(data) or not folder else os.path.join(folder, data)
+    check_input_file(path, error=ImageFileError, what="MetaImage data file")
+
+
+def _vtk_reader(name: str, kind: str) -> tuple[Any, _VtkErrors, VolumeHeader]:
+    """A VTK reader of ``name`` with its header read (``UpdateInformation``), no voxels."""
+    from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkDataSetAttributes
+    from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline
     from vtkmodules.vtkIOImage import vtkMetaImageReader, vtkNIFTIImageReader
     from vtkmodules.vtkIOXML import vtkXMLImageDataReader
 
+    frames = 1
+    if kind in (".mha", ".mhd"):
+        fields = _meta_fields(name)
+        try:
+            ndims = int(fields.get("NDims", "3"))
+            sizes = [int(v) for v in fields.get("DimSize", "").split()]
+        except ValueError:
+            raise ImageFileError(
+                f"{name!r} is not a MetaImage volume VTK can read: its NDims or DimSize is not "
+                "a list of integers"
+            ) from None
+        if ndims > 3 and len(sizes) >= 4:
+            frames = math.prod(sizes[3:])
+            if frames > 1:
+                raise _many_frames(name, "MetaImage", (sizes[0], sizes[1], sizes[2]), frames)
+        _check_meta_data_files(name, fields)
     reader = {
         ".vti": vtkXMLImageDataReader,
         ".mha": vtkMetaImageReader,
         ".mhd": vtkMetaImageReader,
     }.get(kind, vtkNIFTIImageReader)()
     errors = _VtkErrors(reader)
-    if not os.path.isfile(name):
-        raise ImageFileError(f"volume file {name!r} does not exist: check the path")
-    if os.path.getsize(name) == 0 or not reader.CanReadFile(name):
+    if not reader.CanReadFile(name):
         raise ImageFileError(
             f"{name!r} is not a {kind} volume VTK can read ({reader.GetClassName()}): "
             "check the file and its suffix"
         )
+    errors.messages.clear()
     reader.SetFileName(name)
+    reader.UpdateInformation()
+    if errors.messages:
+        raise ImageFileError(f"cannot read volume {name!r}: {'; '.join(errors.messages)}")
+    information = reader.GetOutputInformation(0)
+    extent = information.Get(vtkStreamingDemandDrivenPipeline.WHOLE_EXTENT())
+    if extent is None:
+        raise ImageFileError(f"cannot read volume {name!r}: its header gives no extent")
+    nx, ny, nz = (int(extent[2 * i + 1]) - int(extent[2 * i]) + 1 for i in range(3))
+    field = vtkDataObject.GetActiveFieldInformation(
+        information, vtkDataObject.FIELD_ASSOCIATION_POINTS, vtkDataSetAttributes.SCALARS
+    )
+    components = 1
+    if field is not None and field.Has(vtkDataObject.FIELD_NUMBER_OF_COMPONENTS()):
+        components = int(field.Get(vtkDataObject.FIELD_NUMBER_OF_COMPONENTS()))
+    elif hasattr(reader, "GetNumberOfScalarComponents"):
+        components = int(reader.GetNumberOfScalarComponents())
+    fmt = {".vti": "VTK XML image", ".mha": "MetaImage", ".mhd": "MetaImage"}.get(kind, "NIfTI")
+    if fmt == "NIfTI":
+        frames = max(1, int(reader.GetTimeDimension()))
+    return reader, errors, VolumeHeader((nz, ny, nx), frames, max(components, 1), fmt)
+
+
+def _many_frames(name: str, fmt: str, dims: tuple[int, int, int], frames: int) -> ImageFileError:
+    if fmt == "NIfTI":
+        how = (
+            "save the frame you want as its own 3-D file (for example FSL's "
+            "fslroi IN OUT K 1 for frame K, or in Python with nibabel: "
+            "nib.save(nib.load(path).slicer[..., K], 'frameK.nii.gz'))"
+        )
+    else:
+        how = (
+            "save the frame you want as its own 3-D file (for example in Python with "
+            "SimpleITK: sitk.WriteImage(sitk.ReadImage(path)[:, :, :, K], 'frameK.mha'))"
+        )
+    return ImageFileError(
+        f"{name!r} is a 4-D {fmt} volume: {frames} frames (0..{frames - 1}) of x, y, z = "
+        f"{dims[0]}, {dims[1]}, {dims[2]}; only 3-D volumes are read (a reader would silently "
+        f"take frame 0): {how}"
+    )
+
+
+def _dicom_information(name: str) -> list[tuple[str, tuple[int, int, int]]]:
+    """``(path, (nx, ny, nz))`` of every file of a folder that VTK reads as DICOM."""
+    from vtkmodules.vtkIOImage import vtkDICOMImageReader
+
+    found = []
+    for entry in sorted(os.listdir(name)):
+        path = os.path.join(name, entry)
+        if not os.path.isfile(path):
+            continue
+        check_input_file(path, error=ImageFileError, what="DICOM file")
+        reader = vtkDICOMImageReader()
+        errors = _VtkErrors(reader)
+        if not reader.CanReadFile(path):
+            continue
+        errors.messages.clear()
+        reader.SetFileName(path)
+        reader.UpdateInformation()
+        if errors.messages:
+            raise ImageFileError(f"cannot read DICOM file {path!r}: {'; '.join(errors.messages)}")
+        e = reader.GetDataExtent()
+        found.append((path, (e[1] - e[0] + 1, e[3] - e[2] + 1, e[5] - e[4] + 1)))
+    if not found:
+        raise ImageFileError(
+            f"no DICOM image found in folder {name!r}: pass the folder that holds one "
+            "series of DICOM slices"
+        )
+    return found
+
+
+def read_volume_header(path: str | os.PathLike[str]) -> VolumeHeader:
+    """Shape, frames and values per voxel of a volume file, from its header only.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A ``.vti``, ``.mha``/``.mhd``, ``.nii``/``.nii.gz`` or ``.npy`` file, or a
+        folder of DICOM slices.  Checked first with
+        :func:`abff_vtk.files.check_input_file` (a FIFO or a device is refused,
+        never opened); the data file a ``.mhd`` header names is checked too.
+
+    Returns
+    -------
+    VolumeHeader
+        ``shape`` ``(nz, ny, nx)``, ``frames``, ``components``, ``format``.  No
+        voxel is read, so this is cheap however large the volume claims to be
+        (for a DICOM folder every file's header is read).
+
+    Raises
+    ------
+    ImageFileError
+        A missing, unreadable or damaged file; a ``.npy`` file that does not hold
+        a 3-D numeric array or is shorter than its header says; a 4-D MetaImage.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import numpy as np
+    >>> from abff_vtk.extract import read_volume_header
+    >>> path = os.path.join(tempfile.mkdtemp(), "scan.npy")
+    >>> np.save(path, np.zeros((4, 5, 6), np.int16))
+    >>> header = read_volume_header(path)
+    >>> header.shape, header.frames, header.voxels
+    ((4, 5, 6), 1, 120)
+    """
+    name = _file_name(path, "volume")
+    info = check_input_file(name, error=ImageFileError, what="volume file", allow_folder=True)
+    if name.lower().endswith(".npy") and not os.path.isdir(name):
+        return _npy_volume_header(name, info.st_size)
+    kind = _volume_kind(name)
+    if kind is None:
+        raise ImageFileError(
+            f"{name!r} is not a volume file: use .vti, .mha, .mhd, .nii, .nii.gz, .npy or a "
+            "folder of DICOM slices"
+        )
+    if kind == "dicom":
+        found = _dicom_information(name)
+        nx, ny, _ = found[0][1]
+        nz = sum(dims[2] for _, dims in found)
+        return VolumeHeader((nz, ny, nx), 1, 1, "DICOM")
+    return _vtk_reader(name, kind)[2]
+
+
+def _check_volume_header(name: str, header: VolumeHeader, limit: int) -> None:
+    nz, ny, nx = header.shape
+    if header.frames > 1:
+        raise _many_frames(name, header.format, (nx, ny, nz), header.frames)
+    if header.components > 1:
+        raise _not_scalar(name, header.components)
+    if header.voxels > limit:
+        raise ImageFileError(
+            f"{name!r} holds x, y, z = {nx} x {ny} x {nz} = {header.voxels:,} voxels (from its "
+            f"header), more than the limit of {limit:,}: crop or downsample the volume, or "
+            "raise max_voxels"
+        )
+    if min(header.shape) < 2:
+        raise _not_3d(name, (nx, ny, nz))
+
+
+def _read_vtk_file(name: str, kind: str, limit: int) -> Volume:
+    reader, errors, header = _vtk_reader(name, kind)
+    _check_volume_header(name, header, limit)
     reader.Update()
     data = reader.GetOutput()
     if errors.messages or data is None or data.GetNumberOfPoints() == 0:
@@ -1306,7 +2204,7 @@ def _read_vtk_file(name: str, kind: str) -> Volume:
     dims = data.GetDimensions()
     if min(dims) < 2:
         raise _not_3d(name, dims)
-    array = _image_data_to_array(data, name)
+    array = _image_data_to_array(data, name, copy=False)  # Volume copies it
     origin = np.array(data.GetOrigin(), dtype=float)
     if kind in (".nii", ".nii.gz"):
         # vtkNIFTIImageReader leaves the position in the qform/sform matrix.
@@ -1324,22 +2222,26 @@ def _read_vtk_file(name: str, kind: str) -> Volume:
     return Volume(array, spacing=data.GetSpacing(), origin=tuple(origin), source=repr(name))
 
 
-def _read_dicom_folder(name: str) -> Volume:
+def _read_dicom_folder(name: str, limit: int) -> Volume:
     from vtkmodules.vtkIOImage import vtkDICOMImageReader
 
     # Each file is read on its own: vtkDICOMImageReader's directory mode gives
     # neither the slice positions nor its slice order, and it leaves the origin
     # at zero.  Slices are then ordered by their position along the normal.
+    # The headers are read first, so that too many voxels are refused unread.
+    found = _dicom_information(name)
+    total = sum(math.prod(dims) for _, dims in found)
+    if total > limit:
+        nx, ny, _ = found[0][1]
+        raise ImageFileError(
+            f"DICOM folder {name!r} holds {len(found)} slices of {nx} x {ny} = {total:,} voxels "
+            f"(from their headers), more than the limit of {limit:,}: keep fewer slices, or "
+            "raise max_voxels"
+        )
     slices = []
-    for entry in sorted(os.listdir(name)):
-        path = os.path.join(name, entry)
-        if not os.path.isfile(path):
-            continue
+    for path, _dims in found:
         reader = vtkDICOMImageReader()
         errors = _VtkErrors(reader)
-        if not reader.CanReadFile(path):
-            continue
-        errors.messages.clear()
         reader.SetFileName(path)
         reader.Update()
         data = reader.GetOutput()
@@ -1399,6 +2301,7 @@ def read_volume(
     *,
     spacing: Sequence[float] | None = None,
     origin: Sequence[float] | None = None,
+    max_voxels: int = MAX_VOXELS,
 ) -> Volume:
     """Read a 3-D volume from an array, a VTK-readable file or a DICOM folder.
 
@@ -1407,11 +2310,16 @@ def read_volume(
     source : array_like, path or Volume
         A ``[z, y, x]`` array; a ``.vti`` (``vtkXMLImageDataReader``),
         ``.mha``/``.mhd`` (``vtkMetaImageReader``) or ``.nii``/``.nii.gz``
-        (``vtkNIFTIImageReader``) file; or a folder of DICOM slices
+        (``vtkNIFTIImageReader``) file; a ``.npy`` file holding a 3-D array
+        (unit spacing, zero origin); or a folder of DICOM slices
         (``vtkDICOMImageReader``).
     spacing, origin : (float, float, float), optional
         Only for arrays: ``(sx, sy, sz)`` and ``(ox, oy, oz)``; files carry
         their own.
+    max_voxels : int
+        Files: refuse volumes of more voxels (times values per voxel) than
+        this, from the header (see :func:`read_volume_header`) before any voxel
+        is read.  Default :data:`MAX_VOXELS`.
 
     Returns
     -------
@@ -1431,8 +2339,9 @@ def read_volume(
     Raises
     ------
     ImageFileError
-        A missing or unreadable file, a folder without DICOM images, a file
-        that is not a 3-D scalar volume.
+        A missing or unreadable file, a FIFO or a device, a folder without
+        DICOM images, a file that is not a 3-D scalar volume (2-D, 4-D with
+        several frames, several values per voxel), more than ``max_voxels``.
 
     Examples
     --------
@@ -1461,23 +2370,31 @@ def read_volume(
             raise InputError("a Volume already has its spacing and origin")
         return source
     if isinstance(source, (str, os.PathLike)):
-        name = os.fspath(source)
+        name = _file_name(source, "volume")
+        limit = _limit(max_voxels, "max_voxels")
         if spacing is not None or origin is not None:
             raise InputError(
                 f"volume file {name!r} carries its own spacing and origin: drop them "
                 "(or load the array yourself and pass it with spacing and origin)"
             )
+        info = check_input_file(name, error=ImageFileError, what="volume", allow_folder=True)
+        if name.lower().endswith(".npy") and not os.path.isdir(name):
+            header = _npy_volume_header(name, info.st_size)
+            _check_volume_header(name, header, limit)
+            try:
+                array = np.load(name, mmap_mode="r", allow_pickle=False)
+            except (OSError, ValueError) as exc:
+                raise ImageFileError(f"cannot read {name!r} as a .npy array: {exc}") from None
+            return Volume(array, source=repr(name))
         kind = _volume_kind(name)
         if kind is None:
-            if not os.path.exists(name):
-                raise ImageFileError(f"volume {name!r} does not exist: check the path")
             raise ImageFileError(
-                f"{name!r} is not a volume file: use .vti, .mha, .mhd, .nii, .nii.gz or a "
+                f"{name!r} is not a volume file: use .vti, .mha, .mhd, .nii, .nii.gz, .npy or a "
                 "folder of DICOM slices"
             )
         if kind == "dicom":
-            return _read_dicom_folder(name)
-        return _read_vtk_file(name, kind)
+            return _read_dicom_folder(name, limit)
+        return _read_vtk_file(name, kind, limit)
     return Volume(
         np.asarray(source),
         spacing=(1.0, 1.0, 1.0) if spacing is None else tuple(spacing),
@@ -1629,6 +2546,8 @@ def contours_from_file(
     path: str | os.PathLike[str],
     *,
     slice: str | tuple[str, int] | None = None,
+    max_pixels: int = MAX_PIXELS,
+    max_voxels: int = MAX_VOXELS,
     **options: Any,
 ) -> ExtractionResult:
     """Extract contours from an image file or from one slice of a volume file.
@@ -1638,8 +2557,17 @@ def contours_from_file(
     path : str or path-like
         An image (see :data:`IMAGE_SUFFIXES`), a volume file (``.vti``,
         ``.mha``, ``.mhd``, ``.nii``, ``.nii.gz``) or a folder of DICOM slices.
+        FIFOs, devices and files larger than
+        :data:`abff_vtk.files.MAX_INPUT_BYTES` are refused before reading.
     slice : str or (str, int), optional
         For volumes, required: ``"AXIS:INDEX"`` such as ``"z:31"``.
+    max_pixels : int
+        Refuse pictures (images, or the chosen slice of a volume) of more
+        pixels than this, from the header when it can be read without decoding
+        (see :func:`image_header_shape`).  Default :data:`MAX_PIXELS`.
+    max_voxels : int
+        Refuse volumes of more voxels than this, from the header (see
+        :func:`read_volume_header`).  Default :data:`MAX_VOXELS`.
     **options
         Keyword options of :func:`extract_contours`.  For volumes the points are
         in the volume's world coordinates and ``pixel_spacing``/``origin`` may
@@ -1668,7 +2596,10 @@ def contours_from_file(
     >>> len(result[0]), result.source.endswith("disc.png'")
     (64, True)
     """
-    name = os.fspath(path)
+    pixel_limit = _limit(max_pixels, "max_pixels")
+    voxel_limit = _limit(max_voxels, "max_voxels")
+    name = _file_name(path, "input")
+    check_input_file(name, error=ImageFileError, what="input file", allow_folder=True)
     kind = _volume_kind(name)
     options = dict(options)
     options.pop("source", None)
@@ -1685,7 +2616,12 @@ def contours_from_file(
                 )
             options.pop(key, None)
         axis, index = parse_slice(slice)
-        volume = read_volume(name)
+        if kind != "dicom":  # a DICOM folder's headers are read by read_volume
+            header = read_volume_header(name)
+            _check_volume_header(name, header, voxel_limit)
+            _check_slice_pixels(name, header.shape, axis, pixel_limit, " (from its header)")
+        volume = read_volume(name, max_voxels=voxel_limit)
+        _check_slice_pixels(name, volume.shape, axis, pixel_limit, "")
         return extract_slice_contours(volume, axis, index, **options)
     if slice is not None:
         raise InputError(
@@ -1697,8 +2633,17 @@ def contours_from_file(
             f"{name!r} is a single DICOM file: pass the folder that holds the series, with "
             "--slice AXIS:INDEX"
         )
-    image = read_image(name)
+    image = read_image(name, max_pixels=pixel_limit)
     return extract_contours(image, source=repr(name), **options)
+
+
+def _check_slice_pixels(
+    name: str, shape: tuple[int, ...], axis: str, limit: int, when: str
+) -> None:
+    nz, ny, nx = shape
+    rows, cols = {"z": (ny, nx), "y": (nz, nx), "x": (nz, ny)}[axis]
+    if rows * cols > limit:
+        raise _too_many_pixels(rows, cols, f"a {axis} slice of {name!r}", limit, when)
 
 
 # ------------------------------------------------------------ CLI helpers
@@ -1735,6 +2680,56 @@ def _slice_arg(text: str) -> tuple[str, int]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _num_points_arg(text: str) -> int:
+    try:
+        return _check_num_points(int(text))
+    except (ValueError, InputError):
+        raise argparse.ArgumentTypeError(
+            f"expected an integer from 3 to {MAX_NUM_POINTS}, got {text!r}"
+        ) from None
+
+
+def _resample_spacing_arg(text: str) -> float:
+    try:
+        return _check_spacing(float(text))
+    except (ValueError, InputError):
+        raise argparse.ArgumentTypeError(
+            f"expected a positive finite number, got {text!r}"
+        ) from None
+
+
+def _mask_smoothing_arg(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= MAX_MASK_SMOOTHING:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer from 0 to {MAX_MASK_SMOOTHING} (passes), got {text!r}"
+        )
+    return value
+
+
+def _min_area_arg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+def _level_arg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
 def _channel_arg(text: str) -> int | str:
     return int(text) if text.strip().isdigit() else text.strip().lower()
 
@@ -1760,7 +2755,7 @@ def add_extraction_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("contour extraction (images and volume slices)")
     group.add_argument(
         "--level",
-        type=float,
+        type=_level_arg,
         default=None,
         help="threshold / iso-level in image units; foreground is above it "
         "(default: Otsu's threshold, or half-way for a binary mask)",
@@ -1785,26 +2780,32 @@ def add_extraction_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--min-area",
-        type=float,
-        default=0.0,
-        help="drop contours enclosing less area (pixels^2, or world units^2)",
+        type=_min_area_arg,
+        default=None,
+        help="drop contours enclosing less area (pixels^2, or world units^2); default: the "
+        f"larger of {DEFAULT_MIN_AREA_PIXELS:g} px^2 and {DEFAULT_MIN_AREA_FRACTION:g} of the "
+        "largest contour's area; 0 keeps every contour",
     )
     group.add_argument("--no-holes", action="store_true", help="drop the boundaries of holes")
     sampling = group.add_mutually_exclusive_group()
     sampling.add_argument(
         "--num-points",
-        type=int,
+        type=_num_points_arg,
         default=None,
-        help="resample each contour to N points (uniform in arc length)",
+        help=f"resample each contour to N points (uniform in arc length; 3..{MAX_NUM_POINTS})",
     )
     sampling.add_argument(
-        "--spacing", type=float, default=None, help="resample each contour to points this far apart"
+        "--spacing",
+        type=_resample_spacing_arg,
+        default=None,
+        help=f"resample each contour to points this far apart (at most {MAX_NUM_POINTS} points)",
     )
     group.add_argument(
         "--mask-smoothing",
-        type=int,
+        type=_mask_smoothing_arg,
         default=20,
-        help="Taubin smoothing passes for binary-mask staircases (0: none)",
+        help=f"Taubin smoothing passes for binary-mask staircases (0: none; at most "
+        f"{MAX_MASK_SMOOTHING})",
     )
     group.add_argument(
         "--pixel-spacing",
@@ -1845,7 +2846,7 @@ def extraction_options(args: argparse.Namespace | Mapping[str, Any]) -> dict[str
         "channel": values.get("channel"),
         "label": values.get("label"),
         "contours": "all" if values.get("all_contours") else "largest",
-        "min_area": float(values.get("min_area") or 0.0),
+        "min_area": None if values.get("min_area") is None else float(values["min_area"]),
         "holes": not values.get("no_holes", False),
         "num_points": values.get("num_points"),
         "spacing": values.get("spacing"),

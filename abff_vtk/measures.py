@@ -15,6 +15,7 @@ import numpy as np
 
 from .distance import nearest_on_segments
 from .errors import InputError
+from .points import check_integer
 from .spline import ImplicitBSpline, _as_points
 from .zeroset import ZeroSet, zero_set
 
@@ -120,10 +121,69 @@ def _newton_footpoints(
     return q, done
 
 
+def _power_of_two(value: float) -> float:
+    """The power of two nearest ``value`` (a scale by which division is exact)."""
+    mantissa, exponent = np.frexp(value)
+    return float(np.ldexp(1.0, int(exponent) - (1 if mantissa < 0.7071 else 0)))
+
+
+def _scaled(curve: ImplicitBSpline, unit: float) -> ImplicitBSpline:
+    """``curve`` in units of ``unit`` (a power of two, so the map is exact)."""
+    hx, hy = curve.spacing
+    return ImplicitBSpline._unchecked(
+        curve.order, curve.knots_x / unit, curve.knots_y / unit, curve.coefficients / unit,
+        (hx / unit, hy / unit),
+    )  # fmt: skip
+
+
+def _footpoints_scaled(curve, pts, zeros):
+    """Footpoints and distances in units of the curve's knot spacing, and that unit.
+
+    Working in these units (a power of two, so exactly) keeps every tolerance
+    relative and no square over- or underflows, whatever the curve's scale.
+    """
+    if zeros.count == 0:
+        raise InputError(
+            "the curve has no zero set inside its domain, so no distance can be measured; "
+            "check the fit (or the curve file)"
+        )
+    unit = _power_of_two(max(curve.spacing))
+    local = _scaled(curve, unit)
+    pts = pts / unit
+    starts, ends = (s / unit for s in zeros.segments())
+    d0, seed, _ = nearest_on_segments(pts, starts, ends)
+    q, done = _newton_footpoints(local, pts, seed)
+    d = np.hypot(pts[:, 0] - q[:, 0], pts[:, 1] - q[:, 1])
+    # Newton converges to the footpoint on the seed's branch; accept it only if
+    # it is on the curve and not further than the seed chord allows.
+    chord = np.max(np.hypot(*(ends - starts).T)) if len(starts) else 0.0
+    fq = np.abs(local.evaluate(q))
+    gq = np.maximum(np.hypot(*local.gradient(q).T), 1e-300)
+    # |f| / |grad f| is a distance: at an offset its rounding is a few ulps of |q|
+    reach = 1e-9 * max(local.spacing) + 64 * np.finfo(float).eps * np.max(np.abs(q), axis=1)
+    good = done & (fq / gq <= reach) & (d <= d0 + chord)
+    if not np.all(good):
+        bad = np.flatnonzero(~good)
+        proj = seed[bad].copy()
+        for _ in range(30):  # project the seed onto f = 0 along the gradient
+            f = local.evaluate(proj)
+            g = local.gradient(proj)
+            proj -= (f / np.maximum(np.sum(g * g, axis=1), 1e-300))[:, None] * g
+        q[bad] = proj
+        d[bad] = np.hypot(pts[bad, 0] - proj[:, 0], pts[bad, 1] - proj[:, 1])
+    return q, d, good, unit
+
+
 def footpoints(
     curve: ImplicitBSpline, points, *, zeros: ZeroSet | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Nearest points of the zero set to each point, with distances.
+
+    Parameters
+    ----------
+    curve : ImplicitBSpline
+    points : array_like
+        ``(N, 2)`` finite points (NaN, infinite or masked ones are refused).
 
     Returns
     -------
@@ -135,31 +195,8 @@ def footpoints(
     """
     pts = _as_points(points)
     zeros = zeros if zeros is not None else zero_set(curve)
-    if zeros.count == 0:
-        raise InputError(
-            "the curve has no zero set inside its domain, so no distance can be measured; "
-            "check the fit (or the curve file)"
-        )
-    starts, ends = zeros.segments()
-    d0, seed, _ = nearest_on_segments(pts, starts, ends)
-    q, done = _newton_footpoints(curve, pts, seed)
-    d = np.hypot(pts[:, 0] - q[:, 0], pts[:, 1] - q[:, 1])
-    # Newton converges to the footpoint on the seed's branch; accept it only if
-    # it is on the curve and not further than the seed chord allows.
-    chord = np.max(np.hypot(*(ends - starts).T)) if len(starts) else 0.0
-    fq = np.abs(curve.evaluate(q))
-    gq = np.maximum(np.hypot(*curve.gradient(q).T), 1e-300)
-    good = done & (fq / gq <= 1e-9 * max(curve.spacing)) & (d <= d0 + chord)
-    if not np.all(good):
-        bad = np.flatnonzero(~good)
-        proj = seed[bad].copy()
-        for _ in range(30):  # project the seed onto f = 0 along the gradient
-            f = curve.evaluate(proj)
-            g = curve.gradient(proj)
-            proj -= (f / np.maximum(np.sum(g * g, axis=1), 1e-300))[:, None] * g
-        q[bad] = proj
-        d[bad] = np.hypot(pts[bad, 0] - proj[:, 0], pts[bad, 1] - proj[:, 1])
-    return q, d, good
+    q, d, good, unit = _footpoints_scaled(curve, pts, zeros)
+    return q * unit, d * unit, good
 
 
 def geometric_error(
@@ -167,11 +204,16 @@ def geometric_error(
 ) -> GeometricError:
     """Geometric error of a curve against points: eq. (4) with true footpoints.
 
+    The distances are found in units of the curve's knot spacing and the
+    results scaled back, so G does not underflow to 0 (or overflow) for tiny
+    (or huge) shapes: G is a normal double for any fitted curve.
+
     Parameters
     ----------
     curve : ImplicitBSpline
     points : array_like
-        ``(N, 2)`` points (all contours stacked), in the curve's coordinates.
+        ``(N, 2)`` points (all contours stacked), in the curve's coordinates;
+        NaN, infinite or masked points are refused.
 
     Returns
     -------
@@ -188,12 +230,15 @@ def geometric_error(
     0.25
     """
     pts = _as_points(points)
-    foot, d, good = footpoints(curve, pts, zeros=zeros)
+    zeros = zeros if zeros is not None else zero_set(curve)
+    foot, d, good, unit = _footpoints_scaled(curve, pts, zeros)
+    mean_square = float(np.mean(d * d))
+    foot, d = foot * unit, d * unit
     d.setflags(write=False)
     foot.setflags(write=False)
     return GeometricError(
-        float(np.mean(d * d)), float(np.sqrt(np.mean(d * d))), float(np.max(d)), d, foot,
-        int(np.sum(~good)),
+        mean_square * unit * unit, float(np.sqrt(mean_square)) * unit, float(np.max(d)), d,
+        foot, int(np.sum(~good)),
     )  # fmt: skip
 
 
@@ -223,6 +268,7 @@ def branch_report(
     >>> report.count, report.additional, report.certified
     (2, 1, True)
     """
+    expected = check_integer(expected, "expected", minimum=0)
     zeros = zeros if zeros is not None else zero_set(curve)
     counts = np.zeros(zeros.count, dtype=int)
     if points is not None and zeros.count:

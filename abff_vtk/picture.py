@@ -10,10 +10,12 @@ import os
 
 import numpy as np
 
+from .errors import InputError, OutputFileError
+from .files import _name, atomic_path
 from .measures import BranchReport, branch_report
 from .spline import ImplicitBSpline
 
-__all__ = ["draw_fit"]
+__all__ = ["check_picture_name", "draw_fit", "write_picture"]
 
 _MAIN = (191, 95, 31)  # BGR
 _EXTRA = (28, 26, 228)
@@ -37,7 +39,8 @@ def draw_fit(
     points : array_like, optional
         ``(N, 2)`` raw points, drawn as grey dots.
     filename : path, optional
-        Write the picture as PNG.
+        Write the picture as PNG (or any format OpenCV writes, chosen by the
+        suffix), atomically: see :func:`write_picture`.
     size : int
         Longer side of the picture in pixels.
     branches : BranchReport, optional
@@ -82,10 +85,81 @@ def draw_fit(
         if len(comp) > 1:
             cv2.polylines(picture, [pix(comp)], True, _EXTRA if extra else _MAIN, 2, cv2.LINE_AA, 4)
     if filename is not None:
-        from .atomic import atomic_path
-        from .errors import InputError
-
-        with atomic_path(filename) as tmp:
-            if not cv2.imwrite(tmp, picture):
-                raise InputError(f"cannot write a picture to {filename!r}; use a .png name")
+        write_picture(filename, picture)
     return picture
+
+
+def write_picture(filename: str | os.PathLike, picture: np.ndarray) -> None:
+    """Write a picture atomically, in the format its suffix names (``.png``, ``.jpg``...).
+
+    The picture is encoded in memory first, so an unknown suffix is refused
+    before anything is written, and the bytes go through
+    :func:`abff_vtk.files.atomic_path`: a full disk or a read-only folder is an
+    :class:`~abff_vtk.errors.OutputFileError` and leaves ``filename`` as it was.
+
+    Raises
+    ------
+    InputError
+        OpenCV has no writer for the suffix.
+    OutputFileError
+        The file cannot be written (see :func:`abff_vtk.files.atomic_path`).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import numpy as np
+    >>> from abff_vtk.picture import write_picture
+    >>> path = os.path.join(tempfile.mkdtemp(), "grey.png")
+    >>> write_picture(path, np.full((4, 4), 128, np.uint8))
+    >>> open(path, "rb").read(4)
+    b'\\x89PNG'
+    """
+    import cv2
+
+    name = check_picture_name(filename)
+    try:
+        ok, data = cv2.imencode(os.path.splitext(name)[1], picture)
+    except cv2.error as exc:
+        raise InputError(f"cannot encode a picture for {name!r}: {exc}") from None
+    if not ok:
+        raise InputError(f"cannot encode a picture for {name!r}; use a .png name")
+    with atomic_path(name) as tmp:
+        with open(tmp, "wb") as stream:
+            stream.write(data.tobytes())
+
+
+def check_picture_name(filename: str | os.PathLike) -> str:
+    """Check that OpenCV can write a picture under ``filename``'s suffix; return the name.
+
+    Call it before any work, so a wrong suffix does not fail after a long fit.
+
+    Raises
+    ------
+    InputError
+        No writer for the suffix (or no suffix).
+
+    Examples
+    --------
+    >>> from abff_vtk.picture import check_picture_name
+    >>> check_picture_name("fit.png")
+    'fit.png'
+    >>> try:
+    ...     check_picture_name("fit.json")
+    ... except ValueError as exc:
+    ...     print(exc)
+    cannot write a picture to 'fit.json': OpenCV has no writer for '.json'; use a .png name
+    """
+    import cv2
+
+    name = _name(filename, OutputFileError)
+    suffix = os.path.splitext(name)[1].lower()
+    try:
+        ok = bool(cv2.haveImageWriter(name))
+    except cv2.error:
+        ok = False
+    if not suffix or not ok:
+        raise InputError(
+            f"cannot write a picture to {name!r}: OpenCV has no writer for "
+            f"{repr(suffix) if suffix else 'a name without a suffix'}; use a .png name"
+        )
+    return name

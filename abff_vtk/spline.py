@@ -8,7 +8,10 @@ so that ``f(x, y) = sum_s sum_t c[s, t] N_s(y) N_t(x)``.
 from __future__ import annotations
 
 import json
+import math
+import numbers
 import os
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -16,13 +19,34 @@ from typing import Any
 import numpy as np
 
 from .basis import SUPPORTED_ORDERS, collocation_array, collocation_matrix, knot_spans, local_basis
-from .errors import CurveFormatError, InputError
+from .errors import AbffError, CurveFormatError, InputError
+from .points import _real_array, as_point_array, check_integer, check_real
 
-__all__ = ["ImplicitBSpline", "FORMAT_NAME", "FORMAT_VERSION"]
+__all__ = [
+    "ImplicitBSpline",
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "MAX_GRID_SIDE",
+    "MAX_COEFFICIENTS",
+    "MAX_CURVE_FILE_BYTES",
+    "check_order",
+    "check_grid",
+]
 
 FORMAT_NAME = "abff-vtk.implicit-bspline"
 FORMAT_VERSION = 1
+#: Points evaluated at once (bounds the memory of an evaluation).
 _CHUNK = 1 << 15
+#: Largest number of coefficient rows or columns of a curve.
+MAX_GRID_SIDE = 1025
+#: Largest number of coefficients of a curve (``m * n``).
+MAX_COEFFICIENTS = 1 << 20
+#: Largest curve file :meth:`ImplicitBSpline.load` reads (bytes); a curve at the
+#: grid limits takes about 25 MB of JSON.
+MAX_CURVE_FILE_BYTES = 64 << 20
+_FIELDS = ("format", "version", "order", "knots_x", "knots_y", "coefficients", "domain")
+_MAX_METADATA_DEPTH = 32
+_EPS = float(np.finfo(float).eps)
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -37,14 +61,176 @@ def _readonly_view(array: np.ndarray) -> np.ndarray:
     return view
 
 
+# ----------------------------------------------------------- value checks
+def check_order(order, *, error: type[AbffError] = InputError, name: str = "order") -> int:
+    """``order`` as an ``int``: the integer 3 or 4 (Python or NumPy; not a bool or a float).
+
+    Examples
+    --------
+    >>> check_order(3.0)
+    Traceback (most recent call last):
+    ...
+    abff_vtk.errors.InputError: order must be the integer 3 (quadratic) or 4 (cubic), got 3.0 (float)
+    """
+    if isinstance(order, (bool, np.bool_)) or not isinstance(order, (numbers.Integral, np.integer)):
+        raise error(
+            f"{name} must be the integer 3 (quadratic) or 4 (cubic), got {order!r} "
+            f"({type(order).__name__})"
+        )
+    if order not in SUPPORTED_ORDERS:
+        raise error(f"{name} must be 3 (quadratic) or 4 (cubic), got {order!r}")
+    return int(order)
+
+
+def check_grid(
+    m: int, n: int, *, least: int, error: type[AbffError] = InputError, what: str = "grid"
+) -> None:
+    """Refuse an ``m x n`` coefficient grid under ``least`` or over the limits.
+
+    The limits (:data:`MAX_GRID_SIDE` per side, :data:`MAX_COEFFICIENTS` in all)
+    bound the memory of everything that works on a grid.
+    """
+    if m < least or n < least:
+        raise error(f"a {m} x {n} {what} is too small: use at least {least} x {least} coefficients")
+    if m > MAX_GRID_SIDE or n > MAX_GRID_SIDE:
+        raise error(
+            f"a {m} x {n} {what} is too large: at most {MAX_GRID_SIDE} coefficients per side"
+        )
+    if m * n > MAX_COEFFICIENTS:
+        raise error(
+            f"a {m} x {n} {what} is too large: at most {MAX_COEFFICIENTS:,} coefficients "
+            f"in all (e.g. {int(math.isqrt(MAX_COEFFICIENTS))} x {int(math.isqrt(MAX_COEFFICIENTS))})"
+        )
+
+
+def _is_real_type(kind: type) -> bool:
+    return issubclass(kind, numbers.Real) and not issubclass(kind, (bool, np.bool_))
+
+
+def _numbers(value: Any, name: str, ndim: int, *, longest: int, error: type[AbffError]):
+    """Nested lists (or an array) of real numbers as a float64 array, strictly.
+
+    Refuses text (even "1.5"), bools, None, numbers too large for a double and
+    NaN or infinity, and checks the lengths (at most ``longest`` per axis, and
+    :data:`MAX_COEFFICIENTS` in all) before anything is allocated.
+    """
+    shape_hint = "a list of numbers" if ndim == 1 else "a list of rows of numbers"
+    if np.ma.isMaskedArray(value) and np.ma.getmaskarray(value).any():
+        raise error(f'"{name}" has masked entries: every number must be given')
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "iuf":
+            raise error(f'"{name}" must hold numbers, got an array of {value.dtype}')
+        if value.ndim != ndim:
+            raise error(f'"{name}" must be {shape_hint}, got shape {value.shape}')
+        if max(value.shape, default=0) > longest or value.size > MAX_COEFFICIENTS:
+            raise error(
+                f'"{name}" is too large: shape {value.shape}, over the limit of {longest} per '
+                f"side and {MAX_COEFFICIENTS:,} in all"
+            )
+        with np.errstate(over="ignore"):
+            array = value.astype(float)
+    else:
+        if not isinstance(value, (list, tuple)):
+            raise error(f'"{name}" must be {shape_hint}, got {type(value).__name__}')
+        rows = [value] if ndim == 1 else value
+        if len(rows) > longest:
+            raise error(f'"{name}" is too large: {len(rows)} rows, over the limit of {longest}')
+        total = 0
+        for row in rows:
+            if ndim == 2 and not isinstance(row, (list, tuple, np.ndarray)):
+                raise error(f'"{name}" must be {shape_hint}, got a row of {type(row).__name__}')
+            if len(row) > longest:
+                what = "a row of " if ndim == 2 else ""
+                raise error(
+                    f'"{name}" is too large: {what}{len(row)} numbers, over the limit of {longest}'
+                )
+            total += len(row)
+            for kind in set(map(type, row)):
+                if not _is_real_type(kind):
+                    example = next(v for v in row if type(v) is kind)
+                    raise error(
+                        f'"{name}" must hold only numbers, got {example!r} ({kind.__name__})'
+                    )
+        if total > MAX_COEFFICIENTS:
+            raise error(
+                f'"{name}" is too large: {total} numbers, over the limit of {MAX_COEFFICIENTS:,}'
+            )
+        if ndim == 2 and len({len(row) for row in rows}) > 1:
+            raise error(f'"{name}" must be a rectangular grid: its rows differ in length')
+        try:
+            array = np.array(value, dtype=float)
+        except OverflowError:
+            raise error(f'"{name}" holds a number too large for a double') from None
+        except (TypeError, ValueError) as exc:
+            raise error(f'"{name}" must hold only numbers: {exc}') from None
+        if array.ndim != ndim:
+            raise error(f'"{name}" must be {shape_hint}, got shape {array.shape}')
+    if not np.all(np.isfinite(array)):
+        raise error(f'"{name}" must hold only finite numbers (no NaN or infinity)')
+    return array
+
+
+def _json_safe(value: Any, where: str, error: type[AbffError], depth: int = 0) -> Any:
+    """A plain-JSON copy of ``value``: str-keyed objects, lists, str, finite numbers, bools, None.
+
+    NumPy scalars become Python numbers and tuples lists; anything else, NaN or
+    infinity, and nesting deeper than 32 levels are refused.
+    """
+    if depth > _MAX_METADATA_DEPTH:
+        raise error(f"{where} is nested more than {_MAX_METADATA_DEPTH} levels deep")
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, (numbers.Integral, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        if not math.isfinite(value):
+            raise error(
+                f"{where} is {float(value)!r}: metadata must hold finite numbers (JSON has no "
+                "NaN or infinity); use null (None) for a missing value"
+            )
+        return float(value)
+    if isinstance(value, Mapping):
+        out = {}
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise error(f"{where} has the key {key!r}: metadata keys must be strings")
+            out[key] = _json_safe(item, f"{where}[{key!r}]", error, depth + 1)
+        return out
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(item, f"{where}[{i}]", error, depth + 1) for i, item in enumerate(value)]
+    raise error(
+        f"{where} is a {type(value).__name__}: metadata may hold only objects with string "
+        "keys, lists, strings, finite numbers, booleans and None"
+    )
+
+
 def _uniform_spacing(knots: np.ndarray, name: str) -> float:
     steps = np.diff(knots)
     spacing = (knots[-1] - knots[0]) / (knots.size - 1)
-    if not np.all(np.isfinite(knots)) or spacing <= 0 or np.any(steps <= 0):
+    if not np.all(np.isfinite(knots)) or not spacing > 0 or np.any(steps <= 0):
         raise CurveFormatError(f"{name} must be finite and strictly increasing")
-    if np.max(np.abs(steps - spacing)) > 1e-9 * max(spacing, np.max(np.abs(knots))):
+    # rounding of knots placed at an offset is a few ulps of their magnitude
+    tolerance = 1e-9 * spacing + 16 * _EPS * float(np.max(np.abs(knots)))
+    if np.max(np.abs(steps - spacing)) > tolerance:
         raise CurveFormatError(f"{name} must be uniform (equally spaced); got steps {steps}")
     return float(spacing)
+
+
+def _divide_power(values: np.ndarray, h: float, power: int) -> np.ndarray:
+    """``values / h**power``, also where ``h**power`` over- or underflows."""
+    if power == 0:
+        return values
+    try:
+        scale = h**power
+    except OverflowError:
+        scale = math.inf
+    if math.isfinite(scale) and scale >= sys.float_info.min:
+        return values / scale
+    for _ in range(power):
+        values = values / h
+    return values
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,7 +253,18 @@ class ImplicitBSpline:
     -----
     The *domain* is ``[t_{K-1}, t_n]`` in each direction: the rectangle on which
     every point has full B-spline support.  Evaluation outside it extends the
-    boundary polynomial pieces.
+    boundary polynomial pieces (far outside, they can overflow to infinity).
+    Evaluation (:meth:`evaluate`, :meth:`gradient`, :meth:`hessian`,
+    :meth:`jet`, :meth:`evaluate_grid`) returns NaN for a point with a NaN or
+    infinite coordinate (or a masked one), like a NumPy function; the measures
+    of :mod:`abff_vtk.measures` refuse such points.
+
+    The grid is at most :data:`MAX_GRID_SIDE` coefficients per side and
+    :data:`MAX_COEFFICIENTS` in all; coefficients and knots are finite real
+    numbers (text is refused, never converted); ``metadata`` holds only JSON
+    values (objects with string keys, lists, strings, finite numbers, booleans,
+    None).  Anything else raises :class:`CurveFormatError` (an order other than
+    the integer 3 or 4: :class:`InputError`).
 
     Examples
     --------
@@ -81,6 +278,8 @@ class ImplicitBSpline:
     ...     domain=(-1.0, 1.0, -1.0, 1.0))
     >>> float(np.round(curve([[0.5, 0.0]])[0], 12))
     0.0
+    >>> curve([[np.nan, 0.0]])
+    array([nan])
     """
 
     order: int
@@ -90,33 +289,53 @@ class ImplicitBSpline:
     metadata: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.order not in SUPPORTED_ORDERS:
-            raise InputError(f"order must be 3 or 4, got {self.order!r}")
-        kx = _readonly(np.ravel(self.knots_x))
-        ky = _readonly(np.ravel(self.knots_y))
-        coef = _readonly(self.coefficients)
-        if coef.ndim != 2:
+        order = check_order(self.order)
+        coef = _array_input(self.coefficients)
+        if isinstance(coef, np.ndarray) and coef.ndim != 2:
             raise CurveFormatError(f"coefficients must be a 2-D grid, got shape {coef.shape}")
+        coef = _readonly(
+            _numbers(coef, "coefficients", 2, longest=MAX_GRID_SIDE, error=CurveFormatError)
+        )
+        limit = MAX_GRID_SIDE + order
+        kx = _readonly(
+            _numbers(
+                _array_input(self.knots_x, flat=True),
+                "knots_x",
+                1,
+                longest=limit,
+                error=CurveFormatError,
+            )
+        )
+        ky = _readonly(
+            _numbers(
+                _array_input(self.knots_y, flat=True),
+                "knots_y",
+                1,
+                longest=limit,
+                error=CurveFormatError,
+            )
+        )
         m, n = coef.shape
-        if m < self.order or n < self.order:
+        check_grid(
+            m, n, least=order, error=CurveFormatError, what=f"coefficient grid of order {order}"
+        )
+        if kx.size != n + order or ky.size != m + order:
             raise CurveFormatError(
-                f"a grid of order {self.order} needs at least {self.order} x {self.order} "
-                f"coefficients, got {m} x {n}"
+                f"expected {n + order} knots in x and {m + order} in y for a "
+                f"{m} x {n} grid of order {order}, got {kx.size} and {ky.size}"
             )
-        if kx.size != n + self.order or ky.size != m + self.order:
-            raise CurveFormatError(
-                f"expected {n + self.order} knots in x and {m + self.order} in y for a "
-                f"{m} x {n} grid of order {self.order}, got {kx.size} and {ky.size}"
-            )
-        if not np.all(np.isfinite(coef)):
-            raise CurveFormatError("coefficients must be finite")
         hx = _uniform_spacing(kx, "knots_x")
         hy = _uniform_spacing(ky, "knots_y")
-        object.__setattr__(self, "order", int(self.order))
+        if not isinstance(self.metadata, Mapping):
+            raise CurveFormatError(
+                f"metadata must be a mapping (a JSON object), got {type(self.metadata).__name__}"
+            )
+        metadata = _json_safe(self.metadata, "metadata", CurveFormatError)
+        object.__setattr__(self, "order", order)
         object.__setattr__(self, "knots_x", kx)
         object.__setattr__(self, "knots_y", ky)
         object.__setattr__(self, "coefficients", coef)
-        object.__setattr__(self, "metadata", dict(self.metadata))
+        object.__setattr__(self, "metadata", metadata)
         object.__setattr__(self, "_spacing", (hx, hy))
 
     @classmethod
@@ -171,18 +390,25 @@ class ImplicitBSpline:
         block = self.coefficients[
             fy[:, None, None] + offs[None, :, None], fx[:, None, None] + offs[None, None, :]
         ]
-        bx = [local_basis(tx, k, d) / hx**d for d in range(derivative + 1)]
-        by = [local_basis(ty, k, d) / hy**d for d in range(derivative + 1)]
+        bx = [_divide_power(local_basis(tx, k, d), hx, d) for d in range(derivative + 1)]
+        by = [_divide_power(local_basis(ty, k, d), hy, d) for d in range(derivative + 1)]
         return block, bx, by
 
     def _apply(self, points, derivative: int, combine) -> np.ndarray:
-        pts = _as_points(points)
+        pts = as_point_array(points, finite=False)
+        bad = ~np.all(np.isfinite(pts), axis=1)
+        if bad.any():  # evaluated at the domain's corner, then NaN
+            pts = np.where(bad[:, None], [self.knots_x[-1], self.knots_y[-1]], pts)
         out = []
         # an empty array still goes through once, so the result has the right shape
-        for start in range(0, max(len(pts), 1), _CHUNK):
-            block, bx, by = self._local(pts[start : start + _CHUNK], derivative)
-            out.append(combine(block, bx, by))
-        return np.concatenate(out, axis=0)
+        with np.errstate(over="ignore", invalid="ignore"):  # far outside: +-inf, as IEEE says
+            for start in range(0, max(len(pts), 1), _CHUNK):
+                block, bx, by = self._local(pts[start : start + _CHUNK], derivative)
+                out.append(combine(block, bx, by))
+        result = np.concatenate(out, axis=0)
+        if bad.any():
+            result[bad] = np.nan
+        return result
 
     def __call__(self, points) -> np.ndarray:
         """Evaluate ``f`` at ``(N, 2)`` points; see :meth:`evaluate`."""
@@ -238,7 +464,8 @@ class ImplicitBSpline:
     def evaluate_grid(self, xs, ys) -> np.ndarray:
         """Values on the tensor grid ``xs`` x ``ys``: array ``[len(ys), len(xs)]``.
 
-        Uses the separable form ``A_y C A_x^T`` (no per-point loop).
+        Uses the separable form ``A_y C A_x^T`` (no per-point loop); a NaN or
+        infinite abscissa gives a column (ordinate: a row) of NaN.
 
         Examples
         --------
@@ -248,9 +475,19 @@ class ImplicitBSpline:
         >>> curve.evaluate_grid([0.0, 1.0], [0.5]).round(12)
         array([[1., 2.]])
         """
-        ax = collocation_matrix(np.ravel(xs), self.knots_x, self.order)
-        ay = collocation_matrix(np.ravel(ys), self.knots_y, self.order)
-        return np.asarray(ay @ (ax @ self.coefficients.T).T)
+        xs, bad_x = _abscissae(xs, "xs", self.knots_x[-1])
+        ys, bad_y = _abscissae(ys, "ys", self.knots_y[-1])
+        ay = collocation_matrix(ys, self.knots_y, self.order)
+        values = np.empty((ys.size, xs.size))
+        # in blocks of abscissae, so that the (block, m) product stays small
+        step = max(1, _CHUNK * 16 // max(self.shape[0], 1))
+        with np.errstate(over="ignore", invalid="ignore"):
+            for lo in range(0, xs.size, step):
+                ax = collocation_matrix(xs[lo : lo + step], self.knots_x, self.order)
+                values[:, lo : lo + step] = ay @ (ax @ self.coefficients.T).T
+        values[:, bad_x] = np.nan
+        values[bad_y, :] = np.nan
+        return values
 
     # --------------------------------------------------------- construction
     @classmethod
@@ -267,16 +504,39 @@ class ImplicitBSpline:
         The coefficients are the least-squares fit of ``func`` sampled at four
         points per knot interval; polynomials of degree below ``order`` are
         reproduced exactly.
+
+        Raises
+        ------
+        InputError
+            A bad order, size or domain, or ``func`` giving other than finite
+            real values of the shape of its arguments.
         """
         from .basis import tensor_least_squares, uniform_knots
 
-        m, n = size
-        kx = uniform_knots(domain[0], domain[1], n, order)
-        ky = uniform_knots(domain[2], domain[3], m, order)
-        xs = np.linspace(domain[0], domain[1], 4 * (n - order + 1) + 1)
-        ys = np.linspace(domain[2], domain[3], 4 * (m - order + 1) + 1)
+        order = check_order(order)
+        try:
+            m, n = size
+        except (TypeError, ValueError):
+            raise InputError(f"size must be an (m, n) pair of integers, got {size!r}") from None
+        m, n = check_integer(m, "size (rows)"), check_integer(n, "size (columns)")
+        check_grid(m, n, least=order)
+        try:
+            x0, x1, y0, y1 = domain
+        except (TypeError, ValueError):
+            raise InputError(f"domain must be (xmin, xmax, ymin, ymax), got {domain!r}") from None
+        x0, x1, y0, y1 = (check_real(v, "domain") for v in (x0, x1, y0, y1))
+        if not (x0 < x1 and y0 < y1):
+            raise InputError(f"domain must have xmin < xmax and ymin < ymax, got {domain!r}")
+        kx = uniform_knots(x0, x1, n, order)
+        ky = uniform_knots(y0, y1, m, order)
+        xs = np.linspace(x0, x1, 4 * (n - order + 1) + 1)
+        ys = np.linspace(y0, y1, 4 * (m - order + 1) + 1)
         X, Y = np.meshgrid(xs, ys)
-        values = np.asarray(func(X, Y), dtype=float)
+        values, _ = _real_array(func(X, Y), "func(x, y)")
+        if values.shape != X.shape or not np.all(np.isfinite(values)):
+            raise InputError(
+                f"func(x, y) must return finite numbers of the shape of its arguments {X.shape}"
+            )
         ax = collocation_array(xs, kx, order)
         ay = collocation_array(ys, ky, order)
         coef = tensor_least_squares(ay, ax, values)
@@ -299,32 +559,53 @@ class ImplicitBSpline:
             "domain": list(self.domain),
         }
         if self.metadata:
-            out["metadata"] = dict(self.metadata)
+            out["metadata"] = _json_safe(self.metadata, "metadata", CurveFormatError)  # a copy
         return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ImplicitBSpline:
-        """Build a curve from :meth:`to_dict` output, validating every field."""
+        """Build a curve from :meth:`to_dict` output, validating every field.
+
+        Strict: ``"version"`` must be the integer 1 and ``"order"`` the integer
+        3 or 4 (not ``1.0``, ``true`` or ``"3"``); knots, coefficients and domain
+        hold finite numbers only (not text such as ``"1.5"``, not booleans, not
+        NaN); the grid is within the limits (checked before anything is
+        allocated); no fields other than those of the format.
+
+        Raises
+        ------
+        CurveFormatError
+            Naming the field that is wrong.
+        """
         if not isinstance(data, Mapping):
             raise CurveFormatError(f"a curve must be a JSON object, got {type(data).__name__}")
-        if data.get("format") != FORMAT_NAME:
+        unknown = [k for k in data if k not in _FIELDS and k != "metadata"]
+        if unknown:
+            raise CurveFormatError(
+                f"unknown field(s) {', '.join(map(repr, unknown))}: a version-1 curve holds only "
+                f"{', '.join(_FIELDS)} and metadata (put other information in metadata)"
+            )
+        if data.get("format") != FORMAT_NAME or not isinstance(data.get("format"), str):
             raise CurveFormatError(f'"format" must be "{FORMAT_NAME}", got {data.get("format")!r}')
-        if data.get("version") != FORMAT_VERSION:
-            raise CurveFormatError(f'unsupported "version" {data.get("version")!r}; expected 1')
-        missing = [
-            k for k in ("order", "knots_x", "knots_y", "coefficients", "domain") if k not in data
-        ]
+        version = data.get("version")
+        if type(version) is not int or version != FORMAT_VERSION:
+            raise CurveFormatError(
+                f'unsupported "version" {version!r}; expected the integer {FORMAT_VERSION}'
+            )
+        missing = [k for k in _FIELDS if k not in data]
         if missing:
             raise CurveFormatError(f"curve is missing the field(s) {', '.join(missing)}")
         order = data["order"]
-        if isinstance(order, bool) or not isinstance(order, int):
+        if type(order) is not int:  # not a bool, a float or a string, even 3.0 or "3"
             raise CurveFormatError(f'"order" must be the integer 3 or 4, got {order!r}')
-        if order not in SUPPORTED_ORDERS:
-            raise CurveFormatError(f'"order" must be 3 or 4, got {order!r}')
-        kx = _float_array(data["knots_x"], "knots_x", 1)
-        ky = _float_array(data["knots_y"], "knots_y", 1)
-        coef = _float_array(data["coefficients"], "coefficients", 2)
-        domain = _float_array(data["domain"], "domain", 1)
+        order = check_order(order, error=CurveFormatError, name='"order"')
+        limit = MAX_GRID_SIDE + order
+        kx = _numbers(data["knots_x"], "knots_x", 1, longest=limit, error=CurveFormatError)
+        ky = _numbers(data["knots_y"], "knots_y", 1, longest=limit, error=CurveFormatError)
+        coef = _numbers(
+            data["coefficients"], "coefficients", 2, longest=MAX_GRID_SIDE, error=CurveFormatError
+        )
+        domain = _numbers(data["domain"], "domain", 1, longest=4, error=CurveFormatError)
         metadata = data.get("metadata", {})
         if not isinstance(metadata, Mapping):
             raise CurveFormatError('"metadata" must be a JSON object when present')
@@ -332,36 +613,67 @@ class ImplicitBSpline:
         if domain.size != 4:
             raise CurveFormatError(f'"domain" must have 4 numbers, got {domain.size}')
         expected = np.array(curve.domain)
-        scale = max(1.0, float(np.max(np.abs(expected))))
-        if np.max(np.abs(domain - expected)) > 1e-9 * scale:
+        tolerance = 1e-9 * max(curve.spacing) + 16 * _EPS * float(np.max(np.abs(expected)))
+        if np.max(np.abs(domain - expected)) > tolerance:
             raise CurveFormatError(
                 f'"domain" {domain.tolist()} does not match the knots, which give {expected.tolist()}'
             )
         return curve
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write the curve as JSON (atomically: temporary file, then rename)."""
-        from .atomic import atomic_path
+        """Write the curve as JSON (atomically: temporary file, then rename).
+
+        The file holds only finite numbers (the curve cannot hold others), so
+        it is strict JSON.
+        """
+        from .files import atomic_path
 
         with atomic_path(path) as tmp:
             with open(tmp, "w", encoding="utf-8") as fh:
-                json.dump(self.to_dict(), fh, indent=1)
+                json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
                 fh.write("\n")
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> ImplicitBSpline:
-        """Read a curve JSON file written by :meth:`save` (or any tool using the format)."""
+    def load(
+        cls, path: str | os.PathLike, *, max_bytes: int = MAX_CURVE_FILE_BYTES
+    ) -> ImplicitBSpline:
+        """Read a curve JSON file written by :meth:`save` (or any tool using the format).
+
+        The file is checked before it is read (a regular file of at most
+        ``max_bytes``: not a FIFO, a device or a folder), then parsed as strict
+        JSON (no ``NaN`` or ``Infinity`` tokens) and validated by
+        :meth:`from_dict`.
+
+        Raises
+        ------
+        CurveFormatError
+            Naming the file: it cannot be read, is not a curve, or is malformed.
+        """
+        from .files import check_input_file
+
+        check_input_file(path, error=CurveFormatError, what="curve file", max_bytes=max_bytes)
+        name = os.fsdecode(os.fspath(path))
         try:
-            with open(path, encoding="utf-8") as fh:
-                data = json.load(fh)
+            with open(name, encoding="utf-8") as fh:
+                data = json.load(fh, parse_constant=_refuse_constant)
         except (OSError, UnicodeDecodeError) as exc:
-            raise CurveFormatError(f"cannot read curve file {os.fspath(path)!r}: {exc}") from exc
-        except (json.JSONDecodeError, RecursionError) as exc:
-            raise CurveFormatError(f"{os.fspath(path)!r} is not valid JSON: {exc}") from exc
+            raise CurveFormatError(f"cannot read curve file {name!r}: {exc}") from exc
+        except _NonFiniteToken as exc:
+            raise CurveFormatError(
+                f"{name!r} holds the token {exc.args[0]}: a curve holds only finite numbers "
+                "(and strict JSON has no NaN or Infinity)"
+            ) from None
+        except (ValueError, RecursionError) as exc:  # JSONDecodeError, the integer digit limit
+            if "integer string conversion" in str(exc):
+                raise CurveFormatError(
+                    f"{name!r} holds an integer of more than {sys.get_int_max_str_digits()} "
+                    "digits: not a number a curve can hold"
+                ) from None
+            raise CurveFormatError(f"{name!r} is not valid JSON: {exc}") from None
         try:
             return cls.from_dict(data)
         except CurveFormatError as exc:
-            raise CurveFormatError(f"{os.fspath(path)!r}: {exc}") from exc
+            raise CurveFormatError(f"{name!r}: {exc}") from exc
 
     def __repr__(self) -> str:
         m, n = self.shape
@@ -369,27 +681,34 @@ class ImplicitBSpline:
         return f"ImplicitBSpline(order={self.order}, shape=({m}, {n}), domain=({d}))"
 
 
-def _float_array(value: Any, name: str, ndim: int) -> np.ndarray:
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise CurveFormatError(f'"{name}" must hold only numbers: {exc}') from exc
-    if array.ndim != ndim:
-        raise CurveFormatError(
-            f'"{name}" must be a {ndim}-D list of numbers, got shape {array.shape}'
-        )
-    if not np.all(np.isfinite(array)):
-        raise CurveFormatError(f'"{name}" must hold only finite numbers')
-    return array
+class _NonFiniteToken(Exception):
+    pass
+
+
+def _refuse_constant(token: str):
+    raise _NonFiniteToken(token)
+
+
+def _array_input(value, *, flat: bool = False):
+    """Constructor input as given (a list or tuple) or as an array (other array-likes)."""
+    if isinstance(value, (list, tuple)):
+        return value
+    if not np.ma.isMaskedArray(value):  # (whose mask _numbers checks)
+        try:
+            value = np.asarray(value)
+        except (TypeError, ValueError):
+            return value
+    return value.ravel() if flat else value
+
+
+def _abscissae(values, name: str, fill: float) -> tuple[np.ndarray, np.ndarray]:
+    """1-D real abscissae (a scalar is one); non-finite ones replaced by ``fill`` and flagged."""
+    array, _ = _real_array(values, name)
+    array = np.ravel(array)
+    bad = ~np.isfinite(array)
+    return np.where(bad, fill, array), bad
 
 
 def _as_points(points) -> np.ndarray:
-    try:
-        pts = np.asarray(points, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"points must be numeric (N, 2): {exc}") from exc
-    if pts.ndim == 1 and pts.size == 2:
-        pts = pts[None, :]
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise InputError(f"points must have shape (N, 2), got {pts.shape}")
-    return pts
+    """``(N, 2)`` finite points (see :func:`abff_vtk.points.as_point_array`)."""
+    return as_point_array(points)

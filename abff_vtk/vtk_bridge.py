@@ -629,26 +629,68 @@ def count_branches_vtk(curve, *, resolution=DEFAULT_RESOLUTION) -> int:
 
 # ---------------------------------------------------------------------- files
 def _output_path(path, suffix: str) -> Path:
+    """The destination ``path``, checked: it ends in ``suffix`` and can be written safely.
+
+    Raises
+    ------
+    InputError
+        ``path`` is not a path, or does not end in ``suffix``.
+    OutputFileError
+        The destination is not a regular file, or its folder is missing (a
+        :class:`~abff_vtk.files.MissingFolderError`, also a ``FileNotFoundError``),
+        not a folder, read-only or full.
+    """
+    from .files import check_output_file
+
     try:
         out = Path(os.fspath(path))
     except TypeError as exc:
         raise InputError(f"path must be a file path, got {type(path).__name__}") from exc
     if out.suffix.lower() != suffix:
         raise InputError(f"{os.fspath(path)!r}: the file name must end in {suffix}")
-    if not out.parent.is_dir():
-        raise FileNotFoundError(f"cannot write {os.fspath(path)!r}: no directory {out.parent}")
+    check_output_file(out, what=f"{suffix} file")
     return out
 
 
 def _write(writer, dataset, out: Path) -> Path:
-    writer.SetFileName(os.fspath(out))
-    writer.SetInputData(dataset)
-    writer.SetDataModeToAppended()
-    writer.SetCompressorTypeToZLib()
-    with pv.VtkErrorCatcher(raise_errors=False, send_to_logging=False):
-        ok = writer.Write()
-    if ok != 1 or not out.is_file():
-        raise OSError(f"VTK could not write {os.fspath(out)!r}")
+    """Write ``dataset`` with the VTK XML ``writer`` to ``out``, atomically.
+
+    The data go to a temporary file beside ``out`` (keeping its suffix) that is
+    renamed into place only when VTK reports success, so a failed write (a full
+    disk) leaves ``out`` as it was and no partial file.
+
+    Raises
+    ------
+    OutputFileError
+        VTK could not write the file.
+    """
+    import contextlib
+    import errno
+
+    from .errors import OutputFileError
+    from .files import atomic_path
+
+    name = os.fspath(out)
+    quiet = getattr(pv, "vtk_verbosity", None)  # pyvista >= 0.45: keep VTK's log off stderr
+    with atomic_path(out) as temporary:
+        writer.SetFileName(temporary)
+        writer.SetInputData(dataset)
+        writer.SetDataModeToAppended()
+        writer.SetCompressorTypeToZLib()
+        with (
+            quiet("off") if quiet is not None else contextlib.nullcontext(),
+            pv.VtkErrorCatcher(raise_errors=False, send_to_logging=False) as caught,
+        ):
+            ok = writer.Write()
+        if ok != 1 or not os.path.isfile(temporary):
+            code = int(writer.GetErrorCode())
+            if code in errno.errorcode:  # VTK reports the system error (ENOSPC, EACCES)
+                # atomic_path turns it into an OutputFileError naming the destination
+                raise OSError(code, os.strerror(code), temporary)
+            alerts = [str(getattr(e, "alert", e)).strip() for e in getattr(caught, "events", [])]
+            alerts = [a.splitlines()[0] for a in alerts if a]
+            detail = f" ({alerts[0]})" if alerts else ""
+            raise OutputFileError(f"VTK could not write {name!r}{detail}")
     return out
 
 

@@ -33,8 +33,9 @@ with no crossing on its edges, is empty at every level.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from fractions import Fraction
 from functools import lru_cache
-from math import comb
+from math import comb, factorial
 
 import numpy as np
 from llvmlite import ir
@@ -102,18 +103,63 @@ class ZeroSet:
 
 @lru_cache(maxsize=32)
 def bernstein_maps(order: int, pieces: int) -> np.ndarray:
-    """``W[i, j, q]``: Bernstein coefficient q on sub-interval i of local basis j."""
+    """``W[i, j, q]``: Bernstein coefficient q on sub-interval i of local basis j.
+
+    The entries are rationals, computed exactly (:func:`_exact_bernstein_maps`)
+    and each rounded once to the nearest float, so the maps do not depend on a
+    linear solver (LAPACK) or on the machine.  Returns a new C-contiguous
+    ``float64`` array of shape ``(pieces, order, order)``.
+    """
+    numerators, denominator = _exact_bernstein_maps(order, pieces)
+    return np.array(
+        [[[float(Fraction(n, denominator)) for n in row] for row in piece] for piece in numerators],
+        dtype=np.float64,
+    ).reshape(pieces, order, order)
+
+
+def _exact_bernstein_maps(order: int, pieces: int) -> tuple[tuple, int]:
+    """The maps of :func:`bernstein_maps` as integers over one common denominator.
+
+    Local basis function ``j`` (``N_{i-K+1+j}`` on a knot interval) is the
+    uniform cardinal B-spline ``M`` on its piece ``[r, r + 1]``, ``r = K - 1 - j``:
+    ``d! M(r + tau) = sum_{l <= r} (-1)**l C(K, l) (tau + r - l)**d``, ``d = K - 1``.
+    On sub-interval ``i`` of ``P`` pieces, ``tau = (i + s) / P`` gives its power
+    coefficients in ``s`` over ``d! P**d``, and the power-to-Bernstein map
+    ``beta_q = sum_{m <= q} C(q, m) / C(d, m) b_m`` multiplies the denominator by
+    ``d!``.  Everything is integer arithmetic; returns the numerators
+    ``N[i][j][q]`` and the denominator ``d!**2 P**d`` (uncached: its one caller is).
+    """
     deg = order - 1
-    sigma = (np.arange(order) + 0.5) / order
-    bern = np.array(
-        [[comb(deg, q) * s**q * (1 - s) ** (deg - q) for q in range(order)] for s in sigma]
-    )
-    maps = np.empty((pieces, order, order))
+    fact = factorial(deg)
+    # local[j][p]: d! times the coefficient of tau**p in local basis function j
+    local = [
+        [
+            sum(
+                (-1) ** l * comb(order, l) * comb(deg, p) * (r - l) ** (deg - p)
+                for l in range(r + 1)
+            )
+            for p in range(order)
+        ]
+        for r in range(deg, -1, -1)  # r = d - j
+    ]
+    # to_bern[q][m]: d! C(q, m) / C(d, m) = C(q, m) m! (d - m)!
+    to_bern = [
+        [comb(q, m) * factorial(m) * factorial(deg - m) for m in range(order)] for q in range(order)
+    ]
+    maps = []
     for i in range(pieces):
-        tau = (i + sigma) / pieces
-        vals = local_basis(tau, order)  # (order nodes, K basis)
-        maps[i] = np.linalg.solve(bern, vals).T  # (K basis, K bernstein)
-    return maps
+        piece = []
+        for a in local:
+            # d! P**d times the coefficient of s**m
+            power = [
+                sum(a[p] * pieces ** (deg - p) * comb(p, m) * i ** (p - m) for p in range(m, order))
+                for m in range(order)
+            ]
+            piece.append(
+                tuple(sum(to_bern[q][m] * power[m] for m in range(q + 1)) for q in range(order))
+            )
+        maps.append(tuple(piece))
+    return tuple(maps), fact * fact * pieces**deg
 
 
 def _power_matrix(deg: int) -> np.ndarray:

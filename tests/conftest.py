@@ -7,9 +7,31 @@ test comparing against them can fail when the package is wrong.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import settings
 from scipy.interpolate import BSpline
+
+# The property tests draw their examples at random.  In CI (``CI`` set) they draw
+# the same ones on every run and machine, so that a red run is reproducible and not
+# the luck of one draw; elsewhere each run explores new ones (and hypothesis's
+# example database replays what failed before).
+settings.register_profile("ci", derandomize=True, database=None)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
+
+
+def pytest_configure(config):
+    """ComplexWarning is an error, whichever module numpy keeps it in.
+
+    ``numpy.exceptions`` is new in numpy 1.25, and numpy 2 has no
+    ``numpy.ComplexWarning`` any more; pyproject.toml's ``filterwarnings``
+    would fail on one or the other, so the filter is added here.
+    """
+    where = "numpy.exceptions" if hasattr(np, "exceptions") else "numpy"
+    config.addinivalue_line("filterwarnings", f"error::{where}.ComplexWarning")
 
 
 @pytest.fixture

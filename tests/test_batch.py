@@ -41,8 +41,6 @@ from abff_vtk.batch import (
 )
 from abff_vtk.extract import Volume, contours_from_file, extract_slice_contours
 
-distributed = pytest.importorskip("distributed")
-
 FAST = {"method": "dff", "size": 9}
 LEVEL = {"level": 0.0}
 REAL_FIT = batch.fit
@@ -81,6 +79,20 @@ def inputs(tmp_path_factory):
     disc_image(folder / "disc_b.png", 12)
     circle_csv(folder / "ring.csv")
     return folder
+
+
+@pytest.fixture(scope="module")
+def distributed():
+    """``dask.distributed``, for the Dask tests only (marked ``dask``).
+
+    The test extra installs it, so in CI (``CI`` set) a missing one is an error;
+    elsewhere the Dask tests alone are skipped and the rest of the module runs.
+    """
+    if os.environ.get("CI"):
+        import distributed
+
+        return distributed
+    return pytest.importorskip("distributed", reason="dask.distributed is not installed")
 
 
 def curve_files(outdir: Path) -> dict[str, bytes]:
@@ -167,37 +179,42 @@ def test_plan_kinds_and_order(inputs, tmp_path):
 
 
 # --------------------------------------------------- identity of engines
-def test_results_identical_whatever_the_engine(inputs, tmp_path):
-    """Serial, pool x1, pool x2, Dask in-process x2 and 'local-dask' x2: the same bytes."""
-    sources = [inputs / "ct.npy", inputs / "disc_a.png", inputs / "ring.csv"]
-    options = dict(slices="z:1:5", fit_options={"size": 9, "seed": 1}, extraction_options=LEVEL)
-    runs = {
-        "serial": dict(scheduler="serial"),
-        "pool1": dict(workers=1),
-        "pool2": dict(workers=2, chunk_size=1),
-        "local-dask": dict(scheduler="local-dask", workers=2, chunk_size=2),
-    }
-    results = {
-        name: run_batch(sources, tmp_path / name, **kw, **options) for name, kw in runs.items()
-    }
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
-    ) as cluster:
-        with distributed.Client(cluster) as client:
-            results["dask-client"] = run_batch(
-                sources, tmp_path / "dask-client", scheduler=client, chunk_size=1, **options
-            )
-            assert client.status == "running"  # a Client passed in is left open
+IDENTITY_SOURCES = ("ct.npy", "disc_a.png", "ring.csv")
+IDENTITY_OPTIONS = dict(
+    slices="z:1:5", fit_options={"size": 9, "seed": 1}, extraction_options=LEVEL
+)
+
+
+@pytest.fixture(scope="module")
+def serial_run(inputs, tmp_path_factory):
+    """The identity inputs through the serial engine: the reference of the engine tests."""
+    out = tmp_path_factory.mktemp("serial")
+    sources = [inputs / name for name in IDENTITY_SOURCES]
+    return run_batch(sources, out, scheduler="serial", **IDENTITY_OPTIONS), out
+
+
+def check_same_as_serial(results, tmp_path, serial_run):
+    """Every engine's run gives the serial run's curve files and table, byte for byte."""
+    serial, serial_out = serial_run
+    assert serial.done == 6 and serial.failed == 0, serial.failures
+    reference = curve_files(serial_out)
+    assert len(reference) == 6
     for name, summary in results.items():
         assert summary.done == 6 and summary.failed == 0, (name, summary.failures)
-    reference = curve_files(tmp_path / "serial")
-    assert len(reference) == 6
-    for name in results:
         assert curve_files(tmp_path / name) == reference, name
-        assert without_time(table_rows(tmp_path / name)) == without_time(
-            table_rows(tmp_path / "serial")
-        )
-    assert "Dask LocalCluster" in results["local-dask"].engine
+        assert without_time(table_rows(tmp_path / name)) == without_time(table_rows(serial_out))
+
+
+@pytest.mark.slow
+def test_results_identical_whatever_the_engine(inputs, tmp_path, serial_run):
+    """Serial, pool x1 and pool x2: the same bytes (the Dask engines: the test below)."""
+    sources = [inputs / name for name in IDENTITY_SOURCES]
+    runs = {"pool1": dict(workers=1), "pool2": dict(workers=2, chunk_size=1)}
+    results = {
+        name: run_batch(sources, tmp_path / name, **kw, **IDENTITY_OPTIONS)
+        for name, kw in runs.items()
+    }
+    check_same_as_serial(results, tmp_path, serial_run)
     assert "2 workers" in results["pool2"].engine
 
     # Oracle: the same slice fitted directly gives the same coefficients and G.
@@ -207,6 +224,28 @@ def test_results_identical_whatever_the_engine(inputs, tmp_path):
     assert np.array_equal(stored.coefficients, direct.curve.coefficients)
     row = next(r for r in results["pool2"].rows if r.slice == "z:3")
     assert row.G == direct.report.error.G and row.points == len(contour.points)
+
+
+@pytest.mark.dask
+@pytest.mark.slow
+def test_results_identical_on_dask(inputs, tmp_path, serial_run, distributed):
+    """Dask in-process x2 (a Client passed in) and 'local-dask' x2: the serial run's bytes."""
+    sources = [inputs / name for name in IDENTITY_SOURCES]
+    results = {
+        "local-dask": run_batch(sources, tmp_path / "local-dask", scheduler="local-dask",
+                                workers=2, chunk_size=2, **IDENTITY_OPTIONS),
+    }  # fmt: skip
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        with distributed.Client(cluster) as client:
+            results["dask-client"] = run_batch(
+                sources, tmp_path / "dask-client", scheduler=client, chunk_size=1,
+                **IDENTITY_OPTIONS,
+            )  # fmt: skip
+            assert client.status == "running"  # a Client passed in is left open
+    check_same_as_serial(results, tmp_path, serial_run)
+    assert "Dask LocalCluster" in results["local-dask"].engine
 
 
 # ---------------------------------------------------------------- tables
@@ -264,6 +303,7 @@ def png_header_only(path: Path, width: int, height: int) -> Path:
     return path
 
 
+@pytest.mark.slow  # a process pool of its own
 def test_failures_are_recorded_and_the_batch_goes_on(inputs, tmp_path):
     bad = tmp_path / "bad"
     bad.mkdir()
@@ -340,6 +380,7 @@ def poison_folder(folder: Path) -> Path:
     return folder
 
 
+@pytest.mark.slow  # a process pool of its own
 def test_worker_killed_mid_batch_then_resume(tmp_path, monkeypatch):
     """A worker dies (os._exit) on one input: the batch finishes, records it, resume fixes it."""
     folder = poison_folder(tmp_path / "in")
@@ -365,7 +406,8 @@ def test_worker_killed_mid_batch_then_resume(tmp_path, monkeypatch):
         ImplicitBSpline.load(out / row["output"])
 
 
-def test_raise_inside_a_dask_worker_then_resume(tmp_path, monkeypatch):
+@pytest.mark.dask
+def test_raise_inside_a_dask_worker_then_resume(tmp_path, monkeypatch, distributed):
     folder = poison_folder(tmp_path / "in")
     out = tmp_path / "out"
     monkeypatch.setattr(batch, "fit", poisoned_raise)  # in-process workers share the module
@@ -388,9 +430,13 @@ def test_raise_inside_a_dask_worker_then_resume(tmp_path, monkeypatch):
     assert (again.done, again.skipped, again.failed) == (1, 7, 0)
 
 
-def test_unreachable_scheduler_is_refused_up_front(tmp_path):
+@pytest.mark.dask
+def test_unreachable_scheduler_is_refused_up_front(tmp_path, distributed):
     with pytest.raises(InputError, match="cannot connect"):
         run_batch([tmp_path], tmp_path / "out", scheduler="tcp://127.0.0.1:9")
+
+
+def test_bad_scheduler_and_options_are_refused_up_front(tmp_path):
     with pytest.raises(InputError, match="scheduler must be"):
         run_batch([tmp_path], tmp_path / "out", scheduler="cluster-please")
     with pytest.raises(InputError, match="unknown fit option"):
@@ -494,6 +540,7 @@ def test_progress_bar_only_on_a_terminal(inputs, tmp_path, monkeypatch, capsys):
     assert terminal.text == []
 
 
+@pytest.mark.integration
 def test_command_line_exit_status(inputs, tmp_path, capsys):
     parser = argparse.ArgumentParser(prog="abff-vtk batch")
     add_batch_arguments(parser)

@@ -11,6 +11,8 @@ import pytest
 from abff_vtk import ImplicitBSpline, fit, geometric_error, load_points, load_shape
 from abff_vtk.cli import main
 
+pytestmark = pytest.mark.integration  # every command end to end, in a temporary folder
+
 
 def run(capsys, *argv):
     """Run the CLI in-process; return (exit code, stdout, stderr)."""

@@ -17,9 +17,8 @@ import abff_vtk
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
-pytestmark = pytest.mark.skipif(
-    not hasattr(abff_vtk, "fit"), reason="abff_vtk.fit is not available yet"
-)
+# each script runs in a process of its own (several seconds each, most of it imports)
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 
 def run(script: str, tmp_path: Path) -> str:

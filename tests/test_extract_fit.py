@@ -61,6 +61,7 @@ def test_binary_concave_silhouette():
     assert np.sqrt(np.mean(curve_miss**2)) < np.sqrt(np.mean(points_miss**2))
 
 
+@pytest.mark.integration
 def test_sixteen_bit_grey_image_through_the_cli(tmp_path, capsys):
     grey16 = np.round(disc() * 60000 + 2000).astype(np.uint16)
     image = tmp_path / "disc16.png"
@@ -74,6 +75,7 @@ def test_sixteen_bit_grey_image_through_the_cli(tmp_path, capsys):
     assert doc["metadata"]["coordinates"] == "pixel"
 
 
+@pytest.mark.integration
 def test_all_contours_give_one_curve_each(tmp_path, capsys):
     two = np.maximum(disc((100, 160), (45.2, 50.3), 25.0), disc((100, 160), (115.7, 48.9), 20.0))
     image = tmp_path / "two.png"

@@ -104,6 +104,16 @@ def g_tolerance(t: np.ndarray, rms: float) -> float:
     return 1e-12 + 64 * EPS * (1.0 + float(np.max(np.abs(t)))) / rms
 
 
+def g_floor(t: np.ndarray) -> float:
+    """Absolute tolerance on G / a**2: the square of that distance rounding.
+
+    Where the curve holds the shape exactly (the circles), the distances are
+    themselves rounding, of the size ``64 eps (1 + |t|)`` after the move, and
+    G is their square whatever the relative bound of :func:`g_tolerance` says.
+    """
+    return (64 * EPS * (1.0 + float(np.max(np.abs(t))))) ** 2
+
+
 @FEW
 @given(
     name=st.sampled_from(SHAPES),
@@ -129,7 +139,7 @@ def test_abff_is_exactly_invariant_under_dyadic_similarities(name, k, t):
         assert np.max(np.abs(new - a * (old + shift))) <= 8 * EPS * a * (1 + abs(shift))
     assert moved.report.branches.count == base.report.branches.count
     g_old, g_new = base.report.error.G, moved.report.error.G
-    assert abs(g_new / a**2 - g_old) <= g_tolerance(t, base.report.error.rms) * g_old
+    assert abs(g_new / a**2 - g_old) <= g_tolerance(t, base.report.error.rms) * g_old + g_floor(t)
 
 
 @SOME
@@ -159,7 +169,7 @@ def test_linear_methods_are_invariant_under_any_similarity(name, method, log_a, 
     assert change <= 1e-8
     rms = base.report.error.rms
     g_old, g_new = base.report.error.G, moved.report.error.G
-    assert abs(g_new / a**2 - g_old) <= (2e-8 / rms + g_tolerance(t, rms)) * g_old
+    assert abs(g_new / a**2 - g_old) <= (2e-8 / rms + g_tolerance(t, rms)) * g_old + g_floor(t)
     assert moved.report.branches.count == base.report.branches.count
 
 

@@ -21,7 +21,7 @@ from vtkmodules.vtkImagingHybrid import vtkSampleFunction
 from vtkmodules.vtkIOXML import vtkXMLImageDataReader, vtkXMLPolyDataReader
 
 import abff_vtk
-from abff_vtk import CurveFormatError, ImplicitBSpline, InputError
+from abff_vtk import CurveFormatError, ImplicitBSpline, InputError, zero_set
 from abff_vtk.vtk_bridge import (
     MAX_RESOLUTION,
     as_curve,
@@ -433,8 +433,7 @@ def test_count_branches_vtk_none_and_open():
 @pytest.mark.parametrize("extra", [0, 1, 2])
 def test_count_branches_agrees_with_core(extra, ovals):
     """Cross-check with the core count (certified from the coefficients)."""
-    zeroset = pytest.importorskip("abff_vtk.zeroset")
-    core = zeroset.zero_set(ovals(extra))
+    core = zero_set(ovals(extra))
     assert core.certified
     assert core.count == count_branches_vtk(ovals(extra), resolution=256) == extra + 1
 
@@ -510,7 +509,6 @@ def test_join_polylines_restores_one_polyline_per_branch():
     assert len(joined) == 4
 
 
-@pytest.mark.skipif(not hasattr(abff_vtk, "fit"), reason="abff_vtk.fit is not available yet")
 @pytest.mark.parametrize("name", ["fork", "triangle", "table", "circle"])
 def test_counts_agree_with_core_on_real_fits(name):
     """Plain algebraic fits of the built-in shapes, some with additional branches."""

@@ -2,8 +2,8 @@
 
 Pipeline mechanics (MTime, re-execution, error path) are tested with a stand-in
 for ``abff_vtk.fit`` that fits an exact circle by least squares, so they are
-fast and independent of the fitting code; the tests marked ``real_fit`` run
-the toolkit's own ``abff_vtk.fit`` and are skipped while it does not exist.
+fast and independent of the fitting code; ``test_real_fit_in_pipeline`` runs
+the toolkit's own ``abff_vtk.fit``.
 """
 
 from __future__ import annotations
@@ -21,16 +21,12 @@ from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData, vtkUnstruct
 from vtkmodules.vtkFiltersCore import vtkContourFilter, vtkCutter
 
 import abff_vtk
-from abff_vtk import ImplicitBSpline, InputError
+from abff_vtk import ImplicitBSpline, InputError, zero_set
 from abff_vtk.vtk_filters import CurveSource, FitFilter, contours_from_polydata
 
 ROOT = Path(__file__).resolve().parents[1]
 PLUGIN_FILE = ROOT / "plugins" / "paraview" / "abff_vtk_paraview.py"
 EXAMPLE_PLUGIN = ROOT / "plugins" / "example_plugin"
-
-real_fit = pytest.mark.skipif(
-    not hasattr(abff_vtk, "fit"), reason="abff_vtk.fit is not available yet"
-)
 
 
 # ----------------------------------------------------------------- helpers
@@ -192,7 +188,6 @@ def test_image_input_in_world_coordinates(circle_fit):
 
 def test_contour_filter_regions_match_core_count(ovals):
     """vtkContourFilter on the field output: one region per branch of the core count."""
-    zeroset = pytest.importorskip("abff_vtk.zeroset")
     for extra in range(3):
         curve = ovals(extra)
         source = CurveSource()
@@ -203,7 +198,7 @@ def test_contour_filter_regions_match_core_count(ovals):
         contour_filter.SetValue(0, 0.0)
         contour_filter.Update()
         regions = pv.wrap(contour_filter.GetOutput()).connectivity()
-        core = zeroset.zero_set(curve)
+        core = zero_set(curve)
         assert np.unique(regions["RegionId"]).size == core.count == extra + 1
         lines = pv.wrap(source.GetOutputDataObject(1))
         assert int(lines["additional"].sum()) == extra
@@ -305,7 +300,6 @@ def test_bad_parameters_raise_in_python(setter, value):
 
 
 # ------------------------------------------------------------- real fitting
-@real_fit
 def test_real_fit_in_pipeline():
     t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
     r = 1.0 + 0.2 * np.cos(3 * t)

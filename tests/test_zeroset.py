@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+from math import comb
+
 import numpy as np
 import pytest
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from abff_vtk import ImplicitBSpline, zero_set, zeroset
+from abff_vtk.basis import UNIFORM_BASIS, local_basis
 from abff_vtk.zeroset import bernstein_maps
 
 DOMAIN = (-1.0, 1.0, -1.0, 1.0)  # a domain of size 2
@@ -193,7 +198,7 @@ def test_segments_are_chords_of_the_components():
     assert np.max(chord) < max(curve.spacing)  # vertices lie on sub-cell edges
 
 
-# --- the compiled kernels reproduce the numpy formulation they replaced
+# --- the compiled kernels against an independent dense-sampling reference
 
 
 def grid_curve(seed, order, size, kind):
@@ -214,63 +219,213 @@ def grid_curve(seed, order, size, kind):
     return ImplicitBSpline(order, knots[0], knots[1], coef)
 
 
+#: name: curve, keywords of zero_set, and what the curve's geometry fixes whatever the
+#: rounding: whether the count is certified, the number of branches and of closed ones
+#: (as the dense reference below sees them), and boxes where that reference samples
+#: finer.  Vertex counts and positions are not fixed: they move with the last bits of
+#: the nets and roots.
+THIRD = 1.0 / 3.0
 REFERENCE = {
-    # name: (curve, keywords), (count, certified, level, unresolved, sizes, closed, checksums)
-    # recorded from the numpy implementation the compiled kernels replaced
-    "circle and two ovals": (
-        (lambda: make(("big", "small-b")), {}),
-        (3, True, 4, 0, (104, 24, 8), (True,) * 3, (5.174607199, -47.878136197, 25.491443231)),
-    ),
-    "two tiny ovals, order 3": (
-        (lambda: make(("tiny-b", "tiny-a"), order=3), {}),
-        (3, True, 4, 0, (112, 8, 10), (True,) * 3, (5.335398199, 25.313220112, -19.38282431)),
-    ),
-    "integer grid, order 4": (
-        (lambda: grid_curve(1, 4, (13, 11), "integers"), {}),
-        (10, True, 3, 0, (2, 3, 16, 6, 44, 20, 58, 11, 44, 13), (False,) * 9 + (True,),
-         (-19.706700225, -11.231600769, -51.687034618, 23.419166556, -220.166603132,
-          122.807369418, 130.198052837, -77.077653685, -185.513505963, 51.17459063)),
-    ),
-    "integer grid, order 3": (
-        (lambda: grid_curve(2, 3, (9, 12), "integers"), {}),
-        (10, True, 3, 0, (8, 29, 13, 10, 11, 26, 27, 82, 16, 60), (False,) * 9 + (True,),
-         (-30.489682616, 108.782442056, 104.246513771, -39.557700138, 41.297477361,
-          147.742799052, -18.098504909, -190.419397835, -140.894124549, -329.162583916)),
-    ),
+    "circle and two ovals": (lambda: make(("big", "small-b")), {}, (True, 3, 3)),
+    "two tiny ovals, order 3": (lambda: make(("tiny-b", "tiny-a"), order=3), {}, (True, 3, 3)),
+    "integer grid, order 4": (lambda: grid_curve(1, 4, (13, 11), "integers"), {}, (True, 10, 1)),
+    # a branch touches the top edge at the knot vertex (-0.8, 1), where f has a double
+    # root along the edge: its two halves meet there (counted as one branch below)
+    "integer grid, order 3": (lambda: grid_curve(2, 3, (9, 12), "integers"), {}, (True, 9, 1)),
+    # four open arcs and a thin oval (1e-3 by 6e-5, inside it 0 < f < 3e-17, also in exact
+    # rational arithmetic) at the knot vertex (-1/3, -1/3); sub-cells are left unresolved
     "values over 30 decades": (
-        (lambda: grid_curve(3, 4, (12, 12), "tiny"), {}),
-        (5, False, 7, 3, (43, 414, 4, 281, 74), (False, False, True, False, False),
-         (16.445826233, 1809.76011751, -13.340448361, 655.468441123, -454.426869806)),
+        lambda: grid_curve(3, 4, (12, 12), "tiny"), {}, (False, 5, 1),
+        [((-THIRD - 4e-3, -THIRD - 4e-3), (-THIRD + 4e-3, -THIRD + 4e-3))],
     ),
-    "levels 0 to 3": (
-        (lambda: make(("big",)), {"min_level": 0, "max_level": 3}),
-        (2, True, 1, 0, (28, 8), (True, True), (0.393140141, -14.58400528)),
-    ),
+    "levels 0 to 3": (lambda: make(("big",)), {"min_level": 0, "max_level": 3}, (True, 2, 2)),
     "min level above max level": (
-        (lambda: make(("small-b",)), {"min_level": 3, "max_level": 2}),
-        (2, False, 3, 1, (212, 4), (True, True), (10.533637453, 12.655372588)),
+        lambda: make(("small-b",)), {"min_level": 3, "max_level": 2}, (False, 2, 2)
     ),
+    # the curve of "integer grid, order 4", cut short at level 1
     "one level, unresolved left": (
-        (lambda: grid_curve(1, 4, (13, 11), "integers"), {"min_level": 1, "max_level": 1}),
-        (11, False, 1, 9, (2, 13, 5, 2, 8, 3, 11, 29, 24, 2, 6), (False,) * 9 + (True, True),
-         (-19.706700225, -59.744133714, -35.336260481, -7.628880355, -25.990799454,
-          11.789904067, 67.376280763, 65.278569002, -121.022247584, -5.624815326,
-          23.673110947)),
+        lambda: grid_curve(1, 4, (13, 11), "integers"), {"min_level": 1, "max_level": 1},
+        (False, 10, 1),
     ),
 }  # fmt: skip
 
 
+class DenseReference:
+    """The zero set as dense sampling sees it, with SciPy's B-spline evaluation.
+
+    ``f`` is sampled on a grid; its sign changes along the grid lines, placed
+    by linear interpolation, are the reference *crossings*.  The grid cells
+    whose corners do not all share one sign, 8-connected, are the reference
+    *branches* (so branches closer than a cell or two are seen as one, and a
+    branch that touches itself or the domain's edge in one point is one
+    branch); a branch with a crossing on the domain's edge is open.  Inside
+    ``boxes`` (``(lower, upper)`` corners) the grid is replaced by a finer one
+    of its own, for features smaller than the global cell.
+    """
+
+    def __init__(self, curve, scipy_basis, count=1601, boxes=()):
+        self.curve, self.basis = curve, scipy_basis
+        x0, x1, y0, y1 = curve.domain
+        xs, ys = np.linspace(x0, x1, count), np.linspace(y0, y1, count)
+        self.cell = max(xs[1] - xs[0], ys[1] - ys[0])
+        cx, cy = 0.5 * (xs[1:] + xs[:-1]), 0.5 * (ys[1:] + ys[:-1])
+        keep = np.ones((count - 1, count - 1), dtype=bool)
+        for lo, hi in boxes:  # cells meeting a box are left to its own grid
+            inside_y = (cy > lo[1] - self.cell) & (cy < hi[1] + self.cell)
+            inside_x = (cx > lo[0] - self.cell) & (cx < hi[0] + self.cell)
+            keep &= ~(inside_y[:, None] & inside_x[None, :])
+        parts = [self._sample(xs, ys, keep)]
+        self.box_rims_one_sign = []
+        for lo, hi in boxes:
+            bx, by = np.linspace(lo[0], hi[0], 801), np.linspace(lo[1], hi[1], 801)
+            grid = self.field(bx, by)
+            rim = np.r_[grid[0], grid[-1], grid[:, 0], grid[:, -1]] < 0
+            self.box_rims_one_sign.append(bool(rim.all() or not rim.any()))
+            parts.append(self._sample(bx, by, np.ones((800, 800), dtype=bool)))
+        self.points, self.labels, self.open = [], [], set()
+        offset = 0
+        for points, labels, on_edge, branches in parts:
+            self.points.append(points)
+            self.labels.append(labels + offset)
+            self.open |= set((labels[on_edge] + offset).tolist())
+            offset += branches
+        self.points = np.concatenate(self.points)
+        self.labels = np.concatenate(self.labels)
+        self.count = offset
+        self.tree = cKDTree(self.points)
+
+    def field(self, xs, ys):
+        """``f`` on the grid ``xs`` x ``ys`` (rows: y)."""
+        c = self.curve
+        bx = self.basis(xs, c.knots_x, c.order)
+        by = self.basis(ys, c.knots_y, c.order)
+        return by @ np.asarray(c.coefficients) @ bx.T
+
+    def at(self, pts, dx=0, dy=0):
+        """A partial derivative of ``f`` at the points ``pts``."""
+        c = self.curve
+        bx = self.basis(pts[:, 0], c.knots_x, c.order, dx)
+        by = self.basis(pts[:, 1], c.knots_y, c.order, dy)
+        return np.einsum("ns,st,nt->n", by, np.asarray(c.coefficients), bx)
+
+    def _sample(self, xs, ys, keep):
+        grid = self.field(xs, ys)
+        neg = grid < 0
+        corners = neg[:-1, :-1].astype(int) + neg[:-1, 1:] + neg[1:, :-1] + neg[1:, 1:]
+        cells, branches = ndimage.label((corners % 4 != 0) & keep, np.ones((3, 3)))
+        x0, x1, y0, y1 = self.curve.domain
+        points, labels, on_edge = [], [], []
+        last_row, last_col = len(ys) - 2, len(xs) - 2
+        r, c = np.nonzero(neg[:, :-1] != neg[:, 1:])  # along rows
+        a, b = grid[r, c], grid[r, c + 1]
+        points.append(np.c_[xs[c] + (xs[c + 1] - xs[c]) * a / (a - b), ys[r]])
+        labels.append(np.maximum(cells[np.minimum(r, last_row), c], cells[np.maximum(r - 1, 0), c]))
+        on_edge.append((ys[r] == y0) | (ys[r] == y1))
+        r, c = np.nonzero(neg[:-1, :] != neg[1:, :])  # along columns
+        a, b = grid[r, c], grid[r + 1, c]
+        points.append(np.c_[xs[c], ys[r] + (ys[r + 1] - ys[r]) * a / (a - b)])
+        labels.append(np.maximum(cells[r, np.minimum(c, last_col)], cells[r, np.maximum(c - 1, 0)]))
+        on_edge.append((xs[c] == x0) | (xs[c] == x1))
+        points, labels, on_edge = (np.concatenate(p) for p in (points, labels, on_edge))
+        kept = labels > 0
+        return points[kept], labels[kept] - 1, on_edge[kept], branches
+
+
+def touching_groups(zs, tol):
+    """Components joined where an open end lies within ``tol`` of another component.
+
+    Where a branch touches the domain's edge (or itself) at a double root of
+    ``f``, the touching point is a root located only to about sqrt(eps), and
+    the two halves may come out as two components.
+    """
+    parent = list(range(zs.count))
+
+    def find(a):
+        while parent[a] != a:
+            a = parent[a]
+        return a
+
+    for i, (comp, closed) in enumerate(zip(zs.components, zs.closed, strict=True)):
+        if closed:
+            continue
+        for j, other in enumerate(zs.components):
+            if j != i and min(np.min(np.hypot(*(other - end).T)) for end in comp[[0, -1]]) <= tol:
+                parent[find(i)] = find(j)
+    groups = {}
+    for i in range(zs.count):
+        groups.setdefault(find(i), []).append(i)
+    return list(groups.values())
+
+
 @pytest.mark.parametrize("case", list(REFERENCE))
-def test_same_components_as_the_reference_implementation(case):
-    (build, keywords), expected = REFERENCE[case]
-    count, certified, level, unresolved, sizes, closed, checksums = expected
-    zs = zero_set(build(), **keywords)
-    assert (zs.count, zs.certified) == (count, certified)
-    assert (zs.level, zs.unresolved) == (level, unresolved)
-    assert tuple(len(c) for c in zs.components) == sizes
-    assert zs.closed == closed
-    sums = [np.sum(7.0 * c[:, 0] + 3.0 * c[:, 1]) for c in zs.components]
-    np.testing.assert_allclose(sums, checksums, rtol=1e-9, atol=1e-9)
+def test_components_agree_with_a_dense_sampling_reference(case, scipy_basis, brute_segments):
+    build, keywords, (certified, branches, closed_branches), *boxes = REFERENCE[case]
+    curve = build()
+    zs = zero_set(curve, **keywords)
+    low = keywords.get("min_level", 2)
+    high = max(low, keywords.get("max_level", 7))
+    # what the refinement itself fixes
+    assert zs.certified == certified and zs.certified == (zs.unresolved == 0)
+    if certified:
+        assert low <= zs.level <= high
+    else:
+        assert zs.level == high and zs.unresolved > 0  # left at the floor
+    assert len(zs.closed) == zs.count > 0
+
+    spacing = max(curve.spacing)
+    scale = np.max(np.abs(curve.coefficients))
+    pts = np.concatenate(zs.components)
+    ref = DenseReference(curve, scipy_basis, boxes=boxes[0] if boxes else ())
+    # the reference sees the branches the case describes, each box holding an oval
+    assert all(ref.box_rims_one_sign)
+    assert ref.count == branches and ref.count - len(ref.open) == closed_branches
+    # every vertex is a zero of f (SciPy's evaluation): to rounding, or to first order
+    # within 1e-8 of a knot interval (crossings at exact zeros of f on a sub-cell vertex
+    # are placed a hair inside the sub-cell)
+    f = ref.at(pts)
+    gradient = np.hypot(ref.at(pts, dx=1), ref.at(pts, dy=1))
+    assert np.all(np.abs(f) <= 1e-13 * scale + 1e-8 * spacing * gradient)
+    x0, x1, y0, y1 = curve.domain
+    margin = 1e-12 * spacing
+    assert np.all((pts[:, 0] >= x0 - margin) & (pts[:, 0] <= x1 + margin))
+    assert np.all((pts[:, 1] >= y0 - margin) & (pts[:, 1] <= y1 + margin))
+
+    # every vertex is within two cells of a reference crossing
+    distance, nearest = ref.tree.query(pts)
+    assert np.max(distance) < 2 * ref.cell, np.max(distance) / ref.cell
+    # every reference crossing is near the polylines: within a sub-cell diagonal at
+    # the coarsest level (an arc and its chord share a sub-cell)
+    sub_cell = np.hypot(*curve.spacing) / 2**low
+    gap, _ = brute_segments(ref.points, *zs.segments())
+    assert np.max(gap) < sub_cell + 2 * ref.cell, (np.max(gap), sub_cell)
+
+    # components: branches of the reference, one to one (certified) or all reached
+    touch = 1e-6 * spacing
+    groups = touching_groups(zs, touch)
+    first = np.cumsum([0] + [len(c) for c in zs.components])
+    seen = []
+    for members in groups:
+        idx = np.concatenate([np.arange(first[i], first[i + 1]) for i in members])
+        seen.append(set(ref.labels[nearest[idx]].tolist()))
+    reached = set().union(*seen)
+    assert reached == set(range(ref.count))  # no branch the sampling sees is missed
+    for comp, closed in zip(zs.components, zs.closed, strict=True):
+        if closed:  # a loop: its last vertex is a chord away from its first
+            assert np.hypot(*(comp[-1] - comp[0])) < sub_cell
+        else:  # an arc from edge to edge, unless it ends on another piece
+            for end in comp[[0, -1]]:
+                on_edge = np.min(np.abs(np.r_[end[0] - x0, end[0] - x1, end[1] - y0, end[1] - y1]))
+                others = [np.min(np.hypot(*(c - end).T)) for c in zs.components if c is not comp]
+                assert on_edge < 1e-8 * spacing or min(others, default=np.inf) <= touch
+    if not certified:
+        return
+    assert len(groups) == ref.count == branches
+    assert all(len(s) == 1 for s in seen)  # one reference branch per group, all different
+    assert len(reached) == len(groups)
+    for members, labels in zip(groups, seen, strict=True):
+        (label,) = labels
+        assert any(not zs.closed[i] for i in members) == (label in ref.open)
+    assert sum(all(zs.closed[i] for i in m) for m in groups) == closed_branches
 
 
 def lone_bisection(power, lo, hi, positive):
@@ -325,6 +480,71 @@ def test_bernstein_nets_match_the_einsum_formulation(order, level):
     for u in range(len(ci)):
         zeroset._sub_nets(coef, ci[u], cj[u], maps, pieces, tmp, nets)
         np.testing.assert_allclose(nets, expected[u], rtol=1e-14, atol=1e-15 * scale)
+
+
+def exact_solve(a, b):
+    """``a x = b`` in rationals (Gauss-Jordan with Fractions; ``a`` square and regular)."""
+    n = len(a)
+    rows = [list(a[i]) + list(b[i]) for i in range(n)]
+    for col in range(n):
+        pivot = next(r for r in range(col, n) if rows[r][col] != 0)
+        rows[col], rows[pivot] = rows[pivot], rows[col]
+        rows[col] = [v / rows[col][col] for v in rows[col]]
+        for r in range(n):
+            if r != col and rows[r][col] != 0:
+                rows[r] = [v - rows[r][col] * w for v, w in zip(rows[r], rows[col], strict=True)]
+    return [row[n:] for row in rows]
+
+
+def solved_maps(order, pieces):
+    """The maps as they were built before: interpolation at K nodes, solved by LAPACK."""
+    deg = order - 1
+    sigma = (np.arange(order) + 0.5) / order
+    bern = np.array([[comb(deg, q) * s**q * (1 - s) ** (deg - q) for q in range(order)]
+                     for s in sigma])  # fmt: skip
+    return np.array([np.linalg.solve(bern, local_basis((i + sigma) / pieces, order)).T
+                     for i in range(pieces)])  # fmt: skip
+
+
+@pytest.mark.parametrize("order", [3, 4])
+@pytest.mark.parametrize("level", [0, 1, 3, 7])
+def test_bernstein_maps_are_exact(order, level):
+    pieces = 1 << level
+    maps = bernstein_maps(order, pieces)
+    assert maps.dtype == np.float64 and maps.flags.c_contiguous
+    assert maps.shape == (pieces, order, order)
+    # the local basis is a partition of unity, so on every sub-interval the Bernstein
+    # coefficients of the K functions sum to one
+    sums = maps.sum(axis=1)
+    if order == 3:  # denominators 4 P**2: powers of two, every entry and sum exact
+        assert np.all(sums == 1.0)
+        assert np.all(maps * (4 * pieces**2) == np.round(maps * (4 * pieces**2)))
+    else:
+        np.testing.assert_allclose(sums, 1.0, rtol=0, atol=4 * np.finfo(float).eps)
+    # symmetry N_j(tau) = N_{K-1-j}(1 - tau), exact because each entry is rounded once
+    assert np.array_equal(maps, maps[::-1, ::-1, ::-1])
+    # the end coefficients are the values at the sub-interval's ends (to the rounding
+    # of local_basis)
+    ends = np.arange(pieces + 1) / pieces
+    np.testing.assert_allclose(maps[:, :, 0], local_basis(ends[:-1], order), rtol=0, atol=4e-16)
+    np.testing.assert_allclose(maps[:, :, -1], local_basis(ends[1:], order), rtol=0, atol=4e-16)
+    # the former LAPACK construction agrees to rounding
+    np.testing.assert_allclose(maps, solved_maps(order, pieces), rtol=0, atol=1e-14)
+    if level > 3:
+        return
+    # each entry is the float nearest to the rational that an exact interpolation
+    # solve gives (the uniform basis with denominators 2 and 6, nodes (q + 1/2) / K)
+    deg = order - 1
+    basis = [[Fraction(round(v * 6), 6) for v in row] for row in UNIFORM_BASIS[order]]
+    nodes = [Fraction(2 * q + 1, 2 * order) for q in range(order)]
+    bern = [[comb(deg, q) * s**q * (1 - s) ** (deg - q) for q in range(order)] for s in nodes]
+    for i in range(pieces):
+        tau = [(i + s) / pieces for s in nodes]
+        values = [[sum(basis[p][j] * t**p for p in range(order)) for j in range(order)]
+                  for t in tau]  # fmt: skip
+        exact = exact_solve(bern, values)  # exact[q][j]
+        expected = np.array([[float(exact[q][j]) for q in range(order)] for j in range(order)])
+        assert np.array_equal(maps[i], expected), i
 
 
 @pytest.mark.parametrize(

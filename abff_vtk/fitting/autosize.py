@@ -10,22 +10,42 @@ is ignored.  The knot spacing starts at a fraction of the smallest such width,
 grows until the distance-field fit (the ABFF start) has exactly the expected
 number of zero-set components, then the grid grows until the fit's RMS
 distance meets the tolerance or ``max_size`` is reached.
+
+The search is bounded: the tolerance is at least :data:`MIN_RELATIVE_TOLERANCE`
+of the shape's size (below it double precision is the limit, not the grid),
+and at most :data:`MAX_TRIES` sizes and :data:`WORK_LIMIT` coefficients in all
+(summed over every distance-field fit and fit it makes) are tried, none started
+after :data:`TIME_LIMIT` seconds.  A search that stops short of the tolerance
+says so in the report's notes, with the size that came closest.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import time
 from collections.abc import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..errors import InputError
 from ..points import Frame, outward_normals
-from ..spline import ImplicitBSpline
+from ..spline import MAX_COEFFICIENTS, ImplicitBSpline
 from ..zeroset import zero_set
 from .dff import field_sampling, fit_distance_field
 from .layout import GridLayout
 
-__all__ = ["feature_width", "size_for_spacing", "representable_size", "fit_auto"]
+__all__ = [
+    "feature_width",
+    "size_for_spacing",
+    "representable_size",
+    "fit_auto",
+    "MIN_RELATIVE_TOLERANCE",
+    "MAX_TRIES",
+    "WORK_LIMIT",
+    "TIME_LIMIT",
+]
 
 #: Knot intervals across the thinnest part that the first size allows.
 INTERVALS_PER_FEATURE = 1.0
@@ -35,6 +55,17 @@ GROWTH = 1.25
 WIDTH_FRACTION = 0.2
 #: Default RMS tolerance, as a fraction of the larger side of the bounding box.
 DEFAULT_RELATIVE_TOLERANCE = 1e-3
+#: Smallest tolerance accepted, as a fraction of the larger side of the bounding box.
+MIN_RELATIVE_TOLERANCE = 1e-12
+#: Most sizes tried (from 9 x 9, growth by 1.25 reaches 1025 x 1025 in 22 steps).
+MAX_TRIES = 24
+#: Most coefficients (``m * n`` summed over every distance-field fit and fit tried)
+#: of one search: it reaches about 215 x 215.  With ``max_size=1025`` and an
+#: unreachable tolerance, 2**20 took 160 s on 5000 points (reaching 422 x 422).
+WORK_LIMIT = MAX_COEFFICIENTS // 4
+#: Seconds after which a search tries no further size (a safety net for many
+#: points, whose fits cost more than their grids say; the note then says so).
+TIME_LIMIT = 60.0
 
 
 def _shrinking_balls(points: np.ndarray, normals: np.ndarray, arc: np.ndarray, perimeter: float):
@@ -138,20 +169,37 @@ def representable_size(
     return None, tried
 
 
+def check_tolerance(tolerance: float, scale: float) -> float:
+    """Refuse a tolerance below :data:`MIN_RELATIVE_TOLERANCE` of the shape's size ``scale``."""
+    floor = MIN_RELATIVE_TOLERANCE * scale
+    if tolerance < floor:
+        raise InputError(
+            f"tolerance {tolerance:.3g} is below {MIN_RELATIVE_TOLERANCE:g} of the shape's size "
+            f"({scale:.3g}): no grid can fit that closely in double precision; use a tolerance "
+            f"of at least {floor:.3g}"
+        )
+    return tolerance
+
+
 def fit_auto(contours, *, method, order, strategy, omega1, omega2, normalize_sums, margin, seed,
-             tolerance, max_size, track_error, measure, metadata):  # fmt: skip
+             tolerance, max_size, track_error, measure, metadata, extra_notes=()):  # fmt: skip
     """``fit(size="auto")``: see the module notes.
 
     Sizes whose distance-field fit has the wrong number of components are
     skipped (a thin part can vanish at one size and break up at the next); the
     first fit whose RMS distance meets ``tolerance`` is returned, else the most
-    precise one with the right topology (or, failing that, the last).
+    precise one with the right topology (or, failing that, the last), with a
+    note.  The search stops at ``max_size``, after :data:`MAX_TRIES` sizes, when
+    the next size would bring the work over :data:`WORK_LIMIT` coefficients,
+    after :data:`TIME_LIMIT` seconds, or (AF) at
+    :data:`abff_vtk.fitting.api.MAX_AF_COEFFICIENTS`.
     """
-    from .api import _fit_fixed
+    from .api import MAX_AF_COEFFICIENTS, _fit_fixed
 
     frame = Frame.of(contours)
     if tolerance is None:
         tolerance = DEFAULT_RELATIVE_TOLERANCE * frame.scale
+    tolerance = check_tolerance(tolerance, frame.scale)
     kwargs = dict(
         method=method, order=order, strategy=strategy, omega1=omega1, omega2=omega2,
         normalize_sums=normalize_sums, margin=margin, seed=seed, track_error=track_error,
@@ -159,35 +207,66 @@ def fit_auto(contours, *, method, order, strategy, omega1, omega2, normalize_sum
     )  # fmt: skip
     tried: list[tuple[int, int]] = []
     best = last = None
+    work = 0
+    started = time.perf_counter()
+    stopped = None
+    af_side = math.isqrt(MAX_AF_COEFFICIENTS)
+    if method == "af" and max_size > af_side:
+        max_size = af_side
+        stopped = f"at {af_side} x {af_side}, the AF limit of {MAX_AF_COEFFICIENTS:,} coefficients"
     for local, size in _sizes(contours, order, margin, max_size):
+        cost = size[0] * size[1]
+        if len(tried) >= MAX_TRIES:
+            stopped = f"after {MAX_TRIES} sizes"
+            break
+        if tried and work + 2 * cost > WORK_LIMIT:  # a distance-field fit, then the fit
+            stopped = f"at {size[0]} x {size[1]}, the work limit of {WORK_LIMIT:,} coefficients"
+            break
+        elapsed = time.perf_counter() - started
+        if tried and elapsed > TIME_LIMIT:
+            stopped = f"after {elapsed:.0f} s, over the time limit of {TIME_LIMIT:g} s"
+            break
         tried.append(size)
+        work += cost
         if _dff_components(local, order, size, margin) != len(contours):
             continue
-        result = _fit_fixed(contours, size=size, sizes_tried=tuple(tried), **kwargs)
+        work += cost
+        result = _fit_fixed(
+            contours, size=size, sizes_tried=tuple(tried), extra_notes=extra_notes, **kwargs
+        )
         last = result
         ok = result.report.branches is not None and result.report.branches.ok
         rms = result.report.error.rms if result.report.error else np.inf
         if ok and (best is None or rms < best.report.error.rms):
             best = result
         if ok and rms <= tolerance:
-            return result
-    notes = []
+            return _with_notes(result, tried, ())
+    limit = f"up to {max(s[0] for s in tried)} x {max(s[1] for s in tried)}"
+    why = f" (the search stopped {stopped})" if stopped else ""
     if best is None and last is None:
-        notes.append(
-            f"no grid up to {max_size} x {max_size} lets the distance-field fit represent this "
-            "shape with the expected number of branches; raise max_size"
+        note = (
+            f"no grid {limit} lets the distance-field fit represent this shape with the "
+            f"expected number of branches{why}; raise max_size"
         )
         return _fit_fixed(
-            contours, size=tried[-1], sizes_tried=tuple(tried), extra_notes=tuple(notes), **kwargs
-        )
+            contours, size=tried[-1], sizes_tried=tuple(tried),
+            extra_notes=(*extra_notes, note), **kwargs,
+        )  # fmt: skip
     chosen = best or last
-    notes.append(
-        f"RMS {chosen.report.error.rms:.3g} is above the tolerance {tolerance:.3g} up to {max_size} x {max_size}"
+    rms = chosen.report.error.rms if chosen.report.error else float("nan")
+    m, n = chosen.report.size
+    note = (
+        f"the tolerance {tolerance:.3g} was not reached {limit}{why}: the closest was "
+        f"{m} x {n}, with RMS {rms:.3g}"
     )
-    return _fit_fixed(
-        contours,
-        size=chosen.report.size,
-        sizes_tried=tuple(tried),
-        extra_notes=tuple(notes),
-        **kwargs,
+    return _with_notes(chosen, tried, (note,))
+
+
+def _with_notes(result, tried, notes):
+    """``result`` with the sizes tried and more notes in its report."""
+    from .api import FitResult
+
+    report = dataclasses.replace(
+        result.report, sizes_tried=tuple(tried), notes=(*result.report.notes, *notes)
     )
+    return FitResult(result.curve, report)
