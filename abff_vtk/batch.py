@@ -89,7 +89,6 @@ import re
 import signal
 import socket
 import stat
-import struct
 import sys
 import threading
 import time
@@ -112,6 +111,7 @@ except ImportError:  # pragma: no cover - not on POSIX: no lock on OUTDIR
 from .errors import AbffError, CurveFormatError, ExtractionError, InputError, OutputFileError
 from .extract import (
     IMAGE_SUFFIXES,
+    MAX_PIXELS,
     VOLUME_SUFFIXES,
     Volume,
     VolumeSlice,
@@ -120,6 +120,7 @@ from .extract import (
     extraction_options,
     read_image,
     read_volume,
+    too_many_pixels,
     volume_slice,
 )
 from .files import (
@@ -130,8 +131,7 @@ from .files import (
     check_outputs,
 )
 from .fitting import METHODS, fit
-from .fitting.api import parse_size
-from .fitting.strategy import get_strategy
+from .fitting.api import check_fit_options, parse_size
 from .points import load_points
 from .spline import ImplicitBSpline
 
@@ -187,7 +187,7 @@ DEFAULT_MAX_POINTS = 100_000
 #: Pictures with more pixels are refused before extraction, which needs about
 #: 36 bytes per pixel (a 10000 x 10000 mask: 3.5 GB and 11 s measured); the
 #: default keeps one worker under about 1 GB.
-DEFAULT_MAX_PIXELS = 25_000_000
+DEFAULT_MAX_PIXELS = MAX_PIXELS
 
 POINT_SUFFIXES = (".csv", ".txt", ".xy", ".npy")
 """File suffixes read as point lists (``.npy``: when it holds an ``(N, 2)`` array)."""
@@ -981,25 +981,9 @@ class _Outcome:
     cpu: float = 0.0
 
 
-def _png_size(path: str) -> tuple[int, int] | None:
-    """``(width, height)`` from a PNG header, read without decoding."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(24)
-    except OSError:
-        return None
-    if len(head) == 24 and head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
-        return struct.unpack(">II", head[16:24])
-    return None
-
-
 def _refuse_pixels(rows: int, cols: int, source: str, limit: int) -> None:
     if rows * cols > limit:
-        raise InputError(
-            f"{source} is {cols} x {rows} = {rows * cols:,} pixels, more than max_pixels={limit:,} "
-            f"(extraction needs about 36 bytes per pixel, {36 * rows * cols / 1e9:.1f} GB here): "
-            "downsample or crop the picture, or raise --max-pixels"
-        )
+        raise too_many_pixels(rows, cols, source, limit)
 
 
 def _plane(array: np.ndarray, axis: str, index: int) -> np.ndarray:
@@ -1027,13 +1011,10 @@ def _pictures(task: _Task, job: _Job) -> tuple[list[tuple[np.ndarray, bool]], di
         return [(points, False)], {"source": unit.source, "coordinates": "input"}
     if unit.kind in ("image", "image-array"):
         if unit.kind == "image":
-            size = _png_size(unit.path)
-            if size is not None:
-                _refuse_pixels(size[1], size[0], repr(unit.path), job.max_pixels)
-            image = read_image(unit.path)
+            image = read_image(unit.path, max_pixels=job.max_pixels)
         else:
             image = np.asarray(task.payload)
-        _refuse_pixels(image.shape[0], image.shape[1], repr(unit.source), job.max_pixels)
+            _refuse_pixels(image.shape[0], image.shape[1], repr(unit.source), job.max_pixels)
         result = extract_contours(image, source=repr(unit.source), **options)
     elif unit.kind in ("npy-volume", "volume"):
         for key in ("pixel_spacing", "origin"):
@@ -1042,6 +1023,8 @@ def _pictures(task: _Task, job: _Job) -> tuple[list[tuple[np.ndarray, bool]], di
         axis, index = unit.slice
         if unit.kind == "npy-volume":
             array = np.load(unit.path, mmap_mode="r", allow_pickle=False)
+            rows, cols = (dim for k, dim in enumerate(array.shape) if k != 2 - "xyz".index(axis))
+            _refuse_pixels(rows, cols, f"slice {axis}:{index} of {unit.source}", job.max_pixels)
             picture = VolumeSlice(_plane(array, axis, index), (1.0, 1.0), (0.0, 0.0))
         else:
             picture = task.payload
@@ -1963,14 +1946,9 @@ def _check_fit_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
         raise BatchOptionError(
             f"unknown fit option(s) {', '.join(unknown)}; fit accepts {', '.join(_FIT_PARAMETERS)}"
         )
-    if "method" in options and str(options["method"]).lower() not in METHODS:
-        raise BatchOptionError(
-            f"method must be one of {', '.join(METHODS)}; got {options['method']!r}"
-        )
+    check_fit_options(**options)  # refuses bad values before any item runs
     if "size" in options:
         options["size"] = parse_size(options["size"])
-    if options.get("strategy") is not None:
-        get_strategy(options["strategy"])
     return options
 
 

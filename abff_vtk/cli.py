@@ -124,15 +124,17 @@ def _load_contours(path: str, args) -> tuple[list[np.ndarray], dict]:
         return [load_points(path)], {}
     from .extract import contours_from_file, extraction_options
 
-    result = contours_from_file(path, **extraction_options(args))
-    _report_extraction(path, result)
+    result = contours_from_file(path, max_pixels=args.max_pixels, **extraction_options(args))
+    _report_extraction(path, result, quiet=getattr(args, "json", False))
     if len(result) == 0:
         raise ExtractionError(f"no contour was found in {path!r}: check the extraction options")
     return [c.points for c in result], result.metadata()
 
 
-def _report_extraction(path: str, result) -> None:
-    """One line on stderr: what was kept, dropped below the minimum area, and skipped."""
+def _report_extraction(path: str, result, *, quiet: bool = False) -> None:
+    """One line: what was kept, dropped below the minimum area, and skipped (not with --json)."""
+    if quiet:
+        return
     unit = "px^2" if result.coordinates == "pixel" else "units^2"
     holes = sum(c.is_hole for c in result)
     line = (
@@ -142,7 +144,7 @@ def _report_extraction(path: str, result) -> None:
     )
     if result.skipped:
         line += f"; {len(result.skipped)} unusable skipped, the first: {result.skipped[0].reason}"
-    print(line, file=sys.stderr)
+    print(line)
 
 
 def _summary(label: str, npts: int, report) -> dict:
@@ -312,7 +314,9 @@ def _cmd_extract(args) -> int:
 
     what = "points CSV (-o)"
     check_outputs([(what, args.output)], inputs=[args.input])
-    result = contours_from_file(args.input, **extraction_options(args))
+    result = contours_from_file(
+        args.input, max_pixels=args.max_pixels, **extraction_options(args)
+    )
     if len(result) == 0:
         raise ExtractionError(f"no contour was found in {args.input!r}")
     names = _output_names(args.output, len(result), ".csv")
@@ -399,6 +403,25 @@ def _cmd_shape(args) -> int:
     return 0
 
 
+def _pixel_limit(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive whole number of pixels, got {text!r}")
+    return value
+
+
+def _add_pixel_limit(parser: argparse.ArgumentParser) -> None:
+    from .extract import MAX_PIXELS
+
+    parser.add_argument(
+        "--max-pixels", type=_pixel_limit, default=MAX_PIXELS, metavar="N",
+        help=f"refuse larger pictures, from their header (default {MAX_PIXELS})",
+    )  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``abff-vtk`` (exposed for documentation and tests)."""
     from .extract import add_extraction_arguments
@@ -423,6 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vtk", default=None, help="also write the sampled field as .vti")
     p.add_argument("--vtp", default=None, help="also write the curve as .vtp polylines")
     add_extraction_arguments(p)
+    _add_pixel_limit(p)
     p.set_defaults(run=_cmd_fit)
 
     p = sub.add_parser(
@@ -434,12 +458,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strict", action="store_true",
                    help=f"exit with status {EXIT_BRANCHES} on additional or missing branches")  # fmt: skip
     add_extraction_arguments(p)
+    _add_pixel_limit(p)
     p.set_defaults(run=_cmd_eval)
 
     p = sub.add_parser("extract", help="extract contour points from an image or a volume slice")
     p.add_argument("input", help="image or volume")
     p.add_argument("-o", "--output", required=True, help="points CSV (x,y) to write")
     add_extraction_arguments(p)
+    _add_pixel_limit(p)
     p.set_defaults(run=_cmd_extract)
 
     p = sub.add_parser("demo", help="fit a built-in shape; write its curve JSON and a picture")

@@ -17,6 +17,7 @@ __all__ = [
     "PointsFileError",
     "ImageFileError",
     "OutputFileError",
+    "MissingFolderError",
 ]
 
 
@@ -43,6 +44,15 @@ class ImageFileError(AbffError, OSError):
 class OutputFileError(AbffError, OSError):
     """An output cannot be written safely: it is an input, not a regular file, or its folder
     is missing, read-only or full."""
+
+
+class MissingFolderError(OutputFileError, FileNotFoundError):
+    """The folder of an output does not exist.
+
+    Also a :class:`FileNotFoundError`, which is what writers raised before
+    :class:`OutputFileError` existed, so callers that caught that
+    keep working.
+    """
 
 
 class FitError(AbffError, RuntimeError):

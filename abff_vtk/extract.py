@@ -77,7 +77,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import ExtractionError, ImageFileError, InputError, PointsFileError
+from .errors import ExtractionError, ImageFileError, InputError
 from .files import atomic_path, check_input_file
 
 __all__ = [
@@ -766,7 +766,17 @@ def image_header_shape(path: str | os.PathLike[str]) -> tuple[int, int] | None:
     return None if header is None else (header.rows, header.cols)
 
 
-def _too_many_pixels(rows: int, cols: int, source: str, limit: int, when: str) -> ImageFileError:
+def too_many_pixels(
+    rows: int, cols: int, source: str, limit: int = MAX_PIXELS, when: str = ""
+) -> ImageFileError:
+    """The error for a picture of ``rows x cols`` pixels over ``limit`` (not raised here).
+
+    Examples
+    --------
+    >>> from abff_vtk.extract import too_many_pixels
+    >>> str(too_many_pixels(6000, 5000, "'big.png'", 25_000_000)).split(",")[0]
+    "'big.png' is 5000 x 6000 = 30"
+    """
     count = rows * cols
     return ImageFileError(
         f"{source} is {cols} x {rows} = {count:,} pixels{when}, more than the limit of "
@@ -855,7 +865,7 @@ def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_PIXELS) ->
     header = _image_header(name, info.st_size)
     if header is not None:
         if header.rows * header.cols > limit:
-            raise _too_many_pixels(
+            raise too_many_pixels(
                 header.rows, header.cols, repr(name), limit, " (from its header)"
             )
         pages = header.pages
@@ -883,7 +893,7 @@ def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_PIXELS) ->
             "check the file, or convert it to PNG"
         )
     if image.shape[0] * image.shape[1] > limit:
-        raise _too_many_pixels(image.shape[0], image.shape[1], repr(name), limit, "")
+        raise too_many_pixels(image.shape[0], image.shape[1], repr(name), limit, "")
     return image
 
 
@@ -2643,7 +2653,7 @@ def _check_slice_pixels(
     nz, ny, nx = shape
     rows, cols = {"z": (ny, nx), "y": (nz, nx), "x": (nz, ny)}[axis]
     if rows * cols > limit:
-        raise _too_many_pixels(rows, cols, f"a {axis} slice of {name!r}", limit, when)
+        raise too_many_pixels(rows, cols, f"a {axis} slice of {name!r}", limit, when)
 
 
 # ------------------------------------------------------------ CLI helpers
@@ -2878,11 +2888,8 @@ def write_points_csv(path: str | os.PathLike[str], points: ArrayLike) -> None:
     array = np.asarray(points, dtype=float)
     if array.ndim != 2 or array.shape[1] != 2 or not np.all(np.isfinite(array)):
         raise InputError(f"points must be a finite (N, 2) array, got shape {array.shape}")
-    try:
-        with atomic_path(name) as temporary:
-            with open(temporary, "w", encoding="ascii", newline="") as stream:
-                stream.write("x,y\n")
-                # repr: the shortest text that reads back to the same double
-                stream.writelines(f"{float(x)!r},{float(y)!r}\n" for x, y in array)
-    except OSError as exc:
-        raise PointsFileError(f"cannot write points to {name!r}: {exc}") from exc
+    with atomic_path(name) as temporary:  # failures become OutputFileError
+        with open(temporary, "w", encoding="ascii", newline="") as stream:
+            stream.write("x,y\n")
+            # repr: the shortest text that reads back to the same double
+            stream.writelines(f"{float(x)!r},{float(y)!r}\n" for x, y in array)

@@ -23,12 +23,11 @@ import tempfile
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 
-from .errors import AbffError, OutputFileError
+from .errors import AbffError, MissingFolderError, OutputFileError
 
 __all__ = [
     "MAX_INPUT_BYTES",
     "MIN_FREE_BYTES",
-    "MissingFolderError",
     "atomic_path",
     "check_input_file",
     "check_output_file",
@@ -43,15 +42,6 @@ MIN_FREE_BYTES = 1 << 20
 #: Longest part of a destination's name kept in its temporary file's name, so that a
 #: destination whose name is close to the file system's limit (255 bytes) can be written.
 _TEMPORARY_STEM = 96
-
-
-class MissingFolderError(OutputFileError, FileNotFoundError):
-    """The folder of an output does not exist.
-
-    Also a :class:`FileNotFoundError`, which is what writers raised before
-    :class:`~abff_vtk.errors.OutputFileError` existed, so callers that caught that
-    keep working.
-    """
 
 
 _KINDS = (
@@ -258,19 +248,19 @@ def check_output_folder(folder: str, *, what: str = "output", path: str | None =
         raise OutputFileError(f"cannot write {what} {target}: {exc.strerror or exc}") from None
     if not stat.S_ISDIR(info.st_mode):
         raise OutputFileError(f"cannot write {what} {target}: {folder!r} is not a folder")
+    try:
+        vfs = os.statvfs(folder)
+    except OSError:  # not every file system reports its space
+        vfs = None
+    if vfs is not None and vfs.f_flag & os.ST_RDONLY:
+        raise OutputFileError(
+            f"cannot write {what} {target}: {folder!r} is on a read-only file system"
+        )
     if not os.access(folder, os.W_OK | os.X_OK):
         raise OutputFileError(
             f"cannot write {what} {target}: the folder {folder!r} is not writable"
         )
-    try:
-        vfs = os.statvfs(folder)
-    except OSError:  # not every file system reports its space
-        return
-    if vfs.f_flag & os.ST_RDONLY:
-        raise OutputFileError(
-            f"cannot write {what} {target}: {folder!r} is on a read-only file system"
-        )
-    if vfs.f_bavail * vfs.f_frsize < MIN_FREE_BYTES:
+    if vfs is not None and vfs.f_bavail * vfs.f_frsize < MIN_FREE_BYTES:
         raise OutputFileError(
             f"cannot write {what} {target}: the disk holding {folder!r} is full; free some space"
         )

@@ -637,7 +637,7 @@ def _output_path(path, suffix: str) -> Path:
         ``path`` is not a path, or does not end in ``suffix``.
     OutputFileError
         The destination is not a regular file, or its folder is missing (a
-        :class:`~abff_vtk.files.MissingFolderError`, also a ``FileNotFoundError``),
+        :class:`~abff_vtk.errors.MissingFolderError`, also a ``FileNotFoundError``),
         not a folder, read-only or full.
     """
     from .files import check_output_file

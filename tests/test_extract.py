@@ -359,14 +359,14 @@ def test_too_few_points_after_filtering_is_reported_and_skipped(caplog):
             ((x - 40) ** 2 + (y - 50) ** 2 <= 25**2) | ((x - 88) ** 2 + (y - 10) ** 2 <= 0.8**2)
         ),
     )
-    result = extract_contours(image, level=0.5, contours="all", spacing=5.0)
+    result = extract_contours(image, level=0.5, contours="all", spacing=5.0, min_area=0)
     assert len(result) == 1 and len(result.skipped) == 1
     assert "fewer than 3" in result.skipped[0].reason
     assert "--spacing" in result.skipped[0].reason
     assert any("fewer than 3" in record.getMessage() for record in caplog.records)
     assert rms(radial_error(result[0].points, 40, 50, 25)) <= 0.06
     with pytest.raises(ExtractionError, match="fewer than 3"):
-        extract_contours(image[:25, 75:], level=0.5, spacing=5.0)
+        extract_contours(image[:25, 75:], level=0.5, spacing=5.0, min_area=0)
 
 
 def test_world_coordinates(disc_image):
@@ -422,7 +422,7 @@ def test_topology_matches_opencv_on_random_masks():
             while parent >= 0:
                 d, parent = d + 1, hierarchy[0][parent][3]
             depth.append(d)
-        result = extract_contours(mask, contours="all", mask_smoothing=0)
+        result = extract_contours(mask, contours="all", mask_smoothing=0, min_area=0)
         assert len(result) == len(found), trial
         assert sum(c.is_hole for c in result) == sum(d % 2 for d in depth), trial
         case = padded[:-1, :-1] + 2 * padded[:-1, 1:] + 4 * padded[1:, 1:] + 8 * padded[1:, :-1]
@@ -795,3 +795,27 @@ def test_write_points_csv(tmp_path):
         write_points_csv(tmp_path / "missing" / "p.csv", points)
     with pytest.raises(InputError):
         write_points_csv(path, [[np.nan, 0.0]])
+
+
+def test_default_minimum_area_drops_specks_and_noise_holes_but_never_the_object():
+    """Specks and pixel-noise holes go by default; ``min_area=0`` keeps them; the object stays."""
+    rng = np.random.default_rng(3)
+    image = np.zeros((120, 120), np.uint8)
+    cv2.circle(image, (60, 60), 40, 255, -1)
+    noise = rng.random(image.shape) < 0.01  # single-pixel specks and holes
+    image[noise] = 255 - image[noise]
+    every = extract_contours(image, contours="all", min_area=0)
+    default = extract_contours(image, contours="all")
+    big = max(c.area for c in every)
+    expected = max(16.0, 1e-3 * big)
+    assert default.min_area == pytest.approx(expected)
+    assert all(c.area >= expected for c in default)
+    kept_all = [c for c in every if c.area >= expected]
+    assert len(default) == len(kept_all) < len(every)
+    assert default.dropped == len(every) - len(default) - len(default.skipped) + len(every.skipped)
+    assert max(c.area for c in default) == pytest.approx(big)
+    tiny = np.zeros((10, 10), np.uint8)
+    tiny[4:6, 4:6] = 255  # the only object is smaller than 16 px^2: still an error that says so
+    with pytest.raises(ExtractionError, match="--min-area"):
+        extract_contours(tiny)
+    assert len(extract_contours(tiny, min_area=0)) == 1

@@ -401,7 +401,8 @@ def test_fit_of_several_contours_lists_the_numbered_files(tmp_path, two_discs, c
 def test_extract_prints_every_file_written(tmp_path, two_discs, capsys):
     code, out, err = run(capsys, "extract", two_discs, "-o", tmp_path / "p", "--all-contours")
     assert code == 0, err
-    lines = out.splitlines()
+    lines = [line for line in out.splitlines() if line.startswith("wrote ")]
+    assert "2 outline(s) and 0 hole(s) kept" in out
     assert [line.split(":")[0] for line in lines] == [
         f"wrote {tmp_path / 'p_0.csv'}",
         f"wrote {tmp_path / 'p_1.csv'}",
