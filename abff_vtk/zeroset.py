@@ -47,6 +47,10 @@ from .spline import ImplicitBSpline
 
 __all__ = ["ZeroSet", "zero_set"]
 
+#: Pieces of the zero set whose ends lie within this fraction of a knot interval of
+#: another piece are one branch (see :func:`_merge_touching`).
+MERGE_TOLERANCE = 1e-6
+
 _EMPTY, _GRAPH_X, _GRAPH_Y, _UNRESOLVED = 0, 1, 2, 3
 _TINY = float(np.finfo(float).tiny)
 # columns of a bisection task (one sign change of one edge polynomial): the
@@ -217,7 +221,10 @@ def zero_set(curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7) 
         return ZeroSet((), (), unresolved == 0, top_level, unresolved)
     bounds = bounds.tolist()
     comps = [xy[nodes[a:b]] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
-    comps, closed = _merge_touching(comps, closed.tolist(), 1e-9 * max(curve.spacing))
+    # A branch that touches a knot edge tangentially is a double root there, located
+    # only to about sqrt(eps) of the spacing (1.5e-8): its two halves must merge
+    # whatever the rounding, so the tolerance sits well above that.
+    comps, closed = _merge_touching(comps, closed.tolist(), MERGE_TOLERANCE * max(curve.spacing))
     return ZeroSet(tuple(comps), tuple(closed), unresolved == 0, top_level, unresolved)
 
 

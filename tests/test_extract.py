@@ -15,7 +15,13 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from abff_vtk.errors import AbffError, ExtractionError, ImageFileError, InputError, PointsFileError
+from abff_vtk.errors import (
+    AbffError,
+    ExtractionError,
+    ImageFileError,
+    InputError,
+    OutputFileError,
+)
 from abff_vtk.extract import (
     Contour,
     ExtractionResult,
@@ -791,7 +797,7 @@ def test_write_points_csv(tmp_path):
     write_points_csv(path, points[:1])  # replaced, not appended
     assert len(path.read_text().splitlines()) == 2
     assert os.listdir(tmp_path) == ["points.csv"]  # no temporary file left behind
-    with pytest.raises(PointsFileError, match="cannot write"):
+    with pytest.raises(OutputFileError, match="cannot write"):
         write_points_csv(tmp_path / "missing" / "p.csv", points)
     with pytest.raises(InputError):
         write_points_csv(path, [[np.nan, 0.0]])
