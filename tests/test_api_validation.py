@@ -32,7 +32,8 @@ from abff_vtk import (
 )
 from abff_vtk.basis import uniform_knots
 from abff_vtk.fitting import autosize
-from abff_vtk.fitting.api import MAX_AF_COEFFICIENTS, check_fit_options, parse_size
+from abff_vtk.fitting.af import MAX_AF_COEFFICIENTS
+from abff_vtk.fitting.api import check_fit_options, parse_size
 from abff_vtk.points import (
     MAX_COORDINATE,
     MIN_EXTENT,
@@ -434,7 +435,7 @@ def test_auto_stops_at_its_time_limit(monkeypatch):
 
 
 def test_auto_af_stays_under_the_af_limit(monkeypatch):
-    monkeypatch.setattr("abff_vtk.fitting.api.MAX_AF_COEFFICIENTS", 200)
+    monkeypatch.setattr(autosize, "MAX_AF_COEFFICIENTS", 200)  # where the search reads it
     result = fit(abff_vtk.load_shape("xinzang").points, size="auto", method="af", tolerance=1e-9)
     assert all(m * n <= 200 for m, n in result.report.sizes_tried)
     assert "AF limit" in " ".join(result.report.notes)

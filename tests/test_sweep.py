@@ -190,7 +190,7 @@ def test_sweep_is_a_known_round_name_and_mixes_with_point_rounds():
 
 
 def test_locate_names_the_coefficients_under_a_new_component():
-    from abff_vtk.fitting.api import _spurious_coefficients, _zeros
+    from abff_vtk.fitting.fixed import _spurious_coefficients, _zeros
 
     pts = load_shape("circle").points
     local = Frame.of([pts]).to_normalised(pts)

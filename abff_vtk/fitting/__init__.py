@@ -1,7 +1,8 @@
 """Fitting methods: ABFF (DFF + calibration), AF and DFF."""
 
-from .api import METHODS, FitReport, FitResult, fit
+from .api import METHODS, fit
 from .calibration import RoundReport
+from .result import FitReport, FitResult
 from .strategy import GEOMETRIC_STRATEGY, PAPER_STRATEGY, STRATEGIES, Strategy
 
 __all__ = [

@@ -31,6 +31,12 @@ from .layout import GridLayout
 __all__ = ["fit_algebraic", "point_design"]
 
 
+#: Largest grid (``m * n``) for AF, whose sparse direct solve fills in: measured
+#: on this project's machine, 257 x 257 took 1.1 GB and 2 minutes, 363 x 363
+#: 2.7 GB and 4 minutes (ABFF and DFF: 1025 x 1025 in 1.1 and 0.5 GB).
+MAX_AF_COEFFICIENTS = 1 << 16
+
+
 def point_design(points: np.ndarray, layout: GridLayout):
     """Sparse matrices of ``f``, ``f_x`` and ``f_y`` at the points (``N x mn``)."""
     m, n = layout.size

@@ -24,22 +24,18 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..errors import InputError
-from ..points import Frame, outward_normals
-from ..spline import MAX_COEFFICIENTS, ImplicitBSpline
-from ..zeroset import zero_set
-from .dff import field_sampling, fit_distance_field
-from .layout import GridLayout
+from ..points import Frame
+from ..spline import MAX_COEFFICIENTS
+from .af import MAX_AF_COEFFICIENTS
+from .fixed import fit_fixed_size
+from .result import FitResult
+from .sizing import candidate_sizes, start_components
 
 __all__ = [
-    "feature_width",
-    "size_for_spacing",
-    "representable_size",
     "fit_auto",
     "MIN_RELATIVE_TOLERANCE",
     "MAX_TRIES",
@@ -47,12 +43,6 @@ __all__ = [
     "TIME_LIMIT",
 ]
 
-#: Knot intervals across the thinnest part that the first size allows.
-INTERVALS_PER_FEATURE = 1.0
-#: Factor by which the grid grows between tries.
-GROWTH = 1.25
-#: Fraction of the raw points whose balls must be at least the feature width.
-WIDTH_FRACTION = 0.2
 #: Default RMS tolerance, as a fraction of the larger side of the bounding box.
 DEFAULT_RELATIVE_TOLERANCE = 1e-3
 #: Smallest tolerance accepted, as a fraction of the larger side of the bounding box.
@@ -66,107 +56,6 @@ WORK_LIMIT = MAX_COEFFICIENTS // 4
 #: Seconds after which a search tries no further size (a safety net for many
 #: points, whose fits cost more than their grids say; the note then says so).
 TIME_LIMIT = 60.0
-
-
-def _shrinking_balls(points: np.ndarray, normals: np.ndarray, arc: np.ndarray, perimeter: float):
-    """Radius of the empty ball tangent at each point on the side of ``-normals``."""
-    tree = cKDTree(points)
-    n = len(points)
-    radius = np.full(n, 0.5 * np.ptp(points, axis=0).max())
-    touch = np.full(n, -1)
-    for _ in range(30):
-        centre = points - radius[:, None] * normals
-        dist, idx = tree.query(centre, k=2)
-        # the nearest other point (the ball's own point is at distance radius)
-        q = np.where(idx[:, 0] == np.arange(n), idx[:, 1], idx[:, 0])
-        dq = np.where(idx[:, 0] == np.arange(n), dist[:, 1], dist[:, 0])
-        inside = dq < radius * (1 - 1e-9)
-        if not np.any(inside):
-            break
-        d = points[q] - points
-        denom = 2.0 * np.einsum("ij,ij->i", d, -normals)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            new = np.where(denom > 0, np.einsum("ij,ij->i", d, d) / denom, radius)
-        radius = np.where(inside, np.minimum(new, radius), radius)
-        touch = np.where(inside, q, touch)
-    along = np.abs(arc[np.maximum(touch, 0)] - arc)
-    along = np.minimum(along, perimeter - along)
-    far = (touch >= 0) & (along > np.pi * radius)
-    return radius, far
-
-
-def feature_width(contours: Sequence[np.ndarray]) -> float:
-    """Width of the thinnest part or narrowest gap of the outline(s).
-
-    The width is the diameter of the "far" balls (see the module notes) at a
-    low quantile: :data:`WIDTH_FRACTION` of all raw points have thinner ones.
-    Returns ``inf`` when fewer balls than that span a part (a convex outline).
-    """
-    pts, nrm, arc, owner = [], [], [], []
-    for i, c in enumerate(contours):
-        seg = np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1)
-        pts.append(c)
-        nrm.append(outward_normals(c))
-        arc.append(np.r_[0.0, np.cumsum(seg)[:-1]] + i * 1e9)  # contours far apart in arc
-        owner.append(np.full(len(c), np.sum(seg)))
-    pts, nrm, arc = np.concatenate(pts), np.concatenate(nrm), np.concatenate(arc)
-    perimeter = float(np.max(np.concatenate(owner))) + 2e9 * len(contours)
-    widths = []
-    for side in (1.0, -1.0):  # inner balls (thickness), outer balls (gaps)
-        r, far = _shrinking_balls(pts, side * nrm, arc, perimeter)
-        widths.append(2.0 * r[far])
-    widths = np.concatenate(widths)
-    if widths.size < max(3, WIDTH_FRACTION * len(pts)):
-        return float("inf")
-    # a low percentile, not the minimum: the tips of sharp spikes are thin too
-    # but only over a few points, and they do not break the topology
-    return float(np.quantile(widths, WIDTH_FRACTION * len(pts) / widths.size))
-
-
-def size_for_spacing(layout_domain, spacing: float, order: int) -> tuple[int, int]:
-    """``(m, n)`` giving knot spacing at most ``spacing`` over the domain."""
-    x0, x1, y0, y1 = layout_domain
-    n = int(np.ceil((x1 - x0) / spacing)) + order - 1
-    m = int(np.ceil((y1 - y0) / spacing)) + order - 1
-    return (max(m, 2 * order - 1), max(n, 2 * order - 1))
-
-
-def _dff_components(local, order, size, margin) -> int:
-    layout = GridLayout.around(local, order=order, size=size, margin=margin)
-    coef = fit_distance_field(local, layout, field_sampling(local, layout))
-    return zero_set(ImplicitBSpline(order, layout.knots_x, layout.knots_y, coef)).count
-
-
-def _sizes(contours, order, margin, max_size):
-    """Candidate sizes: from the feature width (at least 8 intervals), growing by GROWTH."""
-    frame = Frame.of(contours)
-    local = [frame.to_normalised(c) for c in contours]
-    probe = GridLayout.around(local, order=order, size=(2 * order, 2 * order), margin=margin)
-    extent = max(probe.domain[1] - probe.domain[0], probe.domain[3] - probe.domain[2])
-    width = feature_width(local)
-    spacing = min(max(width / INTERVALS_PER_FEATURE, extent / 60.0), extent / 8.0)
-    size = size_for_spacing(probe.domain, spacing, order)
-    while True:
-        size = (min(size[0], max_size), min(size[1], max_size))
-        yield local, size
-        if max(size) >= max_size:
-            return
-        size = (int(np.ceil(size[0] * GROWTH)), int(np.ceil(size[1] * GROWTH)))
-
-
-def representable_size(
-    contours: Sequence[np.ndarray], *, order: int, margin: float, max_size: int = 65
-) -> tuple[tuple[int, int] | None, list[tuple[int, int]]]:
-    """Smallest candidate size whose distance-field fit has the expected topology.
-
-    Returns that size (``None`` if none up to ``max_size``) and the sizes tried.
-    """
-    tried = []
-    for local, size in _sizes(contours, order, margin, max_size):
-        tried.append(size)
-        if _dff_components(local, order, size, margin) == len(contours):
-            return size, tried
-    return None, tried
 
 
 def check_tolerance(tolerance: float, scale: float) -> float:
@@ -192,10 +81,8 @@ def fit_auto(contours, *, method, order, strategy, omega1, omega2, normalize_sum
     note.  The search stops at ``max_size``, after :data:`MAX_TRIES` sizes, when
     the next size would bring the work over :data:`WORK_LIMIT` coefficients,
     after :data:`TIME_LIMIT` seconds, or (AF) at
-    :data:`abff_vtk.fitting.api.MAX_AF_COEFFICIENTS`.
+    :data:`abff_vtk.fitting.af.MAX_AF_COEFFICIENTS`.
     """
-    from .api import MAX_AF_COEFFICIENTS, _fit_fixed
-
     frame = Frame.of(contours)
     if tolerance is None:
         tolerance = DEFAULT_RELATIVE_TOLERANCE * frame.scale
@@ -214,7 +101,7 @@ def fit_auto(contours, *, method, order, strategy, omega1, omega2, normalize_sum
     if method == "af" and max_size > af_side:
         max_size = af_side
         stopped = f"at {af_side} x {af_side}, the AF limit of {MAX_AF_COEFFICIENTS:,} coefficients"
-    for local, size in _sizes(contours, order, margin, max_size):
+    for local, size in candidate_sizes(contours, order, margin, max_size):
         cost = size[0] * size[1]
         if len(tried) >= MAX_TRIES:
             stopped = f"after {MAX_TRIES} sizes"
@@ -228,10 +115,10 @@ def fit_auto(contours, *, method, order, strategy, omega1, omega2, normalize_sum
             break
         tried.append(size)
         work += cost
-        if _dff_components(local, order, size, margin) != len(contours):
+        if start_components(local, order, size, margin) != len(contours):
             continue
         work += cost
-        result = _fit_fixed(
+        result = fit_fixed_size(
             contours, size=size, sizes_tried=tuple(tried), extra_notes=extra_notes, **kwargs
         )
         last = result
@@ -248,7 +135,7 @@ def fit_auto(contours, *, method, order, strategy, omega1, omega2, normalize_sum
             f"no grid {limit} lets the distance-field fit represent this shape with the "
             f"expected number of branches{why}; raise max_size"
         )
-        return _fit_fixed(
+        return fit_fixed_size(
             contours, size=tried[-1], sizes_tried=tuple(tried),
             extra_notes=(*extra_notes, note), **kwargs,
         )  # fmt: skip
@@ -264,8 +151,6 @@ def fit_auto(contours, *, method, order, strategy, omega1, omega2, normalize_sum
 
 def _with_notes(result, tried, notes):
     """``result`` with the sizes tried and more notes in its report."""
-    from .api import FitResult
-
     report = dataclasses.replace(
         result.report, sizes_tried=tuple(tried), notes=(*result.report.notes, *notes)
     )

@@ -1,0 +1,76 @@
+"""The result objects of a fit: the curve and its report."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..measures import BranchReport, GeometricError
+from ..spline import ImplicitBSpline
+from .calibration import RoundReport
+from .strategy import Strategy
+
+__all__ = ["FitReport", "FitResult"]
+
+
+@dataclass(frozen=True)
+class FitReport:
+    """Everything a fit measured and decided.
+
+    Attributes
+    ----------
+    method, order, size : the fit's settings (``size`` is ``(m, n)``).
+    strategy : Strategy or None
+        The calibration strategy (ABFF only).
+    rounds : tuple of RoundReport
+        Per calibration round: counts of accepted/discarded/modified steps and
+        errors (ABFF only).
+    stop_reason : str or None
+        ``"converged"`` (a cycle improved less than the strategy's
+        ``stop_ratio``), ``"max_rounds"``, or ``"topology"`` (rounds were rolled
+        back because they would have added a branch).
+    error : GeometricError or None
+        Geometric error of the raw points, in input units.
+    branches : BranchReport or None
+        Branch count of the returned curve.
+    initial_branches : int or None
+        Components of the DFF start (ABFF and DFF).
+    max_abs_coefficient : float
+        Largest ``|c|`` of the returned curve (normalised frame).
+    timings : dict
+        Seconds per stage.
+    sizes_tried : tuple
+        ``(m, n)`` sizes tried by ``size="auto"``.
+    notes : tuple of str
+        Warnings for the user, e.g. a grid too coarse for the shape.
+    """
+
+    method: str
+    order: int
+    size: tuple[int, int]
+    strategy: Strategy | None
+    rounds: tuple[RoundReport, ...]
+    stop_reason: str | None
+    error: GeometricError | None
+    branches: BranchReport | None
+    initial_branches: int | None
+    max_abs_coefficient: float
+    timings: dict = field(default_factory=dict)
+    sizes_tried: tuple = ()
+    notes: tuple[str, ...] = ()
+    rolled_back_rounds: int = 0
+
+    @property
+    def has_additional_branches(self) -> bool:
+        return bool(self.branches is not None and self.branches.additional > 0)
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """A fitted curve (in the input's coordinates) and its :class:`FitReport`."""
+
+    curve: ImplicitBSpline
+    report: FitReport
+
+    def __iter__(self):  # allows ``curve, report = fit(...)``
+        yield self.curve
+        yield self.report

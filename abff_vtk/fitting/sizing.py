@@ -1,0 +1,147 @@
+"""Grid sizes that represent a shape: its narrowest feature, and sizes that let the start hold it.
+
+The smallest feature of an outline is its thinnest part or narrowest gap.  It
+is measured with *shrinking balls* (Ma et al.): at each raw point, the largest
+disc tangent to the outline there (on the inner side, then on the outer side)
+that holds no other raw point.  A ball that touches the outline again far away
+along it (more than a half-turn of its own circumference) spans a thin part or
+a gap; one that touches it nearby is only following curvature or a corner and
+is ignored.  Candidate knot spacings start at a fraction of the smallest such
+width and grow by :data:`GROWTH`; a size *represents* the shape when its
+distance-field fit (the ABFF start) has exactly the expected number of zero-set
+components.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..points import Frame, outward_normals
+from ..spline import ImplicitBSpline
+from ..zeroset import zero_set
+from .dff import field_sampling, fit_distance_field
+from .layout import GridLayout
+
+__all__ = [
+    "feature_width",
+    "size_for_spacing",
+    "representable_size",
+    "candidate_sizes",
+    "start_components",
+]
+
+#: Knot intervals across the thinnest part that the first size allows.
+INTERVALS_PER_FEATURE = 1.0
+
+
+#: Factor by which the grid grows between tries.
+GROWTH = 1.25
+
+
+#: Fraction of the raw points whose balls must be at least the feature width.
+WIDTH_FRACTION = 0.2
+
+
+def _shrinking_balls(points: np.ndarray, normals: np.ndarray, arc: np.ndarray, perimeter: float):
+    """Radius of the empty ball tangent at each point on the side of ``-normals``."""
+    tree = cKDTree(points)
+    n = len(points)
+    radius = np.full(n, 0.5 * np.ptp(points, axis=0).max())
+    touch = np.full(n, -1)
+    for _ in range(30):
+        centre = points - radius[:, None] * normals
+        dist, idx = tree.query(centre, k=2)
+        # the nearest other point (the ball's own point is at distance radius)
+        q = np.where(idx[:, 0] == np.arange(n), idx[:, 1], idx[:, 0])
+        dq = np.where(idx[:, 0] == np.arange(n), dist[:, 1], dist[:, 0])
+        inside = dq < radius * (1 - 1e-9)
+        if not np.any(inside):
+            break
+        d = points[q] - points
+        denom = 2.0 * np.einsum("ij,ij->i", d, -normals)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            new = np.where(denom > 0, np.einsum("ij,ij->i", d, d) / denom, radius)
+        radius = np.where(inside, np.minimum(new, radius), radius)
+        touch = np.where(inside, q, touch)
+    along = np.abs(arc[np.maximum(touch, 0)] - arc)
+    along = np.minimum(along, perimeter - along)
+    far = (touch >= 0) & (along > np.pi * radius)
+    return radius, far
+
+
+def feature_width(contours: Sequence[np.ndarray]) -> float:
+    """Width of the thinnest part or narrowest gap of the outline(s).
+
+    The width is the diameter of the "far" balls (see the module notes) at a
+    low quantile: :data:`WIDTH_FRACTION` of all raw points have thinner ones.
+    Returns ``inf`` when fewer balls than that span a part (a convex outline).
+    """
+    pts, nrm, arc, owner = [], [], [], []
+    for i, c in enumerate(contours):
+        seg = np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1)
+        pts.append(c)
+        nrm.append(outward_normals(c))
+        arc.append(np.r_[0.0, np.cumsum(seg)[:-1]] + i * 1e9)  # contours far apart in arc
+        owner.append(np.full(len(c), np.sum(seg)))
+    pts, nrm, arc = np.concatenate(pts), np.concatenate(nrm), np.concatenate(arc)
+    perimeter = float(np.max(np.concatenate(owner))) + 2e9 * len(contours)
+    widths = []
+    for side in (1.0, -1.0):  # inner balls (thickness), outer balls (gaps)
+        r, far = _shrinking_balls(pts, side * nrm, arc, perimeter)
+        widths.append(2.0 * r[far])
+    widths = np.concatenate(widths)
+    if widths.size < max(3, WIDTH_FRACTION * len(pts)):
+        return float("inf")
+    # a low percentile, not the minimum: the tips of sharp spikes are thin too
+    # but only over a few points, and they do not break the topology
+    return float(np.quantile(widths, WIDTH_FRACTION * len(pts) / widths.size))
+
+
+def size_for_spacing(layout_domain, spacing: float, order: int) -> tuple[int, int]:
+    """``(m, n)`` giving knot spacing at most ``spacing`` over the domain."""
+    x0, x1, y0, y1 = layout_domain
+    n = int(np.ceil((x1 - x0) / spacing)) + order - 1
+    m = int(np.ceil((y1 - y0) / spacing)) + order - 1
+    return (max(m, 2 * order - 1), max(n, 2 * order - 1))
+
+
+def start_components(local, order, size, margin) -> int:
+    """Zero-set components of the distance-field fit (the ABFF start) at ``size``."""
+    layout = GridLayout.around(local, order=order, size=size, margin=margin)
+    coef = fit_distance_field(local, layout, field_sampling(local, layout))
+    return zero_set(ImplicitBSpline(order, layout.knots_x, layout.knots_y, coef)).count
+
+
+def candidate_sizes(contours, order, margin, max_size):
+    """Candidate sizes: from the feature width (at least 8 intervals), growing by GROWTH."""
+    frame = Frame.of(contours)
+    local = [frame.to_normalised(c) for c in contours]
+    probe = GridLayout.around(local, order=order, size=(2 * order, 2 * order), margin=margin)
+    extent = max(probe.domain[1] - probe.domain[0], probe.domain[3] - probe.domain[2])
+    width = feature_width(local)
+    spacing = min(max(width / INTERVALS_PER_FEATURE, extent / 60.0), extent / 8.0)
+    size = size_for_spacing(probe.domain, spacing, order)
+    while True:
+        size = (min(size[0], max_size), min(size[1], max_size))
+        yield local, size
+        if max(size) >= max_size:
+            return
+        size = (int(np.ceil(size[0] * GROWTH)), int(np.ceil(size[1] * GROWTH)))
+
+
+def representable_size(
+    contours: Sequence[np.ndarray], *, order: int, margin: float, max_size: int = 65
+) -> tuple[tuple[int, int] | None, list[tuple[int, int]]]:
+    """Smallest candidate size whose distance-field fit has the expected topology.
+
+    Returns that size (``None`` if none up to ``max_size``) and the sizes tried.
+    """
+    tried = []
+    for local, size in candidate_sizes(contours, order, margin, max_size):
+        tried.append(size)
+        if start_components(local, order, size, margin) == len(contours):
+            return size, tried
+    return None, tried
