@@ -67,12 +67,12 @@ _LAZY = {
     "plot_fit": "plotting",
     "FitFilter": "vtk_filters",
     "CurveSource": "vtk_filters",
-    "extract_contours": "extract",
-    "contours_from_file": "extract",
-    "read_image": "extract",
-    "read_volume": "extract",
-    "volume_slice": "extract",
-    "extract_slice_contours": "extract",
+    "extract_contours": "extraction",
+    "contours_from_file": "extraction",
+    "read_image": "io",
+    "read_volume": "io",
+    "volume_slice": "io",
+    "extract_slice_contours": "extraction",
 }
 __all__ += list(_LAZY)
 

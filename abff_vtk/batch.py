@@ -109,20 +109,7 @@ except ImportError:  # pragma: no cover - not on POSIX: no lock on OUTDIR
     fcntl = None  # type: ignore[assignment]
 
 from .errors import AbffError, CurveFormatError, ExtractionError, InputError, OutputFileError
-from .extract import (
-    IMAGE_SUFFIXES,
-    MAX_PIXELS,
-    VOLUME_SUFFIXES,
-    Volume,
-    VolumeSlice,
-    add_extraction_arguments,
-    extract_contours,
-    extraction_options,
-    read_image,
-    read_volume,
-    too_many_pixels,
-    volume_slice,
-)
+from .extraction import add_extraction_arguments, extract_contours, extraction_options
 from .files import (
     atomic_path,
     check_input_file,
@@ -132,6 +119,17 @@ from .files import (
 )
 from .fitting import METHODS, fit
 from .fitting.api import check_fit_options, parse_size
+from .io import (
+    IMAGE_SUFFIXES,
+    MAX_PIXELS,
+    VOLUME_SUFFIXES,
+    Volume,
+    VolumeSlice,
+    read_image,
+    read_volume,
+    too_many_pixels,
+    volume_slice,
+)
 from .points import load_points
 from .spline import ImplicitBSpline
 
@@ -768,7 +766,7 @@ def plan_batch(
         ``.mha``, ``.mhd``, ``.nii``, ``.nii.gz``, a DICOM folder); folders
         (their supported files, sorted, not recursive; a folder without any is
         read as a DICOM series); in-memory arrays: ``[z, y, x]`` volumes or
-        :class:`~abff_vtk.extract.Volume` s, ``(N, 2)`` point lists, other
+        :class:`~abff_vtk.io.Volume` s, ``(N, 2)`` point lists, other
         2-D arrays as images.
     slices : str or SliceSelection, optional
         Which slices of every volume: ``"AXIS"``, ``"AXIS:INDEX"`` or
@@ -987,7 +985,7 @@ def _refuse_pixels(rows: int, cols: int, source: str, limit: int) -> None:
 
 
 def _plane(array: np.ndarray, axis: str, index: int) -> np.ndarray:
-    """One slice of a ``[z, y, x]`` array, in :func:`abff_vtk.extract.volume_slice`'s layout."""
+    """One slice of a ``[z, y, x]`` array, in :func:`abff_vtk.io.volume_slice`'s layout."""
     size = array.shape[2 - "xyz".index(axis)]
     if not 0 <= index < size:
         raise InputError(f"slice index {index} is out of range for axis {axis} (0..{size - 1})")
@@ -2043,9 +2041,9 @@ def run_batch(
         Keyword arguments of :func:`abff_vtk.fit` (``method``, ``order``,
         ``size``, ``strategy``, ``seed``, ...).
     extraction_options : mapping, optional
-        Keyword arguments of :func:`abff_vtk.extract.extract_contours`
+        Keyword arguments of :func:`abff_vtk.extraction.extract_contours`
         (``level``, ``contours``, ``num_points``, ...), as returned by
-        :func:`abff_vtk.extract.extraction_options`; a ``slice`` entry there
+        :func:`abff_vtk.extraction.extraction_options`; a ``slice`` entry there
         selects one slice of every volume.
     chunk_size : int, optional
         Units per task.  Default: guided, each task gets a quarter of the
@@ -2482,7 +2480,7 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, fit_arguments: bool 
     """Add the options of ``abff-vtk batch`` to a command-line parser.
 
     Adds the inputs, ``-o/--outdir``, the engine and resume options, the
-    extraction options of :func:`abff_vtk.extract.add_extraction_arguments`
+    extraction options of :func:`abff_vtk.extraction.add_extraction_arguments`
     and (with ``fit_arguments``) the fit options ``--method``, ``--order``,
     ``--size``, ``--strategy``, ``--seed``, ``--tolerance``, ``--max-size``.
     Pass ``fit_arguments=False`` when the caller adds its own fit options

@@ -122,7 +122,7 @@ def _load_contours(path: str, args) -> tuple[list[np.ndarray], dict]:
 
     if _is_points_file(path):
         return [load_points(path)], {}
-    from .extract import contours_from_file, extraction_options
+    from .extraction import contours_from_file, extraction_options
 
     result = contours_from_file(path, max_pixels=args.max_pixels, **extraction_options(args))
     _report_extraction(path, result, quiet=getattr(args, "json", False))
@@ -257,7 +257,8 @@ def _cmd_fit(args) -> int:
                         write_vti(result.curve, temporary)
                 if "vtp" in files:
                     with outputs.file(files["vtp"][1]) as temporary:
-                        write_vtp(result.curve, temporary, points=points)
+                        write_vtp(result.curve, temporary, branches=result.report.branches,
+                                  points=points, expected=len(group))  # fmt: skip
             s = _summary(label, len(points), result.report)
             s["output"] = files["curve"][1]
             s["outputs"] = [name for _, name in files.values()]
@@ -310,7 +311,8 @@ def _cmd_eval(args) -> int:
 
 
 def _cmd_extract(args) -> int:
-    from .extract import contours_from_file, extraction_options, write_points_csv
+    from .extraction import contours_from_file, extraction_options
+    from .io import write_points_csv
 
     what = "points CSV (-o)"
     check_outputs([(what, args.output)], inputs=[args.input])
@@ -384,7 +386,7 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_shape(args) -> int:
-    from .extract import write_points_csv
+    from .io import write_points_csv
     from .shapes import SHAPE_NAMES, load_shape
 
     if args.name is None:
@@ -414,7 +416,7 @@ def _pixel_limit(text: str) -> int:
 
 
 def _add_pixel_limit(parser: argparse.ArgumentParser) -> None:
-    from .extract import MAX_PIXELS
+    from .io import MAX_PIXELS
 
     parser.add_argument(
         "--max-pixels", type=_pixel_limit, default=MAX_PIXELS, metavar="N",
@@ -424,7 +426,7 @@ def _add_pixel_limit(parser: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``abff-vtk`` (exposed for documentation and tests)."""
-    from .extract import add_extraction_arguments
+    from .extraction import add_extraction_arguments
 
     parser = argparse.ArgumentParser(
         prog="abff-vtk",

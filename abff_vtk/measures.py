@@ -71,6 +71,25 @@ class BranchReport:
         data (or, without data, the shortest).
     footpoint_counts : tuple of int
         Raw points whose footpoint lies on each component (0 without data).
+    level : int
+        Refinement level of the zero set the report was made from (sub-cells
+        per knot interval are ``2**level``, see :class:`abff_vtk.zeroset.ZeroSet`).
+    closed : tuple of bool
+        Whether each component is a closed loop (else it ends on the domain's
+        edge), from :attr:`abff_vtk.zeroset.ZeroSet.closed`.  A closed
+        component's polyline does not repeat its first point at the end.
+    branch_ids : tuple of int
+        Rank of each component: main branches first, by decreasing footpoint
+        support and then decreasing length, so components ``0 .. expected - 1``
+        in this ranking are the main ones and ``is_additional[i]`` is
+        ``branch_ids[i] >= expected``.  These are the ``"branch_id"`` labels of
+        :func:`abff_vtk.vtk_bridge.contour`.
+
+    Notes
+    -----
+    ``closed`` and ``branch_ids`` come last and default to empty tuples, so a
+    report built positionally with the first eight fields still constructs;
+    :func:`branch_report` always fills them.
     """
 
     count: int
@@ -81,6 +100,8 @@ class BranchReport:
     is_additional: tuple[bool, ...]
     footpoint_counts: tuple[int, ...]
     level: int
+    closed: tuple[bool, ...] = ()
+    branch_ids: tuple[int, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -258,6 +279,15 @@ def branch_report(
         Branches the data represent (the number of contours).
     points : array_like, optional
         Raw points; with them, a branch is "main" when it holds their footpoints.
+    zeros : ZeroSet, optional
+        The zero set of ``curve``, when it is already known (it is computed
+        otherwise).
+
+    Returns
+    -------
+    BranchReport
+        Components ranked by footpoint support, then length (``branch_ids``);
+        the first ``expected`` of them are the main branches.
 
     Examples
     --------
@@ -267,6 +297,8 @@ def branch_report(
     >>> report = branch_report(curve)
     >>> report.count, report.additional, report.certified
     (2, 1, True)
+    >>> report.closed, sorted(report.branch_ids)
+    ((True, True), [0, 1])
     """
     expected = check_integer(expected, "expected", minimum=0)
     zeros = zeros if zeros is not None else zero_set(curve)
@@ -287,9 +319,12 @@ def branch_report(
         for c in zeros.components
     ]
     rank = sorted(range(zeros.count), key=lambda i: (-counts[i], -lengths[i]))
-    main = set(rank[:expected])
-    flags = tuple(i not in main for i in range(zeros.count))
+    ids = [0] * zeros.count
+    for position, component in enumerate(rank):
+        ids[component] = position
+    flags = tuple(ids[i] >= expected for i in range(zeros.count))
     return BranchReport(
         zeros.count, expected, max(0, zeros.count - expected), zeros.certified,
         zeros.components, flags, tuple(int(c) for c in counts), zeros.level,
+        tuple(bool(c) for c in zeros.closed), tuple(ids),
     )  # fmt: skip

@@ -2,7 +2,9 @@
 
 :func:`plot_fit` draws the data points, the fitted curve (its main branches)
 and any additional branches in another colour, optionally over the field
-``f`` as a coloured image.  The plotter is always created with
+``f`` as a coloured image.  The branches are the certified zero set of
+:func:`abff_vtk.vtk_bridge.contour`, labelled by the fit's own branch report
+when it is passed (``branches=result.report.branches``).  The plotter is always created with
 ``off_screen=True``; nothing here touches ``pyvista.OFF_SCREEN`` or any other
 global setting.  Rendering needs no display: VTK's wheels fall back to EGL
 (or OSMesa) when there is no X server.
@@ -17,9 +19,11 @@ import numpy as np
 import pyvista as pv
 
 from .errors import InputError
+from .files import check_output_file
 from .vtk_bridge import (
     DEFAULT_RESOLUTION,
     _as_point_array,
+    _resolution,
     as_curve,
     contour,
     to_image_data,
@@ -51,10 +55,11 @@ def plot_fit(
     curve,
     points=None,
     *,
+    branches=None,
+    expected: int = 1,
+    resolution=DEFAULT_RESOLUTION,
     filename: str | os.PathLike | None = None,
     show_field: bool = False,
-    resolution=DEFAULT_RESOLUTION,
-    expected: int = 1,
     window_size=(800, 800),
     line_width: float = 3.0,
     point_size: float = 6.0,
@@ -70,17 +75,26 @@ def plot_fit(
         The fitted curve (or anything :func:`~abff_vtk.vtk_bridge.as_curve`
         accepts).
     points : array_like, optional
-        The data points ``(N, 2)``, or a list of contours; drawn as dots and
-        used to decide which branches are the main ones.
+        The data points ``(N, 2)``, or a list of contours; drawn as dots and,
+        without ``branches``, used to decide which branches are the main ones.
+    branches : BranchReport, optional
+        The curve's branch report, for instance ``result.report.branches`` of
+        :func:`abff_vtk.fit`: the picture then labels the branches exactly as
+        the report does.  By default it is computed, see
+        :func:`~abff_vtk.vtk_bridge.contour` (the certified zero set).
+    expected : int
+        Without ``branches``: the number of main branches (see
+        :func:`~abff_vtk.vtk_bridge.contour`).
+    resolution : int or (int, int)
+        Samples per axis of the field image drawn with ``show_field`` (the
+        curve itself is the certified zero set, not a sampled iso-line).
     filename : path-like, optional
-        Write the picture there as PNG (the name must end in ``.png``).
+        Write the picture there as PNG (the name must end in ``.png``; the
+        destination is checked before rendering, see
+        :func:`abff_vtk.files.check_output_file`).
     show_field : bool
         Draw ``f`` as a coloured image under the curve (colour map
         :data:`FIELD_CMAP`, symmetric about 0, so ``f = 0`` is white).
-    resolution : int or (int, int)
-        Samples per axis of the field and of the contour extraction.
-    expected : int
-        Number of main branches (see :func:`~abff_vtk.vtk_bridge.contour`).
     window_size : (int, int)
         Picture size in pixels ``(width, height)``.
     line_width, point_size : float
@@ -100,6 +114,16 @@ def plot_fit(
     numpy.ndarray
         The picture, ``(height, width, 3)`` ``uint8`` RGB.
 
+    Raises
+    ------
+    InputError
+        Bad arguments (a file name not ending in ``.png``, a bad ``branches``,
+        ``points`` or ``window_size``).
+    OutputFileError
+        ``filename`` cannot be written safely (its folder is missing: a
+        :class:`~abff_vtk.errors.MissingFolderError`, also a
+        ``FileNotFoundError``; read-only, full, not a regular file).
+
     Examples
     --------
     >>> import numpy as np
@@ -107,23 +131,26 @@ def plot_fit(
     >>> from abff_vtk.plotting import plot_fit
     >>> curve = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
     ...                                       size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
-    >>> picture = plot_fit(curve, window_size=(120, 100), resolution=64)
+    >>> picture = plot_fit(curve, window_size=(120, 100))
     >>> picture.shape
     (100, 120, 3)
     """
     curve = as_curve(curve)
     size = _window_size(window_size)
     data = None if points is None else _as_point_array(points)
+    _resolution(resolution)  # refused before any work
     out = None
     if filename is not None:
-        out = Path(os.fspath(filename))
+        try:
+            out = Path(os.fspath(filename))
+        except TypeError as exc:
+            raise InputError(
+                f"filename must be a file path, got {type(filename).__name__}"
+            ) from exc
         if out.suffix.lower() != ".png":
             raise InputError(f"{os.fspath(filename)!r}: the picture file name must end in .png")
-        if not out.parent.is_dir():
-            raise FileNotFoundError(
-                f"cannot write {os.fspath(filename)!r}: no directory {out.parent}"
-            )
-    lines = contour(curve, resolution=resolution, points=data, expected=expected)
+        check_output_file(out, what="picture (.png)")
+    lines = contour(curve, branches=branches, points=data, expected=expected)
 
     xmin, xmax, ymin, ymax = curve.domain
     # draw order towards the camera: field < points < curve
@@ -216,25 +243,7 @@ def plot_fit(
         plotter.close()
     picture = np.asarray(picture)[..., :3].astype(np.uint8)
     if out is not None:
-        _save_png(picture, out)
+        from .picture import write_picture
+
+        write_picture(out, np.ascontiguousarray(picture[..., ::-1]))  # atomic; OpenCV is BGR
     return picture
-
-
-def _save_png(picture: np.ndarray, path: Path) -> None:
-    """Write an RGB array as PNG with VTK's writer (no extra dependency)."""
-    from vtkmodules.util.numpy_support import numpy_to_vtk
-    from vtkmodules.vtkCommonDataModel import vtkImageData
-    from vtkmodules.vtkIOImage import vtkPNGWriter
-
-    height, width, _ = picture.shape
-    image = vtkImageData()
-    image.SetDimensions(width, height, 1)
-    # VTK images start at the bottom row
-    flat = np.ascontiguousarray(picture[::-1]).reshape(-1, 3)
-    image.GetPointData().SetScalars(numpy_to_vtk(flat, deep=True))
-    writer = vtkPNGWriter()
-    writer.SetFileName(os.fspath(path))
-    writer.SetInputData(image)
-    writer.Write()
-    if not path.is_file() or path.stat().st_size == 0:
-        raise OSError(f"VTK could not write {os.fspath(path)!r}")

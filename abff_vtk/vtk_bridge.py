@@ -14,9 +14,13 @@ What lives here
     The spline as an exact higher-order VTK mesh, and that mesh as a
     ``vtkImplicitFunction`` accepted by every VTK filter that takes one.
 :func:`contour`
-    The zero set as labelled polylines refined onto the exact curve.
-:func:`count_branches_vtk`
-    Branch counting through PyVista's iso-lines and connectivity.
+    The certified zero set (:func:`abff_vtk.zeroset.zero_set`, labelled by
+    :func:`abff_vtk.measures.branch_report`) as labelled polylines: the same
+    branches, ranks and ``additional`` flags as a fit's report and picture.
+:func:`sampled_contour`, :func:`count_branches_vtk`
+    Cross-checks from a sampled field: the iso-line of ``vtkFlyingEdges2D``
+    refined onto the curve, and branch counting through PyVista's iso-lines
+    and connectivity.
 :func:`write_vti`, :func:`write_vtp`
     XML files for ParaView.
 
@@ -57,6 +61,7 @@ from vtkmodules.vtkIOXML import vtkXMLImageDataWriter, vtkXMLPolyDataWriter
 
 from .basis import collocation_matrix
 from .errors import AbffError, CurveFormatError, InputError
+from .measures import BranchReport, branch_report
 from .spline import ImplicitBSpline
 
 __all__ = [
@@ -67,6 +72,7 @@ __all__ = [
     "to_lagrange_grid",
     "to_implicit_function",
     "contour",
+    "sampled_contour",
     "count_branches_vtk",
     "write_vti",
     "write_vtp",
@@ -478,7 +484,7 @@ def _components(n_points: int, polylines: list[np.ndarray]) -> np.ndarray:
     return np.array([labels[p[0]] for p in polylines])
 
 
-def contour(
+def sampled_contour(
     curve,
     *,
     resolution=DEFAULT_RESOLUTION,
@@ -486,13 +492,21 @@ def contour(
     expected: int = 1,
     newton_steps: int = 4,
 ) -> pv.PolyData:
-    """The zero set ``f = 0`` as polylines on the exact curve, one region per branch.
+    """The zero set from a sampled field: a cross-check of :func:`contour`.
+
+    This is *not* the zero set that a fit reports: :func:`contour` builds the
+    polylines from the certified zero set (:func:`abff_vtk.zeroset.zero_set`)
+    and labels them like :func:`abff_vtk.measures.branch_report`, and every
+    output of the toolkit (VTP files, plots, the VTK filters) uses it.  This
+    function is an independent path through VTK, kept to cross-check it.
 
     The field is sampled with :func:`to_image_data`, the zero iso-line is
     extracted with ``vtkFlyingEdges2D`` and joined into polylines with
     ``vtkStripper``; the vertices are then moved onto the exact zero set by
     ``newton_steps`` vectorised Newton projections.  Branches smaller than the
-    sample spacing can be missed: raise ``resolution`` for tiny ovals.
+    sample spacing can be missed: raise ``resolution`` for tiny ovals.  The
+    ranking (nearest data points, else length) is its own, computed on the
+    sampled polylines.
 
     Parameters
     ----------
@@ -521,10 +535,10 @@ def contour(
     --------
     >>> import numpy as np
     >>> from abff_vtk import ImplicitBSpline
-    >>> from abff_vtk.vtk_bridge import contour
+    >>> from abff_vtk.vtk_bridge import sampled_contour
     >>> curve = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
     ...                                       size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
-    >>> lines = contour(curve, resolution=64)
+    >>> lines = sampled_contour(curve, resolution=64)
     >>> int(lines.n_cells), int(lines["additional"].sum())
     (1, 0)
     >>> radius = np.hypot(lines.points[:, 0], lines.points[:, 1])
@@ -586,6 +600,140 @@ def contour(
         [int(polylines[i][0] == polylines[i][-1]) for i in order], dtype=np.int32
     )
     output.point_data["f"] = curve.evaluate(xy)
+    _attach_curve(output, curve)
+    return output
+
+
+def _check_branches(branches) -> BranchReport:
+    """``branches`` if it is a complete :class:`BranchReport`, else :class:`InputError`."""
+    if not isinstance(branches, BranchReport):
+        raise InputError(
+            f"branches must be a BranchReport (for instance result.report.branches), "
+            f"got {type(branches).__name__}"
+        )
+    n = len(branches.components)
+    sizes = {
+        "is_additional": len(branches.is_additional),
+        "closed": len(branches.closed),
+        "branch_ids": len(branches.branch_ids),
+    }
+    wrong = [name for name, size in sizes.items() if size != n]
+    if wrong:
+        raise InputError(
+            f"branches has {n} component(s) but {', '.join(f'{k}: {sizes[k]}' for k in wrong)}; "
+            "use the report of abff_vtk.branch_report (or of a fit)"
+        )
+    if sorted(int(b) for b in branches.branch_ids) != list(range(n)):
+        raise InputError(
+            f"branches.branch_ids must rank the {n} component(s) 0 .. {n - 1}, "
+            f"got {branches.branch_ids!r}"
+        )
+    for c in branches.components:
+        c = np.asarray(c)
+        if c.ndim != 2 or c.shape[1] != 2 or len(c) == 0 or not np.all(np.isfinite(c)):
+            raise InputError("branches.components must be finite (M, 2) polylines, M >= 1")
+    return branches
+
+
+def contour(curve, *, branches=None, points=None, expected: int = 1) -> pv.PolyData:
+    """The certified zero set ``f = 0`` as labelled polylines, one cell per branch.
+
+    The branches are those of :func:`abff_vtk.zeroset.zero_set` with the labels
+    of :func:`abff_vtk.measures.branch_report`: the same components, ranks and
+    ``additional`` flags as a fit's report (``result.report.branches``) and its
+    picture (:func:`abff_vtk.picture.draw_fit`).  Every vertex is an exact zero
+    of ``f`` on a sub-cell edge of the certified subdivision; the polylines are
+    the chords between them.  For the sampled iso-line of VTK, a cross-check,
+    see :func:`sampled_contour`.
+
+    Parameters
+    ----------
+    curve : ImplicitBSpline
+        The curve (or anything :func:`as_curve` accepts).
+    branches : BranchReport, optional
+        The branch report of this curve, for instance ``result.report.branches``
+        of :func:`abff_vtk.fit`: used as it is (nothing is recomputed).  By
+        default ``branch_report(curve, expected=expected, points=points)``.
+    points : array_like, optional
+        Data points ``(N, 2)`` (or a list of contours).  Without ``branches``,
+        the main branches are those holding most footpoints of the points;
+        otherwise the longest.  Ignored when ``branches`` is given.
+    expected : int
+        Without ``branches``: the number of main branches (1 for a single
+        outline); every other branch is *additional*.  Ignored when
+        ``branches`` is given (the report has its own ``expected``).
+
+    Returns
+    -------
+    pyvista.PolyData
+        One polyline per branch in the ``z = 0`` plane, ordered by rank; a
+        closed polyline repeats its first point id at the end.  Cell data:
+        ``"branch_id"`` (the report's ``branch_ids``: ``0 .. expected - 1`` for
+        main branches, then additional ones by decreasing support and length),
+        ``"additional"`` (0 or 1, the report's ``is_additional``) and
+        ``"closed"`` (0 or 1).  Point data ``"f"``: the exact value of ``f`` at
+        each vertex.  Field data ``"abff_curve"``: the curve's JSON.
+
+    Raises
+    ------
+    InputError
+        ``branches`` is not a complete :class:`~abff_vtk.measures.BranchReport`
+        or does not lie on this curve's zero set; bad ``points`` or
+        ``expected``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from abff_vtk import ImplicitBSpline
+    >>> from abff_vtk.vtk_bridge import contour
+    >>> curve = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
+    ...                                       size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
+    >>> lines = contour(curve)
+    >>> int(lines.n_cells), int(lines["additional"].sum()), int(lines["closed"][0])
+    (1, 0, 1)
+    >>> radius = np.hypot(lines.points[:, 0], lines.points[:, 1])
+    >>> bool(np.allclose(radius, 0.5, atol=1e-12))
+    True
+    """
+    curve = as_curve(curve)
+    if branches is None:
+        expected = _check_int(expected, "expected", 0)
+        data = None if points is None else _as_point_array(points)
+        branches = branch_report(curve, expected=expected, points=data)
+    else:
+        branches = _check_branches(branches)
+
+    output = pv.PolyData()
+    if not branches.components:
+        for name in ("branch_id", "additional", "closed"):
+            output.cell_data[name] = np.zeros(0, dtype=np.int32)
+        _attach_curve(output, curve)
+        return output
+
+    order = np.argsort(np.asarray(branches.branch_ids, dtype=np.int64), kind="stable")
+    parts, cells, start = [], [], 0
+    for i in order:
+        xy = np.asarray(branches.components[i], dtype=float)
+        ids = np.arange(start, start + len(xy))
+        if branches.closed[i] or len(xy) == 1:  # a single point: a degenerate segment
+            ids = np.r_[ids, start]
+        cells.append(np.r_[len(ids), ids])
+        parts.append(xy)
+        start += len(xy)
+    xy = np.concatenate(parts)
+    f = curve.evaluate(xy)
+    # the vertices are zeros of f to rounding; a report of another curve is not
+    scale = float(np.max(np.abs(curve.coefficients))) or 1.0
+    if not np.all(np.abs(f) <= 1e-6 * scale):
+        raise InputError(
+            "branches does not lie on this curve's zero set (max |f| at its vertices "
+            f"{float(np.max(np.abs(f))):.3g}); pass the BranchReport of this curve"
+        )
+    output = pv.PolyData(np.column_stack([xy, np.zeros(len(xy))]), lines=np.concatenate(cells))
+    output.cell_data["branch_id"] = np.asarray(branches.branch_ids, dtype=np.int32)[order]
+    output.cell_data["additional"] = np.asarray(branches.is_additional, dtype=np.int32)[order]
+    output.cell_data["closed"] = np.asarray(branches.closed, dtype=np.int32)[order]
+    output.point_data["f"] = f
     _attach_curve(output, curve)
     return output
 
@@ -726,18 +874,17 @@ def write_vti(curve, path, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Tr
     return _write(vtkXMLImageDataWriter(), to_image_data(curve, resolution, gradient=gradient), out)
 
 
-def write_vtp(
-    curve, path, *, resolution=DEFAULT_RESOLUTION, points=None, expected: int = 1
-) -> Path:
-    """Write the curve's branches (:func:`contour`) as VTK XML polylines (``.vtp``).
+def write_vtp(curve, path, *, branches=None, points=None, expected: int = 1) -> Path:
+    """Write the curve's certified branches (:func:`contour`) as VTK XML polylines (``.vtp``).
 
     Parameters
     ----------
     curve : ImplicitBSpline
     path : path-like
         Ends in ``.vtp``; its directory must exist.
-    resolution, points, expected
-        As for :func:`contour`.
+    branches, points, expected
+        As for :func:`contour`: pass a fit's ``result.report.branches`` so that
+        the file labels the branches exactly as the fit's report does.
 
     Returns
     -------
@@ -750,12 +897,12 @@ def write_vtp(
     >>> from abff_vtk.vtk_bridge import write_vtp
     >>> curve = ImplicitBSpline.from_function(lambda x, y: x - y, order=3, size=(5, 5))
     >>> with tempfile.TemporaryDirectory() as tmp:
-    ...     out = write_vtp(curve, pathlib.Path(tmp) / "curve.vtp", resolution=16)
+    ...     out = write_vtp(curve, pathlib.Path(tmp) / "curve.vtp")
     ...     out.stat().st_size > 0
     True
     """
     out = _output_path(path, ".vtp")
-    lines = contour(curve, resolution=resolution, points=points, expected=expected)
+    lines = contour(curve, branches=branches, points=points, expected=expected)
     return _write(vtkXMLPolyDataWriter(), lines, out)
 
 

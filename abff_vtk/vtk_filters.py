@@ -6,18 +6,27 @@ Both algorithms are ``VTKPythonAlgorithmBase`` subclasses with two outputs:
   (point data ``"f"`` and ``"grad"``, see :func:`abff_vtk.vtk_bridge.to_image_data`);
 * port 1, ``vtkPolyData``: the curve's branches as labelled polylines
   (cell data ``"branch_id"``, ``"additional"``, ``"closed"``, see
-  :func:`abff_vtk.vtk_bridge.contour`).
+  :func:`abff_vtk.vtk_bridge.contour`), from the certified zero set.
 
 Both outputs carry the curve's JSON in the field data ``"abff_curve"``.
 
+Port 1 of :class:`FitFilter` is the fit's own branch report
+(``GetResult().report.branches``, one main branch per input contour), so the
+filter labels every branch exactly as :func:`abff_vtk.fit`'s report, the
+command line's picture and its ``.vtp`` file do.  :class:`CurveSource` has no
+fit: it labels the branches with :func:`abff_vtk.measures.branch_report` and
+:meth:`~CurveSource.SetExpectedBranches` main branches (the longest).
+:meth:`~_CurveOutputs.SetResolution` sets the samples of the field image on
+port 0 only; the polylines of port 1 do not depend on it.
+
 :class:`FitFilter` takes ``vtkPolyData`` (its polylines, or else its points in
 order, are the contours) or ``vtkImageData`` (contours are extracted at an
-iso-level by :func:`abff_vtk.extract.extract_contours`) and runs
+iso-level by :func:`abff_vtk.extraction.extract_contours`) and runs
 :func:`abff_vtk.fit`.  :class:`CurveSource` reads a curve JSON file (or takes a
 curve object).  Parameters are set with ``SetXxx`` methods that call
 ``Modified()`` only when the value changes, so the pipeline re-executes exactly
-when something changed; a change of the sampling (resolution, expected
-branches) re-samples without fitting again.
+when something changed; a change of the field's resolution re-samples without
+fitting again.
 
 Failures inside a pipeline never raise into the host: ``RequestData`` reports
 the reason through VTK's error mechanism (an ``ErrorEvent`` on the algorithm,
@@ -128,7 +137,10 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
 
     # -- parameters ------------------------------------------------------------
     def SetResolution(self, nx, ny=None) -> None:  # noqa: N802
-        """Samples per axis of the output field and of the contour extraction."""
+        """Samples per axis ``(nx, ny)`` of the field image on output port 0.
+
+        The polylines of port 1 are the certified zero set and do not depend on it.
+        """
         value = _resolution(nx if ny is None else (nx, ny))
         if value != self._resolution:
             self._resolution = value
@@ -138,7 +150,12 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
         return self._resolution
 
     def SetExpectedBranches(self, expected: int) -> None:  # noqa: N802
-        """Number of main branches; further ones are flagged ``additional``."""
+        """Number of main branches (the longest); further ones are flagged ``additional``.
+
+        Used by :class:`CurveSource`.  :class:`FitFilter` labels the branches
+        with the fit's own report (one main branch per input contour) and uses
+        this value only when the fit has no branch report.
+        """
         expected = _check_int(expected, "expected branches", 0)
         if expected != self._expected:
             self._expected = expected
@@ -169,9 +186,9 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
                 f"ERROR: In {type(self).__name__}: {message}\n"
             )
 
-    def _write_outputs(self, curve: ImplicitBSpline, outInfo, points) -> None:
+    def _write_outputs(self, curve: ImplicitBSpline, outInfo, lines) -> None:
+        """Port 0: the field sampled at the resolution; port 1: ``lines`` (from ``contour``)."""
         image = to_image_data(curve, self._resolution, gradient=True)
-        lines = contour(curve, resolution=self._resolution, points=points, expected=self._expected)
         vtkImageData.GetData(outInfo, 0).ShallowCopy(image)
         vtkPolyData.GetData(outInfo, 1).ShallowCopy(lines)
         self._curve = curve
@@ -202,9 +219,14 @@ class FitFilter(_CurveOutputs):
     ``vtkPolyData`` (see the module docstring).
 
     Parameters are those of :func:`abff_vtk.fit` (``SetMethod``, ``SetOrder``,
-    ``SetSize``, ``SetStrategy``, ``SetSeed``) plus the sampling of the outputs
-    (``SetResolution``, ``SetExpectedBranches``) and the iso-level for images
-    (``SetLevel``).
+    ``SetSize``, ``SetStrategy``, ``SetSeed``) plus the sampling of the field
+    image (``SetResolution``) and, for images, the iso-level (``SetLevel``) and
+    which contours are fitted (``SetContours``: the largest object with its
+    holes, or all objects with their holes; all of them with one curve).
+
+    Port 1 holds the branches of the fit's report (``GetResult().report.branches``):
+    ``"branch_id"`` is its ``branch_ids``, ``"additional"`` its
+    ``is_additional`` and ``"closed"`` its ``closed``.
 
     Examples
     --------
@@ -369,17 +391,24 @@ class FitFilter(_CurveOutputs):
             )
             self.fit_count += 1
             self._result, self._cache_key, self._points = result, key, contours
-        self._write_outputs(self._result.curve, outInfo, self._points)
+        curve = self._result.curve
+        report = getattr(self._result, "report", None)
+        branches = getattr(report, "branches", None)
+        if branches is not None:  # the fit's own labels: as its report says
+            lines = contour(curve, branches=branches)
+        else:  # a fit run without measuring (no report): label as it would
+            lines = contour(curve, points=self._points, expected=self._expected)
+        self._write_outputs(curve, outInfo, lines)
 
 
 def _image_contours(image: vtkImageData, level: float | None, mode: str) -> list[np.ndarray]:
-    """Contours of a 2-D image in its world coordinates, via :mod:`abff_vtk.extract`.
+    """Contours of a 2-D image in its world coordinates, via :mod:`abff_vtk.extraction`.
 
     VTK stores point ``(i, j)`` at ``origin + (i sx, j sy)``, x fastest, so the
     scalars reshaped to ``(ny, nx)`` have row ``j``; passing the image's
     origin and spacing makes the extractor return VTK's world coordinates.
     """
-    from .extract import extract_contours
+    from .extraction import extract_contours
 
     scalars = image.GetPointData().GetScalars()
     if image.GetNumberOfPoints() == 0 or scalars is None:
@@ -457,4 +486,4 @@ class CurveSource(_CurveOutputs):
             curve = ImplicitBSpline.load(self._filename)
         else:
             raise InputError("CurveSource has neither a file name nor a curve")
-        self._write_outputs(curve, outInfo, None)
+        self._write_outputs(curve, outInfo, contour(curve, expected=self._expected))

@@ -16,7 +16,8 @@ import numpy as np
 from markdown_report import write_markdown
 
 from abff_vtk import fit
-from abff_vtk.extract import extract_contours, extract_slice_contours, read_volume
+from abff_vtk.extraction import extract_contours, extract_slice_contours
+from abff_vtk.io import read_volume
 from abff_vtk.synthetic import annulus, disc, flower_mask, sphere_volume
 
 SPACING = (0.8, 1.0, 1.25)

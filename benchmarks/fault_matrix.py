@@ -772,7 +772,7 @@ class Proc:
 ZYGOTE_SRC = r"""
 import json, os, resource, select, signal, sys
 import numpy
-import abff_vtk, abff_vtk.cli, abff_vtk.extract, abff_vtk.points, abff_vtk.spline
+import abff_vtk, abff_vtk.cli, abff_vtk.extraction, abff_vtk.io, abff_vtk.points, abff_vtk.spline
 for _name in ("abff_vtk.batch", "abff_vtk.vtk_bridge", "abff_vtk.picture", "scipy.spatial"):
     try:
         __import__(_name)
@@ -3189,13 +3189,13 @@ case(
     id="api-read-image-int",
     group=G,
     title="read_image(0)",
-    api="from abff_vtk.extract import read_image\nemit(shape=read_image(0).shape)",
+    api="from abff_vtk.io import read_image\nemit(shape=read_image(0).shape)",
 )
 case(
     id="api-read-image-none",
     group=G,
     title="read_image(None)",
-    api="from abff_vtk.extract import read_image\nemit(shape=read_image(None).shape)",
+    api="from abff_vtk.io import read_image\nemit(shape=read_image(None).shape)",
 )
 
 

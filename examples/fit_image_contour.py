@@ -30,7 +30,8 @@ import cv2
 import numpy as np
 
 import abff_vtk
-from abff_vtk.extract import extract_contours, read_image
+from abff_vtk.extraction import extract_contours
+from abff_vtk.io import read_image
 from abff_vtk.plotting import plot_fit
 from abff_vtk.vtk_bridge import write_vti, write_vtp
 
@@ -66,19 +67,21 @@ def main(argv=None) -> int:
     curve = result.curve
     curve.save(args.output / "curve.json")
     write_vti(curve, args.output / "field.vti", resolution=256)
-    write_vtp(curve, args.output / "curve.vtp", points=points)
+    # the fit's own branch report labels the polylines and the pictures
+    write_vtp(curve, args.output / "curve.vtp", branches=result.report.branches)
     plot_fit(
-        curve, points, filename=args.output / "fit_abff.png", y_down=True,
+        curve, points, branches=result.report.branches,
+        filename=args.output / "fit_abff.png", y_down=True,
         title=f"ABFF fit, max error {result.report.error.max:.3g} px",
     )  # fmt: skip
 
     plain = abff_vtk.fit(points, method="af", size=(args.size, args.size))
-    branches = abff_vtk.branch_report(plain.curve, points=points)
+    branches = plain.report.branches
     plot_fit(
-        plain.curve, points, filename=args.output / "fit_af.png", y_down=True,
+        plain.curve, points, branches=branches, filename=args.output / "fit_af.png", y_down=True,
         title=f"plain algebraic fit: {branches.additional} additional branch(es)",
     )  # fmt: skip
-    abff_branches = abff_vtk.branch_report(curve, points=points)
+    abff_branches = result.report.branches
     print(f"ABFF: {abff_branches.count} branch(es); AF: {branches.count} branch(es)")
     print(f"results in {args.output.resolve()}")
     return 0

@@ -7,8 +7,9 @@ additional-branch-free one ("abff"), and draw one picture with three views::
     python examples/pyvista_visual.py --output results/
 
 1. AF: the field ``f`` as a coloured image, the curve, its additional branches
-   in red (the branch count comes from PyVista's own iso-lines and
-   connectivity);
+   in red (the branches are the fit's certified report, drawn with
+   :func:`abff_vtk.vtk_bridge.contour`; the count from PyVista's own
+   iso-lines and connectivity is shown beside it as a cross-check);
 2. ABFF: the same for the additional-branch-free curve;
 3. ABFF in 3-D: the field as a height map, the curve drawn on it.
 
@@ -30,13 +31,14 @@ from abff_vtk.plotting import ADDITIONAL_COLOR, FIELD_CMAP, MAIN_COLOR, plot_fit
 from abff_vtk.vtk_bridge import contour, count_branches_vtk, to_image_data
 
 
-def add_fit_view(plotter: pv.Plotter, curve, points, title: str) -> None:
+def add_fit_view(plotter: pv.Plotter, result, points, title: str) -> None:
     """Field image, zero-set branches (main / additional) and the data points."""
+    curve, branches = result.curve, result.report.branches
     field = to_image_data(curve, 256)
     bound = float(np.percentile(np.abs(field["f"]), 98))
     plotter.add_mesh(field, scalars="f", cmap=FIELD_CMAP, clim=(-bound, bound),
                      lighting=False, show_scalar_bar=False)  # fmt: skip
-    lines = contour(curve, resolution=256, points=points)
+    lines = contour(curve, branches=branches)  # labelled as the fit's report says
     lift = (0.0, 0.0, 0.01)
     for flag, color in ((0, MAIN_COLOR), (1, ADDITIONAL_COLOR)):
         ids = np.flatnonzero(lines["additional"] == flag)
@@ -45,8 +47,9 @@ def add_fit_view(plotter: pv.Plotter, curve, points, title: str) -> None:
                              line_width=3, render_lines_as_tubes=True)  # fmt: skip
     cloud = pv.PolyData(np.column_stack([points, np.full(len(points), 0.005)]))
     plotter.add_mesh(cloud, color="#606060", point_size=3)
-    count = count_branches_vtk(curve, resolution=256)
-    plotter.add_text(f"{title}: {count} branch(es)", font_size=10, color="black")
+    sampled = count_branches_vtk(curve, resolution=256)  # an independent cross-check
+    plotter.add_text(f"{title}: {branches.count} branch(es) (PyVista: {sampled})",
+                     font_size=10, color="black")  # fmt: skip
     plotter.view_xy()
     plotter.enable_parallel_projection()
 
@@ -59,15 +62,16 @@ def main(argv=None) -> int:
     args.output.mkdir(parents=True, exist_ok=True)
 
     points = abff_vtk.load_shape(args.shape).points
-    af = abff_vtk.fit(points, method="af").curve
-    abff = abff_vtk.fit(points, method="abff").curve
+    af = abff_vtk.fit(points, method="af")
+    abff_result = abff_vtk.fit(points, method="abff")
+    abff = abff_result.curve
 
     plotter = pv.Plotter(off_screen=True, shape=(1, 3), window_size=(1500, 520), border=False)
     plotter.set_background("white")
     plotter.subplot(0, 0)
     add_fit_view(plotter, af, points, "AF")
     plotter.subplot(0, 1)
-    add_fit_view(plotter, abff, points, "ABFF")
+    add_fit_view(plotter, abff_result, points, "ABFF")
 
     plotter.subplot(0, 2)
     field = to_image_data(abff, 200)
@@ -75,7 +79,7 @@ def main(argv=None) -> int:
     surface = field.warp_by_scalar("f", factor=scale)
     plotter.add_mesh(surface, scalars="f", cmap=FIELD_CMAP, show_scalar_bar=False,
                      smooth_shading=True)  # fmt: skip
-    lines = contour(abff, resolution=256)
+    lines = contour(abff, branches=abff_result.report.branches)
     plotter.add_mesh(lines.translate((0, 0, 0.002)), color=MAIN_COLOR, line_width=4)
     plotter.add_text("ABFF field as a height map", font_size=10, color="black")
     plotter.camera_position = "iso"
@@ -83,8 +87,8 @@ def main(argv=None) -> int:
     plotter.screenshot(args.output / "pyvista_views.png")
     plotter.close()
 
-    plot_fit(abff, points, filename=args.output / "pyvista_abff.png", show_field=True,
-             title=f"{args.shape}: ABFF")  # fmt: skip
+    plot_fit(abff, points, branches=abff_result.report.branches, show_field=True,
+             filename=args.output / "pyvista_abff.png", title=f"{args.shape}: ABFF")  # fmt: skip
     print(f"pictures in {args.output.resolve()}")
     return 0
 

@@ -39,7 +39,8 @@ from abff_vtk.batch import (
     run_batch,
     sanitize_name,
 )
-from abff_vtk.extract import Volume, contours_from_file, extract_slice_contours
+from abff_vtk.extraction import contours_from_file, extract_slice_contours
+from abff_vtk.io import Volume
 
 FAST = {"method": "dff", "size": 9}
 LEVEL = {"level": 0.0}

@@ -1,4 +1,4 @@
-"""Tests of abff_vtk.extract on pictures and volumes rendered here (no downloads).
+"""Tests of abff_vtk.extraction and abff_vtk.io on pictures and volumes rendered here.
 
 Every geometric assertion compares extracted points with the analytic boundary
 the picture was rendered from (disc, annulus, flower, sphere, torus).
@@ -22,22 +22,24 @@ from abff_vtk.errors import (
     InputError,
     OutputFileError,
 )
-from abff_vtk.extract import (
+from abff_vtk.extraction import (
     Contour,
     ExtractionResult,
-    Volume,
     add_extraction_arguments,
     contours_from_file,
     extract_contours,
     extract_slice_contours,
     extraction_options,
-    parse_slice,
     pixel_to_world,
+    resample_contour,
+    world_to_pixel,
+)
+from abff_vtk.io import (
+    Volume,
+    parse_slice,
     read_image,
     read_volume,
-    resample_contour,
     volume_slice,
-    world_to_pixel,
     write_points_csv,
 )
 

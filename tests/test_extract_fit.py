@@ -8,7 +8,8 @@ import pytest
 
 from abff_vtk import fit, zero_set
 from abff_vtk.cli import main
-from abff_vtk.extract import extract_contours, extract_slice_contours, read_volume
+from abff_vtk.extraction import extract_contours, extract_slice_contours
+from abff_vtk.io import read_volume
 from abff_vtk.synthetic import FLOWER, annulus, disc, flower_mask, sphere_volume
 
 DISC_CENTRE, DISC_RADIUS = (64.37, 61.81), 40.3

@@ -11,7 +11,7 @@ Two parts:
   need root, a mount or scikit-image are skipped where those are missing.
 * Hypothesis, bounded in time: random and mutated bytes written to
   ``.csv``/``.npy``/``.png``/``.json`` files and passed to the loaders
-  (:func:`abff_vtk.points.load_points`, :func:`abff_vtk.extract.read_image`,
+  (:func:`abff_vtk.points.load_points`, :func:`abff_vtk.io.read_image`,
   :meth:`abff_vtk.ImplicitBSpline.load`), random argument values for
   :func:`abff_vtk.fit`, and random points for a curve's evaluation: only
   :class:`abff_vtk.errors.AbffError` (or success with a sane result) may come out.
@@ -40,7 +40,7 @@ from hypothesis import strategies as st
 import abff_vtk
 from abff_vtk import ImplicitBSpline
 from abff_vtk.errors import AbffError
-from abff_vtk.extract import read_image
+from abff_vtk.io import read_image
 from abff_vtk.points import load_points
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "fault_matrix.py"

@@ -24,21 +24,23 @@ import numpy as np
 import pytest
 
 from abff_vtk.errors import AbffError, ExtractionError, ImageFileError, InputError
-from abff_vtk.extract import (
+from abff_vtk.extraction import (
     MAX_MASK_SMOOTHING,
     MAX_NUM_POINTS,
-    MAX_PIXELS,
-    MAX_VOXELS,
-    Volume,
     add_extraction_arguments,
     contours_from_file,
     extract_contours,
     extract_slice_contours,
+    resample_contour,
+)
+from abff_vtk.io import (
+    MAX_PIXELS,
+    MAX_VOXELS,
+    Volume,
     image_header_shape,
     read_image,
     read_volume,
     read_volume_header,
-    resample_contour,
 )
 
 # ------------------------------------------------------------------ helpers
@@ -332,7 +334,7 @@ def test_four_d_metaimage_is_refused_without_crashing(tmp_path):
         b"ElementDataFile = LOCAL\n" + np.arange(360, dtype=np.int16).tobytes()
     )
     code = (
-        "import sys\nfrom abff_vtk.extract import read_volume\n"
+        "import sys\nfrom abff_vtk.io import read_volume\n"
         f"try:\n    read_volume({str(path)!r})\nexcept Exception as exc:\n"
         "    print(type(exc).__name__, exc)\n"
     )

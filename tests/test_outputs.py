@@ -461,7 +461,7 @@ def test_vtk_writers_raise_output_file_errors(tmp_path):
     fifo = tmp_path / "c.vtp"
     os.mkfifo(fifo)
     with pytest.raises(OutputFileError, match="FIFO"):
-        write_vtp(curve, fifo, resolution=16)
+        write_vtp(curve, fifo)
     assert stat.S_ISFIFO(os.stat(fifo).st_mode)
     out = write_vti(curve, tmp_path / "f.vti", resolution=8)
     assert out.is_file() and entries(tmp_path) == ["c.vtp", "f.vti"]

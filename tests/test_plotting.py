@@ -8,7 +8,8 @@ import pyvista as pv
 from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkIOImage import vtkPNGReader
 
-from abff_vtk import InputError
+from abff_vtk import InputError, branch_report
+from abff_vtk.errors import MissingFolderError, OutputFileError
 from abff_vtk.plotting import ADDITIONAL_COLOR, MAIN_COLOR, POINT_COLOR, plot_fit
 
 
@@ -85,8 +86,15 @@ def test_bad_input(tmp_path, ovals):
     curve = ovals(0)
     with pytest.raises(InputError, match=".png"):
         plot_fit(curve, filename=tmp_path / "fit.jpg")
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(MissingFolderError, match="missing"):  # also a FileNotFoundError
         plot_fit(curve, filename=tmp_path / "missing" / "fit.png")
+    (tmp_path / "folder.png").mkdir()
+    with pytest.raises(OutputFileError):
+        plot_fit(curve, filename=tmp_path / "folder.png")
+    with pytest.raises(InputError, match="resolution"):
+        plot_fit(curve, show_field=True, resolution=1)
+    with pytest.raises(InputError, match="BranchReport"):
+        plot_fit(curve, branches=[])
     with pytest.raises(InputError, match="window_size"):
         plot_fit(curve, window_size=(0, 10))
     with pytest.raises(InputError, match="window_size"):
@@ -106,3 +114,15 @@ def test_y_down_puts_the_image_orientation_on_screen(ovals):
     lower_right = (rows > h / 2) & (cols > w / 2)
     assert upper_left.sum() > 20 and lower_right.sum() > 20
     assert np.all(upper_left | lower_right)
+
+
+def test_branches_are_labelled_by_the_given_report(ovals):
+    curve = ovals(2)
+    # a report expecting all three branches: nothing is drawn as additional
+    picture = plot_fit(curve, branches=branch_report(curve, expected=3), window_size=SIZE,
+                       legend=False)  # fmt: skip
+    assert not _mask(picture, ADDITIONAL_COLOR).any()
+    assert _mask(picture, MAIN_COLOR).sum() > 200
+    # the same curve without a report: the two ovals are additional
+    picture = plot_fit(curve, window_size=SIZE, legend=False)
+    assert _mask(picture, ADDITIONAL_COLOR).sum() > 50

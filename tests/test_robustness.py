@@ -37,7 +37,7 @@ from hypothesis import strategies as st
 from abff_vtk import AbffError, ImplicitBSpline, fit, load_points, load_shape
 from abff_vtk.batch import DEFAULT_MAX_PIXELS, DEFAULT_MAX_POINTS, run_batch
 from abff_vtk.errors import CurveFormatError, ImageFileError, PointsFileError
-from abff_vtk.extract import read_image
+from abff_vtk.io import read_image
 
 EPS = np.finfo(float).eps
 SHAPES = ("circle", "cncv1", "cncv2", "concave", "vase", "xinzang", "noisy", "leftcycle")

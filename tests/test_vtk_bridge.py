@@ -28,6 +28,7 @@ from abff_vtk.vtk_bridge import (
     contour,
     count_branches_vtk,
     curve_from_field_data,
+    sampled_contour,
     to_image_data,
     to_implicit_function,
     to_lagrange_grid,
@@ -332,34 +333,59 @@ def test_implicit_boolean_with_vtk_primitives(circle):
 
 # ------------------------------------------------------------------- contour
 def test_contour_of_exact_circle(circle):
-    lines = contour(circle, resolution=80)
+    lines = contour(circle)
     assert isinstance(lines, pv.PolyData)
     assert lines.n_cells == 1 and lines.n_lines == 1
     assert list(lines["branch_id"]) == [0]
     assert list(lines["additional"]) == [0]
     assert list(lines["closed"]) == [1]
+    # certified zero set: every vertex is an exact zero of f
     radius = np.hypot(lines.points[:, 0], lines.points[:, 1])
     assert np.max(np.abs(radius - RADIUS)) < EXACT
     assert np.max(np.abs(lines["f"])) < EXACT
     assert np.all(lines.points[:, 2] == 0)
+    # a closed polyline repeats its first point id at the end, and no other
+    ids = lines.lines[1:]
+    assert lines.lines[0] == lines.n_points + 1 and ids[0] == ids[-1]
+    assert sorted(ids[:-1]) == list(range(lines.n_points))
+    # the same branch as the report of the same zero set
+    (component,) = abff_vtk.branch_report(circle).components
+    assert np.array_equal(lines.points[:, :2], component)
+
+
+def test_sampled_contour_of_exact_circle(circle):
+    lines = sampled_contour(circle, resolution=80)
+    assert lines.n_cells == 1
+    assert list(lines["branch_id"]) == [0] and list(lines["closed"]) == [1]
+    radius = np.hypot(lines.points[:, 0], lines.points[:, 1])
+    assert np.max(np.abs(radius - RADIUS)) < EXACT
+    assert np.max(np.abs(lines["f"])) < EXACT
     # without refinement the iso-line vertices are only near the circle
-    raw = contour(circle, resolution=80, newton_steps=0)
+    raw = sampled_contour(circle, resolution=80, newton_steps=0)
     assert np.max(np.abs(np.hypot(raw.points[:, 0], raw.points[:, 1]) - RADIUS)) > 1e-6
 
 
-def test_contour_refines_onto_cubic_curve(wavy):
-    lines = contour(wavy, resolution=128)
+def test_sampled_contour_refines_onto_cubic_curve(wavy):
+    lines = sampled_contour(wavy, resolution=128)
     pts = lines.points[:, :2]
     g = np.linalg.norm(wavy.gradient(pts), axis=1)
     assert np.max(np.abs(wavy.evaluate(pts)) / g) < 1e-10  # distance to the zero set
 
 
+def test_contour_vertices_on_cubic_curve(wavy):
+    lines = contour(wavy)
+    pts = lines.points[:, :2]
+    g = np.linalg.norm(wavy.gradient(pts), axis=1)
+    assert np.max(np.abs(wavy.evaluate(pts)) / g) < 1e-10
+    assert np.array_equal(lines["f"], wavy.evaluate(pts))
+
+
 @pytest.mark.parametrize("extra", [0, 1, 2])
 def test_contour_labels_additional_branches(extra, ovals):
     curve = ovals(extra)
-    lines = contour(curve, resolution=256)
+    lines = contour(curve)
     assert lines.n_cells == extra + 1
-    assert sorted(lines["branch_id"]) == list(range(extra + 1))
+    assert list(lines["branch_id"]) == list(range(extra + 1))  # ordered by rank
     assert int(lines["additional"].sum()) == extra
     assert np.all(lines["closed"] == 1)
     main = lines.extract_cells(np.flatnonzero(lines["branch_id"] == 0))
@@ -371,48 +397,102 @@ def test_contour_labels_additional_branches(extra, ovals):
         assert np.linalg.norm(oval.points[:, :2].mean(axis=0) - 0.5) > 0.45
 
 
+@pytest.mark.parametrize("extra", [0, 1, 2])
+def test_sampled_contour_labels_additional_branches(extra, ovals):
+    lines = sampled_contour(ovals(extra), resolution=256)
+    assert lines.n_cells == extra + 1
+    assert sorted(lines["branch_id"]) == list(range(extra + 1))
+    assert int(lines["additional"].sum()) == extra
+
+
 def test_contour_main_branch_from_points(ovals):
     curve = ovals(2)
     angle = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     near_oval = np.column_stack([0.87 + 0.07 * np.cos(angle), 0.87 + 0.07 * np.sin(angle)])
-    lines = contour(curve, resolution=256, points=near_oval, expected=1)
+    lines = contour(curve, points=near_oval, expected=1)
     main = lines.extract_cells(np.flatnonzero(lines["additional"] == 0))
     assert np.allclose(main.points[:, :2].mean(axis=0), 0.87, atol=5e-3)
     # a list of contours, two expected branches: the oval and the main circle
     circle_pts = np.column_stack([0.5 + 0.3 * np.cos(angle), 0.5 + 0.3 * np.sin(angle)])
-    lines = contour(curve, resolution=256, points=[near_oval, circle_pts], expected=2)
+    lines = contour(curve, points=[near_oval, circle_pts], expected=2)
     assert int(lines["additional"].sum()) == 1
     extra = lines.extract_cells(np.flatnonzero(lines["additional"] == 1))
     assert np.allclose(extra.points[:, :2].mean(axis=0), 0.13, atol=5e-3)
+    # the sampled cross-check ranks the same way
+    sampled = sampled_contour(curve, resolution=256, points=[near_oval, circle_pts], expected=2)
+    extra = sampled.extract_cells(np.flatnonzero(sampled["additional"] == 1))
+    assert np.allclose(extra.points[:, :2].mean(axis=0), 0.13, atol=5e-3)
     # expected=0: every branch is additional; expected=3: none is
-    assert contour(curve, resolution=256, expected=0)["additional"].sum() == 3
-    assert contour(curve, resolution=256, expected=3)["additional"].sum() == 0
+    assert contour(curve, expected=0)["additional"].sum() == 3
+    assert contour(curve, expected=3)["additional"].sum() == 0
+
+
+def test_contour_uses_the_given_report(ovals):
+    curve = ovals(2)
+    angle = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    near_oval = np.column_stack([0.87 + 0.07 * np.cos(angle), 0.87 + 0.07 * np.sin(angle)])
+    report = abff_vtk.branch_report(curve, points=near_oval, expected=1)
+    # points and expected are ignored when the report is given: it decides
+    lines = contour(curve, branches=report, expected=3)
+    assert lines.n_cells == report.count == 3
+    order = np.argsort(report.branch_ids)
+    assert list(lines["branch_id"]) == [report.branch_ids[i] for i in order]
+    assert list(lines["additional"]) == [int(report.is_additional[i]) for i in order]
+    assert list(lines["closed"]) == [int(report.closed[i]) for i in order]
+    main = lines.extract_cells(np.flatnonzero(lines["additional"] == 0))
+    assert np.allclose(main.points[:, :2].mean(axis=0), 0.87, atol=5e-3)
+
+
+def test_contour_refuses_bad_reports(ovals, circle):
+    import dataclasses
+
+    curve = ovals(1)
+    report = abff_vtk.branch_report(curve)
+    for bad in [report.components, {"count": 2}, 1]:
+        with pytest.raises(InputError, match="BranchReport"):
+            contour(curve, branches=bad)
+    # built positionally without closed / branch_ids
+    fields = [getattr(report, f.name) for f in dataclasses.fields(report)]
+    old = abff_vtk.BranchReport(*fields[:8])
+    with pytest.raises(InputError, match="closed"):
+        contour(curve, branches=old)
+    with pytest.raises(InputError, match="branch_ids"):
+        contour(curve, branches=dataclasses.replace(report, branch_ids=(0, 0)))
+    # the report of another curve
+    with pytest.raises(InputError, match="zero set"):
+        contour(circle, branches=report)
 
 
 def test_contour_open_branch_ends_on_boundary():
     curve = ImplicitBSpline.from_function(lambda x, y: x - 0.5 - 0.2 * y**2, order=3, size=(8, 8))
-    lines = contour(curve, resolution=33)
-    assert lines.n_cells == 1 and list(lines["closed"]) == [0]
-    pts = lines.points[:, :2]
-    assert np.max(np.abs(pts[:, 0] - 0.5 - 0.2 * pts[:, 1] ** 2)) < EXACT
-    assert pts[:, 1].min() == 0.0 and pts[:, 1].max() == 1.0
+    for lines in (contour(curve), sampled_contour(curve, resolution=33)):
+        assert lines.n_cells == 1 and list(lines["closed"]) == [0]
+        assert lines.lines[0] == lines.n_points  # no repeated point
+        pts = lines.points[:, :2]
+        assert np.max(np.abs(pts[:, 0] - 0.5 - 0.2 * pts[:, 1] ** 2)) < EXACT
+        assert pts[:, 1].min() == 0.0 and pts[:, 1].max() == 1.0
 
 
 def test_contour_empty_and_bad_options(circle):
     positive = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 + 1, order=3, size=(5, 5))
-    empty = contour(positive, resolution=16)
-    assert empty.n_cells == 0 and "branch_id" in empty.cell_data
-    for kwargs in [
+    for empty in (contour(positive), sampled_contour(positive, resolution=16)):
+        assert empty.n_cells == 0 and "branch_id" in empty.cell_data
+        assert "abff_curve" in empty.field_data
+    bad_points = [
         {"expected": -1},
         {"expected": 1.0},
-        {"newton_steps": True},
         {"points": np.zeros((4, 3, 2))},
         {"points": np.zeros((0, 2))},
         {"points": [[np.nan, 0.0]]},
-        {"resolution": 1},
-    ]:
+    ]
+    for kwargs in bad_points:
         with pytest.raises(InputError):
             contour(circle, **kwargs)
+    for kwargs in [*bad_points, {"newton_steps": True}, {"resolution": 1}]:
+        with pytest.raises(InputError):
+            sampled_contour(circle, **kwargs)
+    with pytest.raises(TypeError):
+        contour(circle, resolution=64)  # the certified contour samples nothing
 
 
 # ---------------------------------------------------------- branch counting
@@ -457,17 +537,27 @@ def test_vti_round_trip(tmp_path, wavy):
 
 def test_vtp_round_trip(tmp_path, ovals):
     curve = ovals(1)
-    path = write_vtp(curve, tmp_path / "curve.vtp", resolution=128)
+    path = write_vtp(curve, tmp_path / "curve.vtp")
     reader = vtkXMLPolyDataReader()
     reader.SetFileName(str(path))
     reader.Update()
     lines = pv.wrap(reader.GetOutput())
-    expected = contour(curve, resolution=128)
+    expected = contour(curve)
     assert lines.n_cells == 2
     assert np.array_equal(lines.points, expected.points)
-    assert list(lines["branch_id"]) == list(expected["branch_id"])
+    assert np.array_equal(lines.lines, expected.lines)
+    assert list(lines["branch_id"]) == list(expected["branch_id"]) == [0, 1]
     assert list(lines["additional"]) == [0, 1]
+    assert list(lines["closed"]) == [1, 1]
     assert np.array_equal(curve_from_field_data(lines).coefficients, curve.coefficients)
+    # with a report: its labels (two expected branches, none additional)
+    report = abff_vtk.branch_report(curve, expected=2)
+    path = write_vtp(curve, tmp_path / "two.vtp", branches=report)
+    reader.SetFileName(str(path))
+    reader.Update()
+    assert list(pv.wrap(reader.GetOutput())["additional"]) == [0, 0]
+    with pytest.raises(InputError, match="BranchReport"):
+        write_vtp(curve, tmp_path / "bad.vtp", branches="report")
 
 
 def test_write_errors(tmp_path, circle):
@@ -518,7 +608,13 @@ def test_counts_agree_with_core_on_real_fits(name):
     assert core.certified
     lines = contour(curve, points=points)
     assert count_branches_vtk(curve) == core.count
-    assert len(np.unique(lines["branch_id"])) == core.count
-    assert int(lines["additional"].max(initial=0)) == int(core.additional > 0)
-    extra = np.unique(lines["branch_id"][lines["additional"] == 1])
+    assert lines.n_cells == core.count
+    order = np.argsort(core.branch_ids)
+    assert list(lines["branch_id"]) == sorted(core.branch_ids)
+    assert list(lines["additional"]) == [int(core.is_additional[i]) for i in order]
+    assert int(lines["additional"].sum()) == core.additional
+    # the sampled cross-check finds the same number of branches and additional ones
+    sampled = sampled_contour(curve, points=points)
+    assert len(np.unique(sampled["branch_id"])) == core.count
+    extra = np.unique(sampled["branch_id"][sampled["additional"] == 1])
     assert extra.size == core.additional

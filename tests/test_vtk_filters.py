@@ -318,6 +318,51 @@ def test_real_fit_in_pipeline():
 
     d, _ = cKDTree(main.points[:, :2]).query(pts[:, :2])
     assert np.max(d) < 0.05
+    # port 1 is the fit's own report: the same components, in rank order
+    report = fit_filter.GetResult().report.branches
+    assert lines.n_cells == report.count
+    order = np.argsort(report.branch_ids)
+    assert list(lines["branch_id"]) == [report.branch_ids[i] for i in order]
+    assert list(lines["additional"]) == [int(report.is_additional[i]) for i in order]
+    assert list(lines["closed"]) == [int(report.closed[i]) for i in order]
+    first = report.components[int(order[0])]
+    assert np.array_equal(lines.points[: len(first), :2], first)
+
+
+class ReportingCircleFit(CircleFit):
+    """The stand-in circle fit with a branch report expecting ``expected`` branches."""
+
+    def __init__(self, expected):
+        super().__init__()
+        self.expected = expected
+
+    def __call__(self, points, **options):
+        result = super().__call__(points, **options)
+        branches = abff_vtk.branch_report(result.curve, expected=self.expected)
+        return types.SimpleNamespace(
+            curve=result.curve, report=types.SimpleNamespace(branches=branches)
+        )
+
+
+def test_port_1_follows_the_fit_report_not_the_sampling(monkeypatch):
+    fake = ReportingCircleFit(expected=0)  # the report calls the only branch additional
+    monkeypatch.setattr(abff_vtk, "fit", fake, raising=False)
+    source = circle_polydata()  # held: the filter's cache knows its input by its wrapper
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(source)
+    fit_filter.SetResolution(32)
+    fit_filter.SetExpectedBranches(1)  # not used: the fit has a report
+    fit_filter.Update()
+    lines = pv.wrap(fit_filter.GetOutputDataObject(1))
+    assert list(lines["additional"]) == [1] and list(lines["branch_id"]) == [0]
+    before = lines.points.copy()
+    # the resolution changes the field image only
+    fit_filter.SetResolution(200)
+    fit_filter.Update()
+    assert fit_filter.fit_count == 1
+    assert fit_filter.GetOutputDataObject(0).GetDimensions() == (200, 200, 1)
+    again = pv.wrap(fit_filter.GetOutputDataObject(1))
+    assert np.array_equal(again.points, before) and list(again["additional"]) == [1]
 
 
 # ------------------------------------------------------------- ParaView plugin

@@ -1,0 +1,187 @@
+"""The scalar field of a picture and its level: channel or grey plane, label mask, Otsu level."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..errors import ExtractionError, InputError
+from ..io.arguments import _fmt
+
+_CHANNEL_NAMES = {
+    "b": 0, "blue": 0, "g": 1, "green": 1, "r": 2, "red": 2, "a": 3, "alpha": 3,
+}  # fmt: skip
+
+_GREY_NAMES = ("gray", "grey")
+
+
+def _channel_index(channel: int | str, channels: int, source: str) -> int | None:
+    """Index into the channel axis, or None for the grey conversion."""
+    if isinstance(channel, str):
+        key = channel.strip().lower()
+        if key in _GREY_NAMES:
+            return None
+        if key.isdigit():
+            channel = int(key)
+        elif channels == 2 and key in ("a", "alpha"):
+            return 1
+        elif channels == 2 and key in ("l", "luminance"):
+            return 0
+        elif key in _CHANNEL_NAMES and _CHANNEL_NAMES[key] < channels:
+            return _CHANNEL_NAMES[key]
+        else:
+            names = (
+                "gray, alpha"
+                if channels == 2
+                else "gray, blue, green, red" + (", alpha" if channels == 4 else "")
+            )
+            raise InputError(
+                f"{source} has {channels} channels; channel {channel!r} is not one of "
+                f"{names} or an index 0..{channels - 1}"
+            )
+    if isinstance(channel, bool) or not isinstance(channel, (int, np.integer)):
+        raise InputError(f"channel must be a name or an integer index, got {channel!r}")
+    if not 0 <= int(channel) < channels:
+        raise InputError(
+            f"channel index {channel} is out of range for {source}, which has {channels} "
+            f"channels (0..{channels - 1}, in OpenCV's blue, green, red, alpha order)"
+        )
+    return int(channel)
+
+
+def _select_plane(image: np.ndarray, channel: int | str | None, source: str) -> np.ndarray:
+    """The 2-D plane to work on (a channel or the grey conversion)."""
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.ndim == 2:
+        grey = (
+            channel is None
+            or channel == 0
+            or (isinstance(channel, str) and channel.strip().lower() in (*_GREY_NAMES, "0"))
+        )
+        if not grey:
+            raise InputError(
+                f"{source} is a single-channel (grey) image, so channel {channel!r} does not "
+                "apply: drop the channel option"
+            )
+        return image
+    channels = image.shape[2]
+    index = None if channel is None else _channel_index(channel, channels, source)
+    if index is not None:
+        return image[:, :, index]
+    if channels == 2:  # grey + alpha
+        return image[:, :, 0]
+    # ITU-R BT.601 luma, the weights of cv2.COLOR_BGR2GRAY, in float64 so that
+    # no sub-level precision is lost to rounding; alpha is ignored.
+    bgr = image[:, :, :3].astype(float)
+    return bgr @ np.array([0.114, 0.587, 0.299])
+
+
+def _otsu_level(plane: np.ndarray) -> float:
+    """Otsu's threshold: the foreground is ``plane > level``."""
+    if plane.dtype in (np.uint8, np.uint16):
+        maxval = 255 if plane.dtype == np.uint8 else 65535
+        level, _ = cv2.threshold(
+            np.ascontiguousarray(plane), 0, maxval, cv2.THRESH_BINARY | cv2.THRESH_OTSU
+        )
+        return float(level)
+    values = plane.astype(float)
+    vmin, vmax = float(values.min()), float(values.max())
+    scale = (vmax - vmin) / 65535.0
+    quantised = np.round((values - vmin) / scale).astype(np.uint16)
+    level, _ = cv2.threshold(quantised, 0, 65535, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    return vmin + (float(level) + 0.5) * scale
+
+
+@dataclass(frozen=True)
+class _Field:
+    values: np.ndarray  # float64, foreground is values > level
+    level: float
+    binary: bool
+    reported_level: float
+
+
+def _prepare_field(
+    image: np.ndarray,
+    *,
+    level: float | None,
+    channel: int | str | None,
+    label: int | None,
+    invert: bool,
+    source: str,
+) -> _Field:
+    plane = _select_plane(image, channel, source)
+    if plane.dtype == bool:
+        plane = plane.astype(np.uint8)
+    if not np.issubdtype(plane.dtype, np.number) or np.issubdtype(plane.dtype, np.complexfloating):
+        raise InputError(f"{source} must hold real numbers, got dtype {plane.dtype}")
+    if np.issubdtype(plane.dtype, np.floating) and not np.all(np.isfinite(plane)):
+        raise InputError(f"{source} contains NaN or infinite values: replace them first")
+
+    if label is not None:
+        if image.ndim == 3 and image.shape[2] > 1 and channel is None:
+            raise InputError(
+                f"{source} has {image.shape[2]} channels; a label image must be single-channel: "
+                "choose the channel that holds the labels with --channel"
+            )
+        if level is not None:
+            raise InputError("give either a label or a level, not both")
+        if np.issubdtype(plane.dtype, np.floating) and float(label) != int(label):
+            raise InputError(f"label must be an integer, got {label!r}")
+        mask = plane == label
+        if not mask.any():
+            present = np.unique(plane)
+            shown = ", ".join(_fmt(float(v)) for v in present[:20])
+            more = ", ..." if present.size > 20 else ""
+            raise ExtractionError(
+                f"label {label} does not occur in {source}; labels present: {shown}{more}: "
+                "choose one of them with --label"
+            )
+        if mask.all():
+            raise ExtractionError(
+                f"every pixel of {source} has label {label}, so it has no boundary: "
+                "choose another --label"
+            )
+        if invert:
+            mask = ~mask
+        return _Field(mask.astype(float), 0.5, True, float(label))
+
+    vmin, vmax = plane.min(), plane.max()
+    if vmin == vmax:
+        raise ExtractionError(
+            f"{source} is constant (every pixel is {_fmt(float(vmin))}), so it has no "
+            "contour: check the file, or choose another --channel"
+        )
+    binary = bool(np.all((plane == vmin) | (plane == vmax)))
+    vmin, vmax = float(vmin), float(vmax)
+    if level is None:
+        used = 0.5 * (vmin + vmax) if binary else _otsu_level(plane)
+    else:
+        used = float(level)
+        if not math.isfinite(used):
+            raise InputError(f"level must be a finite number, got {level!r}")
+    side, change = ("below", "raise") if invert else ("above", "lower")
+    if (not invert and used >= vmax) or (invert and used <= vmin):
+        raise ExtractionError(
+            f"no pixel of {source} is {side} the level {_fmt(used)} (values "
+            f"{_fmt(vmin)}..{_fmt(vmax)}), so there is no contour: {change} --level, "
+            "or leave it out for Otsu's threshold"
+            + ("" if invert else ", or use --invert for dark objects on a light background")
+        )
+    if (not invert and used < vmin) or (invert and used > vmax):
+        raise ExtractionError(
+            f"every pixel of {source} is {side} the level {_fmt(used)} (values "
+            f"{_fmt(vmin)}..{_fmt(vmax)}), so the only boundary is the image frame: "
+            f"{'lower' if invert else 'raise'} --level"
+        )
+    if binary:
+        fore = plane < used if invert else plane > used
+        return _Field(fore.astype(float), 0.5, True, used)
+    values = plane.astype(float)
+    threshold = used
+    if invert:
+        values, threshold = -values, -used
+    return _Field(values, threshold, False, used)
