@@ -8,6 +8,8 @@ test comparing against them can fail when the package is wrong.
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
@@ -152,3 +154,45 @@ def ovals():
         )
 
     return make
+
+
+@pytest.fixture(scope="module")
+def distributed():
+    """``dask.distributed``, for the Dask tests only (marked ``dask``).
+
+    The test extra installs it, so in CI (``CI`` set) a missing one is an error;
+    elsewhere the Dask tests alone are skipped and the rest of their module runs.
+    """
+    if os.environ.get("CI"):
+        import distributed
+
+        return distributed
+    return pytest.importorskip("distributed", reason="dask.distributed is not installed")
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """``tmpfs(size, readonly=False)``: a fresh tmpfs mounted in ``tmp_path`` (root only).
+
+    Skips where mounting is not possible; every mount is undone after the test
+    (lazily, if a process still holds it).
+    """
+    mounted = []
+
+    def mount(size: str, *, readonly: bool = False):
+        if not (hasattr(os, "geteuid") and os.geteuid() == 0) or shutil.which("mount") is None:
+            pytest.skip("mounting a tmpfs needs root and mount(8)")
+        folder = tmp_path / f"mnt{len(mounted)}"
+        folder.mkdir()
+        options = f"size={size}" + (",ro" if readonly else "")
+        done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)],
+                              capture_output=True, text=True, timeout=30)  # fmt: skip
+        if done.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+        mounted.append(folder)
+        return folder
+
+    yield mount
+    for folder in reversed(mounted):
+        if subprocess.run(["umount", str(folder)], capture_output=True, timeout=30).returncode:
+            subprocess.run(["umount", "-l", str(folder)], capture_output=True, timeout=30)

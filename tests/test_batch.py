@@ -82,18 +82,7 @@ def inputs(tmp_path_factory):
     return folder
 
 
-@pytest.fixture(scope="module")
-def distributed():
-    """``dask.distributed``, for the Dask tests only (marked ``dask``).
 
-    The test extra installs it, so in CI (``CI`` set) a missing one is an error;
-    elsewhere the Dask tests alone are skipped and the rest of the module runs.
-    """
-    if os.environ.get("CI"):
-        import distributed
-
-        return distributed
-    return pytest.importorskip("distributed", reason="dask.distributed is not installed")
 
 
 def curve_files(outdir: Path) -> dict[str, bytes]:

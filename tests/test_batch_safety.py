@@ -13,7 +13,6 @@ import argparse
 import errno
 import json
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -133,39 +132,6 @@ def cli_subprocess(*argv, timeout=300, **kwargs) -> subprocess.CompletedProcess:
         timeout=timeout,
         **kwargs,
     )
-
-
-@pytest.fixture(scope="module")
-def distributed():
-    """``dask.distributed`` for the Dask tests only (as in tests/test_batch.py)."""
-    if os.environ.get("CI"):
-        import distributed
-
-        return distributed
-    return pytest.importorskip("distributed", reason="dask.distributed is not installed")
-
-
-@pytest.fixture
-def tmpfs(tmp_path):
-    """``tmpfs(size)``: a fresh tmpfs mounted in ``tmp_path`` (root only), unmounted after."""
-    mounted: list[Path] = []
-
-    def mount(size: str) -> Path:
-        if not IS_ROOT or shutil.which("mount") is None:
-            pytest.skip("mounting a tmpfs needs root and mount(8)")
-        folder = tmp_path / f"mnt{len(mounted)}"
-        folder.mkdir()
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)],
-                              capture_output=True, text=True, timeout=30)  # fmt: skip
-        if done.returncode != 0:
-            pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
-        mounted.append(folder)
-        return folder
-
-    yield mount
-    for folder in reversed(mounted):
-        if subprocess.run(["umount", str(folder)], capture_output=True, timeout=30).returncode:
-            subprocess.run(["umount", "-l", str(folder)], capture_output=True, timeout=30)
 
 
 def remount(folder: Path, options: str) -> None:

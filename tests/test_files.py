@@ -8,10 +8,8 @@ from __future__ import annotations
 
 import errno
 import os
-import shutil
 import socket
 import stat
-import subprocess
 
 import pytest
 
@@ -25,29 +23,6 @@ from abff_vtk.files import (
 )
 
 IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
-
-
-@pytest.fixture
-def tmpfs(tmp_path):
-    """``tmpfs(size, readonly=False)``: a fresh tmpfs mounted in ``tmp_path`` (root only)."""
-    mounted = []
-
-    def mount(size: str, *, readonly: bool = False):
-        if not IS_ROOT or shutil.which("mount") is None:
-            pytest.skip("mounting a tmpfs needs root and mount(8)")
-        folder = tmp_path / f"mnt{len(mounted)}"
-        folder.mkdir()
-        options = f"size={size}" + (",ro" if readonly else "")
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)],
-                              capture_output=True, text=True, timeout=30)  # fmt: skip
-        if done.returncode != 0:
-            pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
-        mounted.append(folder)
-        return folder
-
-    yield mount
-    for folder in reversed(mounted):
-        subprocess.run(["umount", str(folder)], capture_output=True, timeout=30)
 
 
 def leftovers(folder) -> list[str]:

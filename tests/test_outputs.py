@@ -81,29 +81,6 @@ def two_discs(tmp_path):
     return _disc_png(tmp_path / "two.png", (64, 128), (((30, 32), 20), ((95, 32), 18)))
 
 
-@pytest.fixture
-def tmpfs(tmp_path):
-    """``tmpfs(size, readonly=False)``: a fresh tmpfs mounted in ``tmp_path`` (root only)."""
-    mounted = []
-
-    def mount(size: str, *, readonly: bool = False):
-        if not IS_ROOT or shutil.which("mount") is None:
-            pytest.skip("mounting a tmpfs needs root and mount(8)")
-        folder = tmp_path / f"mnt{len(mounted)}"
-        folder.mkdir()
-        options = f"size={size}" + (",ro" if readonly else "")
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)],
-                              capture_output=True, text=True, timeout=30)  # fmt: skip
-        if done.returncode != 0:
-            pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
-        mounted.append(folder)
-        return folder
-
-    yield mount
-    for folder in reversed(mounted):
-        subprocess.run(["umount", str(folder)], capture_output=True, timeout=30)
-
-
 # ------------------------------------------------------------ output = input
 @pytest.mark.parametrize("alias", ["same name", "hard link", "symbolic link"])
 def test_fit_refuses_to_write_over_its_input(tmp_path, points, capsys, alias):
