@@ -59,14 +59,14 @@ __version__ = "0.1.0"
 
 #: VTK and PyVista take about a second to import: their parts load on first use.
 _LAZY = {
-    "to_image_data": "vtk_bridge",
-    "to_implicit_function": "vtk_bridge",
-    "count_branches_vtk": "vtk_bridge",
-    "write_vti": "vtk_bridge",
-    "write_vtp": "vtk_bridge",
-    "plot_fit": "plotting",
-    "FitFilter": "vtk_filters",
-    "CurveSource": "vtk_filters",
+    "to_image_data": "interop.vtk_data",
+    "to_implicit_function": "interop.vtk_data",
+    "count_branches_vtk": "interop.vtk_contours",
+    "write_vti": "interop.vtk_files",
+    "write_vtp": "interop.vtk_files",
+    "plot_fit": "interop.plots",
+    "FitFilter": "interop.vtk_algorithms",
+    "CurveSource": "interop.vtk_algorithms",
     "extract_contours": "extraction",
     "contours_from_file": "extraction",
     "read_image": "io",

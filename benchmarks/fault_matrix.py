@@ -773,7 +773,7 @@ ZYGOTE_SRC = r"""
 import json, os, resource, select, signal, sys
 import numpy
 import abff_vtk, abff_vtk.cli, abff_vtk.extraction, abff_vtk.io, abff_vtk.points, abff_vtk.spline
-for _name in ("abff_vtk.batch", "abff_vtk.vtk_bridge", "abff_vtk.picture", "scipy.spatial"):
+for _name in ("abff_vtk.batch", "abff_vtk.interop.vtk_files", "abff_vtk.interop.picture", "scipy.spatial"):
     try:
         __import__(_name)
     except Exception:

@@ -1120,7 +1120,7 @@ def plot_table2(out, path: Path) -> None:
 def figures(fits: FitCache, outdir: Path) -> dict:
     import cv2
 
-    from abff_vtk.picture import draw_fit
+    from abff_vtk.interop import draw_fit
 
     panels_spec = [(f"AF w2={fmt_w2(w)}", "af", dict(w2=w)) for w in FIG_W2] + [
         ("ABFF (default)", "abff", dict(strategy=GEOMETRIC_STRATEGY)),

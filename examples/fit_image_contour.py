@@ -31,9 +31,8 @@ import numpy as np
 
 import abff_vtk
 from abff_vtk.extraction import extract_contours
+from abff_vtk.interop import plot_fit, write_vti, write_vtp
 from abff_vtk.io import read_image
-from abff_vtk.plotting import plot_fit
-from abff_vtk.vtk_bridge import write_vti, write_vtp
 
 
 def demo_picture(path: Path, size: int = 240) -> Path:

@@ -8,13 +8,13 @@ additional-branch-free one ("abff"), and draw one picture with three views::
 
 1. AF: the field ``f`` as a coloured image, the curve, its additional branches
    in red (the branches are the fit's certified report, drawn with
-   :func:`abff_vtk.vtk_bridge.contour`; the count from PyVista's own
+   :func:`abff_vtk.interop.contour`; the count from PyVista's own
    iso-lines and connectivity is shown beside it as a cross-check);
 2. ABFF: the same for the additional-branch-free curve;
 3. ABFF in 3-D: the field as a height map, the curve drawn on it.
 
 It writes ``pyvista_views.png`` (and ``pyvista_abff.png`` from
-:func:`abff_vtk.plotting.plot_fit`, the one-call version).  Rendering is off
+:func:`abff_vtk.interop.plot_fit`, the one-call version).  Rendering is off
 screen (``off_screen=True`` on the plotter; no global setting is touched).
 """
 
@@ -27,8 +27,15 @@ import numpy as np
 import pyvista as pv
 
 import abff_vtk
-from abff_vtk.plotting import ADDITIONAL_COLOR, FIELD_CMAP, MAIN_COLOR, plot_fit
-from abff_vtk.vtk_bridge import contour, count_branches_vtk, to_image_data
+from abff_vtk.interop import (
+    ADDITIONAL_COLOR,
+    FIELD_CMAP,
+    MAIN_COLOR,
+    contour,
+    count_branches_vtk,
+    plot_fit,
+    to_image_data,
+)
 
 
 def add_fit_view(plotter: pv.Plotter, result, points, title: str) -> None:

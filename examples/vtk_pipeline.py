@@ -1,7 +1,7 @@
 """Embed the fitting in a plain VTK pipeline: reader -> ABFF fit filter -> contour / clip -> render.
 
 For someone who builds VTK pipelines: the fit is a pipeline stage
-(:class:`abff_vtk.vtk_filters.FitFilter`, a ``VTKPythonAlgorithmBase``)
+(:class:`abff_vtk.interop.FitFilter`, a ``VTKPythonAlgorithmBase``)
 connected with ``SetInputConnection``; its field output feeds a
 ``vtkContourFilter``, its implicit function clips a ``vtkPlaneSource`` mesh,
 its curve output goes to a mapper coloured by the ``additional`` flag, and
@@ -44,7 +44,7 @@ from vtkmodules.vtkRenderingCore import (
 )
 
 import abff_vtk
-from abff_vtk.vtk_filters import FitFilter
+from abff_vtk.interop import FitFilter
 
 
 def write_input(points: np.ndarray, path: Path) -> None:

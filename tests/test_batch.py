@@ -28,7 +28,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import abff_vtk.batch as batch
+import abff_vtk.batch.worker as batch_worker
 from abff_vtk import ImplicitBSpline, InputError, fit, geometric_error
 from abff_vtk.batch import (
     COLUMNS,
@@ -44,7 +44,7 @@ from abff_vtk.io import Volume
 
 FAST = {"method": "dff", "size": 9}
 LEVEL = {"level": 0.0}
-REAL_FIT = batch.fit
+REAL_FIT = batch_worker.fit
 
 
 # ------------------------------------------------------------------ inputs
@@ -375,7 +375,7 @@ def test_worker_killed_mid_batch_then_resume(tmp_path, monkeypatch):
     """A worker dies (os._exit) on one input: the batch finishes, records it, resume fixes it."""
     folder = poison_folder(tmp_path / "in")
     out = tmp_path / "out"
-    monkeypatch.setattr(batch, "fit", poisoned_exit)  # reaches the children through fork
+    monkeypatch.setattr(batch_worker, "fit", poisoned_exit)  # reaches the children through fork
     summary = run_batch([folder], out, workers=2, chunk_size=2, mp_context="fork", fit_options=FAST)
     failed = summary.failures
     assert [Path(r.source).name for r in failed] == ["img5_poison.png"]
@@ -386,7 +386,7 @@ def test_worker_killed_mid_batch_then_resume(tmp_path, monkeypatch):
     assert [r["status"] for r in table].count("failed") == 1 and len(table) == 8
     assert not list(out.glob(".*.tmp"))
 
-    monkeypatch.setattr(batch, "fit", REAL_FIT)
+    monkeypatch.setattr(batch_worker, "fit", REAL_FIT)
     again = run_batch([folder], out, workers=2, resume=True, fit_options=FAST)
     assert (again.done, again.skipped, again.failed) == (1, 7, 0)
     assert [r.source for r in again.rows if r.status == "done"] == [str(folder / "img5_poison.png")]
@@ -400,7 +400,7 @@ def test_worker_killed_mid_batch_then_resume(tmp_path, monkeypatch):
 def test_raise_inside_a_dask_worker_then_resume(tmp_path, monkeypatch, distributed):
     folder = poison_folder(tmp_path / "in")
     out = tmp_path / "out"
-    monkeypatch.setattr(batch, "fit", poisoned_raise)  # in-process workers share the module
+    monkeypatch.setattr(batch_worker, "fit", poisoned_raise)  # in-process workers share the module
     with distributed.LocalCluster(
         n_workers=2,
         threads_per_worker=1,
@@ -415,7 +415,7 @@ def test_raise_inside_a_dask_worker_then_resume(tmp_path, monkeypatch, distribut
             ("img5_poison.png", "RuntimeError: simulated bug inside a worker"),
         ]
         assert summary.done == 7 and "tcp://" in summary.engine
-        monkeypatch.setattr(batch, "fit", REAL_FIT)
+        monkeypatch.setattr(batch_worker, "fit", REAL_FIT)
         again = run_batch([folder], out, scheduler=address, resume=True, fit_options=FAST)
     assert (again.done, again.skipped, again.failed) == (1, 7, 0)
 
@@ -488,7 +488,7 @@ def test_interrupt_leaves_only_complete_files(inputs, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return REAL_FIT(points, **options)
 
-    monkeypatch.setattr(batch, "fit", interrupted_fit)
+    monkeypatch.setattr(batch_worker, "fit", interrupted_fit)
     options = dict(scheduler="serial", slices="z", fit_options=FAST, extraction_options=LEVEL)
     with pytest.raises(KeyboardInterrupt):
         run_batch([inputs / "ct.npy"], tmp_path, **options)
@@ -497,7 +497,7 @@ def test_interrupt_leaves_only_complete_files(inputs, tmp_path, monkeypatch):
     for name in files[:2]:
         ImplicitBSpline.load(tmp_path / name)
     assert [r["slice"] for r in table_rows(tmp_path)] == ["z:0", "z:1"]
-    monkeypatch.setattr(batch, "fit", REAL_FIT)
+    monkeypatch.setattr(batch_worker, "fit", REAL_FIT)
     done = run_batch([inputs / "ct.npy"], tmp_path, resume=True, **options)
     assert (done.done, done.skipped, done.failed) == (4, 2, 0)
 
@@ -592,7 +592,7 @@ def test_optional_png_and_vtk_outputs_beside_each_curve(tmp_path):
     assert picture is not None and (picture < 200).any()  # the curve is drawn
     import pyvista as pv
 
-    from abff_vtk.vtk_bridge import curve_from_field_data
+    from abff_vtk.interop import curve_from_field_data
 
     field = pv.read(str(curve_file.with_suffix(".vti")))
     assert curve_from_field_data(field).shape == (17, 17)

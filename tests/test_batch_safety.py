@@ -28,7 +28,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import abff_vtk.batch as batch
+import abff_vtk.batch.outputs as batch_outputs
+import abff_vtk.batch.worker as batch_worker
 from abff_vtk import ImplicitBSpline, InputError
 from abff_vtk.batch import (
     LOCK_NAME,
@@ -370,7 +371,7 @@ def test_resume_writes_the_extra_outputs_added_on_the_rerun(tmp_path):
 
 # --------------------------------------------- 5. full or read-only OUTDIR
 class FullDisk:
-    """``open`` for batch.py's writes: the ``fail_at``-th curve file hits ENOSPC."""
+    """``open`` for abff_vtk.batch.outputs' writes: the ``fail_at``-th curve file hits ENOSPC."""
 
     def __init__(self, fail_at: int, kinds=(".json",)) -> None:
         self.fail_at, self.kinds, self.count = fail_at, kinds, 0
@@ -388,7 +389,7 @@ def test_a_disk_that_fills_up_stops_the_batch_and_keeps_a_true_table(tmp_path, m
     np.save(tmp_path / "scan.npy", ball_volume(6))
     options = dict(scheduler="serial", fit_options=FAST, extraction_options=LEVEL)
     out = tmp_path / "out"
-    monkeypatch.setattr(batch, "open", FullDisk(4), raising=False)
+    monkeypatch.setattr(batch_outputs, "open", FullDisk(4), raising=False)
     with pytest.raises(BatchStopped, match="disk is full") as caught:
         run_batch([tmp_path / "scan.npy"], out, **options)
     message = str(caught.value)
@@ -410,7 +411,7 @@ def test_a_disk_that_fills_up_stops_the_batch_and_keeps_a_true_table(tmp_path, m
 def test_a_full_disk_on_an_extra_output_keeps_the_curve_and_says_so(tmp_path, monkeypatch):
     source = points_csv(tmp_path / "ring.csv")
     out = tmp_path / "out"
-    import abff_vtk.picture as picture
+    import abff_vtk.interop.picture as picture
 
     def full_picture(filename, image):
         raise OutputFileError(f"cannot write {os.fspath(filename)!r}: the disk is full")
@@ -429,7 +430,7 @@ def test_a_full_disk_on_an_extra_output_keeps_the_curve_and_says_so(tmp_path, mo
 
 def test_a_full_disk_in_the_cli_is_exit_status_1_with_the_summary(tmp_path, monkeypatch, capsys):
     np.save(tmp_path / "scan.npy", ball_volume(4))
-    monkeypatch.setattr(batch, "open", FullDisk(2), raising=False)
+    monkeypatch.setattr(batch_outputs, "open", FullDisk(2), raising=False)
     code, out, err = run_cli(capsys, tmp_path / "scan.npy", "-o", tmp_path / "out", "--scheduler",
                              "serial", "--level", "0", *CLI_FAST)  # fmt: skip
     assert code == 1
@@ -574,11 +575,11 @@ def test_the_worker_watchdog_exits_when_reparented(monkeypatch):
         exits.append(code)
         raise Exited
 
-    monkeypatch.setattr(batch.os, "getppid", lambda: next(ppids))
-    monkeypatch.setattr(batch.os, "_exit", fake_exit)
-    monkeypatch.setattr(batch, "_WATCH_INTERVAL", 0.01)
+    monkeypatch.setattr(batch_worker.os, "getppid", lambda: next(ppids))
+    monkeypatch.setattr(batch_worker.os, "_exit", fake_exit)
+    monkeypatch.setattr(batch_worker, "_WATCH_INTERVAL", 0.01)
     with pytest.raises(Exited):
-        batch._watch_parent(100)
+        batch_worker._watch_parent(100)
     assert exits == [1]
 
 
@@ -605,13 +606,13 @@ def test_empty_slices_are_skipped_not_failed(tmp_path, capsys):
 
 def test_what_counts_as_an_empty_slice():
     zeros, ramp = np.zeros((8, 8)), np.arange(64.0).reshape(8, 8)
-    assert batch._empty_slice(zeros, {})  # constant: nothing to threshold
-    assert batch._empty_slice(ramp, {"level": 63.0})  # nothing above the level
-    assert not batch._empty_slice(ramp, {"level": -1.0})  # everything above: a failure
-    assert batch._empty_slice(ramp, {"level": 0.0, "invert": True})  # nothing below
-    assert batch._empty_slice(ramp, {"label": 100})
-    assert not batch._empty_slice(ramp, {"label": 5})
-    assert not batch._empty_slice(np.full((8, 8), np.nan), {"level": 0.0})
+    assert batch_worker._empty_slice(zeros, {})  # constant: nothing to threshold
+    assert batch_worker._empty_slice(ramp, {"level": 63.0})  # nothing above the level
+    assert not batch_worker._empty_slice(ramp, {"level": -1.0})  # everything above: a failure
+    assert batch_worker._empty_slice(ramp, {"level": 0.0, "invert": True})  # nothing below
+    assert batch_worker._empty_slice(ramp, {"label": 100})
+    assert not batch_worker._empty_slice(ramp, {"label": 5})
+    assert not batch_worker._empty_slice(np.full((8, 8), np.nan), {"level": 0.0})
 
 
 def test_an_empty_image_is_still_a_failure(tmp_path):

@@ -1,9 +1,9 @@
 """One zero set for every output (issue 13): report, PNG, VTP, plots and filters agree.
 
 ``fit`` certifies the branches with :mod:`abff_vtk.zeroset` and reports them in
-``result.report.branches``; the picture (:func:`abff_vtk.picture.draw_fit`), the
-``.vtp`` file (:func:`abff_vtk.vtk_bridge.write_vtp`), :func:`plot_fit` and port 1
-of :class:`~abff_vtk.vtk_filters.FitFilter` must all label every branch as that
+``result.report.branches``; the picture (:func:`abff_vtk.interop.draw_fit`), the
+``.vtp`` file (:func:`abff_vtk.interop.write_vtp`), :func:`plot_fit` and port 1
+of :class:`~abff_vtk.interop.FitFilter` must all label every branch as that
 report does.  The bug: a ring (an outline and its hole, two contours) fitted with
 one curve was reported as "2 branches, 0 additional" while the ``.vtp`` file,
 rebuilt from a sampled field with ``expected=1``, marked the hole additional.
@@ -21,10 +21,17 @@ from vtkmodules.vtkIOImage import vtkPNGReader
 
 import abff_vtk
 from abff_vtk.cli import main
-from abff_vtk.picture import _EXTRA, _MAIN
-from abff_vtk.plotting import ADDITIONAL_COLOR, MAIN_COLOR, plot_fit
-from abff_vtk.vtk_bridge import contour, count_branches_vtk, sampled_contour, write_vtp
-from abff_vtk.vtk_filters import FitFilter
+from abff_vtk.interop import (
+    ADDITIONAL_COLOR,
+    MAIN_COLOR,
+    FitFilter,
+    contour,
+    count_branches_vtk,
+    plot_fit,
+    sampled_contour,
+    write_vtp,
+)
+from abff_vtk.interop.picture import _EXTRA, _MAIN
 
 
 # ----------------------------------------------------------------- helpers
@@ -121,10 +128,10 @@ def image_filter(path, mode):
 @pytest.fixture
 def spy(monkeypatch):
     """Record what the CLI passes to draw_fit and write_vtp (and let them run)."""
-    import abff_vtk.picture as picture
-    import abff_vtk.vtk_bridge as bridge
+    import abff_vtk.interop.picture as picture
+    import abff_vtk.interop.vtk_files as vtk_files
 
-    draw, write = picture.draw_fit, bridge.write_vtp
+    draw, write = picture.draw_fit, vtk_files.write_vtp
     seen = {"png": [], "vtp": [], "draw_fit": draw}
 
     def draw_spy(curve, points=None, **options):
@@ -136,7 +143,7 @@ def spy(monkeypatch):
         return write(curve, path, **options)
 
     monkeypatch.setattr(picture, "draw_fit", draw_spy)
-    monkeypatch.setattr(bridge, "write_vtp", write_spy)
+    monkeypatch.setattr(vtk_files, "write_vtp", write_spy)
     return seen
 
 
@@ -165,7 +172,7 @@ def check_cli_outputs(spy, summaries, vtp_names, png_names):
         lines = pv.read(vtp)
         assert_lines_are_report(lines, report)
         assert int(lines["additional"].sum()) == summary["additional"]
-        stored = abff_vtk.vtk_bridge.curve_from_field_data(lines)
+        stored = abff_vtk.interop.curve_from_field_data(lines)
         assert np.array_equal(stored.coefficients, curve.coefficients)
         # the .png file is draw_fit of that report, pixel for pixel
         picture = cv2.imread(str(png))
@@ -315,7 +322,7 @@ def test_additional_branches_agree_everywhere(tmp_path, capsys, spy):
 
 
 def test_draw_fit_colours_follow_the_report(ring_fit):
-    from abff_vtk.picture import draw_fit
+    from abff_vtk.interop import draw_fit
 
     report = ring_fit.report.branches
     picture = draw_fit(ring_fit.curve, branches=report, size=300)

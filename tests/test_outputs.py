@@ -263,7 +263,7 @@ def test_a_disk_that_fills_up_leaves_no_file_at_all(tmpfs, points, capsys):
 
 
 def test_a_failure_leaves_existing_outputs_as_they_were(tmp_path, points, capsys, monkeypatch):
-    import abff_vtk.vtk_bridge as bridge
+    import abff_vtk.interop.vtk_files as vtk_files
 
     old = {name: f"old {name}" for name in ("c.json", "c.png")}
     for name, text in old.items():
@@ -272,7 +272,7 @@ def test_a_failure_leaves_existing_outputs_as_they_were(tmp_path, points, capsys
     def broken(curve, path, **_):
         raise OSError(errno.EIO, "Input/output error", path)
 
-    monkeypatch.setattr(bridge, "write_vtp", broken)
+    monkeypatch.setattr(vtk_files, "write_vtp", broken)
     code, _, err = run(capsys, "fit", points, "-o", tmp_path / "c.json", "--png",
                        tmp_path / "c.png", "--vtp", tmp_path / "c.vtp", *FAST)  # fmt: skip
     refused(code, err, "c.vtp")
@@ -429,7 +429,7 @@ def test_a_bug_keeps_its_traceback(tmp_path, points, monkeypatch):
 
 # ------------------------------------------------------------ writers
 def test_vtk_writers_raise_output_file_errors(tmp_path):
-    from abff_vtk.vtk_bridge import write_vti, write_vtp
+    from abff_vtk.interop import write_vti, write_vtp
 
     curve = ImplicitBSpline.from_function(lambda x, y: x - y, order=3, size=(5, 5))
     with pytest.raises(OutputFileError, match="does not exist") as info:
@@ -475,7 +475,7 @@ class _FailingWriter:
 def test_a_failed_vtk_write_leaves_nothing(tmp_path, code, message):
     from pathlib import Path
 
-    from abff_vtk.vtk_bridge import _write
+    from abff_vtk.interop.vtk_files import _write
 
     target = tmp_path / "f.vti"
     target.write_text("old")
@@ -487,7 +487,7 @@ def test_a_failed_vtk_write_leaves_nothing(tmp_path, code, message):
 
 
 def test_a_vtk_write_to_a_full_disk(tmpfs):
-    from abff_vtk.vtk_bridge import write_vti
+    from abff_vtk.interop import write_vti
 
     folder = tmpfs("2m")
     curve = ImplicitBSpline.from_function(lambda x, y: x - y, order=3, size=(5, 5))
@@ -497,7 +497,7 @@ def test_a_vtk_write_to_a_full_disk(tmpfs):
 
 
 def test_a_picture_with_an_unknown_suffix_is_refused_before_writing(tmp_path):
-    from abff_vtk.picture import draw_fit, write_picture
+    from abff_vtk.interop import draw_fit, write_picture
 
     with pytest.raises(InputError, match="no writer"):
         write_picture(tmp_path / "p.xyz", np.zeros((4, 4), np.uint8))
@@ -509,7 +509,7 @@ def test_a_picture_with_an_unknown_suffix_is_refused_before_writing(tmp_path):
 
 
 def test_a_picture_on_a_full_disk(tmpfs):
-    from abff_vtk.picture import write_picture
+    from abff_vtk.interop import write_picture
 
     folder = tmpfs("2m")
     noise = np.random.default_rng(1).integers(0, 256, (1500, 1500, 3), dtype=np.uint8)

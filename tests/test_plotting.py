@@ -1,4 +1,4 @@
-"""Tests of abff_vtk.plotting: off-screen pictures checked pixel by pixel on known geometry."""
+"""Tests of abff_vtk.interop.plots: off-screen pictures checked pixel by pixel on known geometry."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from vtkmodules.vtkIOImage import vtkPNGReader
 
 from abff_vtk import InputError, branch_report
 from abff_vtk.errors import MissingFolderError, OutputFileError
-from abff_vtk.plotting import ADDITIONAL_COLOR, MAIN_COLOR, POINT_COLOR, plot_fit
+from abff_vtk.interop import ADDITIONAL_COLOR, MAIN_COLOR, POINT_COLOR, plot_fit
 
 
 def _mask(picture: np.ndarray, color: str, tol: int = 40) -> np.ndarray:

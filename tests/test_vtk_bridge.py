@@ -1,4 +1,4 @@
-"""Tests of abff_vtk.vtk_bridge: sampled field, implicit function, polylines, files.
+"""Tests of abff_vtk.interop.vtk_data, vtk_contours and vtk_files: sampled field, implicit function, polylines, files.
 
 Every assertion is against known geometry (an exactly reproduced circle, the
 analytic field, constructed ovals) or against an independent evaluation path
@@ -22,7 +22,7 @@ from vtkmodules.vtkIOXML import vtkXMLImageDataReader, vtkXMLPolyDataReader
 
 import abff_vtk
 from abff_vtk import CurveFormatError, ImplicitBSpline, InputError, zero_set
-from abff_vtk.vtk_bridge import (
+from abff_vtk.interop import (
     MAX_RESOLUTION,
     as_curve,
     contour,
@@ -586,7 +586,7 @@ def test_vtk_contour_filter_on_image_matches_count(ovals):
 
 
 def test_join_polylines_restores_one_polyline_per_branch():
-    from abff_vtk.vtk_bridge import _join_polylines
+    from abff_vtk.interop.vtk_contours import _join_polylines
 
     # a closed loop 0..9 cut into three strips, one of them reversed, plus a
     # junction at point 20 where three open polylines meet (left alone)

@@ -1,4 +1,4 @@
-"""Tests of abff_vtk.vtk_filters, the ParaView plugin module and the entry-point registry.
+"""Tests of abff_vtk.interop.vtk_algorithms, the ParaView plugin module and the entry-point registry.
 
 Pipeline mechanics (MTime, re-execution, error path) are tested with a stand-in
 for ``abff_vtk.fit`` that fits an exact circle by least squares, so they are
@@ -22,7 +22,7 @@ from vtkmodules.vtkFiltersCore import vtkContourFilter, vtkCutter
 
 import abff_vtk
 from abff_vtk import ImplicitBSpline, InputError, zero_set
-from abff_vtk.vtk_filters import CurveSource, FitFilter, contours_from_polydata
+from abff_vtk.interop import CurveSource, FitFilter, contours_from_polydata
 
 ROOT = Path(__file__).resolve().parents[1]
 PLUGIN_FILE = ROOT / "plugins" / "paraview" / "abff_vtk_paraview.py"

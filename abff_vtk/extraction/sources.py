@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike
 from ..errors import ImageFileError, InputError
 from ..files import check_input_file
 from ..io.arguments import _file_name, _limit
+from ..io.classify import input_kind
 from ..io.images import MAX_PIXELS, read_image, too_many_pixels
 from ..io.volume_types import _check_volume_header
 from ..io.volumes import (
@@ -104,7 +105,9 @@ def contours_from_file(
     ----------
     path : str or path-like
         An image (see :data:`~abff_vtk.io.IMAGE_SUFFIXES`), a volume file (``.vti``,
-        ``.mha``, ``.mhd``, ``.nii``, ``.nii.gz``) or a folder of DICOM slices.
+        ``.mha``, ``.mhd``, ``.nii``, ``.nii.gz``, a ``.npy`` holding a 3-D
+        ``[z, y, x]`` array, memory-mapped) or a folder of DICOM slices; a
+        ``.npy`` is told apart by its header (:func:`abff_vtk.io.input_kind`).
         FIFOs, devices and files larger than
         :data:`abff_vtk.files.MAX_INPUT_BYTES` are refused before reading.
     slice : str or (str, int), optional
@@ -149,6 +152,14 @@ def contours_from_file(
     name = _file_name(path, "input")
     check_input_file(name, error=ImageFileError, what="input file", allow_folder=True)
     kind = _volume_kind(name)
+    if kind is None and name.lower().endswith(".npy"):
+        if input_kind(name) != "volume":
+            raise ImageFileError(
+                f"{name!r} does not hold a 3-D [z, y, x] array, so it is read as points, not "
+                "as a picture: fit it as an (N, 2) points file, or save a 3-D array to "
+                "contour its slices"
+            )
+        kind = ".npy"
     options = dict(options)
     options.pop("source", None)
     if kind is not None:
@@ -174,7 +185,7 @@ def contours_from_file(
     if slice is not None:
         raise InputError(
             f"{name!r} is read as a 2-D image, so --slice does not apply: drop it, or use a "
-            "volume (.vti, .mha, .mhd, .nii, .nii.gz, DICOM folder)"
+            "volume (.vti, .mha, .mhd, .nii, .nii.gz, a 3-D .npy, DICOM folder)"
         )
     if name.lower().endswith((".dcm", ".dicom")) and os.path.isfile(name):
         raise ImageFileError(

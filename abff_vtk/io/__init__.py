@@ -5,7 +5,8 @@ Modules: :mod:`.images` (image files, read with OpenCV, and their headers),
 folders; slices), :mod:`.volume_types` (:class:`Volume`, :class:`VolumeSlice`,
 :class:`VolumeHeader`), :mod:`.vtk_volumes` (the VTK readers),
 :mod:`.points_csv` (the ``x,y`` CSV writer), :mod:`.arguments` (the checks
-every reader shares).
+every reader shares), :mod:`.classify` (:func:`input_kind`: what a path holds,
+the one rule every front door uses).
 
 Bounded inputs
 --------------
@@ -19,6 +20,7 @@ animated PNG/WebP/GIF, 4-D NIfTI or MetaImage) are refused with the number of
 pages or frames, never read from the first one silently.
 """
 
+from .classify import INPUT_KINDS, POINT_SUFFIXES, has_input_suffix, input_kind, npy_shape
 from .images import IMAGE_SUFFIXES, MAX_PIXELS, image_header_shape, read_image, too_many_pixels
 from .points_csv import write_points_csv
 from .volumes import (
@@ -49,4 +51,9 @@ __all__ = [
     "parse_slice",
     "volume_slice",
     "write_points_csv",
+    "POINT_SUFFIXES",
+    "INPUT_KINDS",
+    "input_kind",
+    "has_input_suffix",
+    "npy_shape",
 ]

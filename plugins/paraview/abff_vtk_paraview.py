@@ -20,8 +20,8 @@ What it adds
 *abff-vtk curve reader* (``.abff.json`` / ``.json``)
     A curve JSON file as the same two outputs.
 
-The classes subclass :class:`abff_vtk.vtk_filters.FitFilter` and
-:class:`abff_vtk.vtk_filters.CurveSource`; ParaView only sees the methods
+The classes subclass :class:`abff_vtk.interop.FitFilter` and
+:class:`abff_vtk.interop.CurveSource`; ParaView only sees the methods
 decorated here (its decorators read the class's own ``__dict__``), so each
 property has a thin setter that forwards to the toolkit's.  A rejected value
 is reported through VTK's error mechanism and the previous value is kept.
@@ -30,7 +30,7 @@ is reported through VTK's error mechanism and the previous value is kept.
 from paraview.util.vtkAlgorithm import smdomain, smhint, smproperty, smproxy
 
 from abff_vtk.errors import AbffError
-from abff_vtk.vtk_filters import CurveSource, FitFilter
+from abff_vtk.interop import CurveSource, FitFilter
 
 _OUTPUT_PORTS = """
 <OutputPort name="Field" index="0" id="port0" />

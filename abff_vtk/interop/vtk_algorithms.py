@@ -3,10 +3,10 @@
 Both algorithms are ``VTKPythonAlgorithmBase`` subclasses with two outputs:
 
 * port 0, ``vtkImageData``: the field ``f`` sampled on the curve's domain
-  (point data ``"f"`` and ``"grad"``, see :func:`abff_vtk.vtk_bridge.to_image_data`);
+  (point data ``"f"`` and ``"grad"``, see :func:`abff_vtk.interop.to_image_data`);
 * port 1, ``vtkPolyData``: the curve's branches as labelled polylines
   (cell data ``"branch_id"``, ``"additional"``, ``"closed"``, see
-  :func:`abff_vtk.vtk_bridge.contour`), from the certified zero set.
+  :func:`abff_vtk.interop.contour`), from the certified zero set.
 
 Both outputs carry the curve's JSON in the field data ``"abff_curve"``.
 
@@ -46,14 +46,14 @@ from vtkmodules.vtkCommonCore import vtkOutputWindow
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData, vtkPolyData
 from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandDrivenPipeline
 
-from .errors import AbffError, InputError
-from .spline import ImplicitBSpline
-from .vtk_bridge import (
+from ..errors import AbffError, InputError
+from ..spline import ImplicitBSpline
+from .vtk_contours import contour
+from .vtk_data import (
     DEFAULT_RESOLUTION,
     _check_int,
     _resolution,
     as_curve,
-    contour,
     to_image_data,
     to_implicit_function,
 )
@@ -79,7 +79,7 @@ def contours_from_polydata(polydata: vtkPolyData) -> list[np.ndarray]:
     Examples
     --------
     >>> import pyvista as pv
-    >>> from abff_vtk.vtk_filters import contours_from_polydata
+    >>> from abff_vtk.interop import contours_from_polydata
     >>> ring = pv.Circle(radius=1.0, resolution=12)     # one closed polygon, no lines
     >>> [c.shape for c in contours_from_polydata(ring)]
     [(12, 2)]
@@ -230,7 +230,7 @@ class FitFilter(_CurveOutputs):
 
     Examples
     --------
-    >>> from abff_vtk.vtk_filters import FitFilter
+    >>> from abff_vtk.interop import FitFilter
     >>> fit_filter = FitFilter()
     >>> fit_filter.SetMethod("dff")
     >>> fit_filter.SetOrder(3)
@@ -408,7 +408,7 @@ def _image_contours(image: vtkImageData, level: float | None, mode: str) -> list
     scalars reshaped to ``(ny, nx)`` have row ``j``; passing the image's
     origin and spacing makes the extractor return VTK's world coordinates.
     """
-    from .extraction import extract_contours
+    from ..extraction import extract_contours
 
     scalars = image.GetPointData().GetScalars()
     if image.GetNumberOfPoints() == 0 or scalars is None:
@@ -444,7 +444,7 @@ class CurveSource(_CurveOutputs):
     Examples
     --------
     >>> from abff_vtk import ImplicitBSpline
-    >>> from abff_vtk.vtk_filters import CurveSource
+    >>> from abff_vtk.interop import CurveSource
     >>> source = CurveSource()
     >>> source.SetCurve(ImplicitBSpline.from_function(
     ...     lambda x, y: (x - 0.5) ** 2 + (y - 0.5) ** 2 - 0.09, order=3, size=(8, 8)))
@@ -473,7 +473,7 @@ class CurveSource(_CurveOutputs):
         return self._filename
 
     def SetCurve(self, curve) -> None:  # noqa: N802
-        """Use this curve (anything :func:`~abff_vtk.vtk_bridge.as_curve` accepts)."""
+        """Use this curve (anything :func:`~abff_vtk.interop.as_curve` accepts)."""
         curve = as_curve(curve)
         if curve is not self._given:
             self._given, self._filename = curve, None

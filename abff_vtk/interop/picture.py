@@ -1,6 +1,6 @@
 """A quick raster picture of a fit, drawn with OpenCV (no rendering window needed).
 
-For interactive or publication pictures use :func:`abff_vtk.plotting.plot_fit`
+For interactive or publication pictures use :func:`abff_vtk.interop.plot_fit`
 (PyVista); this module only needs OpenCV, so the command line can always draw.
 """
 
@@ -10,10 +10,10 @@ import os
 
 import numpy as np
 
-from .errors import InputError, OutputFileError
-from .files import _name, atomic_path
-from .measures import BranchReport, branch_report
-from .spline import ImplicitBSpline
+from ..errors import InputError, OutputFileError
+from ..files import _name, atomic_path
+from ..measures import BranchReport, branch_report
+from ..spline import ImplicitBSpline
 
 __all__ = ["check_picture_name", "draw_fit", "write_picture"]
 
@@ -56,7 +56,7 @@ def draw_fit(
     Examples
     --------
     >>> from abff_vtk import ImplicitBSpline
-    >>> from abff_vtk.picture import draw_fit
+    >>> from abff_vtk.interop import draw_fit
     >>> c = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
     ...                                   size=(9, 9), domain=(-1, 1, -1, 1))
     >>> draw_fit(c, size=200).shape
@@ -108,7 +108,7 @@ def write_picture(filename: str | os.PathLike, picture: np.ndarray) -> None:
     --------
     >>> import os, tempfile
     >>> import numpy as np
-    >>> from abff_vtk.picture import write_picture
+    >>> from abff_vtk.interop import write_picture
     >>> path = os.path.join(tempfile.mkdtemp(), "grey.png")
     >>> write_picture(path, np.full((4, 4), 128, np.uint8))
     >>> open(path, "rb").read(4)
@@ -140,7 +140,7 @@ def check_picture_name(filename: str | os.PathLike) -> str:
 
     Examples
     --------
-    >>> from abff_vtk.picture import check_picture_name
+    >>> from abff_vtk.interop import check_picture_name
     >>> check_picture_name("fit.png")
     'fit.png'
     >>> try:

@@ -3,7 +3,7 @@
 :func:`plot_fit` draws the data points, the fitted curve (its main branches)
 and any additional branches in another colour, optionally over the field
 ``f`` as a coloured image.  The branches are the certified zero set of
-:func:`abff_vtk.vtk_bridge.contour`, labelled by the fit's own branch report
+:func:`abff_vtk.interop.contour`, labelled by the fit's own branch report
 when it is passed (``branches=result.report.branches``).  The plotter is always created with
 ``off_screen=True``; nothing here touches ``pyvista.OFF_SCREEN`` or any other
 global setting.  Rendering needs no display: VTK's wheels fall back to EGL
@@ -18,14 +18,14 @@ from pathlib import Path
 import numpy as np
 import pyvista as pv
 
-from .errors import InputError
-from .files import check_output_file
-from .vtk_bridge import (
+from ..errors import InputError
+from ..files import check_output_file
+from .vtk_contours import contour
+from .vtk_data import (
     DEFAULT_RESOLUTION,
     _as_point_array,
     _resolution,
     as_curve,
-    contour,
     to_image_data,
 )
 
@@ -72,7 +72,7 @@ def plot_fit(
     Parameters
     ----------
     curve : ImplicitBSpline
-        The fitted curve (or anything :func:`~abff_vtk.vtk_bridge.as_curve`
+        The fitted curve (or anything :func:`~abff_vtk.interop.as_curve`
         accepts).
     points : array_like, optional
         The data points ``(N, 2)``, or a list of contours; drawn as dots and,
@@ -81,10 +81,10 @@ def plot_fit(
         The curve's branch report, for instance ``result.report.branches`` of
         :func:`abff_vtk.fit`: the picture then labels the branches exactly as
         the report does.  By default it is computed, see
-        :func:`~abff_vtk.vtk_bridge.contour` (the certified zero set).
+        :func:`~abff_vtk.interop.contour` (the certified zero set).
     expected : int
         Without ``branches``: the number of main branches (see
-        :func:`~abff_vtk.vtk_bridge.contour`).
+        :func:`~abff_vtk.interop.contour`).
     resolution : int or (int, int)
         Samples per axis of the field image drawn with ``show_field`` (the
         curve itself is the certified zero set, not a sampled iso-line).
@@ -128,7 +128,7 @@ def plot_fit(
     --------
     >>> import numpy as np
     >>> from abff_vtk import ImplicitBSpline
-    >>> from abff_vtk.plotting import plot_fit
+    >>> from abff_vtk.interop import plot_fit
     >>> curve = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
     ...                                       size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
     >>> picture = plot_fit(curve, window_size=(120, 100))

@@ -1,0 +1,231 @@
+"""The bodies of the ``abff-vtk`` subcommands (fit, eval, extract, demo, shape): options in, API calls, files out.
+
+Each imports the parts of the toolkit it needs when it runs, so that
+``abff-vtk --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+
+import numpy as np
+
+from ..errors import ExtractionError, InputError, OutputFileError
+from ..files import check_output_folder, check_outputs
+from .outputs import (
+    _check_fit_outputs,
+    _fit_outputs,
+    _nearest_folder,
+    _output_names,
+    _Outputs,
+    _print_written,
+)
+from .status import EXIT_BRANCHES, _UsageError
+from .summary import _print_summary, _report_extraction, _summary
+
+
+def fit_keywords(args: argparse.Namespace) -> dict:
+    """Keyword arguments of :func:`abff_vtk.fit` from parsed fit options."""
+    return dict(
+        method=args.method, order=args.order, size=args.size, strategy=args.strategy,
+        omega1=args.omega1, omega2=args.omega2, seed=args.seed, tolerance=args.tolerance,
+        max_size=args.max_size,
+    )  # fmt: skip
+
+
+def _is_points_file(path: str) -> bool:
+    """Read as points? The shared rule (:func:`abff_vtk.io.input_kind`); names it does not
+    know go on to the image reader, as before (OpenCV reads more than IMAGE_SUFFIXES)."""
+    from ..io import input_kind
+
+    try:
+        return input_kind(path) == "points"
+    except InputError:  # unknown suffix, or a damaged .npy: contours_from_file says why
+        return False
+
+
+def _load_contours(path: str, args) -> tuple[list[np.ndarray], dict]:
+    """Contours and curve metadata from a points file or an image/volume."""
+    from ..points import load_points
+
+    if _is_points_file(path):
+        return [load_points(path)], {}
+    from ..extraction import contours_from_file, extraction_options
+
+    result = contours_from_file(path, max_pixels=args.max_pixels, **extraction_options(args))
+    _report_extraction(path, result, quiet=getattr(args, "json", False))
+    if len(result) == 0:
+        raise ExtractionError(f"no contour was found in {path!r}: check the extraction options")
+    return [c.points for c in result], result.metadata()
+
+
+def _cmd_fit(args) -> int:
+    from ..fitting import fit
+
+    _check_fit_outputs(args, 1)
+    contours, metadata = _load_contours(args.input, args)
+    groups = [contours] if (args.one_curve or len(contours) == 1) else [[c] for c in contours]
+    # the number of curves is known now: check their numbered names, still before fitting
+    per = _check_fit_outputs(args, len(groups)) if len(groups) > 1 else _fit_outputs(args, 1)
+    y_down = metadata.get("coordinates") == "pixel"
+    strict_failed = False
+    summaries = []
+    with _Outputs() as outputs:
+        for i, (group, files) in enumerate(zip(groups, per, strict=True)):
+            label = "curve" if len(groups) == 1 else f"contour {i}"
+            result = fit(
+                group if len(group) > 1 else group[0], metadata=metadata, **fit_keywords(args)
+            )
+            points = np.concatenate(group)
+            with outputs.file(files["curve"][1]) as temporary:
+                result.curve.save(temporary)
+            if "png" in files:
+                from ..interop.picture import draw_fit
+
+                with outputs.file(files["png"][1]) as temporary:
+                    draw_fit(result.curve, points, filename=temporary,
+                             branches=result.report.branches, y_down=y_down)  # fmt: skip
+            if "vtk" in files or "vtp" in files:
+                from ..interop.vtk_files import write_vti, write_vtp
+
+                if "vtk" in files:
+                    with outputs.file(files["vtk"][1]) as temporary:
+                        write_vti(result.curve, temporary)
+                if "vtp" in files:
+                    with outputs.file(files["vtp"][1]) as temporary:
+                        write_vtp(result.curve, temporary, branches=result.report.branches,
+                                  points=points, expected=len(group))  # fmt: skip
+            s = _summary(label, len(points), result.report)
+            s["output"] = files["curve"][1]
+            s["outputs"] = [name for _, name in files.values()]
+            summaries.append(s)
+            if not args.json:
+                _print_summary(s)
+            if result.report.branches is not None and not result.report.branches.ok:
+                strict_failed = True
+    # every file is in place now
+    if args.json:
+        print(json.dumps(summaries if len(summaries) > 1 else summaries[0], indent=1))
+    else:
+        _print_written(outputs.names)
+    return EXIT_BRANCHES if (args.strict and strict_failed) else 0
+
+
+def _cmd_eval(args) -> int:
+    from ..measures import branch_report, geometric_error
+    from ..spline import ImplicitBSpline
+    from ..zeroset import zero_set
+
+    curve = ImplicitBSpline.load(args.curve)
+    contours, _ = _load_contours(args.input, args)
+    if not contours:
+        raise ExtractionError(f"no contour was found in {args.input!r}")
+    points = np.concatenate(contours)
+    zeros = zero_set(curve)
+    branches = branch_report(curve, expected=len(contours), points=points, zeros=zeros)
+    out = {"points": int(len(points)), "branches": branches.count, "expected": branches.expected,
+           "additional": branches.additional, "certified": branches.certified}  # fmt: skip
+    if zeros.count:
+        err = geometric_error(curve, points, zeros=zeros)
+        out.update(G=err.G, rms=err.rms, max=err.max)
+    else:
+        out.update(G=None, rms=None, max=None)
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        for key in ("G", "rms", "max"):
+            print(f"{key}: {out[key]!r}" if out[key] is not None else f"{key}: n/a (no zero set)")
+        cert = "certified" if out["certified"] else "sampled"
+        print(f"branches: {out['branches']} (expected {out['expected']}, "
+              f"additional {out['additional']}, {cert})")  # fmt: skip
+    return EXIT_BRANCHES if (args.strict and out["branches"] != out["expected"]) else 0
+
+
+def _cmd_extract(args) -> int:
+    from ..extraction import contours_from_file, extraction_options
+    from ..io import write_points_csv
+
+    what = "points CSV (-o)"
+    check_outputs([(what, args.output)], inputs=[args.input])
+    result = contours_from_file(
+        args.input, max_pixels=args.max_pixels, **extraction_options(args)
+    )
+    if len(result) == 0:
+        raise ExtractionError(f"no contour was found in {args.input!r}")
+    names = _output_names(args.output, len(result), ".csv")
+    if len(names) > 1:  # still before writing anything
+        check_outputs([(what, name) for name in names], inputs=[args.input])
+    with _Outputs() as outputs:
+        for contour, name in zip(result, names, strict=True):
+            with outputs.file(name) as temporary:
+                write_points_csv(temporary, contour.points)
+    for contour, name in zip(result, names, strict=True):
+        kind = "hole" if contour.is_hole else "outline"
+        print(f"wrote {name}: {len(contour.points)} points ({kind}, area {contour.area:.6g})")
+    _report_extraction(args.input, result)
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from ..fitting import fit
+    from ..interop.picture import draw_fit
+    from ..shapes import load_shape
+
+    folder = args.output
+    what = "demo output folder (-o)"
+    if not folder:
+        raise InputError(f"{what}: the name is empty")
+    shape = load_shape(args.shape)
+    curve_path = os.path.join(folder, f"{shape.name}.json")
+    picture_path = os.path.join(folder, f"{shape.name}.png")
+    exists = os.path.lexists(folder)
+    if exists and not os.path.isdir(folder):
+        raise OutputFileError(f"{what} {folder!r} exists and is not a folder; choose another -o")
+    if exists:
+        check_outputs([("demo curve JSON", curve_path), ("demo picture", picture_path)])
+    else:  # made after the fit; check where it will be made
+        check_output_folder(_nearest_folder(folder), what=what, path=folder)
+    result = fit(shape.points, order=args.order)
+    if not exists:
+        try:
+            os.makedirs(folder)
+        except OSError as exc:
+            raise OutputFileError(f"cannot make {what} {folder!r}: {exc.strerror or exc}") from None
+    try:
+        with _Outputs() as outputs:
+            with outputs.file(curve_path) as temporary:
+                result.curve.save(temporary)
+            with outputs.file(picture_path) as temporary:
+                draw_fit(result.curve, shape.points, filename=temporary,
+                         branches=result.report.branches)  # fmt: skip
+    except BaseException:
+        if not exists:  # leave no empty folder behind
+            with contextlib.suppress(OSError):
+                os.rmdir(folder)
+        raise
+    _print_summary(_summary(shape.name, len(shape.points), result.report))
+    _print_written(outputs.names)
+    return 0
+
+
+def _cmd_shape(args) -> int:
+    from ..io import write_points_csv
+    from ..shapes import SHAPE_NAMES, load_shape
+
+    if args.name is None:
+        if args.output is not None:
+            raise _UsageError("shape: -o needs a shape NAME (abff-vtk shape NAME -o FILE)")
+        for name in SHAPE_NAMES:
+            print(f"{name}: {load_shape(name).description}")
+        return 0
+    out = args.output or f"{args.name}.csv"
+    check_outputs([("points CSV (-o)", out)])
+    points = load_shape(args.name).points
+    with _Outputs() as outputs:
+        with outputs.file(out) as temporary:
+            write_points_csv(temporary, points)
+    _print_written(outputs.names)
+    return 0

@@ -1,0 +1,124 @@
+"""The argument parser of ``abff-vtk``: subcommands, option groups and argparse type helpers."""
+
+from __future__ import annotations
+
+import argparse
+
+from .. import __version__
+from .commands import _cmd_demo, _cmd_eval, _cmd_extract, _cmd_fit, _cmd_shape
+from .status import EXIT_BRANCHES
+
+__all__ = ["build_parser"]
+
+
+def _add_fit_options(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("fitting")
+    group.add_argument("--method", choices=("abff", "af", "dff"), default="abff")
+    group.add_argument("--order", type=int, choices=(3, 4), default=3, help="B-spline order K")
+    group.add_argument(
+        "--size", default="17", help="coefficient grid: N, MxN (rows y x columns x) or 'auto'"
+    )
+    group.add_argument(
+        "--tolerance", type=float, default=None,
+        help="with --size auto: target RMS distance in input units",
+    )  # fmt: skip
+    group.add_argument("--max-size", type=int, default=65, help="with --size auto: largest m or n")
+    group.add_argument(
+        "--strategy",
+        default=None,
+        help="ABFF strategy: geometric (default), sweeps, fast, local or paper",
+    )
+    group.add_argument("--omega1", type=float, default=1e-4, help="AF normal-term weight")
+    group.add_argument("--omega2", type=float, default=1e-6, help="AF thin-plate weight")
+    group.add_argument("--seed", type=int, default=0, help="seed of random choices")
+    group.add_argument(
+        "--strict", action="store_true",
+        help=f"exit with status {EXIT_BRANCHES} when a curve has additional branches",
+    )  # fmt: skip
+
+
+def _pixel_limit(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive whole number of pixels, got {text!r}")
+    return value
+
+
+def _add_pixel_limit(parser: argparse.ArgumentParser) -> None:
+    from ..io import MAX_PIXELS
+
+    parser.add_argument(
+        "--max-pixels", type=_pixel_limit, default=MAX_PIXELS, metavar="N",
+        help=f"refuse larger pictures, from their header (default {MAX_PIXELS})",
+    )  # fmt: skip
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``abff-vtk`` (exposed for documentation and tests)."""
+    from ..extraction import add_extraction_arguments
+
+    parser = argparse.ArgumentParser(
+        prog="abff-vtk",
+        description="Fit additional-branch-free implicit B-spline curves to closed contours.",
+    )
+    parser.add_argument("--version", action="version", version=f"abff-vtk {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser(
+        "fit", help="fit a curve to points (CSV/TXT/NPY) or to an image/volume slice"
+    )
+    p.add_argument("input", help="points file (x,y CSV, 2-column text, .npy) or image / volume")
+    p.add_argument("-o", "--output", required=True, help="curve JSON to write")
+    _add_fit_options(p)
+    p.add_argument("--one-curve", action="store_true",
+                   help="fit all contours of the input with one curve (holes included)")  # fmt: skip
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--png", default=None, help="also draw the fit to this PNG")
+    p.add_argument("--vtk", default=None, help="also write the sampled field as .vti")
+    p.add_argument("--vtp", default=None, help="also write the curve as .vtp polylines")
+    add_extraction_arguments(p)
+    _add_pixel_limit(p)
+    p.set_defaults(run=_cmd_fit)
+
+    p = sub.add_parser(
+        "eval", help="measure a curve against points: G, RMS, max distance, branches"
+    )
+    p.add_argument("curve", help="curve JSON")
+    p.add_argument("input", help="points file or image / volume")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--strict", action="store_true",
+                   help=f"exit with status {EXIT_BRANCHES} on additional or missing branches")  # fmt: skip
+    add_extraction_arguments(p)
+    _add_pixel_limit(p)
+    p.set_defaults(run=_cmd_eval)
+
+    p = sub.add_parser("extract", help="extract contour points from an image or a volume slice")
+    p.add_argument("input", help="image or volume")
+    p.add_argument("-o", "--output", required=True, help="points CSV (x,y) to write")
+    add_extraction_arguments(p)
+    _add_pixel_limit(p)
+    p.set_defaults(run=_cmd_extract)
+
+    p = sub.add_parser("demo", help="fit a built-in shape; write its curve JSON and a picture")
+    p.add_argument("-o", "--output", default="abff-demo", help="folder for the outputs")
+    p.add_argument("--shape", default="xinzang", help="built-in shape name")
+    p.add_argument("--order", type=int, choices=(3, 4), default=3)
+    p.set_defaults(run=_cmd_demo)
+
+    p = sub.add_parser("shape", help="list the built-in shapes, or write one as points CSV")
+    p.add_argument("name", nargs="?", default=None)
+    p.add_argument("-o", "--output", default=None, help="points CSV (default NAME.csv)")
+    p.set_defaults(run=_cmd_shape)
+
+    try:
+        from ..batch import add_batch_arguments, main_batch
+    except ImportError:  # batch extras not installed
+        pass
+    else:
+        p = sub.add_parser("batch", help="fit many images, folders or volume slices")
+        add_batch_arguments(p)
+        p.set_defaults(run=main_batch)
+    return parser

@@ -1,0 +1,50 @@
+"""What the commands print about their work: the one-line extraction report and the per-curve fit summary."""
+
+from __future__ import annotations
+
+
+def _report_extraction(path: str, result, *, quiet: bool = False) -> None:
+    """One line: what was kept, dropped below the minimum area, and skipped (not with --json)."""
+    if quiet:
+        return
+    unit = "px^2" if result.coordinates == "pixel" else "units^2"
+    holes = sum(c.is_hole for c in result)
+    line = (
+        f"{path}: {len(result) - holes} outline(s) and {holes} hole(s) kept; "
+        f"{result.dropped} below the minimum area {result.min_area:.6g} {unit} dropped "
+        "(--min-area sets it)"
+    )
+    if result.skipped:
+        line += f"; {len(result.skipped)} unusable skipped, the first: {result.skipped[0].reason}"
+    print(line)
+
+
+def _summary(label: str, npts: int, report) -> dict:
+    b = report.branches
+    e = report.error
+    return {
+        "contour": label,
+        "points": npts,
+        "G": e.G if e else None,
+        "rms": e.rms if e else None,
+        "max": e.max if e else None,
+        "branches": b.count if b else None,
+        "expected": b.expected if b else None,
+        "additional": b.additional if b else None,
+        "certified": b.certified if b else None,
+        "size": list(report.size),
+        "notes": list(report.notes),
+    }
+
+
+def _print_summary(s: dict) -> None:
+    cert = "certified" if s["certified"] else "sampled"
+    g = "n/a" if s["G"] is None else f"{s['G']:.6g}"
+    rms = "n/a" if s["rms"] is None else f"{s['rms']:.6g}"
+    print(
+        f"{s['contour']}: {s['points']} points, G={g}, RMS={rms}, branches={s['branches']} "
+        f"(expected {s['expected']}, additional {s['additional']}, {cert}), "
+        f"grid {s['size'][0]}x{s['size'][1]}"
+    )
+    for note in s["notes"]:
+        print(f"  note: {note}")

@@ -1,0 +1,62 @@
+"""Interoperation of fitted curves with VTK, PyVista and OpenCV: data sets, pipeline algorithms, files, plots, pictures.
+
+``vtk_data``
+    The sampled field image, the exact Lagrange mesh and the implicit function
+    of a curve; the curve stored in (and read from) a data set's field data.
+``vtk_contours``
+    The certified zero set as labelled polylines (:func:`contour`), and the
+    sampled cross-checks (:func:`sampled_contour`, :func:`count_branches_vtk`).
+``vtk_files``
+    ``.vti`` and ``.vtp`` files for ParaView, written atomically.
+``vtk_algorithms``
+    ``VTKPythonAlgorithmBase`` algorithms: :class:`FitFilter`, :class:`CurveSource`.
+``plots``
+    Off-screen PyVista pictures of a fit (:func:`plot_fit`).
+``picture``
+    A quick OpenCV PNG of a fit (:func:`draw_fit`), no rendering needed.
+
+VTK and PyVista take about a second to import, so the names below load their
+module on first use: ``import abff_vtk.interop`` imports neither.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+#: Public name -> the module of this package that defines it (imported on first use).
+_LAZY = {
+    "DEFAULT_RESOLUTION": "vtk_data",
+    "MAX_RESOLUTION": "vtk_data",
+    "as_curve": "vtk_data",
+    "to_image_data": "vtk_data",
+    "to_lagrange_grid": "vtk_data",
+    "to_implicit_function": "vtk_data",
+    "curve_from_field_data": "vtk_data",
+    "contour": "vtk_contours",
+    "sampled_contour": "vtk_contours",
+    "count_branches_vtk": "vtk_contours",
+    "write_vti": "vtk_files",
+    "write_vtp": "vtk_files",
+    "FitFilter": "vtk_algorithms",
+    "CurveSource": "vtk_algorithms",
+    "contours_from_polydata": "vtk_algorithms",
+    "plot_fit": "plots",
+    "MAIN_COLOR": "plots",
+    "ADDITIONAL_COLOR": "plots",
+    "POINT_COLOR": "plots",
+    "FIELD_CMAP": "plots",
+    "draw_fit": "picture",
+    "write_picture": "picture",
+    "check_picture_name": "picture",
+}
+__all__ = list(_LAZY)
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -1,0 +1,381 @@
+"""A fitted curve as VTK / PyVista data: the sampled field image, the Lagrange mesh, the implicit function.
+
+Coordinate convention: the curve lives in the ``z = 0`` plane of VTK's world
+coordinates, with VTK's ``x``/``y`` equal to the curve's ``x``/``y`` (no flip,
+no pixel units).  Image data are stored x fastest, so the array
+``curve.evaluate_grid(xs, ys)`` (``[row = y, column = x]``) ravelled in C order
+is exactly VTK's point order.
+
+What lives here
+---------------
+:func:`as_curve`
+    A curve from a curve, its dictionary or its JSON file (every function of
+    :mod:`abff_vtk.interop` accepts the three).
+:func:`to_image_data`
+    ``f`` (and optionally ``grad f``) sampled exactly on a regular grid.
+:func:`to_lagrange_grid`, :func:`to_implicit_function`
+    The spline as an exact higher-order VTK mesh, and that mesh as a
+    ``vtkImplicitFunction`` accepted by every VTK filter that takes one.
+:func:`curve_from_field_data`
+    The curve stored in a dataset's ``"abff_curve"`` field data.
+
+The branches as polylines are in :mod:`abff_vtk.interop.vtk_contours`, the
+``.vti`` / ``.vtp`` writers in :mod:`abff_vtk.interop.vtk_files`.
+
+Why a Lagrange mesh is the implicit function
+--------------------------------------------
+Python cannot subclass ``vtkImplicitFunction`` (C++ never calls the Python
+override) and ``vtkImplicitVolume`` interpolates an image linearly: even a
+2048 x 2048 exact sample deviates from ``f`` by about ``2e-6`` on a typical
+cubic curve.  On every knot interval a tensor-product B-spline of order ``K`` is
+a polynomial of degree ``K - 1`` in ``x`` and in ``y``; a
+``vtkLagrangeQuadrilateral`` of the same degree, whose equispaced nodes carry
+the exact values of ``f``, therefore reproduces it *exactly*, and so does its
+derivative.  :func:`to_implicit_function` wraps such a mesh (one cell per knot
+interval, a few hundred cells) in ``vtkImplicitDataSet``; its deviation from
+:meth:`ImplicitBSpline.evaluate` is rounding only (about ``1e-14`` relative).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+
+import numpy as np
+import pyvista as pv
+from vtkmodules.vtkCommonCore import vtkStringArray
+from vtkmodules.vtkCommonDataModel import vtkImplicitDataSet, vtkLagrangeQuadrilateral
+from vtkmodules.vtkCommonTransforms import vtkTransform
+
+from ..basis import collocation_matrix
+from ..errors import AbffError, CurveFormatError, InputError
+from ..spline import ImplicitBSpline
+
+__all__ = [
+    "DEFAULT_RESOLUTION",
+    "MAX_RESOLUTION",
+    "as_curve",
+    "to_image_data",
+    "to_lagrange_grid",
+    "to_implicit_function",
+    "curve_from_field_data",
+]
+
+#: Samples per axis used when no resolution is given.
+DEFAULT_RESOLUTION = 512
+#: Largest accepted number of samples per axis.
+MAX_RESOLUTION = 8192
+#: Name of the field-data string array that carries the curve's JSON.
+CURVE_FIELD = "abff_curve"
+
+
+# ----------------------------------------------------------------- validation
+def as_curve(curve) -> ImplicitBSpline:
+    """Accept a curve, a curve dictionary or the path of a curve JSON file.
+
+    Parameters
+    ----------
+    curve : ImplicitBSpline, mapping or path-like
+        The curve itself, its :meth:`~ImplicitBSpline.to_dict` form, or a file
+        written by :meth:`~ImplicitBSpline.save`.
+
+    Returns
+    -------
+    ImplicitBSpline
+
+    Raises
+    ------
+    CurveFormatError
+        The dictionary or the file is not a valid curve.
+    InputError
+        Anything else.
+
+    Examples
+    --------
+    >>> from abff_vtk import ImplicitBSpline
+    >>> from abff_vtk.interop import as_curve
+    >>> c = ImplicitBSpline.from_function(lambda x, y: x - 0.5, order=3, size=(5, 5))
+    >>> as_curve(c.to_dict()).shape
+    (5, 5)
+    """
+    if isinstance(curve, ImplicitBSpline):
+        return curve
+    if isinstance(curve, Mapping):
+        return ImplicitBSpline.from_dict(curve)
+    if isinstance(curve, (str, os.PathLike)):
+        return ImplicitBSpline.load(curve)
+    raise InputError(
+        f"expected an ImplicitBSpline (or its dict, or a curve JSON path), "
+        f"got {type(curve).__name__}"
+    )
+
+
+def _resolution(resolution) -> tuple[int, int]:
+    """``(nx, ny)`` from an int or a pair, each in ``[2, MAX_RESOLUTION]``."""
+    values = (resolution, resolution) if np.ndim(resolution) == 0 else tuple(resolution)
+    if len(values) != 2:
+        raise InputError(f"resolution must be an int or a pair (nx, ny), got {resolution!r}")
+    out = []
+    for v in values:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+            raise InputError(f"resolution must hold integers, got {resolution!r}")
+        if not 2 <= int(v) <= MAX_RESOLUTION:
+            raise InputError(
+                f"resolution must be between 2 and {MAX_RESOLUTION} samples per axis, "
+                f"got {resolution!r}"
+            )
+        out.append(int(v))
+    return out[0], out[1]
+
+
+def _as_point_array(points) -> np.ndarray:
+    """``(N, 2)`` float64 from an array or a list of arrays (contours)."""
+    if isinstance(points, (list, tuple)) and points and np.ndim(points[0]) == 2:
+        parts = [_as_point_array(p) for p in points]
+        return np.concatenate(parts, axis=0)
+    try:
+        pts = np.asarray(points, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"points must be numeric (N, 2) arrays: {exc}") from exc
+    if pts.ndim == 2 and pts.shape[1] == 3:
+        pts = pts[:, :2]
+    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) == 0:
+        raise InputError(f"points must have shape (N, 2) with N >= 1, got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise InputError("points must be finite")
+    return pts
+
+
+def _check_int(value, name: str, minimum: int) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise InputError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise InputError(f"{name} must be at least {minimum}, got {value!r}")
+    return int(value)
+
+
+def _run(algorithm) -> None:
+    """``Update()`` a VTK algorithm, turning VTK errors into :class:`AbffError`."""
+    with pv.VtkErrorCatcher(raise_errors=True, send_to_logging=False):
+        try:
+            algorithm.Update()
+        except pv.VTKExecutionError as exc:  # pragma: no cover - VTK internal failure
+            raise AbffError(f"{algorithm.GetClassName()} failed: {exc}") from exc
+
+
+def _attach_curve(dataset, curve: ImplicitBSpline) -> None:
+    """Store the curve's JSON in the field data, so a file remembers its curve."""
+    text = vtkStringArray()
+    text.SetName(CURVE_FIELD)
+    text.InsertNextValue(json.dumps(curve.to_dict()))
+    dataset.GetFieldData().AddArray(text)
+
+
+# ------------------------------------------------------------- sampled field
+def _sample_axes(curve: ImplicitBSpline, nx: int, ny: int):
+    xmin, xmax, ymin, ymax = curve.domain
+    sx = (xmax - xmin) / (nx - 1)
+    sy = (ymax - ymin) / (ny - 1)
+    # exactly VTK's point coordinates: origin + index * spacing
+    return xmin + sx * np.arange(nx), ymin + sy * np.arange(ny), (sx, sy)
+
+
+def to_image_data(curve, resolution=DEFAULT_RESOLUTION, *, gradient: bool = False) -> pv.ImageData:
+    """Sample ``f`` exactly on a regular grid spanning the curve's domain.
+
+    Parameters
+    ----------
+    curve : ImplicitBSpline
+        The curve (or anything :func:`as_curve` accepts).
+    resolution : int or (int, int)
+        Samples per axis ``(nx, ny)``; an int uses the same count on both axes.
+        Between 2 and :data:`MAX_RESOLUTION`.
+    gradient : bool
+        Also store ``grad f`` as the 3-component point vectors ``"grad"``
+        (``z`` component 0).
+
+    Returns
+    -------
+    pyvista.ImageData
+        Dimensions ``(nx, ny, 1)``, origin ``(xmin, ymin, 0)``, point data
+        ``"f"`` (active scalars) and optionally ``"grad"``; the field data
+        ``"abff_curve"`` holds the curve's JSON.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from abff_vtk import ImplicitBSpline
+    >>> from abff_vtk.interop import to_image_data
+    >>> curve = ImplicitBSpline.from_function(lambda x, y: x + y, order=3, size=(5, 5))
+    >>> image = to_image_data(curve, resolution=(3, 2))
+    >>> image.dimensions
+    (3, 2, 1)
+    >>> bool(np.allclose(image["f"], [0.0, 0.5, 1.0, 1.0, 1.5, 2.0]))    # x fastest
+    True
+    """
+    curve = as_curve(curve)
+    nx, ny = _resolution(resolution)
+    xs, ys, (sx, sy) = _sample_axes(curve, nx, ny)
+    image = pv.ImageData(dimensions=(nx, ny, 1), spacing=(sx, sy, 1.0), origin=(xs[0], ys[0], 0.0))
+    coef = curve.coefficients
+    ax = collocation_matrix(xs, curve.knots_x, curve.order)
+    ay = collocation_matrix(ys, curve.knots_y, curve.order)
+    image.point_data["f"] = np.asarray(ay @ (ax @ coef.T).T).ravel()
+    if gradient:
+        dx = collocation_matrix(xs, curve.knots_x, curve.order, 1)
+        dy = collocation_matrix(ys, curve.knots_y, curve.order, 1)
+        gx = np.asarray(ay @ (dx @ coef.T).T).ravel()
+        gy = np.asarray(dy @ (ax @ coef.T).T).ravel()
+        image.point_data["grad"] = np.column_stack([gx, gy, np.zeros_like(gx)])
+    image.set_active_scalars("f")
+    _attach_curve(image, curve)
+    return image
+
+
+# ------------------------------------------------------ implicit function
+def _lagrange_local_ids(degree: int, row: int) -> np.ndarray:
+    """Grid offsets of a Lagrange cell's nodes, in VTK's node order."""
+    ids = np.empty((degree + 1) ** 2, dtype=np.int64)
+    for j in range(degree + 1):
+        for i in range(degree + 1):
+            ids[vtkLagrangeQuadrilateral.PointIndexFromIJK(i, j, [degree, degree])] = j * row + i
+    return ids
+
+
+def to_lagrange_grid(curve) -> pv.UnstructuredGrid:
+    """The spline as an exact mesh of Lagrange quadrilaterals, one per knot interval.
+
+    Each cell has degree ``order - 1`` and its equispaced nodes carry the exact
+    values of ``f`` (point scalars ``"f"``), so VTK's cell interpolation
+    reproduces the spline and its gradient to rounding everywhere in the domain.
+
+    Parameters
+    ----------
+    curve : ImplicitBSpline
+
+    Returns
+    -------
+    pyvista.UnstructuredGrid
+        ``VTK_LAGRANGE_QUADRILATERAL`` cells in the ``z = 0`` plane.
+
+    Examples
+    --------
+    >>> from abff_vtk import ImplicitBSpline
+    >>> from abff_vtk.interop import to_lagrange_grid
+    >>> curve = ImplicitBSpline.from_function(lambda x, y: x * y, order=4, size=(6, 7))
+    >>> grid = to_lagrange_grid(curve)
+    >>> grid.n_cells, grid.n_points     # 4 x 3 knot intervals, cubic cells
+    (12, 130)
+    """
+    curve = as_curve(curve)
+    degree = curve.order - 1
+    m, n = curve.shape
+    cells_x, cells_y = n - curve.order + 1, m - curve.order + 1
+    xmin, xmax, ymin, ymax = curve.domain
+    xs = np.linspace(xmin, xmax, cells_x * degree + 1)
+    ys = np.linspace(ymin, ymax, cells_y * degree + 1)
+    values = curve.evaluate_grid(xs, ys)
+    X, Y = np.meshgrid(xs, ys)
+    points = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+    local = _lagrange_local_ids(degree, xs.size)
+    corner = (
+        np.arange(cells_y)[:, None] * degree * xs.size + np.arange(cells_x)[None, :] * degree
+    ).ravel()
+    connectivity = corner[:, None] + local[None, :]
+    sizes = np.full((corner.size, 1), local.size, dtype=np.int64)
+    cells = np.hstack([sizes, connectivity]).ravel()
+    types = np.full(corner.size, pv.CellType.LAGRANGE_QUADRILATERAL, dtype=np.uint8)
+    grid = pv.UnstructuredGrid(cells, types, points)
+    grid.point_data["f"] = values.ravel()
+    grid.set_active_scalars("f")
+    _attach_curve(grid, curve)
+    return grid
+
+
+def _default_out_value(values: np.ndarray) -> float:
+    """Value outside the domain: the boundary's dominant sign, at least max |f|."""
+    boundary = np.concatenate([values[0], values[-1], values[:, 0], values[:, -1]])
+    sign = 1.0 if np.sum(np.sign(boundary)) >= 0 else -1.0
+    scale = float(np.max(np.abs(values)))
+    return sign * (scale if scale > 0 else 1.0)
+
+
+def to_implicit_function(curve, *, out_value: float | None = None) -> vtkImplicitDataSet:
+    """The curve's field ``f(x, y)`` as a ``vtkImplicitFunction``.
+
+    Construction: ``vtkImplicitDataSet`` over :func:`to_lagrange_grid` (exact
+    to rounding inside the domain, value and gradient), with a ``vtkTransform``
+    that projects every point onto ``z = 0``; in 3-D the function is therefore
+    the cylinder ``F(x, y, z) = f(x, y)`` with ``dF/dz = 0``.
+
+    Parameters
+    ----------
+    curve : ImplicitBSpline
+    out_value : float, optional
+        Value returned outside the domain (with gradient ``(0, 0, 0)``).
+        Default: the sign ``f`` mostly has on the domain boundary, times
+        ``max |f|`` over the nodes, so that leaving the domain creates no
+        spurious zero crossing when the curve lies inside it.
+
+    Returns
+    -------
+    vtkmodules.vtkCommonDataModel.vtkImplicitDataSet
+        Usable with ``vtkCutter``, ``vtkClipPolyData``, ``vtkClipDataSet``,
+        ``vtkExtractGeometry``, ``vtkSampleFunction``, ``vtkImplicitBoolean`` …
+
+    Notes
+    -----
+    Each evaluation locates the containing cell (about 8 microseconds).  To
+    sample a regular grid, :func:`to_image_data` is much faster and gives the
+    same values.  Like ``vtkImplicitVolume``, the object keeps per-call scratch
+    buffers, so do not evaluate one instance from several threads at once.
+
+    Examples
+    --------
+    >>> from abff_vtk import ImplicitBSpline
+    >>> from abff_vtk.interop import to_implicit_function
+    >>> curve = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
+    ...                                       size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
+    >>> function = to_implicit_function(curve)
+    >>> round(function.FunctionValue(0.5, 0.0, 7.0), 12)   # any z: a cylinder
+    0.0
+    >>> [round(g, 12) for g in function.FunctionGradient(0.5, 0.0, 0.0)]
+    [1.0, 0.0, 0.0]
+    """
+    curve = as_curve(curve)
+    grid = to_lagrange_grid(curve)
+    if out_value is None:
+        values = np.asarray(grid.point_data["f"])
+        rows = curve.shape[0] - curve.order + 1
+        values = values.reshape(rows * (curve.order - 1) + 1, -1)
+        out_value = _default_out_value(values)
+    elif not np.isfinite(out_value):
+        raise InputError(f"out_value must be a finite number, got {out_value!r}")
+    function = vtkImplicitDataSet()
+    function.SetDataSet(grid)
+    function.SetOutValue(float(out_value))
+    function.SetOutGradient(0.0, 0.0, 0.0)
+    projection = vtkTransform()
+    projection.Scale(1.0, 1.0, 0.0)
+    function.SetTransform(projection)
+    return function
+
+
+# ------------------------------------------------------------ field data
+def curve_from_field_data(dataset) -> ImplicitBSpline:
+    """Recover the curve stored in a dataset's ``"abff_curve"`` field data.
+
+    Raises
+    ------
+    CurveFormatError
+        The dataset carries no (valid) curve.
+    """
+    array = dataset.GetFieldData().GetAbstractArray(CURVE_FIELD)
+    if array is None or array.GetNumberOfValues() < 1:
+        raise CurveFormatError(f'the dataset has no "{CURVE_FIELD}" field data')
+    try:
+        data = json.loads(array.GetValue(0))
+    except json.JSONDecodeError as exc:
+        raise CurveFormatError(f'"{CURVE_FIELD}" is not valid JSON: {exc}') from exc
+    return ImplicitBSpline.from_dict(data)
