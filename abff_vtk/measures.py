@@ -15,8 +15,8 @@ import numpy as np
 
 from .distance import nearest_on_segments
 from .errors import InputError
-from .points import check_integer
 from .spline import ImplicitBSpline, _as_points
+from .validation import check_integer
 from .zeroset import ZeroSet, zero_set
 
 __all__ = ["GeometricError", "BranchReport", "geometric_error", "branch_report", "footpoints"]

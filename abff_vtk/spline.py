@@ -20,7 +20,17 @@ import numpy as np
 
 from .basis import SUPPORTED_ORDERS, collocation_array, collocation_matrix, knot_spans, local_basis
 from .errors import AbffError, CurveFormatError, InputError
-from .points import _real_array, as_point_array, check_integer, check_real
+from .validation import (
+    _array_input,
+    _json_safe,
+    _NonFiniteToken,
+    _numbers,
+    _real_array,
+    _refuse_constant,
+    as_point_array,
+    check_integer,
+    check_real,
+)
 
 __all__ = [
     "ImplicitBSpline",
@@ -45,7 +55,6 @@ MAX_COEFFICIENTS = 1 << 20
 #: grid limits takes about 25 MB of JSON.
 MAX_CURVE_FILE_BYTES = 64 << 20
 _FIELDS = ("format", "version", "order", "knots_x", "knots_y", "coefficients", "domain")
-_MAX_METADATA_DEPTH = 32
 _EPS = float(np.finfo(float).eps)
 
 
@@ -61,7 +70,7 @@ def _readonly_view(array: np.ndarray) -> np.ndarray:
     return view
 
 
-# ----------------------------------------------------------- value checks
+# ---------------------------------------------------- order and grid checks
 def check_order(order, *, error: type[AbffError] = InputError, name: str = "order") -> int:
     """``order`` as an ``int``: the integer 3 or 4 (Python or NumPy; not a bool or a float).
 
@@ -101,109 +110,6 @@ def check_grid(
             f"a {m} x {n} {what} is too large: at most {MAX_COEFFICIENTS:,} coefficients "
             f"in all (e.g. {int(math.isqrt(MAX_COEFFICIENTS))} x {int(math.isqrt(MAX_COEFFICIENTS))})"
         )
-
-
-def _is_real_type(kind: type) -> bool:
-    return issubclass(kind, numbers.Real) and not issubclass(kind, (bool, np.bool_))
-
-
-def _numbers(value: Any, name: str, ndim: int, *, longest: int, error: type[AbffError]):
-    """Nested lists (or an array) of real numbers as a float64 array, strictly.
-
-    Refuses text (even "1.5"), bools, None, numbers too large for a double and
-    NaN or infinity, and checks the lengths (at most ``longest`` per axis, and
-    :data:`MAX_COEFFICIENTS` in all) before anything is allocated.
-    """
-    shape_hint = "a list of numbers" if ndim == 1 else "a list of rows of numbers"
-    if np.ma.isMaskedArray(value) and np.ma.getmaskarray(value).any():
-        raise error(f'"{name}" has masked entries: every number must be given')
-    if isinstance(value, np.ndarray):
-        if value.dtype.kind not in "iuf":
-            raise error(f'"{name}" must hold numbers, got an array of {value.dtype}')
-        if value.ndim != ndim:
-            raise error(f'"{name}" must be {shape_hint}, got shape {value.shape}')
-        if max(value.shape, default=0) > longest or value.size > MAX_COEFFICIENTS:
-            raise error(
-                f'"{name}" is too large: shape {value.shape}, over the limit of {longest} per '
-                f"side and {MAX_COEFFICIENTS:,} in all"
-            )
-        with np.errstate(over="ignore"):
-            array = value.astype(float)
-    else:
-        if not isinstance(value, (list, tuple)):
-            raise error(f'"{name}" must be {shape_hint}, got {type(value).__name__}')
-        rows = [value] if ndim == 1 else value
-        if len(rows) > longest:
-            raise error(f'"{name}" is too large: {len(rows)} rows, over the limit of {longest}')
-        total = 0
-        for row in rows:
-            if ndim == 2 and not isinstance(row, (list, tuple, np.ndarray)):
-                raise error(f'"{name}" must be {shape_hint}, got a row of {type(row).__name__}')
-            if len(row) > longest:
-                what = "a row of " if ndim == 2 else ""
-                raise error(
-                    f'"{name}" is too large: {what}{len(row)} numbers, over the limit of {longest}'
-                )
-            total += len(row)
-            for kind in set(map(type, row)):
-                if not _is_real_type(kind):
-                    example = next(v for v in row if type(v) is kind)
-                    raise error(
-                        f'"{name}" must hold only numbers, got {example!r} ({kind.__name__})'
-                    )
-        if total > MAX_COEFFICIENTS:
-            raise error(
-                f'"{name}" is too large: {total} numbers, over the limit of {MAX_COEFFICIENTS:,}'
-            )
-        if ndim == 2 and len({len(row) for row in rows}) > 1:
-            raise error(f'"{name}" must be a rectangular grid: its rows differ in length')
-        try:
-            array = np.array(value, dtype=float)
-        except OverflowError:
-            raise error(f'"{name}" holds a number too large for a double') from None
-        except (TypeError, ValueError) as exc:
-            raise error(f'"{name}" must hold only numbers: {exc}') from None
-        if array.ndim != ndim:
-            raise error(f'"{name}" must be {shape_hint}, got shape {array.shape}')
-    if not np.all(np.isfinite(array)):
-        raise error(f'"{name}" must hold only finite numbers (no NaN or infinity)')
-    return array
-
-
-def _json_safe(value: Any, where: str, error: type[AbffError], depth: int = 0) -> Any:
-    """A plain-JSON copy of ``value``: str-keyed objects, lists, str, finite numbers, bools, None.
-
-    NumPy scalars become Python numbers and tuples lists; anything else, NaN or
-    infinity, and nesting deeper than 32 levels are refused.
-    """
-    if depth > _MAX_METADATA_DEPTH:
-        raise error(f"{where} is nested more than {_MAX_METADATA_DEPTH} levels deep")
-    if value is None or isinstance(value, (bool, str)):
-        return value
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, (numbers.Integral, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        if not math.isfinite(value):
-            raise error(
-                f"{where} is {float(value)!r}: metadata must hold finite numbers (JSON has no "
-                "NaN or infinity); use null (None) for a missing value"
-            )
-        return float(value)
-    if isinstance(value, Mapping):
-        out = {}
-        for key, item in value.items():
-            if not isinstance(key, str):
-                raise error(f"{where} has the key {key!r}: metadata keys must be strings")
-            out[key] = _json_safe(item, f"{where}[{key!r}]", error, depth + 1)
-        return out
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(item, f"{where}[{i}]", error, depth + 1) for i, item in enumerate(value)]
-    raise error(
-        f"{where} is a {type(value).__name__}: metadata may hold only objects with string "
-        "keys, lists, strings, finite numbers, booleans and None"
-    )
 
 
 def _uniform_spacing(knots: np.ndarray, name: str) -> float:
@@ -294,7 +200,14 @@ class ImplicitBSpline:
         if isinstance(coef, np.ndarray) and coef.ndim != 2:
             raise CurveFormatError(f"coefficients must be a 2-D grid, got shape {coef.shape}")
         coef = _readonly(
-            _numbers(coef, "coefficients", 2, longest=MAX_GRID_SIDE, error=CurveFormatError)
+            _numbers(
+                coef,
+                "coefficients",
+                2,
+                longest=MAX_GRID_SIDE,
+                most=MAX_COEFFICIENTS,
+                error=CurveFormatError,
+            )
         )
         limit = MAX_GRID_SIDE + order
         kx = _readonly(
@@ -303,6 +216,7 @@ class ImplicitBSpline:
                 "knots_x",
                 1,
                 longest=limit,
+                most=MAX_COEFFICIENTS,
                 error=CurveFormatError,
             )
         )
@@ -312,6 +226,7 @@ class ImplicitBSpline:
                 "knots_y",
                 1,
                 longest=limit,
+                most=MAX_COEFFICIENTS,
                 error=CurveFormatError,
             )
         )
@@ -600,12 +515,13 @@ class ImplicitBSpline:
             raise CurveFormatError(f'"order" must be the integer 3 or 4, got {order!r}')
         order = check_order(order, error=CurveFormatError, name='"order"')
         limit = MAX_GRID_SIDE + order
-        kx = _numbers(data["knots_x"], "knots_x", 1, longest=limit, error=CurveFormatError)
-        ky = _numbers(data["knots_y"], "knots_y", 1, longest=limit, error=CurveFormatError)
+        most, error = MAX_COEFFICIENTS, CurveFormatError
+        kx = _numbers(data["knots_x"], "knots_x", 1, longest=limit, most=most, error=error)
+        ky = _numbers(data["knots_y"], "knots_y", 1, longest=limit, most=most, error=error)
         coef = _numbers(
-            data["coefficients"], "coefficients", 2, longest=MAX_GRID_SIDE, error=CurveFormatError
+            data["coefficients"], "coefficients", 2, longest=MAX_GRID_SIDE, most=most, error=error
         )
-        domain = _numbers(data["domain"], "domain", 1, longest=4, error=CurveFormatError)
+        domain = _numbers(data["domain"], "domain", 1, longest=4, most=most, error=error)
         metadata = data.get("metadata", {})
         if not isinstance(metadata, Mapping):
             raise CurveFormatError('"metadata" must be a JSON object when present')
@@ -681,26 +597,6 @@ class ImplicitBSpline:
         return f"ImplicitBSpline(order={self.order}, shape=({m}, {n}), domain=({d}))"
 
 
-class _NonFiniteToken(Exception):
-    pass
-
-
-def _refuse_constant(token: str):
-    raise _NonFiniteToken(token)
-
-
-def _array_input(value, *, flat: bool = False):
-    """Constructor input as given (a list or tuple) or as an array (other array-likes)."""
-    if isinstance(value, (list, tuple)):
-        return value
-    if not np.ma.isMaskedArray(value):  # (whose mask _numbers checks)
-        try:
-            value = np.asarray(value)
-        except (TypeError, ValueError):
-            return value
-    return value.ravel() if flat else value
-
-
 def _abscissae(values, name: str, fill: float) -> tuple[np.ndarray, np.ndarray]:
     """1-D real abscissae (a scalar is one); non-finite ones replaced by ``fill`` and flagged."""
     array, _ = _real_array(values, name)
@@ -710,5 +606,5 @@ def _abscissae(values, name: str, fill: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _as_points(points) -> np.ndarray:
-    """``(N, 2)`` finite points (see :func:`abff_vtk.points.as_point_array`)."""
+    """``(N, 2)`` finite points (see :func:`abff_vtk.validation.as_point_array`)."""
     return as_point_array(points)

@@ -39,9 +39,9 @@ from abff_vtk.points import (
     MIN_EXTENT,
     MIN_RELATIVE_EXTENT,
     as_contours,
-    as_point_array,
 )
 from abff_vtk.spline import MAX_COEFFICIENTS, MAX_GRID_SIDE
+from abff_vtk.validation import as_point_array
 
 FEW = settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 SOME = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -308,31 +308,39 @@ def test_the_lock_is_released_when_the_batch_fails_to_start(tmp_path):
 @pytest.mark.slow
 @pytest.mark.integration
 def test_two_batches_into_one_outdir_lose_no_row(tmp_path):
-    """A real second batch, started while the first runs, is refused; the first finishes."""
+    """While another process holds OUTDIR's lock, a batch is refused; after, it runs.
+
+    The holder is a real second process taking the batch's own lock, so the test does
+    not depend on how long a batch takes (a real first batch can end before a second
+    one has started).
+    """
     np.save(tmp_path / "long.npy", ball_volume(30, 48))
     other = points_csv(tmp_path / "ring.csv")
     out = tmp_path / "out"
-    with open(tmp_path / "first.err", "w") as err:
-        first = subprocess.Popen(
-            [sys.executable, "-m", "abff_vtk.cli", "batch", str(tmp_path / "long.npy"), "-o",
-             str(out), "--scheduler", "serial", "--level", "0", "--quiet"],
-            stdout=subprocess.DEVNULL, stderr=err,
-        )  # fmt: skip
-        try:
-            deadline = time.monotonic() + 120
-            while not (out / LOCK_NAME).exists() and first.poll() is None:
-                assert time.monotonic() < deadline
-                time.sleep(0.05)
-            assert first.poll() is None, "the first batch ended before the second started"
-            second = cli_subprocess(other, "-o", out, "--scheduler", "serial", *CLI_FAST)
-            assert second.returncode == 1, second.stderr
-            assert f"is in use by another batch (pid {first.pid})" in second.stderr
-            assert "Traceback" not in second.stderr
-            assert first.wait(timeout=600) == 0, (tmp_path / "first.err").read_text()
-        finally:
-            if first.poll() is None:
-                first.kill()
-                first.wait()
+    out.mkdir()
+    holder = subprocess.Popen(
+        [sys.executable, "-c",
+         "import sys; from abff_vtk.batch.outputs import _OutdirLock\n"
+         f"lock = _OutdirLock({str(out)!r}, 'out'); lock.acquire()\n"
+         "print('locked', flush=True); sys.stdin.read()"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        second = cli_subprocess(other, "-o", out, "--scheduler", "serial", *CLI_FAST)
+        assert second.returncode == 1, second.stderr
+        assert f"is in use by another batch (pid {holder.pid})" in second.stderr
+        assert "Traceback" not in second.stderr
+        assert not list(out.glob("*.json")) and not (out / "results.csv").exists()
+    finally:
+        holder.stdin.close()
+        assert holder.wait(timeout=60) == 0
+    first = subprocess.run(
+        [sys.executable, "-m", "abff_vtk.cli", "batch", str(tmp_path / "long.npy"), "-o",
+         str(out), "--scheduler", "serial", "--level", "0", "--quiet"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert first.returncode == 0, first.stderr
     rows = assert_table_matches_files(out)
     assert [r["status"] for r in rows] == ["done"] * 30
     assert not (out / LOCK_NAME).exists()

@@ -8,13 +8,10 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..errors import InputError
-from ..points import _contours_with_notes, check_flag, check_integer, check_real
-from ..spline import (
-    MAX_GRID_SIDE,
-    _json_safe,
-    check_grid,
-)
+from ..points import _contours_with_notes
+from ..spline import MAX_GRID_SIDE, check_grid
 from ..spline import check_order as _check_order_value
+from ..validation import _json_safe, check_flag, check_integer, check_real
 from .af import MAX_AF_COEFFICIENTS
 from .fixed import fit_fixed_size
 from .result import FitReport, FitResult
