@@ -299,6 +299,88 @@ def test_bad_parameters_raise_in_python(setter, value):
         getattr(FitFilter(), setter)(value)
 
 
+def test_size_under_2k_minus_1_is_refused_naming_size_and_minimum():
+    fit_filter = FitFilter()
+    assert fit_filter.GetOrder() == 3
+    for bad in (3, 4, (5, 4), "3x3"):
+        with pytest.raises(InputError, match=r"size \d+x\d+.*at least 5 x 5"):
+            fit_filter.SetSize(bad)
+    assert fit_filter.GetSize() == (17, 17)  # nothing stored
+    fit_filter.SetSize(5)  # 2K - 1 for order 3
+    assert fit_filter.GetSize() == (5, 5)
+    fit_filter.SetSize("5x6")  # the text form fit() takes
+    assert fit_filter.GetSize() == (5, 6)
+    with pytest.raises(InputError, match="'auto'"):
+        fit_filter.SetSize("auto")
+    fit_filter.SetSize(7)
+    fit_filter.SetOrder(4)
+    with pytest.raises(InputError, match=r"size 5x5.*at least 7 x 7"):
+        fit_filter.SetSize(5, 5)
+
+
+def test_order_and_size_are_validated_together():
+    fit_filter = FitFilter()
+    fit_filter.SetSize(5)
+    mtime = fit_filter.GetMTime()
+    with pytest.raises(InputError, match=r"order 4 does not fit .* size 5x5.*at least 7 x 7"):
+        fit_filter.SetOrder(4)
+    assert (fit_filter.GetOrder(), fit_filter.GetSize()) == (3, (5, 5))  # nothing stored
+    assert fit_filter.GetMTime() == mtime  # a refused value does not modify the filter
+    fit_filter.SetSize(7, 9)
+    fit_filter.SetOrder(4)  # now it fits
+    assert (fit_filter.GetOrder(), fit_filter.GetSize()) == (4, (7, 9))
+    with pytest.raises(InputError, match=r"order must be 3 .* or 4"):
+        fit_filter.SetOrder(5)  # a bad order alone keeps its own message
+
+
+def test_af_grid_limit_applies_to_method_and_size():
+    from abff_vtk.fitting.af import MAX_AF_COEFFICIENTS
+
+    side = int(np.sqrt(MAX_AF_COEFFICIENTS)) + 1
+    fit_filter = FitFilter()
+    fit_filter.SetSize(side)  # fine for ABFF
+    with pytest.raises(InputError, match="method 'af' does not fit .*too large for method 'af'"):
+        fit_filter.SetMethod("af")
+    assert fit_filter.GetMethod() == "abff"
+    fit_filter.SetSize(17)
+    fit_filter.SetMethod("af")
+    with pytest.raises(InputError, match="too large for method 'af'"):
+        fit_filter.SetSize(side)
+    assert fit_filter.GetSize() == (17, 17)
+
+
+def test_unknown_method_names_the_methods_of_fitting():
+    from abff_vtk.fitting import METHODS
+
+    with pytest.raises(InputError, match="nope") as caught:
+        FitFilter().SetMethod("nope")
+    assert all(name in str(caught.value) for name in METHODS)
+    assert f"one of {', '.join(METHODS)}" in str(caught.value)
+
+
+def test_valid_fit_settings_are_stored_and_refit(circle_fit):
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(circle_polydata())
+    errors = Errors(fit_filter)
+    assert fit_filter.Update(), errors.messages
+    assert fit_filter.fit_count == 1
+    fit_filter.SetMethod("DFF")  # normalised like fit() does
+    fit_filter.SetSize(7, 9)
+    fit_filter.SetOrder(4)
+    fit_filter.SetStrategy("paper")
+    fit_filter.SetSeed(np.int64(3))
+    assert (fit_filter.GetMethod(), fit_filter.GetOrder(), fit_filter.GetSize()) == (
+        "dff", 4, (7, 9),
+    )  # fmt: skip
+    assert (fit_filter.GetStrategy(), fit_filter.GetSeed()) == ("paper", 3)
+    assert fit_filter.Update(), errors.messages
+    assert fit_filter.fit_count == 2
+    last = circle_fit.calls[-1]
+    assert (last["method"], last["order"], last["size"], last["strategy"], last["seed"]) == (
+        "dff", 4, (7, 9), "paper", 3,
+    )  # fmt: skip
+
+
 # ------------------------------------------------------------- real fitting
 def test_real_fit_in_pipeline():
     t = np.linspace(0, 2 * np.pi, 120, endpoint=False)

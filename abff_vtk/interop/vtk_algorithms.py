@@ -47,6 +47,7 @@ from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData, vtkPolyDa
 from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandDrivenPipeline
 
 from ..errors import AbffError, InputError
+from ..fitting.api import check_fit_options, parse_size
 from ..spline import ImplicitBSpline
 from .vtk_contours import contour
 from .vtk_data import (
@@ -61,7 +62,6 @@ from .vtk_data import (
 __all__ = ["FitFilter", "CurveSource", "contours_from_polydata"]
 
 _SDDP = vtkStreamingDemandDrivenPipeline
-_METHODS = ("abff", "af", "dff")
 
 
 def contours_from_polydata(polydata: vtkPolyData) -> list[np.ndarray]:
@@ -219,8 +219,12 @@ class FitFilter(_CurveOutputs):
     ``vtkPolyData`` (see the module docstring).
 
     Parameters are those of :func:`abff_vtk.fit` (``SetMethod``, ``SetOrder``,
-    ``SetSize``, ``SetStrategy``, ``SetSeed``) plus the sampling of the field
-    image (``SetResolution``) and, for images, the iso-level (``SetLevel``) and
+    ``SetSize``, ``SetStrategy``, ``SetSeed``), checked by the same validator
+    as :func:`abff_vtk.fit` (:func:`abff_vtk.fitting.api.check_fit_options`)
+    together with the filter's other fit options, so a combination that
+    :func:`abff_vtk.fit` would refuse (for instance a size under ``2K - 1``
+    for the order ``K``) is refused by the setter and never stored; plus the
+    sampling of the field image (``SetResolution``) and, for images, the iso-level (``SetLevel``) and
     which contours are fitted (``SetContours``: the largest object with its
     holes, or all objects with their holes; all of them with one curve).
 
@@ -278,50 +282,91 @@ class FitFilter(_CurveOutputs):
             setattr(self, name, value)
             self.Modified()
 
+    def _fit_options(self) -> dict[str, Any]:
+        """The fit options the filter holds, as passed to :func:`abff_vtk.fit`."""
+        return dict(
+            method=self._method,
+            order=self._order,
+            size=self._size,
+            strategy=self._strategy,
+            seed=self._seed,
+        )
+
+    def _check_change(self, name: str, value) -> dict[str, Any]:
+        """Validate the filter's fit options with ``name`` set to ``value``; return them normalised.
+
+        The one validator of :func:`abff_vtk.fit` checks the whole combination
+        (a size must fit the order and the method).  When ``value`` is valid on
+        its own but not with the filter's other options, the error says which
+        stored option it conflicts with.
+
+        Raises
+        ------
+        InputError
+        """
+        options = self._fit_options()
+        options[name] = value
+        try:
+            return check_fit_options(**options)
+        except InputError as exc:
+            if name in ("method", "order"):
+                check_fit_options(size=7, **{name: value})  # a bad value alone: its own message
+                if "size" in str(exc):
+                    m, n = self._size
+                    raise InputError(
+                        f"{name} {value!r} does not fit the filter's current size {m}x{n}: "
+                        f"{exc}; set a size that fits first"
+                    ) from None
+            raise
+
     def SetMethod(self, method: str) -> None:  # noqa: N802
-        """``"abff"`` (default), ``"af"`` or ``"dff"``."""
-        if method not in _METHODS:
-            raise InputError(f"method must be one of {', '.join(_METHODS)}, got {method!r}")
-        self._set("_method", method)
+        """One of :data:`abff_vtk.fitting.METHODS`: ``"abff"`` (default), ``"af"`` or ``"dff"``."""
+        self._set("_method", self._check_change("method", method)["method"])
 
     def GetMethod(self) -> str:  # noqa: N802
         return self._method
 
     def SetOrder(self, order: int) -> None:  # noqa: N802
-        """B-spline order, 3 (quadratic) or 4 (cubic)."""
-        if isinstance(order, bool) or order not in (3, 4):
-            raise InputError(f"order must be 3 or 4, got {order!r}")
-        self._set("_order", int(order))
+        """B-spline order ``K``, 3 (quadratic) or 4 (cubic); the size must be at least ``2K - 1``."""
+        self._set("_order", self._check_change("order", order)["order"])
 
     def GetOrder(self) -> int:  # noqa: N802
         return self._order
 
     def SetSize(self, rows, columns=None) -> None:  # noqa: N802
-        """Coefficient grid size, as passed to ``fit(size=...)``."""
-        size = (rows, rows) if columns is None and np.ndim(rows) == 0 else rows
-        if columns is not None:
-            size = (rows, columns)
-        size = tuple(size)
-        if len(size) != 2:
-            raise InputError(f"size must be a pair of integers, got {size!r}")
-        size = tuple(_check_int(v, "size", 3) for v in size)
-        self._set("_size", size)
+        """Coefficient grid size, as passed to ``fit(size=...)``: ``N``, ``(m, n)``, ``"MxN"``.
+
+        Each side must be at least ``2K - 1`` for the order ``K`` (5 for order
+        3, 7 for order 4), within the limits :func:`abff_vtk.fit` sets for the
+        method.  ``"auto"`` is not supported by the filter.
+        """
+        size = parse_size(rows if columns is None else (rows, columns))
+        if size == "auto":
+            raise InputError(
+                "FitFilter does not support size 'auto'; give the grid as N or (m, n) integers"
+            )
+        self._set("_size", self._check_change("size", size)["size"])
 
     def GetSize(self) -> tuple[int, int]:  # noqa: N802
         return self._size
 
     def SetStrategy(self, strategy) -> None:  # noqa: N802
-        """A strategy object (or name) passed to ``fit(strategy=...)``; ``None``: default."""
-        if strategy == "":
+        """A strategy object (or name) passed to ``fit(strategy=...)``; ``None``: default.
+
+        Validated like :func:`abff_vtk.fit` does; the value is kept as given
+        (a name stays a name).
+        """
+        if isinstance(strategy, str) and strategy == "":
             strategy = None
+        self._check_change("strategy", strategy)
         self._set("_strategy", strategy)
 
     def GetStrategy(self):  # noqa: N802
         return self._strategy
 
     def SetSeed(self, seed: int) -> None:  # noqa: N802
-        """Seed of the random selection methods."""
-        self._set("_seed", _check_int(seed, "seed", 0))
+        """Seed of the random selection methods, a non-negative integer."""
+        self._set("_seed", self._check_change("seed", seed)["seed"])
 
     def GetSeed(self) -> int:  # noqa: N802
         return self._seed

@@ -30,6 +30,7 @@ is reported through VTK's error mechanism and the previous value is kept.
 from paraview.util.vtkAlgorithm import smdomain, smhint, smproperty, smproxy
 
 from abff_vtk.errors import AbffError
+from abff_vtk.fitting import METHODS
 from abff_vtk.interop import CurveSource, FitFilter
 
 _OUTPUT_PORTS = """
@@ -37,13 +38,11 @@ _OUTPUT_PORTS = """
 <OutputPort name="Curve" index="1" id="port1" />
 """
 
-_METHODS = """
-<StringListDomain name="list">
-  <String value="abff" />
-  <String value="af" />
-  <String value="dff" />
-</StringListDomain>
-"""
+_METHODS = (
+    '<StringListDomain name="list">\n'
+    + "".join(f'  <String value="{method}" />\n' for method in METHODS)
+    + "</StringListDomain>\n"
+)
 
 _CONTOUR_MODES = """
 <StringListDomain name="list">
@@ -92,7 +91,7 @@ class ABFFCurveFit(FitFilter):
         _guarded(self, FitFilter.SetOrder, int(order))
 
     @smproperty.intvector(name="Size", default_values=[17, 17])
-    @smdomain.intrange(min=3, max=512)
+    @smdomain.intrange(min=5, max=512)  # 2K - 1 for order 3; the filter checks the order
     def SetSize(self, rows, columns):  # noqa: N802
         _guarded(self, FitFilter.SetSize, int(rows), int(columns))
 
