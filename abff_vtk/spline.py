@@ -210,26 +210,15 @@ class ImplicitBSpline:
             )
         )
         limit = MAX_GRID_SIDE + order
-        kx = _readonly(
-            _numbers(
-                _array_input(self.knots_x, flat=True),
-                "knots_x",
-                1,
-                longest=limit,
-                most=MAX_COEFFICIENTS,
-                error=CurveFormatError,
+        kx, ky = (
+            _readonly(
+                _numbers(
+                    _array_input(knots, flat=True), name, 1,
+                    longest=limit, most=MAX_COEFFICIENTS, error=CurveFormatError,
+                )
             )
-        )
-        ky = _readonly(
-            _numbers(
-                _array_input(self.knots_y, flat=True),
-                "knots_y",
-                1,
-                longest=limit,
-                most=MAX_COEFFICIENTS,
-                error=CurveFormatError,
-            )
-        )
+            for knots, name in ((self.knots_x, "knots_x"), (self.knots_y, "knots_y"))
+        )  # fmt: skip
         m, n = coef.shape
         check_grid(
             m, n, least=order, error=CurveFormatError, what=f"coefficient grid of order {order}"
