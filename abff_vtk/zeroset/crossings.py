@@ -42,8 +42,8 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from .basis import local_basis
-from .spline import ImplicitBSpline
+from ..basis import local_basis
+from ..spline import ImplicitBSpline
 
 __all__ = ["ZeroSet", "zero_set"]
 
