@@ -10,9 +10,9 @@ import pytest
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from abff_vtk import ImplicitBSpline, zero_set, zeroset
+from abff_vtk import ImplicitBSpline, zero_set
 from abff_vtk.basis import UNIFORM_BASIS, local_basis
-from abff_vtk.zeroset import bernstein_maps
+from abff_vtk.zeroset import bernstein_maps, cells, crossings
 
 DOMAIN = (-1.0, 1.0, -1.0, 1.0)  # a domain of size 2
 MAIN = (0.013, -0.021, 0.47)  # the main circle (centre, radius)
@@ -446,16 +446,16 @@ def lone_bisection(power, lo, hi, positive):
 def test_batched_bisection_is_a_lone_bisection_per_root(order):
     rng = np.random.default_rng(order)
     n = 200
-    tasks = np.zeros((n, zeroset._COEF + order))
+    tasks = np.zeros((n, crossings._COEF + order))
     scale = 10.0 ** rng.integers(-8, 8, (n, 1))
-    tasks[:, zeroset._COEF :] = rng.standard_normal((n, order)) * scale
+    tasks[:, crossings._COEF :] = rng.standard_normal((n, order)) * scale
     lo = rng.uniform(0, 0.5, n)
-    tasks[:, zeroset._LO], tasks[:, zeroset._HI] = lo, lo + rng.uniform(1e-9, 0.5, n)
-    tasks[:, zeroset._POS] = rng.random(n) < 0.5
-    roots = zeroset._bisect(tasks)
+    tasks[:, crossings._LO], tasks[:, crossings._HI] = lo, lo + rng.uniform(1e-9, 0.5, n)
+    tasks[:, crossings._POS] = rng.random(n) < 0.5
+    roots = crossings._bisect(tasks)
     for t in range(n):
-        expected = lone_bisection(tasks[t, zeroset._COEF :], tasks[t, zeroset._LO],
-                                  tasks[t, zeroset._HI], bool(tasks[t, zeroset._POS]))  # fmt: skip
+        expected = lone_bisection(tasks[t, crossings._COEF :], tasks[t, crossings._LO],
+                                  tasks[t, crossings._HI], bool(tasks[t, crossings._POS]))  # fmt: skip
         assert roots[t] == expected  # bit for bit
 
 
@@ -471,14 +471,14 @@ def test_bernstein_nets_match_the_einsum_formulation(order, level):
     m0 = bernstein_maps(order, 1)[0]
     scale = np.max(np.abs(coef))
     expected = np.einsum("ap,uab,bq->upq", m0, blocks, m0)
-    np.testing.assert_allclose(zeroset._knot_cell_nets(coef, ci, cj, m0), expected,
+    np.testing.assert_allclose(cells._knot_cell_nets(coef, ci, cj, m0), expected,
                                rtol=1e-14, atol=1e-15 * scale)  # fmt: skip
     pieces = 1 << level
     maps = bernstein_maps(order, pieces)
     expected = np.einsum("yap,uab,xbq->uyxpq", maps, blocks, maps, optimize=True)
     tmp, nets = np.empty((pieces, order, order)), np.empty((pieces, pieces, order, order))
     for u in range(len(ci)):
-        zeroset._sub_nets(coef, ci[u], cj[u], maps, pieces, tmp, nets)
+        cells._sub_nets(coef, ci[u], cj[u], maps, pieces, tmp, nets)
         np.testing.assert_allclose(nets, expected[u], rtol=1e-14, atol=1e-15 * scale)
 
 
@@ -560,4 +560,4 @@ def test_bernstein_maps_are_exact(order, level):
     ],
 )
 def test_clear_of_zero_margin(values, positive, clear):
-    assert zeroset._clear_of_zero(np.array(values), positive) == clear
+    assert crossings._clear_of_zero(np.array(values), positive) == clear
