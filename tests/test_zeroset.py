@@ -10,8 +10,10 @@ import pytest
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from abff_vtk import ImplicitBSpline, zero_set
+from abff_vtk import ImplicitBSpline, ZeroSet, fit, zero_set
 from abff_vtk.basis import UNIFORM_BASIS, local_basis
+from abff_vtk.errors import InputError
+from abff_vtk.shapes import load_shape
 from abff_vtk.zeroset import bernstein_maps, cells, crossings
 
 DOMAIN = (-1.0, 1.0, -1.0, 1.0)  # a domain of size 2
@@ -196,6 +198,55 @@ def test_segments_are_chords_of_the_components():
     assert len(starts) == sum(len(c) for c in zs.components)  # closed: one chord per vertex
     chord = np.hypot(*(ends - starts).T)
     assert np.max(chord) < max(curve.spacing)  # vertices lie on sub-cell edges
+
+
+MAPPED_CURVES = {
+    "two ovals, 0.01 and 0.002": lambda: make(("small", "tiny-a")),
+    "arc and oval": lambda: ImplicitBSpline.from_function(
+        product((1.0, 0.0, 0.5), (-0.4, 0.1, 0.2)), order=4, size=(17, 17), domain=DOMAIN
+    ),
+    "two lines, order 3": lambda: ImplicitBSpline.from_function(
+        lambda x, y: (x - 0.3) * (x + 0.45), order=3, size=(13, 11), domain=DOMAIN
+    ),
+    "fitted crown1": lambda: fit(load_shape("crown1").points, size=17, order=4).curve,
+}
+
+
+@pytest.mark.parametrize("scale,offset", [(3.7, (12.5, -40.25)), (1e-3, (0.1, 0.2)),
+                                          (250.0, (-1e4, 3e3))])  # fmt: skip
+@pytest.mark.parametrize("case", list(MAPPED_CURVES))
+def test_mapped_is_the_zero_set_of_the_curve_in_the_other_frame(case, scale, offset):
+    curve = MAPPED_CURVES[case]()
+    other = ImplicitBSpline(curve.order, curve.knots_x * scale + offset[0],
+                            curve.knots_y * scale + offset[1], curve.coefficients * scale)  # fmt: skip
+    zs = zero_set(curve)
+    expected, got = zero_set(other), zs.mapped(scale, offset)
+    assert (got.closed, got.certified, got.level, got.unresolved) == (
+        expected.closed, expected.certified, expected.level, expected.unresolved)  # fmt: skip
+    assert got.count == expected.count == zs.count > 0
+    size = scale * max(curve.domain[1] - curve.domain[0], curve.domain[3] - curve.domain[2])
+    for mine, theirs, before in zip(got.components, expected.components, zs.components,
+                                    strict=True):  # fmt: skip
+        assert mine.shape == theirs.shape and mine is not before
+        np.testing.assert_allclose(mine, theirs, rtol=0, atol=1e-9 * size)
+    np.testing.assert_array_equal(zs.components[0], zero_set(curve).components[0])  # untouched
+
+
+def test_mapped_keeps_read_only_arrays_read_only_and_checks_its_arguments():
+    zs = zero_set(make(("big",)))
+    frozen = ZeroSet(tuple(c.copy() for c in zs.components), zs.closed, zs.certified, zs.level,
+                     zs.unresolved)  # fmt: skip
+    for comp in frozen.components:
+        comp.setflags(write=False)
+    assert all(c.flags.writeable for c in zs.mapped(2.0, (1.0, 1.0)).components)
+    assert not any(c.flags.writeable for c in frozen.mapped(2.0, (1.0, 1.0)).components)
+    assert zero_set(ImplicitBSpline.from_function(lambda x, y: x * x + y * y + 1, order=3,
+                                                  size=(9, 9), domain=DOMAIN)).mapped(
+        2.0, (0.0, 0.0)).count == 0  # fmt: skip
+    for scale, offset in [(0.0, (0, 0)), (-1.0, (0, 0)), (np.nan, (0, 0)), (True, (0, 0)),
+                          (1.0, (0,)), (1.0, "xy"), (1.0, (np.inf, 0)), (1.0, [1, [2, 3]])]:  # fmt: skip
+        with pytest.raises(InputError):
+            zs.mapped(scale, offset)
 
 
 # --- the compiled kernels against an independent dense-sampling reference
