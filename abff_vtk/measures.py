@@ -157,11 +157,17 @@ def _scaled(curve: ImplicitBSpline, unit: float) -> ImplicitBSpline:
     )  # fmt: skip
 
 
-def _footpoints_scaled(curve, pts, zeros):
-    """Footpoints and distances in units of the curve's knot spacing, and that unit.
+def _nearest_chords(curve: ImplicitBSpline, pts: np.ndarray, zeros: ZeroSet):
+    """The nearest chord of the zero set to each point, in units of the knot spacing.
 
-    Working in these units (a power of two, so exactly) keeps every tolerance
-    relative and no square over- or underflows, whatever the curve's scale.
+    The unit is a power of two (so the map is exact), which keeps every
+    tolerance relative and no square over- or underflows, whatever the
+    curve's scale.  One search serves both the footpoints (its nearest points
+    seed Newton's method) and the branch report (its chords' components).
+
+    Returns
+    -------
+    unit, starts, ends, distance, nearest, segment
     """
     if zeros.count == 0:
         raise InputError(
@@ -169,10 +175,19 @@ def _footpoints_scaled(curve, pts, zeros):
             "check the fit (or the curve file)"
         )
     unit = _power_of_two(max(curve.spacing))
+    starts, ends = (s / unit for s in zeros.segments())
+    d0, seed, seg = nearest_on_segments(pts / unit, starts, ends)
+    return unit, starts, ends, d0, seed, seg
+
+
+def _footpoints_scaled(curve, pts, zeros, chords=None):
+    """Footpoints and distances in units of the curve's knot spacing, and that unit.
+
+    ``chords`` is :func:`_nearest_chords` of the same points, when known.
+    """
+    unit, starts, ends, d0, seed, _ = chords or _nearest_chords(curve, pts, zeros)
     local = _scaled(curve, unit)
     pts = pts / unit
-    starts, ends = (s / unit for s in zeros.segments())
-    d0, seed, _ = nearest_on_segments(pts, starts, ends)
     q, done = _newton_footpoints(local, pts, seed)
     d = np.hypot(pts[:, 0] - q[:, 0], pts[:, 1] - q[:, 1])
     # Newton converges to the footpoint on the seed's branch; accept it only if
@@ -252,14 +267,18 @@ def geometric_error(
     """
     pts = _as_points(points)
     zeros = zeros if zeros is not None else zero_set(curve)
-    foot, d, good, unit = _footpoints_scaled(curve, pts, zeros)
+    return _error_of(curve, pts, zeros)
+
+
+def _error_of(curve, pts, zeros, chords=None) -> GeometricError:
+    foot, d, good, unit = _footpoints_scaled(curve, pts, zeros, chords)
     mean_square = float(np.mean(d * d))
     foot, d = foot * unit, d * unit
     d.setflags(write=False)
     foot.setflags(write=False)
     return GeometricError(
-        mean_square * unit * unit, float(np.sqrt(mean_square)) * unit, float(np.max(d)), d,
-        foot, int(np.sum(~good)),
+        G=mean_square * unit * unit, rms=float(np.sqrt(mean_square)) * unit, max=float(np.max(d)),
+        distances=d, footpoints=foot, unconverged=int(np.sum(~good)),
     )  # fmt: skip
 
 
@@ -302,18 +321,24 @@ def branch_report(
     """
     expected = check_integer(expected, "expected", minimum=0)
     zeros = zeros if zeros is not None else zero_set(curve)
-    counts = np.zeros(zeros.count, dtype=int)
+    segment = None
     if points is not None and zeros.count:
         pts = _as_points(points)
-        starts, ends = zeros.segments()
+        segment = _nearest_chords(curve, pts, zeros)[5]
+    return _report_of(zeros, expected, segment)
+
+
+def _report_of(zeros: ZeroSet, expected: int, segment=None) -> BranchReport:
+    """The branch report of ``zeros``; ``segment``: the nearest chord of each data point."""
+    counts = np.zeros(zeros.count, dtype=int)
+    if segment is not None:
         owner = np.concatenate(
             [
                 np.full(len(c) if closed else max(len(c) - 1, 1), i)
                 for i, (c, closed) in enumerate(zip(zeros.components, zeros.closed, strict=True))
             ]
         )
-        _, _, seg = nearest_on_segments(pts, starts, ends)
-        counts = np.bincount(owner[seg], minlength=zeros.count)
+        counts = np.bincount(owner[segment], minlength=zeros.count)
     lengths = [
         float(np.sum(np.hypot(*np.diff(c, axis=0).T))) if len(c) > 1 else 0.0
         for c in zeros.components
@@ -323,8 +348,35 @@ def branch_report(
     for position, component in enumerate(rank):
         ids[component] = position
     flags = tuple(ids[i] >= expected for i in range(zeros.count))
+    components = tuple(_read_only(c) for c in zeros.components)
     return BranchReport(
-        zeros.count, expected, max(0, zeros.count - expected), zeros.certified,
-        zeros.components, flags, tuple(int(c) for c in counts), zeros.level,
-        tuple(bool(c) for c in zeros.closed), tuple(ids),
+        count=zeros.count, expected=expected, additional=max(0, zeros.count - expected),
+        certified=zeros.certified, components=components, is_additional=flags,
+        footpoint_counts=tuple(int(c) for c in counts), level=zeros.level,
+        closed=tuple(bool(c) for c in zeros.closed), branch_ids=tuple(ids),
     )  # fmt: skip
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """``array`` if it is read-only already, else a read-only view of it."""
+    if not array.flags.writeable:
+        return array
+    view = array.view()
+    view.setflags(write=False)
+    return view
+
+
+def _measure(
+    curve: ImplicitBSpline, points, *, expected: int, zeros: ZeroSet
+) -> tuple[BranchReport, GeometricError | None]:
+    """:func:`branch_report` and :func:`geometric_error` of the same points, with one search.
+
+    The nearest chord of each point (:func:`_nearest_chords`) is found once
+    and serves both; the error is ``None`` when the curve has no zero set.
+    """
+    expected = check_integer(expected, "expected", minimum=0)
+    pts = _as_points(points)
+    if zeros.count == 0:
+        return _report_of(zeros, expected), None
+    chords = _nearest_chords(curve, pts, zeros)
+    return _report_of(zeros, expected, chords[5]), _error_of(curve, pts, zeros, chords)

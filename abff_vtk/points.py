@@ -20,7 +20,7 @@ says what to change:
 * each contour one *simple* closed outline, and the contours disjoint: no
   contour crosses or touches itself (a figure-eight, a bow-tie, a spike that
   folds back) and no two contours cross, touch or coincide (with
-  ``check_order``).  The test (:mod:`abff_vtk.simplicity`) is exact up to
+  ``check_outline``).  The test (:mod:`abff_vtk.simplicity`) is exact up to
   :data:`~abff_vtk.simplicity.TOUCH_TOLERANCE` of the shape's size, on a
   bounding-box tree of consecutive segments, so its cost is about ``N log N``
   for an outline (bounded by a work limit for any input).
@@ -174,13 +174,15 @@ def _check_ordered(local: np.ndarray, index: int) -> None:
         )
 
 
-def _contours_with_notes(points, *, check_order: bool = True) -> tuple[list[np.ndarray], list[str]]:
+def _contours_with_notes(
+    points, *, check_outline: bool = True
+) -> tuple[list[np.ndarray], list[str]]:
     """:func:`as_contours`, plus notes on what was done to the input (masked points dropped)."""
     notes: list[str] = []
     items = _split_contours(points)
     contours = [_clean_contour(c, i, notes) for i, c in enumerate(items)]
     frame = Frame.of(contours)
-    if check_order:
+    if check_outline:
         local = [frame.to_normalised(c) for c in contours]
         for i, c in enumerate(local):
             _check_ordered(c, i)
@@ -188,7 +190,7 @@ def _contours_with_notes(points, *, check_order: bool = True) -> tuple[list[np.n
     return contours, notes
 
 
-def as_contours(points, *, check_order: bool = True) -> list[np.ndarray]:
+def as_contours(points, *, check_outline: bool = True) -> list[np.ndarray]:
     """Validate one contour or a list of contours; return a list of clean arrays.
 
     Consecutive duplicate points and a repeated closing point are dropped, and
@@ -199,7 +201,7 @@ def as_contours(points, *, check_order: bool = True) -> list[np.ndarray]:
     points : array_like or sequence of array_like
         An ``(N, 2)`` array, or a list of them (several closed outlines), of
         real numbers (see the module notes for the accepted range).
-    check_order : bool
+    check_outline : bool
         Refuse point lists that do not look ordered along an outline, and
         contours that cross or touch themselves or each other.
 
@@ -211,7 +213,7 @@ def as_contours(points, *, check_order: bool = True) -> list[np.ndarray]:
     ------
     InputError
         Fewer than 3 distinct points, NaN/inf, collinear points, wrong shape or
-        type, coordinates out of range, or (with ``check_order``) an unordered
+        type, coordinates out of range, or (with ``check_outline``) an unordered
         cloud, a self-crossing contour or contours that cross, touch or coincide.
 
     Examples
@@ -221,7 +223,7 @@ def as_contours(points, *, check_order: bool = True) -> list[np.ndarray]:
     >>> [c.shape for c in as_contours(np.c_[np.cos(t), np.sin(t)])]
     [(50, 2)]
     """
-    return _contours_with_notes(points, check_order=check_order)[0]
+    return _contours_with_notes(points, check_outline=check_outline)[0]
 
 
 def _split_contours(points) -> list:

@@ -673,7 +673,7 @@ API_PRELUDE = """\
 import json, math, sys
 import numpy as np
 import abff_vtk
-from abff_vtk import AbffError, ImplicitBSpline
+from abff_vtk import ABFFOptions, AbffError, AFOptions, AutoSize, ImplicitBSpline
 t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
 CIRCLE = np.c_[0.5 + 0.3 * np.cos(t), 0.5 + 0.3 * np.sin(t)]
 def emit(**values):
@@ -782,7 +782,8 @@ for _name in ("abff_vtk.batch", "abff_vtk.interop.vtk_files", "abff_vtk.interop.
 try:
     _t = numpy.linspace(0, 2 * numpy.pi, 60, endpoint=False)
     _c = numpy.c_[numpy.cos(_t), numpy.sin(_t)]
-    for _kw in ({}, {"order": 4}, {"method": "af"}, {"method": "dff"}, {"strategy": "paper"}):
+    for _kw in ({}, {"order": 4}, {"method": "af"}, {"method": "dff"},
+                {"options": abff_vtk.ABFFOptions("paper")}):
         _r = abff_vtk.fit(_c, size=9, **_kw)
         _r.curve(_c)
         _r.curve.gradient(_c)
@@ -3076,9 +3077,9 @@ for ident, call, expect, chk in (
     ("order-3.0", "order=3.0", "any", lambda v: None if v["order"] == 3 else f"order {v['order']}"),
     ("order-string", "order='3'", "error", None),
     ("order-nan", "order=float('nan')", "error", None),
-    ("seed-abc", "seed='abc'", "error", None),
-    ("seed-float", "seed=1.5", "error", None),
-    ("seed-negative", "seed=-1, strategy='paper'", "any", None),
+    ("seed-abc", "options=ABFFOptions(seed='abc')", "error", None),
+    ("seed-float", "options=ABFFOptions(seed=1.5)", "error", None),
+    ("seed-negative", "options=ABFFOptions(seed=-1, strategy='paper')", "any", None),
     (
         "margin-string",
         "margin='0.1'",
@@ -3093,17 +3094,18 @@ for ident, call, expect, chk in (
     ("size-list-one", "size=[17]", "error", None),
     ("size-huge-int", "size=10**30", "error", None),
     ("size-bool", "size=True", "error", None),
-    ("max-size-negative", "size='auto', max_size=-5", "error", None),
-    ("max-size-fraction", "size='auto', max_size=3.5", "error", None),
-    ("max-size-string", "size='auto', max_size='65'", "error", None),
-    ("tolerance-string", "size='auto', tolerance='x'", "error", None),
-    ("tolerance-nan", "size='auto', tolerance=float('nan')", "error", None),
-    ("omega2-string", "method='af', omega2='x'", "error", None),
-    ("omega1-nan", "method='af', omega1=float('nan')", "error", None),
-    ("omega2-negative", "method='af', omega2=-1.0", "error", None),
+    ("max-size-negative", "size=AutoSize(max_size=-5)", "error", None),
+    ("max-size-fraction", "size=AutoSize(max_size=3.5)", "error", None),
+    ("max-size-string", "size=AutoSize(max_size='65')", "error", None),
+    ("tolerance-string", "size=AutoSize(tolerance='x')", "error", None),
+    ("tolerance-nan", "size=AutoSize(tolerance=float('nan'))", "error", None),
+    ("omega2-string", "method='af', options=AFOptions(omega2='x')", "error", None),
+    ("omega1-nan", "method='af', options=AFOptions(omega1=float('nan'))", "error", None),
+    ("omega2-negative", "method='af', options=AFOptions(omega2=-1.0)", "error", None),
     ("method-none", "method=None", "error", None),
-    ("strategy-int", "strategy=5", "error", None),
-    ("normalize-string", "method='af', normalize_sums='no'", "error", None),
+    ("strategy-int", "options=ABFFOptions(strategy=5)", "error", None),
+    ("normalize-string", "method='af', options=AFOptions(normalize_sums='no')", "error", None),
+    ("options-of-another-method", "method='dff', options=AFOptions()", "error", None),
     ("metadata-list", "metadata=[1, 2]", "error", None),
 ):
     case(

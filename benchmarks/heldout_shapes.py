@@ -27,7 +27,7 @@ import time
 import numpy as np
 from markdown_report import write_markdown
 
-from abff_vtk import fit
+from abff_vtk import ABFFOptions, AFOptions, fit
 
 
 def resample(polygon: np.ndarray, count: int) -> np.ndarray:
@@ -67,12 +67,12 @@ def heldout_shapes(seed: int, count: int, points: int = 300) -> dict[str, np.nda
 
 
 METHODS = {
-    "AF (w2 = 1e-6)": dict(method="af", omega2=1e-6),
+    "AF (w2 = 1e-6)": dict(method="af", options=AFOptions(omega2=1e-6)),
     "ABFF default (`geometric`)": dict(method="abff"),
-    "ABFF `sweeps` (previous default)": dict(method="abff", strategy="sweeps"),
-    "ABFF `fast`": dict(method="abff", strategy="fast"),
-    "ABFF `local`": dict(method="abff", strategy="local"),
-    "ABFF `paper`": dict(method="abff", strategy="paper"),
+    "ABFF `sweeps` (previous default)": dict(method="abff", options=ABFFOptions("sweeps")),
+    "ABFF `fast`": dict(method="abff", options=ABFFOptions("fast")),
+    "ABFF `local`": dict(method="abff", options=ABFFOptions("local")),
+    "ABFF `paper`": dict(method="abff", options=ABFFOptions("paper")),
     "DFF": dict(method="dff"),
 }
 

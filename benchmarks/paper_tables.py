@@ -261,15 +261,18 @@ class FitCache:
         hit = self.cache.get(key)
         if hit is not None:
             return hit
-        kw = dict(method=method, order=order, size=SIZE, seed=0)
+        options = None
         if method == "af":
-            kw.update(omega1=OMEGA1, omega2=w2, normalize_sums=normalize)
+            options = abff_vtk.AFOptions(omega1=OMEGA1, omega2=w2, normalize_sums=normalize)
         if method == "abff":
             # short strategies record the true G after every round (needed by
             # Table 2, cheap at 6 rounds); our 60-round default does not
-            kw.update(strategy=strategy, track_error=strategy.rounds * strategy.cycles <= 12)
+            track = strategy.rounds * strategy.cycles <= 12
+            options = abff_vtk.ABFFOptions(strategy=strategy, seed=0, track_error=track)
         t0 = time.perf_counter()
-        result = abff_vtk.fit(self.shapes[name].points, **kw)
+        result = abff_vtk.fit(
+            self.shapes[name].points, method, order=order, size=SIZE, options=options
+        )
         dt = time.perf_counter() - t0
         self.seconds += dt
         fit = self.cache[key] = Fit(result, dt)

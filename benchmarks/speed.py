@@ -25,7 +25,15 @@ import tracemalloc
 import numpy as np
 from markdown_report import write_markdown
 
-from abff_vtk import PAPER_STRATEGY, fit, geometric_error, load_shape, zero_set
+from abff_vtk import (
+    PAPER_STRATEGY,
+    ABFFOptions,
+    AFOptions,
+    fit,
+    geometric_error,
+    load_shape,
+    zero_set,
+)
 from abff_vtk.distance import signed_distance_grid
 from abff_vtk.fitting.calibration import calibrate
 from abff_vtk.fitting.dff import field_sampling, fit_distance_field
@@ -118,7 +126,8 @@ def shape_ratio_lines(repeats: int) -> list[str]:
         "",
         "| | min | quartile | median | quartile | max |",
         "|---|---:|---:|---:|---:|---:|",
-        "| time / AF | " + " | ".join(f"{q(time_ratios, p):.2f}" for p in (0, 25, 50, 75, 100))
+        "| time / AF | "
+        + " | ".join(f"{q(time_ratios, p):.2f}" for p in (0, 25, 50, 75, 100))
         + " |",
         "| G / AF | " + " | ".join(f"{q(g_ratios, p):.4f}" for p in (0, 25, 50, 75, 100)) + " |",
         "| rounds | " + " | ".join(f"{q(rounds, p):.0f}" for p in (0, 25, 50, 75, 100)) + " |",
@@ -226,14 +235,14 @@ def main(argv=None) -> int:
     cases = {
         "ABFF default (`geometric`: sweep rounds with exact steps)": dict(method="abff"),
         "ABFF `sweeps` (sweep rounds without exact steps: the previous default)": dict(
-            method="abff", strategy="sweeps"
+            method="abff", options=ABFFOptions("sweeps")
         ),
-        "ABFF `fast` (2 cycles of sweep rounds)": dict(method="abff", strategy="fast"),
+        "ABFF `fast` (2 cycles of sweep rounds)": dict(method="abff", options=ABFFOptions("fast")),
         "ABFF `local` (point rounds: the default before sweep rounds)": dict(
-            method="abff", strategy="local"
+            method="abff", options=ABFFOptions("local")
         ),
-        "ABFF `paper` strategy": dict(method="abff", strategy="paper"),
-        "AF (w2 = 1e-6)": dict(method="af", omega2=1e-6),
+        "ABFF `paper` strategy": dict(method="abff", options=ABFFOptions("paper")),
+        "AF (w2 = 1e-6)": dict(method="af", options=AFOptions(omega2=1e-6)),
         "DFF": dict(method="dff"),
     }
     # round robin over the cases, so that a slow spell of the machine hits them all
@@ -269,7 +278,7 @@ def main(argv=None) -> int:
             f"| {f2 / af_all:.2f} | {mem:.1f} | {g:.3g} |"
         )
     lines.append("")
-    af = dict(method="af", omega2=1e-6)
+    af = dict(method="af", options=AFOptions(omega2=1e-6))
     fit_ratio, _, _ = paired_ratio(
         lambda: fit(pts, measure=False), lambda: fit(pts, measure=False, **af), 10 * repeats
     )
@@ -301,8 +310,9 @@ def main(argv=None) -> int:
             "|---|---:|---:|---:|---:|---:|",
         ]
         for name in ("geometric", "sweeps", "fast", "paper"):
-            total = median_time(lambda name=name: fit(dense, size=65, strategy=name), 3)
-            result = fit(dense, size=65, strategy=name)
+            options = ABFFOptions(strategy=name)
+            total = median_time(lambda o=options: fit(dense, size=65, options=o), 3)
+            result = fit(dense, size=65, options=options)
             lines.append(
                 f"| `{name}` | {total:.3f} | {result.report.timings['calibration']:.3f} "
                 f"| {result.report.timings['measure']:.3f} | {len(result.report.rounds)} "

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from abff_vtk import fit
+from abff_vtk import AFOptions, fit
 from abff_vtk.fitting.af import fit_algebraic
 from abff_vtk.fitting.layout import GridLayout
 
@@ -121,12 +121,12 @@ def test_af_without_smoothing_is_refused_clearly(make_circle):
     from abff_vtk import FitError
 
     with pytest.raises(FitError, match="af"):
-        fit(make_circle(100), method="af", omega2=0.0)
+        fit(make_circle(100), method="af", options=AFOptions(omega2=0.0))
 
 
 def test_af_sign_convention_and_circle_fit(make_circle):
     pts = make_circle(200, radius=0.3)
-    result = fit(pts, method="af", order=3, size=17, omega2=1e-6)
+    result = fit(pts, method="af", order=3, size=17, options=AFOptions(omega2=1e-6))
     # outward normals: f < 0 inside, grad f points out
     assert result.curve([[0.5, 0.5]])[0] < 0
     assert result.curve([[0.15, 0.5]])[0] > 0
@@ -141,8 +141,10 @@ def test_af_sign_convention_and_circle_fit(make_circle):
 
 def test_af_weights_refer_to_the_normalised_frame(make_circle):
     pts = make_circle(150, radius=0.3)
-    base = fit(pts, method="af", omega2=1e-5, measure=True)
-    moved = fit(pts * 250.0 + [40.0, -7.0], method="af", omega2=1e-5, measure=True)
+    base = fit(pts, method="af", options=AFOptions(omega2=1e-5), measure=True)
+    moved = fit(
+        pts * 250.0 + [40.0, -7.0], method="af", options=AFOptions(omega2=1e-5), measure=True
+    )
     assert moved.report.error.G == pytest.approx(base.report.error.G * 250.0**2, rel=1e-6)
     coef = moved.curve.coefficients
     np.testing.assert_allclose(coef, base.curve.coefficients * 250.0,
@@ -153,5 +155,8 @@ def test_smaller_smoothing_fits_closer(make_circle):
     from abff_vtk.shapes import load_shape
 
     pts = load_shape("cncv1").points
-    errors = [fit(pts, method="af", omega2=w).report.error.G for w in (1e-2, 1e-4, 1e-6)]
+    errors = [
+        fit(pts, method="af", options=AFOptions(omega2=w)).report.error.G
+        for w in (1e-2, 1e-4, 1e-6)
+    ]
     assert errors[0] > errors[1] > errors[2]

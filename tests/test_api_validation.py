@@ -21,6 +21,9 @@ from hypothesis import strategies as st
 import abff_vtk
 from abff_vtk import (
     AbffError,
+    ABFFOptions,
+    AFOptions,
+    AutoSize,
     CurveFormatError,
     ImplicitBSpline,
     InputError,
@@ -33,7 +36,7 @@ from abff_vtk import (
 from abff_vtk.basis import uniform_knots
 from abff_vtk.fitting import autosize
 from abff_vtk.fitting.af import MAX_AF_COEFFICIENTS
-from abff_vtk.fitting.api import check_fit_options, parse_size
+from abff_vtk.fitting.options import check_fit_options, fit_arguments, parse_size
 from abff_vtk.points import (
     MAX_COORDINATE,
     MIN_EXTENT,
@@ -81,10 +84,6 @@ BAD_OPTIONS = [
     (dict(order=np.float64(4)), "order"),
     (dict(order="3"), "order"),
     (dict(order=None), "order"),
-    (dict(seed="abc"), "seed"),
-    (dict(seed=1.5), "seed"),
-    (dict(seed=-1), "seed"),
-    (dict(seed=True), "seed"),
     (dict(margin="0.1"), "margin"),
     (dict(margin=np.nan), "margin"),
     (dict(margin=[0.1]), "margin"),
@@ -100,30 +99,16 @@ BAD_OPTIONS = [
     (dict(size=(MAX_GRID_SIDE, MAX_GRID_SIDE)), "size"),  # over MAX_COEFFICIENTS in all
     (dict(size=10**30), "size"),
     (dict(method="af", size=300), "size"),
-    (dict(max_size=-5), "max_size"),
-    (dict(max_size=3.5), "max_size"),
-    (dict(max_size=100_000), "max_size"),
-    (dict(max_size=4), "max_size"),  # below 2K - 1 = 5
-    (dict(method="af", omega1="x"), "omega1"),
-    (dict(method="af", omega1=-1.0), "omega1"),
-    (dict(method="af", omega1=NAN), "omega1"),
-    (dict(method="af", omega1=0.0), "omega1"),
-    (dict(method="af", omega2="x"), "omega2"),
-    (dict(method="af", omega2=-1e-6), "omega2"),
-    (dict(method="af", omega2=float("inf")), "omega2"),
-    (dict(size="auto", tolerance=-1.0), "tolerance"),
-    (dict(size="auto", tolerance=NAN), "tolerance"),
-    (dict(size="auto", tolerance="1e-3"), "tolerance"),
-    (dict(size="auto", tolerance=0.0), "tolerance"),
-    (dict(size="auto", tolerance=1e-300), "tolerance"),
-    (dict(strategy="unknown"), "strategy"),
-    (dict(strategy=5), "strategy"),
+    (dict(order=4, size=AutoSize(max_size=6)), "max_size"),  # below 2K - 1 = 7
+    (dict(size=AutoSize(tolerance=1e-300)), "tolerance"),  # below 1e-12 of the shape
     (dict(method=3), "method"),
     (dict(method=None), "method"),
+    (dict(method="af", options=ABFFOptions()), "ABFFOptions"),
+    (dict(method="abff", options=AFOptions()), "AFOptions"),
+    (dict(method="dff", options=ABFFOptions()), "dff"),
+    (dict(options={"seed": 1}), "options"),
     (dict(measure="yes"), "measure"),
-    (dict(track_error=1), "track_error"),
-    (dict(normalize_sums="no"), "normalize_sums"),
-    (dict(check_order=None), "check_order"),
+    (dict(check_outline=None), "check_outline"),
     (dict(metadata={"level": NAN}), "metadata"),
     (dict(metadata={1: "one"}), "metadata"),
     (dict(metadata=[("a", 1)]), "metadata"),
@@ -139,25 +124,118 @@ def test_bad_fit_options_are_refused_naming_the_option(options, name, cncv1):
     assert time.perf_counter() - start < 2.0  # refused before any heavy work
 
 
+BAD_VALUES = [
+    (ABFFOptions, dict(seed="abc"), "seed"),
+    (ABFFOptions, dict(seed=1.5), "seed"),
+    (ABFFOptions, dict(seed=-1), "seed"),
+    (ABFFOptions, dict(seed=True), "seed"),
+    (ABFFOptions, dict(seed=2**64), "seed"),
+    (ABFFOptions, dict(strategy="unknown"), "strategy"),
+    (ABFFOptions, dict(strategy=5), "strategy"),
+    (ABFFOptions, dict(track_error=1), "track_error"),
+    (AFOptions, dict(omega1="x"), "omega1"),
+    (AFOptions, dict(omega1=-1.0), "omega1"),
+    (AFOptions, dict(omega1=NAN), "omega1"),
+    (AFOptions, dict(omega1=0.0), "omega1"),
+    (AFOptions, dict(omega2="x"), "omega2"),
+    (AFOptions, dict(omega2=-1e-6), "omega2"),
+    (AFOptions, dict(omega2=float("inf")), "omega2"),
+    (AFOptions, dict(normalize_sums="no"), "normalize_sums"),
+    (AutoSize, dict(max_size=-5), "max_size"),
+    (AutoSize, dict(max_size=3.5), "max_size"),
+    (AutoSize, dict(max_size=100_000), "max_size"),
+    (AutoSize, dict(max_size=4), "max_size"),  # below 2K - 1 = 5 of any order
+    (AutoSize, dict(tolerance=-1.0), "tolerance"),
+    (AutoSize, dict(tolerance=NAN), "tolerance"),
+    (AutoSize, dict(tolerance="1e-3"), "tolerance"),
+    (AutoSize, dict(tolerance=0.0), "tolerance"),
+]
+
+
+@pytest.mark.parametrize(
+    "kind,values,name", BAD_VALUES, ids=[f"{k.__name__}{v}" for k, v, _ in BAD_VALUES]
+)
+def test_each_option_object_checks_its_own_values(kind, values, name):
+    error = raises_naming(InputError, name, kind, **values)
+    assert isinstance(error, ValueError)
+    # the same values one by one, as the command line passes them: the same message
+    fields = dict(values)
+    if kind is AFOptions:
+        fields["method"] = "af"
+    with pytest.raises(InputError) as again:
+        fit_arguments(size="auto", **fields)
+    assert str(again.value) == str(error)
+
+
+def test_option_objects_are_frozen_and_normalise_their_values():
+    options = ABFFOptions(strategy="paper", seed=np.uint8(3), track_error=np.bool_(True))
+    assert options.strategy is abff_vtk.PAPER_STRATEGY and type(options.seed) is int
+    assert options.track_error is True
+    assert ABFFOptions(strategy=None) == ABFFOptions() == ABFFOptions(abff_vtk.GEOMETRIC_STRATEGY)
+    af = AFOptions(omega1=np.float32(1e-3), omega2=0)
+    assert type(af.omega1) is float and af.omega2 == 0.0
+    assert AutoSize(max_size=np.int64(9)).max_size == 9
+    assert parse_size("auto") == AutoSize() and parse_size(AutoSize(max_size=9)).max_size == 9
+    for frozen in (options, af, AutoSize()):
+        with pytest.raises(AttributeError):
+            frozen.seed = 1  # type: ignore[misc]
+    custom = abff_vtk.GEOMETRIC_STRATEGY.with_(cycles=2, name="mine")
+    assert "cycles=2" in repr(ABFFOptions(custom))
+    assert repr(ABFFOptions()) == "ABFFOptions(strategy='geometric', seed=0, track_error=False)"
+
+
+def test_the_options_of_a_method_must_be_its_own(cncv1):
+    for method, wrong in (("abff", AFOptions()), ("af", ABFFOptions()), ("dff", AFOptions())):
+        error = raises_naming(InputError, [method, type(wrong).__name__], fit, cncv1, method,
+                              options=wrong)  # fmt: skip
+        assert isinstance(error, ValueError)
+    # None is the method's defaults; the method may be given by position
+    default = fit(cncv1, "abff", size=9)
+    explicit = fit(cncv1, "abff", size=9, options=ABFFOptions(strategy="geometric", seed=0))
+    np.testing.assert_array_equal(default.curve.coefficients, explicit.curve.coefficients)
+    af = fit(cncv1, "af", size=9, options=AFOptions())
+    np.testing.assert_array_equal(
+        af.curve.coefficients, fit(cncv1, "af", size=9).curve.coefficients
+    )
+    assert default.report.strategy is abff_vtk.GEOMETRIC_STRATEGY and af.report.strategy is None
+
+
+def test_the_flat_keywords_are_gone(cncv1):
+    for old in (dict(seed=0), dict(strategy="paper"), dict(omega2=0.0), dict(tolerance=1e-3),
+                dict(max_size=9), dict(check_order=False), dict(track_error=True)):  # fmt: skip
+        with pytest.raises(TypeError):
+            fit(cncv1, size=9, **old)
+
+
 def test_the_same_checks_serve_callers_that_queue_fits():
-    raises_naming(InputError, "seed", check_fit_options, seed="abc")
-    options = check_fit_options(order=np.int64(4), size="12x9", seed=np.uint8(3))
-    assert (options["order"], options["size"], options["seed"]) == (4, (12, 9), 3)
-    assert type(options["order"]) is int and type(options["seed"]) is int
+    raises_naming(InputError, "seed", fit_arguments, seed="abc")
+    checked = fit_arguments(order=np.int64(4), size="12x9", seed=np.uint8(3))
+    assert (checked["order"], checked["size"], checked["options"].seed) == (4, (12, 9), 3)
+    assert type(checked["order"]) is int and type(checked["options"].seed) is int
+    # every value is checked whatever the method; the options built are the method's
+    raises_naming(InputError, "omega1", fit_arguments, method="dff", omega1=-1.0)
+    raises_naming(InputError, "max_size", fit_arguments, order=4, size=9, max_size=6)
+    assert fit_arguments(method="dff")["options"] is None
+    assert fit_arguments(method="af", omega2=0.0)["options"] == AFOptions(omega2=0.0)
+    assert fit_arguments(size=" AUTO ", max_size=9)["size"] == AutoSize(max_size=9)
+    again = check_fit_options(**checked)
+    assert again == checked
 
 
 def test_numpy_scalars_are_accepted_where_python_numbers_are(cncv1):
-    plain = fit(cncv1, size=9, margin=0.25, seed=0, method="af", omega1=1e-4, omega2=1e-6)
+    plain = fit(
+        cncv1, size=9, margin=0.25, method="af", options=AFOptions(omega1=1e-4, omega2=1e-6)
+    )
     numpy = fit(
         cncv1, size=(np.int64(9), np.int32(9)), order=np.int64(3), margin=np.float32(0.25),
-        seed=np.uint16(0), method="af", omega1=np.float64(1e-4), omega2=np.float64(1e-6),
+        method="af", options=AFOptions(omega1=np.float64(1e-4), omega2=np.float64(1e-6)),
         measure=np.bool_(True),
     )  # fmt: skip
     assert numpy.report.order == 3 and type(numpy.report.order) is int
     np.testing.assert_array_equal(numpy.curve.coefficients, plain.curve.coefficients)
 
 
-@pytest.mark.parametrize("text,size", [("17", (17, 17)), (" 9X13 ", (9, 13)), ("auto", "auto")])
+@pytest.mark.parametrize("text,size", [("17", (17, 17)), (" 9X13 ", (9, 13)), ("auto", AutoSize())])
 def test_size_text(text, size):
     assert parse_size(text) == size
 
@@ -333,9 +411,9 @@ def test_simple_disjoint_contours_are_accepted(case):
     assert len(as_contours(SIMPLE[case])) == len(SIMPLE[case])
 
 
-def test_check_order_false_skips_the_outline_checks():
+def test_check_outline_false_skips_the_outline_checks():
     eight = NOT_SIMPLE["figure-eight"][0]
-    assert len(as_contours(eight, check_order=False)) == 1
+    assert len(as_contours(eight, check_outline=False)) == 1
 
 
 def test_the_shape_suite_is_simple():
@@ -411,7 +489,7 @@ def test_the_crossing_test_is_fast_on_many_points():
 def test_auto_stops_with_a_note_when_the_tolerance_is_not_reached():
     points = abff_vtk.load_shape("xinzang").points
     floor = autosize.MIN_RELATIVE_TOLERANCE * float(np.max(np.ptp(points, axis=0)))
-    result = fit(points, size="auto", max_size=13, tolerance=floor)
+    result = fit(points, size=AutoSize(tolerance=floor, max_size=13))
     (note,) = [n for n in result.report.notes if "tolerance" in n]
     m, n = result.report.size
     assert "not reached" in note and f"{m} x {n}" in note and "RMS" in note
@@ -421,7 +499,7 @@ def test_auto_stops_with_a_note_when_the_tolerance_is_not_reached():
 def test_auto_stops_at_its_work_limit(monkeypatch):
     points = abff_vtk.load_shape("xinzang").points
     monkeypatch.setattr(autosize, "WORK_LIMIT", 700)
-    result = fit(points, size="auto", max_size=1025, tolerance=1e-9)
+    result = fit(points, size=AutoSize(tolerance=1e-9, max_size=1025))
     note = " ".join(result.report.notes)
     assert "work limit" in note and "not reached" in note
     assert sum(m * n for m, n in result.report.sizes_tried) <= 700
@@ -429,14 +507,14 @@ def test_auto_stops_at_its_work_limit(monkeypatch):
 
 def test_auto_stops_at_its_time_limit(monkeypatch):
     monkeypatch.setattr(autosize, "TIME_LIMIT", 0.0)
-    result = fit(abff_vtk.load_shape("xinzang").points, size="auto", tolerance=1e-9)
+    result = fit(abff_vtk.load_shape("xinzang").points, size=AutoSize(tolerance=1e-9))
     assert len(result.report.sizes_tried) == 1
     assert "time limit" in " ".join(result.report.notes)
 
 
 def test_auto_af_stays_under_the_af_limit(monkeypatch):
     monkeypatch.setattr(autosize, "MAX_AF_COEFFICIENTS", 200)  # where the search reads it
-    result = fit(abff_vtk.load_shape("xinzang").points, size="auto", method="af", tolerance=1e-9)
+    result = fit(abff_vtk.load_shape("xinzang").points, "af", size=AutoSize(tolerance=1e-9))
     assert all(m * n <= 200 for m, n in result.report.sizes_tried)
     assert "AF limit" in " ".join(result.report.notes)
     assert MAX_AF_COEFFICIENTS >= 256 * 256
@@ -705,13 +783,21 @@ def test_any_option_value_gives_a_result_or_the_projects_error(name, value):
     elif name == "max_size":
         options["size"] = "auto"
     try:
-        checked = check_fit_options(**options)
+        checked = fit_arguments(**options)
     except InputError as exc:
         assert name.split("_")[0] in str(exc).lower() or "size" in str(exc).lower()
         return
-    # accepted: the value is a well-typed one
-    assume(name != "size" or checked["size"] != "auto")
-    assert checked[name] is None or isinstance(checked[name], (int, float, tuple, str))
+    # accepted: the value is a well-typed one, where fit() finds it
+    assume(name != "size" or not isinstance(checked["size"], AutoSize))
+    where = {
+        "seed": lambda c: c["options"].seed,
+        "omega1": lambda c: AFOptions(omega1=value).omega1,
+        "omega2": lambda c: AFOptions(omega2=value).omega2,
+        "max_size": lambda c: c["size"].max_size,
+        "tolerance": lambda c: c["size"].tolerance,
+    }
+    found = where.get(name, lambda c: c[name])(checked)
+    assert found is None or isinstance(found, (int, float, tuple, str))
 
 
 def test_point_arrays_for_evaluation():

@@ -29,7 +29,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import abff_vtk.batch.worker as batch_worker
-from abff_vtk import ImplicitBSpline, InputError, fit, geometric_error
+from abff_vtk import ABFFOptions, ImplicitBSpline, InputError, fit, geometric_error
 from abff_vtk.batch import (
     COLUMNS,
     SliceSelection,
@@ -80,9 +80,6 @@ def inputs(tmp_path_factory):
     disc_image(folder / "disc_b.png", 12)
     circle_csv(folder / "ring.csv")
     return folder
-
-
-
 
 
 def curve_files(outdir: Path) -> dict[str, bytes]:
@@ -209,7 +206,7 @@ def test_results_identical_whatever_the_engine(inputs, tmp_path, serial_run):
 
     # Oracle: the same slice fitted directly gives the same coefficients and G.
     contour = extract_slice_contours(Volume(np.load(inputs / "ct.npy")), "z", 3, level=0.0)[0]
-    direct = fit(contour.points, size=9, seed=1)
+    direct = fit(contour.points, size=9, options=ABFFOptions(seed=1))
     stored = ImplicitBSpline.load(tmp_path / "pool2" / "ct_z0003_c00.json")
     assert np.array_equal(stored.coefficients, direct.curve.coefficients)
     row = next(r for r in results["pool2"].rows if r.slice == "z:3")

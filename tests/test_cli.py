@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from abff_vtk import ImplicitBSpline, fit, geometric_error, load_points, load_shape
+from abff_vtk import AFOptions, ImplicitBSpline, fit, geometric_error, load_points, load_shape
 from abff_vtk.cli import main
 
 pytestmark = pytest.mark.integration  # every command end to end, in a temporary folder
@@ -95,7 +95,9 @@ def test_fit_af_order_and_weights(shape_csv, tmp_path, capsys):
     assert code == 0, err
     data = json.loads(out_path.read_text(encoding="utf-8"))
     assert data["order"] == 4
-    api = fit(load_points(shape_csv), method="af", order=4, omega1=1e-3, omega2=1e-5)
+    api = fit(
+        load_points(shape_csv), method="af", order=4, options=AFOptions(omega1=1e-3, omega2=1e-5)
+    )
     np.testing.assert_array_equal(np.array(data["coefficients"]), api.curve.coefficients)
 
 

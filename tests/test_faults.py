@@ -40,6 +40,7 @@ from hypothesis import strategies as st
 import abff_vtk
 from abff_vtk import ImplicitBSpline
 from abff_vtk.errors import AbffError
+from abff_vtk.fitting.options import fit_arguments as fit_keywords
 from abff_vtk.io import read_image
 from abff_vtk.points import load_points
 
@@ -283,7 +284,18 @@ ARGUMENTS = {
     "strategy": [None, "geometric", "paper", "fast", "nosuch", 5],
     "normalize_sums": [False, True, "no", None],
     "metadata": [None, {}, {"a": 1}, [1, 2], "x"],
+    "options": [
+        None,
+        abff_vtk.ABFFOptions(),
+        abff_vtk.ABFFOptions(strategy="paper", seed=3),
+        abff_vtk.AFOptions(),
+        abff_vtk.AFOptions(omega2=0.0),
+        "x",
+        {"seed": 1},
+    ],
 }
+#: The options of one method (or of the size search), given one by one.
+FIELDS = ("seed", "omega1", "omega2", "tolerance", "max_size", "strategy", "normalize_sums")
 
 
 @st.composite
@@ -301,7 +313,10 @@ def fit_arguments(draw) -> dict:
 @given(kwargs=fit_arguments())
 def test_fit_arguments_raise_only_project_errors(kwargs):
     try:
-        result = abff_vtk.fit(CIRCLE, **kwargs)
+        if "options" in kwargs:  # an option object, of the method or not
+            result = abff_vtk.fit(CIRCLE, **{k: v for k, v in kwargs.items() if k not in FIELDS})
+        else:  # the options one by one, made into the method's object
+            result = abff_vtk.fit(CIRCLE, **fit_keywords(**kwargs))
     except AbffError:
         return
     curve = result.curve

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from abff_vtk import (
+    ABFFOptions,
     FitResult,
     ImplicitBSpline,
     InputError,
@@ -31,8 +32,8 @@ def suite():
     for order in ORDERS:
         for shape in shape_suite():
             for method in ("abff", "af", "dff"):
-                out[method, order, shape.name] = fit(shape.points, method=method, order=order,
-                                                     size=17, omega2=1e-6)  # fmt: skip
+                # AF with its default weights (w2 = 1e-6)
+                out[method, order, shape.name] = fit(shape.points, method, order=order, size=17)
     return out
 
 
@@ -176,7 +177,7 @@ BAD_OPTIONS = [
     dict(margin=-0.1),
     dict(margin=float("nan")),
     dict(margin=2.0),
-    dict(strategy="unknown"),
+    dict(options=ABFFOptions(), method="af"),
 ]
 
 
@@ -252,7 +253,7 @@ def test_metadata_is_stored_in_the_curve(make_circle, tmp_path):
 
 def test_track_error_records_g_per_round(make_circle):
     pts = load_shape("cncv1").points
-    result = fit(pts, size=13, track_error=True)
+    result = fit(pts, size=13, options=ABFFOptions(track_error=True))
     tracked = [r.geometric_error for r in result.report.rounds]
     assert all(g is not None and g >= 0 for g in tracked)
     # the last tracked value of a kept round is the G of some snapshot; the result's
@@ -263,8 +264,8 @@ def test_track_error_records_g_per_round(make_circle):
 
 def test_seed_is_reproducible(make_circle):
     pts = load_shape("crown1").points
-    a = fit(pts, strategy="paper", seed=0)
-    b = fit(pts, strategy="paper", seed=0)
+    a = fit(pts, options=ABFFOptions(strategy="paper", seed=0))
+    b = fit(pts, options=ABFFOptions(strategy="paper", seed=0))
     np.testing.assert_array_equal(a.curve.coefficients, b.curve.coefficients)
 
 

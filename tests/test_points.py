@@ -78,7 +78,7 @@ def test_unordered_cloud_is_refused(make_circle, rng):
     message = str(info.value).lower()
     assert "order" in message  # says that an order along the outline is needed
     # with the check switched off the same points pass
-    assert len(as_contours(shuffled, check_order=False)) == 1
+    assert len(as_contours(shuffled, check_outline=False)) == 1
 
 
 def test_slightly_noisy_ordered_outline_is_accepted(make_circle, rng):

@@ -36,10 +36,10 @@ class CircleFit:
     def __init__(self):
         self.calls = []
 
-    def __call__(self, points, *, method="abff", order=3, size=(17, 17), strategy=None, seed=0):
+    def __call__(self, points, method="abff", *, order=3, size=(17, 17), options=None, **rest):
         self.calls.append(
             {"points": points, "method": method, "order": order, "size": size,
-             "strategy": strategy, "seed": seed}
+             "options": options, **rest}
         )  # fmt: skip
         pts = np.concatenate(points) if isinstance(points, list) else np.asarray(points)
         a = np.column_stack([2 * pts, np.ones(len(pts))])
@@ -69,9 +69,6 @@ def circle_polydata(radius=2.0, centre=(1.0, -0.5), count=60, closed_line=True) 
     )
     ids = np.r_[np.arange(count), 0] if closed_line else np.arange(count)
     return pv.PolyData(pts, lines=np.r_[len(ids), ids])
-
-
-
 
 
 class Errors:
@@ -139,19 +136,24 @@ def test_pipeline_outputs_and_reexecution(circle_fit):
     # a fitting parameter: fits again, with the new value
     fit_filter.SetOrder(4)
     fit_filter.SetSize(9, 11)
-    fit_filter.SetMethod("dff")
     fit_filter.SetStrategy("paper")
     fit_filter.SetSeed(5)
     contour_filter.Update()
     assert (fit_filter.execution_count, fit_filter.fit_count) == (3, 2)
     last = circle_fit.calls[-1]
-    assert (last["method"], last["order"], last["size"], last["strategy"], last["seed"]) == (
-        "dff", 4, (9, 11), "paper", 5,
+    assert (last["method"], last["order"], last["size"], last["options"]) == (
+        "abff", 4, (9, 11), abff_vtk.ABFFOptions(strategy="paper", seed=5),
     )  # fmt: skip
+    # DFF has no options: the strategy and the seed are kept for a later method "abff"
+    fit_filter.SetMethod("dff")
+    contour_filter.Update()
+    assert fit_filter.fit_count == 3
+    last = circle_fit.calls[-1]
+    assert (last["method"], last["options"], last["measure"]) == ("dff", None, True)
     # the input changed upstream: fits again
     source.points *= 2.0
     contour_filter.Update()
-    assert fit_filter.fit_count == 3
+    assert fit_filter.fit_count == 4
     assert fit_filter.GetCurve().order == 4
     assert fit_filter.GetResult() is not None
 
@@ -376,9 +378,15 @@ def test_valid_fit_settings_are_stored_and_refit(circle_fit):
     assert fit_filter.Update(), errors.messages
     assert fit_filter.fit_count == 2
     last = circle_fit.calls[-1]
-    assert (last["method"], last["order"], last["size"], last["strategy"], last["seed"]) == (
-        "dff", 4, (7, 9), "paper", 3,
-    )  # fmt: skip
+    assert (last["method"], last["order"], last["size"], last["options"]) == (
+        "dff",
+        4,
+        (7, 9),
+        None,
+    )
+    fit_filter.SetMethod("abff")
+    assert fit_filter.Update(), errors.messages
+    assert circle_fit.calls[-1]["options"] == abff_vtk.ABFFOptions(strategy="paper", seed=3)
 
 
 # ------------------------------------------------------------- real fitting
@@ -580,7 +588,7 @@ def test_registry_finds_an_installed_plugin(tmp_path, monkeypatch):
 
 
 def test_a_plugin_selection_method_runs_in_a_fit(tmp_path, monkeypatch):
-    from abff_vtk import Strategy, fit, load_shape, registry
+    from abff_vtk import ABFFOptions, Strategy, fit, load_shape, registry
 
     _install_example_plugin(tmp_path, "abff_vtk_example_plugin:star_points")
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -589,7 +597,7 @@ def test_a_plugin_selection_method_runs_in_a_fit(tmp_path, monkeypatch):
     assert {"1O", "4IOLR", "M"} <= set(registry.available(registry.SELECTION_METHODS))
     pts = load_shape("cncv1").points
     strategy = Strategy(selection=("heaviest_row",) * 2, distance="geometric", damping=1e-4)
-    result = fit(pts, strategy=strategy)
+    result = fit(pts, options=ABFFOptions(strategy=strategy))
     dff = fit(pts, method="dff")
     # the plugin's steps ran (K coefficients each) and improved on the DFF start
     assert result.report.rounds[0].attempted > 0

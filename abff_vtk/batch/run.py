@@ -236,7 +236,12 @@ def run_batch(
         No progress bar (there is none either when stderr is not a terminal).
     fit_options : mapping, optional
         Keyword arguments of :func:`abff_vtk.fit` (``method``, ``order``,
-        ``size``, ``strategy``, ``seed``, ...).
+        ``size``, ``options``, ``margin``, ...), or the options of the method
+        and of the size search one by one, as the command line gives them
+        (``strategy``, ``seed``, ``track_error``, ``omega1``, ``omega2``,
+        ``normalize_sums``, ``tolerance``, ``max_size``: see
+        :func:`abff_vtk.fitting.options.fit_arguments`), not both ways for the
+        same settings.
     extraction_options : mapping, optional
         Keyword arguments of :func:`abff_vtk.extraction.extract_contours`
         (``level``, ``contours``, ``num_points``, ...), as returned by
@@ -310,7 +315,7 @@ def run_batch(
     # Option values the fit and the extraction check themselves (a --size that is not
     # a size) are InputErrors, exit status 1 as with `abff-vtk fit`; what only the
     # batch takes, or what a command line cannot even express, is a usage error.
-    fit_opts = _check_fit_options(fit_options)
+    fit_opts, fit_arguments = _check_fit_options(fit_options)
     ext_opts, single = _check_extraction_options(extraction_options)
     try:
         if slices is None and single is not None:
@@ -365,7 +370,7 @@ def run_batch(
         except InputError as exc:
             raise BatchOptionError(str(exc)) from exc
         fingerprint = _fingerprint(fit_opts, ext_opts)
-        job = _Job(fit_opts, ext_opts, int(max_points), int(max_pixels), fingerprint)
+        job = _Job(fit_arguments, ext_opts, int(max_points), int(max_pixels), fingerprint)
         tables = (os.path.join(root, RESULTS_CSV), os.path.join(root, RESULTS_JSONL))
         _check_destinations(plan, root, outputs, [("results table", t) for t in tables])
         if resume:

@@ -34,7 +34,7 @@ _NO_CONTOUR = "no contour"
 class _Job:
     """Settings every task carries (small, picklable)."""
 
-    fit_options: dict[str, Any]
+    fit_options: dict[str, Any]  # keyword arguments of fit() (but metadata)
     extraction_options: dict[str, Any]
     max_points: int
     max_pixels: int

@@ -28,7 +28,7 @@ from .summary import _print_summary, _report_extraction, _summary
 
 
 def fit_keywords(args: argparse.Namespace) -> dict:
-    """Keyword arguments of :func:`abff_vtk.fit` from parsed fit options."""
+    """The parsed fit options, one value each, as :func:`abff_vtk.fitting.options.fit_arguments` takes them."""
     return dict(
         method=args.method, order=args.order, size=args.size, strategy=args.strategy,
         omega1=args.omega1, omega2=args.omega2, seed=args.seed, tolerance=args.tolerance,
@@ -64,6 +64,7 @@ def _load_contours(path: str, args) -> tuple[list[np.ndarray], dict]:
 
 def _cmd_fit(args) -> int:
     from ..fitting import fit
+    from ..fitting.options import fit_arguments
 
     _check_fit_outputs(args, 1)
     contours, metadata = _load_contours(args.input, args)
@@ -73,12 +74,11 @@ def _cmd_fit(args) -> int:
     y_down = metadata.get("coordinates") == "pixel"
     strict_failed = False
     summaries = []
+    arguments = fit_arguments(metadata=metadata, **fit_keywords(args))
     with _Outputs() as outputs:
         for i, (group, files) in enumerate(zip(groups, per, strict=True)):
             label = "curve" if len(groups) == 1 else f"contour {i}"
-            result = fit(
-                group if len(group) > 1 else group[0], metadata=metadata, **fit_keywords(args)
-            )
+            result = fit(group if len(group) > 1 else group[0], **arguments)
             points = np.concatenate(group)
             with outputs.file(files["curve"][1]) as temporary:
                 result.curve.save(temporary)
@@ -115,7 +115,7 @@ def _cmd_fit(args) -> int:
 
 
 def _cmd_eval(args) -> int:
-    from ..measures import branch_report, geometric_error
+    from ..measures import _measure
     from ..spline import ImplicitBSpline
     from ..zeroset import zero_set
 
@@ -125,11 +125,11 @@ def _cmd_eval(args) -> int:
         raise ExtractionError(f"no contour was found in {args.input!r}")
     points = np.concatenate(contours)
     zeros = zero_set(curve)
-    branches = branch_report(curve, expected=len(contours), points=points, zeros=zeros)
+    # the branches and the distances from one nearest-chord search
+    branches, err = _measure(curve, points, expected=len(contours), zeros=zeros)
     out = {"points": int(len(points)), "branches": branches.count, "expected": branches.expected,
            "additional": branches.additional, "certified": branches.certified}  # fmt: skip
-    if zeros.count:
-        err = geometric_error(curve, points, zeros=zeros)
+    if err is not None:
         out.update(G=err.G, rms=err.rms, max=err.max)
     else:
         out.update(G=None, rms=None, max=None)
@@ -150,9 +150,7 @@ def _cmd_extract(args) -> int:
 
     what = "points CSV (-o)"
     check_outputs([(what, args.output)], inputs=[args.input])
-    result = contours_from_file(
-        args.input, max_pixels=args.max_pixels, **extraction_options(args)
-    )
+    result = contours_from_file(args.input, max_pixels=args.max_pixels, **extraction_options(args))
     if len(result) == 0:
         raise ExtractionError(f"no contour was found in {args.input!r}")
     names = _output_names(args.output, len(result), ".csv")

@@ -2,11 +2,15 @@
 
 from .api import METHODS, fit
 from .calibration import RoundReport
+from .options import ABFFOptions, AFOptions, AutoSize
 from .result import FitReport, FitResult
 from .strategy import GEOMETRIC_STRATEGY, PAPER_STRATEGY, STRATEGIES, Strategy
 
 __all__ = [
     "fit",
+    "ABFFOptions",
+    "AFOptions",
+    "AutoSize",
     "FitResult",
     "FitReport",
     "RoundReport",

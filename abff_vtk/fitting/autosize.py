@@ -32,8 +32,9 @@ from ..points import Frame
 from ..spline import MAX_COEFFICIENTS
 from .af import MAX_AF_COEFFICIENTS
 from .fixed import fit_fixed_size
+from .options import ABFFOptions, AFOptions, AutoSize
 from .result import FitResult
-from .sizing import candidate_sizes, start_components
+from .sizing import candidate_sizes, distance_start
 
 __all__ = [
     "fit_auto",
@@ -70,57 +71,73 @@ def check_tolerance(tolerance: float, scale: float) -> float:
     return tolerance
 
 
-def fit_auto(contours, *, method, order, strategy, omega1, omega2, normalize_sums, margin, seed,
-             tolerance, max_size, track_error, measure, metadata, extra_notes=()):  # fmt: skip
-    """``fit(size="auto")``: see the module notes.
+def fit_auto(
+    contours,
+    *,
+    method: str,
+    order: int,
+    size: AutoSize,
+    options: ABFFOptions | AFOptions | None,
+    margin: float,
+    measure: bool,
+    metadata,
+    extra_notes=(),
+) -> FitResult:
+    """``fit(size=AutoSize(...))``: see the module notes.
 
     Sizes whose distance-field fit has the wrong number of components are
     skipped (a thin part can vanish at one size and break up at the next); the
-    first fit whose RMS distance meets ``tolerance`` is returned, else the most
-    precise one with the right topology (or, failing that, the last), with a
-    note.  The search stops at ``max_size``, after :data:`MAX_TRIES` sizes, when
-    the next size would bring the work over :data:`WORK_LIMIT` coefficients,
-    after :data:`TIME_LIMIT` seconds, or (AF) at
-    :data:`abff_vtk.fitting.af.MAX_AF_COEFFICIENTS`.
+    first fit whose RMS distance meets ``size.tolerance`` is returned, else
+    the most precise one with the right topology (or, failing that, the
+    last), with a note.  The search stops at ``size.max_size``, after
+    :data:`MAX_TRIES` sizes, when the next size would bring the work over
+    :data:`WORK_LIMIT` coefficients, after :data:`TIME_LIMIT` seconds, or
+    (AF) at :data:`abff_vtk.fitting.af.MAX_AF_COEFFICIENTS`.  The search
+    always measures its fits (``measure`` is not used).  Each size's
+    distance-field fit is computed once: the fit at that size starts from it.
     """
     frame = Frame.of(contours)
+    tolerance = size.tolerance
     if tolerance is None:
         tolerance = DEFAULT_RELATIVE_TOLERANCE * frame.scale
     tolerance = check_tolerance(tolerance, frame.scale)
+    max_size = size.max_size
     kwargs = dict(
-        method=method, order=order, strategy=strategy, omega1=omega1, omega2=omega2,
-        normalize_sums=normalize_sums, margin=margin, seed=seed, track_error=track_error,
-        metadata=metadata, measure=True,
+        method=method, order=order, options=options, margin=margin, metadata=metadata,
+        measure=True,
     )  # fmt: skip
     tried: list[tuple[int, int]] = []
     best = last = None
     work = 0
     started = time.perf_counter()
     stopped = None
+    start = None
     af_side = math.isqrt(MAX_AF_COEFFICIENTS)
     if method == "af" and max_size > af_side:
         max_size = af_side
         stopped = f"at {af_side} x {af_side}, the AF limit of {MAX_AF_COEFFICIENTS:,} coefficients"
-    for local, size in candidate_sizes(contours, order, margin, max_size):
-        cost = size[0] * size[1]
+    for local, grid in candidate_sizes(contours, order, margin, max_size):
+        cost = grid[0] * grid[1]
         if len(tried) >= MAX_TRIES:
             stopped = f"after {MAX_TRIES} sizes"
             break
         if tried and work + 2 * cost > WORK_LIMIT:  # a distance-field fit, then the fit
-            stopped = f"at {size[0]} x {size[1]}, the work limit of {WORK_LIMIT:,} coefficients"
+            stopped = f"at {grid[0]} x {grid[1]}, the work limit of {WORK_LIMIT:,} coefficients"
             break
         elapsed = time.perf_counter() - started
         if tried and elapsed > TIME_LIMIT:
             stopped = f"after {elapsed:.0f} s, over the time limit of {TIME_LIMIT:g} s"
             break
-        tried.append(size)
+        tried.append(grid)
         work += cost
-        if start_components(local, order, size, margin) != len(contours):
+        start = distance_start(local, order, grid, margin)
+        if start.zeros.count != len(contours):
             continue
         work += cost
         result = fit_fixed_size(
-            contours, size=size, sizes_tried=tuple(tried), extra_notes=extra_notes, **kwargs
-        )
+            contours, size=grid, sizes_tried=tuple(tried), extra_notes=extra_notes,
+            start=None if method == "af" else start, **kwargs,
+        )  # fmt: skip
         last = result
         ok = result.report.branches is not None and result.report.branches.ok
         rms = result.report.error.rms if result.report.error else np.inf
@@ -135,9 +152,11 @@ def fit_auto(contours, *, method, order, strategy, omega1, omega2, normalize_sum
             f"no grid {limit} lets the distance-field fit represent this shape with the "
             f"expected number of branches{why}; raise max_size"
         )
+        # the start of the last size tried is known: the fit starts from it
+        known = start if start is not None and start.layout.size == tried[-1] else None
         return fit_fixed_size(
             contours, size=tried[-1], sizes_tried=tuple(tried),
-            extra_notes=(*extra_notes, note), **kwargs,
+            extra_notes=(*extra_notes, note), start=None if method == "af" else known, **kwargs,
         )  # fmt: skip
     chosen = best or last
     rms = chosen.report.error.rms if chosen.report.error else float("nan")
@@ -150,7 +169,7 @@ def fit_auto(contours, *, method, order, strategy, omega1, omega2, normalize_sum
 
 
 def _with_notes(result, tried, notes):
-    """``result`` with the sizes tried and more notes in its report."""
+    """``result`` with the sizes tried and more notes in its report (no fit is run again)."""
     report = dataclasses.replace(
         result.report, sizes_tried=tuple(tried), notes=(*result.report.notes, *notes)
     )

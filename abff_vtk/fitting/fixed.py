@@ -11,17 +11,16 @@ import time
 import numpy as np
 
 from ..errors import FitError
-from ..measures import branch_report, geometric_error
+from ..measures import _measure, geometric_error
 from ..points import Frame
 from ..spline import ImplicitBSpline
-from ..zeroset import zero_set
+from ..zeroset import ZeroSet
 from .af import fit_algebraic
 from .calibration import RoundReport, calibrate
-from .dff import field_sampling, fit_distance_field
 from .layout import GridLayout
+from .options import DEFAULT_MAX_SIZE, ABFFOptions, AFOptions
 from .result import FitReport, FitResult
-from .sizing import representable_size
-from .strategy import get_strategy
+from .sizing import DistanceStart, distance_start, layout_zeros, representable_size
 
 __all__ = ["fit_fixed_size"]
 
@@ -34,21 +33,54 @@ def _to_input(
     return ImplicitBSpline(layout.order, kx, ky, curve_coef * frame.scale, metadata or {})
 
 
-def _zeros(coef: np.ndarray, layout: GridLayout):
-    # the layout's knots are uniform by construction; a fit calls this once per cycle
-    kx, ky = layout.knots_x, layout.knots_y
-    spacing = ((kx[-1] - kx[0]) / (kx.size - 1), (ky[-1] - ky[0]) / (ky.size - 1))
-    return zero_set(ImplicitBSpline._unchecked(layout.order, kx, ky, coef, spacing))
+_zeros = layout_zeros  # the zero set of coefficients on a layout (its former name here)
 
 
-def _keeps(coef: np.ndarray, layout: GridLayout, target: int, need_certified: bool) -> bool:
+def _zeros_to_input(zeros: ZeroSet, frame: Frame) -> ZeroSet:
+    """A zero set of the normalised frame in the input's units (``x * scale + centre``)."""
+    centre = np.asarray(frame.centre)
+    components = []
+    for c in zeros.components:
+        mapped = c * frame.scale + centre
+        mapped.setflags(write=False)
+        components.append(mapped)
+    return ZeroSet(
+        components=tuple(components), closed=tuple(zeros.closed), certified=zeros.certified,
+        level=zeros.level, unresolved=zeros.unresolved,
+    )  # fmt: skip
+
+
+class _ZeroSets:
+    """Zero sets of coefficient grids on one layout, the last few remembered.
+
+    The topology checks compute the zero set of the coefficients a fit ends
+    with; the report reuses it instead of computing it again.
+    """
+
+    _KEEP = 4
+
+    def __init__(self, layout: GridLayout) -> None:
+        self.layout = layout
+        self._known: list[tuple[np.ndarray, ZeroSet]] = []
+
+    def remember(self, coef: np.ndarray, zeros: ZeroSet) -> ZeroSet:
+        self._known = [(np.array(coef, copy=True), zeros), *self._known[: self._KEEP - 1]]
+        return zeros
+
+    def __call__(self, coef: np.ndarray) -> ZeroSet:
+        for known, zeros in self._known:
+            if np.array_equal(known, coef):
+                return zeros
+        return self.remember(coef, layout_zeros(coef, self.layout))
+
+
+def _keeps(zeros: ZeroSet, target: int, need_certified: bool) -> bool:
     """At most ``target`` components, certified if the start was."""
-    zs = _zeros(coef, layout)
-    return zs.count <= target and (zs.certified or not need_certified)
+    return zeros.count <= target and (zeros.certified or not need_certified)
 
 
 def _spurious_coefficients(
-    good: np.ndarray, bad: np.ndarray, layout: GridLayout, target: int
+    good: np.ndarray, bad: np.ndarray, layout: GridLayout, target: int, zeros=None
 ) -> np.ndarray | None:
     """Coefficients under the zero-set components of ``bad`` that ``good`` does not have.
 
@@ -61,10 +93,11 @@ def _spurious_coefficients(
     """
     from scipy.spatial import cKDTree
 
-    zb = _zeros(bad, layout)
+    zeros = zeros or (lambda c: layout_zeros(c, layout))
+    zb = zeros(bad)
     if zb.count <= target:
         return None
-    zg = _zeros(good, layout)
+    zg = zeros(good)
     labels = np.concatenate([np.full(len(c), i) for i, c in enumerate(zb.components)])
     tree = cKDTree(np.concatenate(zb.components))
     won = np.zeros(zb.count, dtype=bool)
@@ -112,39 +145,62 @@ def _last_good(best, snapshots, start, layout, keeps) -> tuple[np.ndarray, int]:
 
 
 def fit_fixed_size(
-    contours, *, method, order, size, strategy, omega1, omega2, normalize_sums, margin, seed,
-    track_error, measure, metadata, sizes_tried=(), extra_notes=(),
-) -> FitResult:  # fmt: skip
+    contours,
+    *,
+    method: str,
+    order: int,
+    size: tuple[int, int],
+    options: ABFFOptions | AFOptions | None,
+    margin: float,
+    measure: bool,
+    metadata,
+    sizes_tried=(),
+    extra_notes=(),
+    start: DistanceStart | None = None,
+) -> FitResult:
+    """A fit at the grid ``size`` of checked contours, with checked options (see :func:`fit`).
+
+    ``options`` is the method's option object (:class:`ABFFOptions`,
+    :class:`AFOptions`, ``None`` for DFF).  ``start``, the distance-field fit
+    at this size when the caller has it already (the size search), is used
+    instead of being computed again.
+    """
     timings: dict[str, float] = {}
     frame = Frame.of(contours)
     local = [frame.to_normalised(c) for c in contours]
     allpts = np.concatenate(local)
-    layout = GridLayout.around(local, order=order, size=size, margin=margin)
     rounds: tuple[RoundReport, ...] = ()
     stop_reason = None
     initial = None
     notes = list(extra_notes)
     rolled_back = 0
     strat = None
+    final_zeros: ZeroSet | None = None  # of the returned coefficients, normalised frame
     t0 = time.perf_counter()
     if method == "af":
+        layout = GridLayout.around(local, order=order, size=size, margin=margin)
         coef = fit_algebraic(
-            local, layout, omega1=omega1, omega2=omega2, normalize_sums=normalize_sums
-        )
+            local, layout, omega1=options.omega1, omega2=options.omega2,
+            normalize_sums=options.normalize_sums,
+        )  # fmt: skip
         timings["af"] = time.perf_counter() - t0
     else:
-        coef = fit_distance_field(local, layout, field_sampling(local, layout))
-        timings["dff"] = time.perf_counter() - t0
-        t1 = time.perf_counter()
-        start_zeros = _zeros(coef, layout)
+        if start is None:
+            start = distance_start(local, order, size, margin)
+        layout, coef, start_zeros = start.layout, start.coefficients, start.zeros
+        timings.update(start.seconds)
+        zeros = _ZeroSets(layout)
+        zeros.remember(coef, start_zeros)
         initial = start_zeros.count
-        timings["initial_branches"] = time.perf_counter() - t1
         if initial != len(contours) and not sizes_tried:
-            better, _ = representable_size(contours, order=order, margin=margin)
+            limit = DEFAULT_MAX_SIZE
+            better, _ = representable_size(
+                contours, order=order, margin=margin, max_size=limit, known={size: start}
+            )
             hint = (
                 f"size {better[0]}x{better[1]} would represent it"
                 if better
-                else "no size up to 65 does"
+                else f"no size up to {limit} does"
             )
             notes.append(
                 f"the {size[0]} x {size[1]} grid is too coarse for this shape: its distance-field "
@@ -152,9 +208,9 @@ def fit_fixed_size(
                 f"expected; {hint} (or use size='auto')"
             )
         if method == "abff":
-            strat = get_strategy(strategy)
+            strat = options.strategy
             track = None
-            if track_error:
+            if options.track_error:
 
                 def track(c):
                     return (
@@ -168,14 +224,15 @@ def fit_fixed_size(
             target = max(initial, len(contours))
 
             def certify(c):
-                return _keeps(c, layout, target, start_zeros.certified)
+                return _keeps(zeros(c), target, start_zeros.certified)
 
             def locate(good, bad):
-                return _spurious_coefficients(good, bad, layout, target)
+                return _spurious_coefficients(good, bad, layout, target, zeros)
 
             cal = calibrate(
-                coef, layout, allpts, strat, seed=seed, track=track, certify=certify, locate=locate
-            )
+                coef, layout, allpts, strat, seed=options.seed, track=track, certify=certify,
+                locate=locate,
+            )  # fmt: skip
             timings["calibration"] = time.perf_counter() - t1
             rounds, stop_reason = cal.rounds, cal.stop_reason
             t1 = time.perf_counter()
@@ -189,6 +246,8 @@ def fit_fixed_size(
                 stop_reason = "topology"
                 notes.append(f"{rolled_back} calibration round(s) rolled back to keep the topology")
             timings["topology_check"] = time.perf_counter() - t1
+        if measure:
+            final_zeros = zeros(coef)  # known already (the start, or the last checks)
     if not np.all(np.isfinite(coef)):
         raise FitError(
             f"the {method} fit produced non-finite coefficients; try another size or method"
@@ -201,20 +260,22 @@ def fit_fixed_size(
     error = branches = None
     if measure:
         t1 = time.perf_counter()
-        zeros = zero_set(curve)
+        if final_zeros is None:
+            final_zeros = layout_zeros(coef, layout)
+        zeros_in = _zeros_to_input(final_zeros, frame)
         timings["zero_set"] = time.perf_counter() - t1
         allin = np.concatenate(contours)
         t1 = time.perf_counter()
-        branches = branch_report(curve, expected=len(contours), points=allin, zeros=zeros)
-        if zeros.count:
-            error = geometric_error(curve, allin, zeros=zeros)
+        branches, error = _measure(curve, allin, expected=len(contours), zeros=zeros_in)
         timings["measure"] = time.perf_counter() - t1
         if branches.additional:
             notes.append(f"the curve has {branches.additional} additional branch(es)")
-        if zeros.count == 0:
+        if zeros_in.count == 0:
             notes.append("the curve has no zero set in its domain")
     report = FitReport(
-        method, order, tuple(size), strat, rounds, stop_reason, error, branches, initial,
-        float(np.max(np.abs(coef))), timings, tuple(sizes_tried), tuple(notes), rolled_back,
+        method=method, order=order, size=tuple(size), strategy=strat, rounds=rounds,
+        stop_reason=stop_reason, error=error, branches=branches, initial_branches=initial,
+        max_abs_coefficient=float(np.max(np.abs(coef))), timings=timings,
+        sizes_tried=tuple(sizes_tried), notes=tuple(notes), rolled_back_rounds=rolled_back,
     )  # fmt: skip
     return FitResult(curve, report)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from types import MappingProxyType
 
 from ..measures import BranchReport, GeometricError
 from ..spline import ImplicitBSpline
@@ -36,8 +38,9 @@ class FitReport:
         Components of the DFF start (ABFF and DFF).
     max_abs_coefficient : float
         Largest ``|c|`` of the returned curve (normalised frame).
-    timings : dict
-        Seconds per stage.
+    timings : mapping
+        Seconds per stage, read-only (a ``types.MappingProxyType``; ``dict(timings)``
+        for a copy).
     sizes_tried : tuple
         ``(m, n)`` sizes tried by ``size="auto"``.
     notes : tuple of str
@@ -54,10 +57,26 @@ class FitReport:
     branches: BranchReport | None
     initial_branches: int | None
     max_abs_coefficient: float
-    timings: dict = field(default_factory=dict)
+    timings: Mapping[str, float] = field(default_factory=dict)
     sizes_tried: tuple = ()
     notes: tuple[str, ...] = ()
     rolled_back_rounds: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "timings", MappingProxyType(dict(self.timings)))
+        object.__setattr__(self, "sizes_tried", tuple(tuple(s) for s in self.sizes_tried))
+        object.__setattr__(self, "notes", tuple(self.notes))
+
+    # a mapping proxy does not pickle (nor deep-copy): its dict goes instead
+    def __getstate__(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)} | {
+            "timings": dict(self.timings)
+        }
+
+    def __setstate__(self, state: dict) -> None:
+        for name, value in state.items():
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "timings", MappingProxyType(dict(self.timings)))
 
     @property
     def has_additional_branches(self) -> bool:

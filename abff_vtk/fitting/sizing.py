@@ -14,14 +14,16 @@ components.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from ..points import Frame, outward_normals
 from ..spline import ImplicitBSpline
-from ..zeroset import zero_set
+from ..zeroset import ZeroSet, zero_set
 from .dff import field_sampling, fit_distance_field
 from .layout import GridLayout
 
@@ -30,7 +32,10 @@ __all__ = [
     "size_for_spacing",
     "representable_size",
     "candidate_sizes",
+    "DistanceStart",
+    "distance_start",
     "start_components",
+    "layout_zeros",
 ]
 
 #: Knot intervals across the thinnest part that the first size allows.
@@ -108,11 +113,43 @@ def size_for_spacing(layout_domain, spacing: float, order: int) -> tuple[int, in
     return (max(m, 2 * order - 1), max(n, 2 * order - 1))
 
 
-def start_components(local, order, size, margin) -> int:
-    """Zero-set components of the distance-field fit (the ABFF start) at ``size``."""
+def layout_zeros(coef: np.ndarray, layout: GridLayout) -> ZeroSet:
+    """The zero set of the coefficients ``coef`` on ``layout`` (normalised frame)."""
+    # the layout's knots are uniform by construction; a fit calls this once per cycle
+    kx, ky = layout.knots_x, layout.knots_y
+    spacing = ((kx[-1] - kx[0]) / (kx.size - 1), (ky[-1] - ky[0]) / (ky.size - 1))
+    return zero_set(ImplicitBSpline._unchecked(layout.order, kx, ky, coef, spacing))
+
+
+@dataclass(frozen=True)
+class DistanceStart:
+    """The distance-field fit (the ABFF start) at one size, and its zero set (normalised frame).
+
+    Computed once per size: the size search counts its components, and the
+    fit at that size starts from it.  ``seconds`` holds the time of the
+    ``"dff"`` fit and of its ``"initial_branches"`` (the zero set).
+    """
+
+    layout: GridLayout
+    coefficients: np.ndarray
+    zeros: ZeroSet
+    seconds: tuple[tuple[str, float], ...] = ()
+
+
+def distance_start(local, order, size, margin) -> DistanceStart:
+    """The distance-field fit of the normalised contours ``local`` at ``size``, with its zero set."""
+    t0 = time.perf_counter()
     layout = GridLayout.around(local, order=order, size=size, margin=margin)
     coef = fit_distance_field(local, layout, field_sampling(local, layout))
-    return zero_set(ImplicitBSpline(order, layout.knots_x, layout.knots_y, coef)).count
+    t1 = time.perf_counter()
+    zeros = layout_zeros(coef, layout)
+    t2 = time.perf_counter()
+    return DistanceStart(layout, coef, zeros, (("dff", t1 - t0), ("initial_branches", t2 - t1)))
+
+
+def start_components(local, order, size, margin) -> int:
+    """Zero-set components of the distance-field fit (the ABFF start) at ``size``."""
+    return distance_start(local, order, size, margin).zeros.count
 
 
 def candidate_sizes(contours, order, margin, max_size):
@@ -133,15 +170,19 @@ def candidate_sizes(contours, order, margin, max_size):
 
 
 def representable_size(
-    contours: Sequence[np.ndarray], *, order: int, margin: float, max_size: int = 65
+    contours: Sequence[np.ndarray], *, order: int, margin: float, max_size: int = 65, known=None
 ) -> tuple[tuple[int, int] | None, list[tuple[int, int]]]:
     """Smallest candidate size whose distance-field fit has the expected topology.
 
-    Returns that size (``None`` if none up to ``max_size``) and the sizes tried.
+    ``known`` maps sizes to their :class:`DistanceStart` when some are already
+    computed (they are not computed again).  Returns that size (``None`` if
+    none up to ``max_size``) and the sizes tried.
     """
+    known = known or {}
     tried = []
     for local, size in candidate_sizes(contours, order, margin, max_size):
         tried.append(size)
-        if start_components(local, order, size, margin) == len(contours):
+        start = known.get(size) or distance_start(local, order, size, margin)
+        if start.zeros.count == len(contours):
             return size, tried
     return None, tried

@@ -47,7 +47,7 @@ from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData, vtkPolyDa
 from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandDrivenPipeline
 
 from ..errors import AbffError, InputError
-from ..fitting.api import check_fit_options, parse_size
+from ..fitting.options import AutoSize, _check_seed, fit_arguments, parse_size
 from ..spline import ImplicitBSpline
 from .vtk_contours import contour
 from .vtk_data import (
@@ -219,8 +219,10 @@ class FitFilter(_CurveOutputs):
     ``vtkPolyData`` (see the module docstring).
 
     Parameters are those of :func:`abff_vtk.fit` (``SetMethod``, ``SetOrder``,
-    ``SetSize``, ``SetStrategy``, ``SetSeed``), checked by the same validator
-    as :func:`abff_vtk.fit` (:func:`abff_vtk.fitting.api.check_fit_options`)
+    ``SetSize``; ``SetStrategy`` and ``SetSeed`` for the
+    :class:`~abff_vtk.fitting.options.ABFFOptions` of method ``"abff"``),
+    checked by the same validator as :func:`abff_vtk.fit`
+    (:func:`abff_vtk.fitting.options.check_fit_options`)
     together with the filter's other fit options, so a combination that
     :func:`abff_vtk.fit` would refuse (for instance a size under ``2K - 1``
     for the order ``K``) is refused by the setter and never stored; plus the
@@ -283,7 +285,7 @@ class FitFilter(_CurveOutputs):
             self.Modified()
 
     def _fit_options(self) -> dict[str, Any]:
-        """The fit options the filter holds, as passed to :func:`abff_vtk.fit`."""
+        """The fit options the filter holds, one value each (see :func:`~abff_vtk.fitting.options.fit_arguments`)."""
         return dict(
             method=self._method,
             order=self._order,
@@ -292,13 +294,19 @@ class FitFilter(_CurveOutputs):
             seed=self._seed,
         )
 
-    def _check_change(self, name: str, value) -> dict[str, Any]:
-        """Validate the filter's fit options with ``name`` set to ``value``; return them normalised.
+    def _fit_arguments(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`abff_vtk.fit` for the filter's options."""
+        return fit_arguments(**self._fit_options())
 
-        The one validator of :func:`abff_vtk.fit` checks the whole combination
-        (a size must fit the order and the method).  When ``value`` is valid on
-        its own but not with the filter's other options, the error says which
-        stored option it conflicts with.
+    def _check_change(self, name: str, value) -> dict[str, Any]:
+        """Validate the filter's fit options with ``name`` set to ``value``; return :func:`fit`'s arguments.
+
+        The one validator of :func:`abff_vtk.fit`
+        (:func:`~abff_vtk.fitting.options.check_fit_options`, through
+        :func:`~abff_vtk.fitting.options.fit_arguments`) checks the whole
+        combination (a size must fit the order and the method).  When
+        ``value`` is valid on its own but not with the filter's other options,
+        the error says which stored option it conflicts with.
 
         Raises
         ------
@@ -307,10 +315,10 @@ class FitFilter(_CurveOutputs):
         options = self._fit_options()
         options[name] = value
         try:
-            return check_fit_options(**options)
+            return fit_arguments(**options)
         except InputError as exc:
             if name in ("method", "order"):
-                check_fit_options(size=7, **{name: value})  # a bad value alone: its own message
+                fit_arguments(size=7, **{name: value})  # a bad value alone: its own message
                 if "size" in str(exc):
                     m, n = self._size
                     raise InputError(
@@ -341,7 +349,7 @@ class FitFilter(_CurveOutputs):
         method.  ``"auto"`` is not supported by the filter.
         """
         size = parse_size(rows if columns is None else (rows, columns))
-        if size == "auto":
+        if isinstance(size, AutoSize):
             raise InputError(
                 "FitFilter does not support size 'auto'; give the grid as N or (m, n) integers"
             )
@@ -351,7 +359,7 @@ class FitFilter(_CurveOutputs):
         return self._size
 
     def SetStrategy(self, strategy) -> None:  # noqa: N802
-        """A strategy object (or name) passed to ``fit(strategy=...)``; ``None``: default.
+        """ABFF's calibration strategy (object or name), ``ABFFOptions(strategy=...)``; ``None``: default.
 
         Validated like :func:`abff_vtk.fit` does; the value is kept as given
         (a name stays a name).
@@ -366,7 +374,8 @@ class FitFilter(_CurveOutputs):
 
     def SetSeed(self, seed: int) -> None:  # noqa: N802
         """Seed of the random selection methods, a non-negative integer."""
-        self._set("_seed", self._check_change("seed", seed)["seed"])
+        self._check_change("seed", seed)
+        self._set("_seed", _check_seed(seed))
 
     def GetSeed(self) -> int:  # noqa: N802
         return self._seed
@@ -426,14 +435,7 @@ class FitFilter(_CurveOutputs):
             fit = _fit_function()
             self._result = None
             self._cache_key = None
-            result = fit(
-                contours if len(contours) > 1 else contours[0],
-                method=self._method,
-                order=self._order,
-                size=self._size,
-                strategy=self._strategy,
-                seed=self._seed,
-            )
+            result = fit(contours if len(contours) > 1 else contours[0], **self._fit_arguments())
             self.fit_count += 1
             self._result, self._cache_key, self._points = result, key, contours
         curve = self._result.curve
