@@ -67,7 +67,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "to_image_data": "interop.vtk_data",
     "to_implicit_function": "interop.vtk_data",
-    "count_branches_vtk": "interop.vtk_contours",
+    "count_branches_vtk": "interop.vtk_lines",
     "write_vti": "interop.vtk_files",
     "write_vtp": "interop.vtk_files",
     "plot_fit": "interop.plots",

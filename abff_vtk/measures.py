@@ -83,7 +83,7 @@ class BranchReport:
         support and then decreasing length, so components ``0 .. expected - 1``
         in this ranking are the main ones and ``is_additional[i]`` is
         ``branch_ids[i] >= expected``.  These are the ``"branch_id"`` labels of
-        :func:`abff_vtk.interop.contour`.
+        :func:`abff_vtk.interop.zero_set_lines`.
 
     Notes
     -----

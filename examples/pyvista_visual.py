@@ -8,7 +8,7 @@ additional-branch-free one ("abff"), and draw one picture with three views::
 
 1. AF: the field ``f`` as a coloured image, the curve, its additional branches
    in red (the branches are the fit's certified report, drawn with
-   :func:`abff_vtk.interop.contour`; the count from PyVista's own
+   :func:`abff_vtk.interop.zero_set_lines`; the count from PyVista's own
    iso-lines and connectivity is shown beside it as a cross-check);
 2. ABFF: the same for the additional-branch-free curve;
 3. ABFF in 3-D: the field as a height map, the curve drawn on it.
@@ -31,10 +31,10 @@ from abff_vtk.interop import (
     ADDITIONAL_COLOR,
     FIELD_CMAP,
     MAIN_COLOR,
-    contour,
     count_branches_vtk,
     plot_fit,
     to_image_data,
+    zero_set_lines,
 )
 
 
@@ -45,7 +45,7 @@ def add_fit_view(plotter: pv.Plotter, result, points, title: str) -> None:
     bound = float(np.percentile(np.abs(field["f"]), 98))
     plotter.add_mesh(field, scalars="f", cmap=FIELD_CMAP, clim=(-bound, bound),
                      lighting=False, show_scalar_bar=False)  # fmt: skip
-    lines = contour(curve, branches=branches)  # labelled as the fit's report says
+    lines = zero_set_lines(curve, branches=branches)  # labelled as the fit's report says
     lift = (0.0, 0.0, 0.01)
     for flag, color in ((0, MAIN_COLOR), (1, ADDITIONAL_COLOR)):
         ids = np.flatnonzero(lines["additional"] == flag)
@@ -86,7 +86,7 @@ def main(argv=None) -> int:
     surface = field.warp_by_scalar("f", factor=scale)
     plotter.add_mesh(surface, scalars="f", cmap=FIELD_CMAP, show_scalar_bar=False,
                      smooth_shading=True)  # fmt: skip
-    lines = contour(abff, branches=abff_result.report.branches)
+    lines = zero_set_lines(abff, branches=abff_result.report.branches)
     plotter.add_mesh(lines.translate((0, 0, 0.002)), color=MAIN_COLOR, line_width=4)
     plotter.add_text("ABFF field as a height map", font_size=10, color="black")
     plotter.camera_position = "iso"

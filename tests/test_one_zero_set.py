@@ -25,11 +25,11 @@ from abff_vtk.interop import (
     ADDITIONAL_COLOR,
     MAIN_COLOR,
     FitFilter,
-    contour,
     count_branches_vtk,
     plot_fit,
-    sampled_contour,
+    sampled_zero_lines,
     write_vtp,
+    zero_set_lines,
 )
 from abff_vtk.interop.picture import _EXTRA, _MAIN
 
@@ -195,7 +195,7 @@ def test_ring_fit_report_and_contour_agree(ring_fit):
     assert (report.count, report.expected, report.additional) == (2, 2, 0)
     assert report.certified and report.closed == (True, True)
     assert sorted(report.branch_ids) == [0, 1] and not any(report.is_additional)
-    lines = contour(ring_fit.curve, branches=report)
+    lines = zero_set_lines(ring_fit.curve, branches=report)
     assert lines.n_cells == 2
     assert set(lines["branch_id"]) == {0, 1}
     assert np.all(lines["additional"] == 0) and np.all(lines["closed"] == 1)
@@ -207,7 +207,7 @@ def test_ring_fit_report_and_contour_agree(ring_fit):
     assert radii == pytest.approx([0.5, 1.0], abs=0.01)
     # without the fit's report, one expected branch makes the hole additional:
     # that is why every output takes the report
-    assert list(contour(ring_fit.curve)["additional"]) == [0, 1]
+    assert list(zero_set_lines(ring_fit.curve)["additional"]) == [0, 1]
 
 
 def test_ring_vtp_and_plot_use_the_report(ring_fit, tmp_path):
@@ -354,8 +354,8 @@ def _curves(ovals, ring):
 
 def test_sampled_and_certified_contours_agree(ovals, ring_fit):
     for name, curve in _curves(ovals, ring_fit.curve).items():
-        certified = contour(curve)
-        sampled = sampled_contour(curve, resolution=256)
+        certified = zero_set_lines(curve)
+        sampled = sampled_zero_lines(curve, resolution=256)
         n_sampled = len(np.unique(sampled["branch_id"]))
         assert certified.n_cells == n_sampled == count_branches_vtk(curve, resolution=256), name
         closed = {int(b): int(c) for b, c in zip(sampled["branch_id"], sampled["closed"],

@@ -25,15 +25,15 @@ from abff_vtk import CurveFormatError, ImplicitBSpline, InputError, zero_set
 from abff_vtk.interop import (
     MAX_RESOLUTION,
     as_curve,
-    contour,
     count_branches_vtk,
     curve_from_field_data,
-    sampled_contour,
+    sampled_zero_lines,
     to_image_data,
     to_implicit_function,
     to_lagrange_grid,
     write_vti,
     write_vtp,
+    zero_set_lines,
 )
 
 RADIUS = 0.5
@@ -65,11 +65,6 @@ def wavy():
     )
 
 
-
-
-
-
-
 def random_points(curve, count, seed=0):
     xmin, xmax, ymin, ymax = curve.domain
     return np.random.default_rng(seed).uniform([xmin, ymin], [xmax, ymax], (count, 2))
@@ -77,7 +72,7 @@ def random_points(curve, count, seed=0):
 
 # ------------------------------------------------------------- to_image_data
 def test_image_spans_domain_x_fastest(circle):
-    image = to_image_data(circle, resolution=(23, 17), gradient=True)
+    image = to_image_data(circle, resolution=(17, 23), gradient=True)  # (rows ny, columns nx)
     assert isinstance(image, pv.ImageData)
     assert image.dimensions == (23, 17, 1)
     xmin, xmax, ymin, ymax = circle.domain
@@ -91,7 +86,7 @@ def test_image_spans_domain_x_fastest(circle):
 
 
 def test_image_equals_core_evaluation(wavy):
-    image = to_image_data(wavy, resolution=(101, 67), gradient=True)
+    image = to_image_data(wavy, resolution=(67, 101), gradient=True)
     pts = image.points[:, :2]
     scale = np.max(np.abs(image["f"]))
     # independent path: per-point local basis evaluation
@@ -101,6 +96,36 @@ def test_image_equals_core_evaluation(wavy):
     xs, ys = pts[:nx, 0], pts[::nx, 1]
     grid = wavy.evaluate_grid(xs, ys)
     assert np.max(np.abs(image["f"].reshape(ny, nx) - grid)) < EXACT * scale
+
+
+def test_a_resolution_is_rows_then_columns_everywhere(wavy, monkeypatch):
+    """``resolution=(rows ny, columns nx)``, like a grid's ``size``; an int is both."""
+    from abff_vtk.interop import plot_fit, plots, vtk_lines
+
+    rows, columns = 24, 40
+    assert to_image_data(wavy, (rows, columns)).dimensions == (columns, rows, 1)
+    assert to_image_data(wavy, 33).dimensions == (33, 33, 1)
+    sampled = []
+    real_sample = vtk_lines._sampled_image
+
+    def spy_sample(curve, nx, ny, **kwargs):
+        sampled.append(real_sample(curve, nx, ny, **kwargs))
+        return sampled[-1]
+
+    monkeypatch.setattr(vtk_lines, "_sampled_image", spy_sample)
+    sampled_zero_lines(wavy, resolution=(rows, columns))
+    count_branches_vtk(wavy, resolution=(rows, columns))
+    assert [image.dimensions for image in sampled] == [(columns, rows, 1)] * 2
+    images = []
+    real_image = plots.to_image_data
+
+    def spy_image(*args, **kwargs):
+        images.append(real_image(*args, **kwargs))
+        return images[-1]
+
+    monkeypatch.setattr(plots, "to_image_data", spy_image)
+    plot_fit(wavy, show_field=True, resolution=(rows, columns), window_size=(64, 64), legend=False)
+    assert [image.dimensions for image in images] == [(columns, rows, 1)]
 
 
 @pytest.mark.parametrize(
@@ -119,7 +144,7 @@ def test_not_a_curve(tmp_path):
     bad = tmp_path / "not_a_curve.json"
     bad.write_text(json.dumps({"hello": 1}))
     with pytest.raises(CurveFormatError):
-        contour(bad)
+        zero_set_lines(bad)
     garbage = tmp_path / "garbage.json"
     garbage.write_bytes(b"\x00\x01 not json")
     with pytest.raises(CurveFormatError):
@@ -333,7 +358,7 @@ def test_implicit_boolean_with_vtk_primitives(circle):
 
 # ------------------------------------------------------------------- contour
 def test_contour_of_exact_circle(circle):
-    lines = contour(circle)
+    lines = zero_set_lines(circle)
     assert isinstance(lines, pv.PolyData)
     assert lines.n_cells == 1 and lines.n_lines == 1
     assert list(lines["branch_id"]) == [0]
@@ -354,26 +379,26 @@ def test_contour_of_exact_circle(circle):
 
 
 def test_sampled_contour_of_exact_circle(circle):
-    lines = sampled_contour(circle, resolution=80)
+    lines = sampled_zero_lines(circle, resolution=80)
     assert lines.n_cells == 1
     assert list(lines["branch_id"]) == [0] and list(lines["closed"]) == [1]
     radius = np.hypot(lines.points[:, 0], lines.points[:, 1])
     assert np.max(np.abs(radius - RADIUS)) < EXACT
     assert np.max(np.abs(lines["f"])) < EXACT
     # without refinement the iso-line vertices are only near the circle
-    raw = sampled_contour(circle, resolution=80, newton_steps=0)
+    raw = sampled_zero_lines(circle, resolution=80, newton_steps=0)
     assert np.max(np.abs(np.hypot(raw.points[:, 0], raw.points[:, 1]) - RADIUS)) > 1e-6
 
 
 def test_sampled_contour_refines_onto_cubic_curve(wavy):
-    lines = sampled_contour(wavy, resolution=128)
+    lines = sampled_zero_lines(wavy, resolution=128)
     pts = lines.points[:, :2]
     g = np.linalg.norm(wavy.gradient(pts), axis=1)
     assert np.max(np.abs(wavy.evaluate(pts)) / g) < 1e-10  # distance to the zero set
 
 
 def test_contour_vertices_on_cubic_curve(wavy):
-    lines = contour(wavy)
+    lines = zero_set_lines(wavy)
     pts = lines.points[:, :2]
     g = np.linalg.norm(wavy.gradient(pts), axis=1)
     assert np.max(np.abs(wavy.evaluate(pts)) / g) < 1e-10
@@ -383,7 +408,7 @@ def test_contour_vertices_on_cubic_curve(wavy):
 @pytest.mark.parametrize("extra", [0, 1, 2])
 def test_contour_labels_additional_branches(extra, ovals):
     curve = ovals(extra)
-    lines = contour(curve)
+    lines = zero_set_lines(curve)
     assert lines.n_cells == extra + 1
     assert list(lines["branch_id"]) == list(range(extra + 1))  # ordered by rank
     assert int(lines["additional"].sum()) == extra
@@ -399,7 +424,7 @@ def test_contour_labels_additional_branches(extra, ovals):
 
 @pytest.mark.parametrize("extra", [0, 1, 2])
 def test_sampled_contour_labels_additional_branches(extra, ovals):
-    lines = sampled_contour(ovals(extra), resolution=256)
+    lines = sampled_zero_lines(ovals(extra), resolution=256)
     assert lines.n_cells == extra + 1
     assert sorted(lines["branch_id"]) == list(range(extra + 1))
     assert int(lines["additional"].sum()) == extra
@@ -409,22 +434,22 @@ def test_contour_main_branch_from_points(ovals):
     curve = ovals(2)
     angle = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     near_oval = np.column_stack([0.87 + 0.07 * np.cos(angle), 0.87 + 0.07 * np.sin(angle)])
-    lines = contour(curve, points=near_oval, expected=1)
+    lines = zero_set_lines(curve, points=near_oval, expected=1)
     main = lines.extract_cells(np.flatnonzero(lines["additional"] == 0))
     assert np.allclose(main.points[:, :2].mean(axis=0), 0.87, atol=5e-3)
     # a list of contours, two expected branches: the oval and the main circle
     circle_pts = np.column_stack([0.5 + 0.3 * np.cos(angle), 0.5 + 0.3 * np.sin(angle)])
-    lines = contour(curve, points=[near_oval, circle_pts], expected=2)
+    lines = zero_set_lines(curve, points=[near_oval, circle_pts], expected=2)
     assert int(lines["additional"].sum()) == 1
     extra = lines.extract_cells(np.flatnonzero(lines["additional"] == 1))
     assert np.allclose(extra.points[:, :2].mean(axis=0), 0.13, atol=5e-3)
     # the sampled cross-check ranks the same way
-    sampled = sampled_contour(curve, resolution=256, points=[near_oval, circle_pts], expected=2)
+    sampled = sampled_zero_lines(curve, resolution=256, points=[near_oval, circle_pts], expected=2)
     extra = sampled.extract_cells(np.flatnonzero(sampled["additional"] == 1))
     assert np.allclose(extra.points[:, :2].mean(axis=0), 0.13, atol=5e-3)
     # expected=0: every branch is additional; expected=3: none is
-    assert contour(curve, expected=0)["additional"].sum() == 3
-    assert contour(curve, expected=3)["additional"].sum() == 0
+    assert zero_set_lines(curve, expected=0)["additional"].sum() == 3
+    assert zero_set_lines(curve, expected=3)["additional"].sum() == 0
 
 
 def test_contour_uses_the_given_report(ovals):
@@ -433,7 +458,7 @@ def test_contour_uses_the_given_report(ovals):
     near_oval = np.column_stack([0.87 + 0.07 * np.cos(angle), 0.87 + 0.07 * np.sin(angle)])
     report = abff_vtk.branch_report(curve, points=near_oval, expected=1)
     # points and expected are ignored when the report is given: it decides
-    lines = contour(curve, branches=report, expected=3)
+    lines = zero_set_lines(curve, branches=report, expected=3)
     assert lines.n_cells == report.count == 3
     order = np.argsort(report.branch_ids)
     assert list(lines["branch_id"]) == [report.branch_ids[i] for i in order]
@@ -450,22 +475,22 @@ def test_contour_refuses_bad_reports(ovals, circle):
     report = abff_vtk.branch_report(curve)
     for bad in [report.components, {"count": 2}, 1]:
         with pytest.raises(InputError, match="BranchReport"):
-            contour(curve, branches=bad)
+            zero_set_lines(curve, branches=bad)
     # built positionally without closed / branch_ids
     fields = [getattr(report, f.name) for f in dataclasses.fields(report)]
     old = abff_vtk.BranchReport(*fields[:8])
     with pytest.raises(InputError, match="closed"):
-        contour(curve, branches=old)
+        zero_set_lines(curve, branches=old)
     with pytest.raises(InputError, match="branch_ids"):
-        contour(curve, branches=dataclasses.replace(report, branch_ids=(0, 0)))
+        zero_set_lines(curve, branches=dataclasses.replace(report, branch_ids=(0, 0)))
     # the report of another curve
     with pytest.raises(InputError, match="zero set"):
-        contour(circle, branches=report)
+        zero_set_lines(circle, branches=report)
 
 
 def test_contour_open_branch_ends_on_boundary():
     curve = ImplicitBSpline.from_function(lambda x, y: x - 0.5 - 0.2 * y**2, order=3, size=(8, 8))
-    for lines in (contour(curve), sampled_contour(curve, resolution=33)):
+    for lines in (zero_set_lines(curve), sampled_zero_lines(curve, resolution=33)):
         assert lines.n_cells == 1 and list(lines["closed"]) == [0]
         assert lines.lines[0] == lines.n_points  # no repeated point
         pts = lines.points[:, :2]
@@ -475,7 +500,7 @@ def test_contour_open_branch_ends_on_boundary():
 
 def test_contour_empty_and_bad_options(circle):
     positive = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 + 1, order=3, size=(5, 5))
-    for empty in (contour(positive), sampled_contour(positive, resolution=16)):
+    for empty in (zero_set_lines(positive), sampled_zero_lines(positive, resolution=16)):
         assert empty.n_cells == 0 and "branch_id" in empty.cell_data
         assert "abff_curve" in empty.field_data
     bad_points = [
@@ -487,12 +512,12 @@ def test_contour_empty_and_bad_options(circle):
     ]
     for kwargs in bad_points:
         with pytest.raises(InputError):
-            contour(circle, **kwargs)
+            zero_set_lines(circle, **kwargs)
     for kwargs in [*bad_points, {"newton_steps": True}, {"resolution": 1}]:
         with pytest.raises(InputError):
-            sampled_contour(circle, **kwargs)
+            sampled_zero_lines(circle, **kwargs)
     with pytest.raises(TypeError):
-        contour(circle, resolution=64)  # the certified contour samples nothing
+        zero_set_lines(circle, resolution=64)  # the certified lines sample nothing
 
 
 # ---------------------------------------------------------- branch counting
@@ -520,14 +545,14 @@ def test_count_branches_agrees_with_core(extra, ovals):
 
 # --------------------------------------------------------------------- files
 def test_vti_round_trip(tmp_path, wavy):
-    path = write_vti(wavy, tmp_path / "field.vti", resolution=(40, 30))
+    path = write_vti(wavy, tmp_path / "field.vti", resolution=(30, 40))  # 30 rows, 40 columns
     reader = vtkXMLImageDataReader()
     reader.SetFileName(str(path))
     reader.Update()
     image = reader.GetOutput()
     assert image.GetDimensions() == (40, 30, 1)
     f = vtk_to_numpy(image.GetPointData().GetArray("f"))
-    expected = to_image_data(wavy, (40, 30))
+    expected = to_image_data(wavy, (30, 40))
     assert np.array_equal(f, expected["f"])
     grad = vtk_to_numpy(image.GetPointData().GetArray("grad"))
     assert np.max(np.abs(grad[:, :2] - wavy.gradient(expected.points[:, :2]))) < 1e-9
@@ -542,7 +567,7 @@ def test_vtp_round_trip(tmp_path, ovals):
     reader.SetFileName(str(path))
     reader.Update()
     lines = pv.wrap(reader.GetOutput())
-    expected = contour(curve)
+    expected = zero_set_lines(curve)
     assert lines.n_cells == 2
     assert np.array_equal(lines.points, expected.points)
     assert np.array_equal(lines.lines, expected.lines)
@@ -586,7 +611,7 @@ def test_vtk_contour_filter_on_image_matches_count(ovals):
 
 
 def test_join_polylines_restores_one_polyline_per_branch():
-    from abff_vtk.interop.vtk_contours import _join_polylines
+    from abff_vtk.interop.vtk_lines import _join_polylines
 
     # a closed loop 0..9 cut into three strips, one of them reversed, plus a
     # junction at point 20 where three open polylines meet (left alone)
@@ -606,7 +631,7 @@ def test_counts_agree_with_core_on_real_fits(name):
     curve = abff_vtk.fit(points, method="af").curve
     core = abff_vtk.branch_report(curve, points=points)
     assert core.certified
-    lines = contour(curve, points=points)
+    lines = zero_set_lines(curve, points=points)
     assert count_branches_vtk(curve) == core.count
     assert lines.n_cells == core.count
     order = np.argsort(core.branch_ids)
@@ -614,7 +639,7 @@ def test_counts_agree_with_core_on_real_fits(name):
     assert list(lines["additional"]) == [int(core.is_additional[i]) for i in order]
     assert int(lines["additional"].sum()) == core.additional
     # the sampled cross-check finds the same number of branches and additional ones
-    sampled = sampled_contour(curve, points=points)
+    sampled = sampled_zero_lines(curve, points=points)
     assert len(np.unique(sampled["branch_id"])) == core.count
     extra = np.unique(sampled["branch_id"][sampled["additional"] == 1])
     assert extra.size == core.additional

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import pyvista as pv
+from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData, vtkUnstructuredGrid
 from vtkmodules.vtkFiltersCore import vtkContourFilter, vtkCutter
 
@@ -129,10 +130,11 @@ def test_pipeline_outputs_and_reexecution(circle_fit):
     contour_filter.Update()
     assert fit_filter.execution_count == 1
     # a sampling parameter: re-executes, re-samples, does not fit again
-    fit_filter.SetResolution(64, 80)
+    fit_filter.SetResolution(64, 80)  # 64 rows (y) of 80 columns (x), like a grid's size
     contour_filter.Update()
     assert (fit_filter.execution_count, fit_filter.fit_count) == (2, 1)
-    assert fit_filter.GetOutputDataObject(0).GetDimensions() == (64, 80, 1)
+    assert fit_filter.GetResolution() == (64, 80)
+    assert fit_filter.GetOutputDataObject(0).GetDimensions() == (80, 64, 1)
     # a fitting parameter: fits again, with the new value
     fit_filter.SetOrder(4)
     fit_filter.SetSize(9, 11)
@@ -222,6 +224,24 @@ def test_curve_source_reads_file(tmp_path, ovals):
     source.SetFileName(str(path))
     source.Update()
     assert source.execution_count == count
+    # a non-square resolution: (rows ny, columns nx); the file is not read again, and the
+    # polylines (and the curve's JSON) are those of the first execution
+    lines = source.GetOutputDataObject(1)
+    source.SetResolution(40, 70)
+    source.Update()
+    assert source.execution_count == count + 1
+    assert source.GetOutputDataObject(0).GetDimensions() == (70, 40, 1)
+    again = source.GetOutputDataObject(1)
+    assert again.GetNumberOfCells() == lines.GetNumberOfCells()
+    assert np.array_equal(
+        vtk_to_numpy(again.GetPoints().GetData()), vtk_to_numpy(lines.GetPoints().GetData())
+    )
+    # a rewritten file is read again
+    ovals(0).save(path)
+    source.Modified()
+    source.Update()
+    assert np.array_equal(source.GetCurve().coefficients, ovals(0).coefficients)
+    assert int(pv.wrap(source.GetOutputDataObject(1))["additional"].sum()) == 0
 
 
 # ------------------------------------------------------------- error path

@@ -141,6 +141,7 @@ def distance_start(local, order, size, margin) -> DistanceStart:
     t0 = time.perf_counter()
     layout = GridLayout.around(local, order=order, size=size, margin=margin)
     coef = fit_distance_field(local, layout, field_sampling(local, layout))
+    coef.setflags(write=False)  # shared by the size search and the fit: nobody changes it
     t1 = time.perf_counter()
     zeros = layout_zeros(coef, layout)
     t2 = time.perf_counter()

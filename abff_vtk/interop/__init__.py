@@ -3,9 +3,10 @@
 ``vtk_data``
     The sampled field image, the exact Lagrange mesh and the implicit function
     of a curve; the curve stored in (and read from) a data set's field data.
-``vtk_contours``
-    The certified zero set as labelled polylines (:func:`contour`), and the
-    sampled cross-checks (:func:`sampled_contour`, :func:`count_branches_vtk`).
+``vtk_lines``
+    The certified zero set as labelled polylines, one per branch
+    (:func:`zero_set_lines`), and the sampled cross-checks
+    (:func:`sampled_zero_lines`, :func:`count_branches_vtk`).
 ``vtk_files``
     ``.vti`` and ``.vtp`` files for ParaView, written atomically.
 ``vtk_algorithms``
@@ -14,6 +15,11 @@
     Off-screen PyVista pictures of a fit (:func:`plot_fit`).
 ``picture``
     A quick OpenCV PNG of a fit (:func:`draw_fit`), no rendering needed.
+
+Words: a *contour* is a list of points along an outline (what a fit takes,
+what :func:`contours_from_polydata` returns); a curve's zero set is made of
+*branches*, drawn as *lines*.  A ``resolution`` is ``(rows, columns)`` =
+``(ny, nx)``, rows first like a grid's ``size``.
 
 VTK and PyVista take about a second to import, so the names below load their
 module on first use: ``import abff_vtk.interop`` imports neither.
@@ -32,9 +38,9 @@ _LAZY = {
     "to_lagrange_grid": "vtk_data",
     "to_implicit_function": "vtk_data",
     "curve_from_field_data": "vtk_data",
-    "contour": "vtk_contours",
-    "sampled_contour": "vtk_contours",
-    "count_branches_vtk": "vtk_contours",
+    "zero_set_lines": "vtk_lines",
+    "sampled_zero_lines": "vtk_lines",
+    "count_branches_vtk": "vtk_lines",
     "write_vti": "vtk_files",
     "write_vtp": "vtk_files",
     "FitFilter": "vtk_algorithms",

@@ -3,7 +3,7 @@
 :func:`plot_fit` draws the data points, the fitted curve (its main branches)
 and any additional branches in another colour, optionally over the field
 ``f`` as a coloured image.  The branches are the certified zero set of
-:func:`abff_vtk.interop.contour`, labelled by the fit's own branch report
+:func:`abff_vtk.interop.zero_set_lines`, labelled by the fit's own branch report
 when it is passed (``branches=result.report.branches``).  The plotter is always created with
 ``off_screen=True``; nothing here touches ``pyvista.OFF_SCREEN`` or any other
 global setting.  Rendering needs no display: VTK's wheels fall back to EGL
@@ -20,7 +20,6 @@ import pyvista as pv
 
 from ..errors import InputError
 from ..files import check_output_file
-from .vtk_contours import contour
 from .vtk_data import (
     DEFAULT_RESOLUTION,
     _as_point_array,
@@ -28,6 +27,7 @@ from .vtk_data import (
     as_curve,
     to_image_data,
 )
+from .vtk_lines import zero_set_lines
 
 __all__ = ["plot_fit", "MAIN_COLOR", "ADDITIONAL_COLOR", "POINT_COLOR", "FIELD_CMAP"]
 
@@ -81,13 +81,15 @@ def plot_fit(
         The curve's branch report, for instance ``result.report.branches`` of
         :func:`abff_vtk.fit`: the picture then labels the branches exactly as
         the report does.  By default it is computed, see
-        :func:`~abff_vtk.interop.contour` (the certified zero set).
+        :func:`~abff_vtk.interop.zero_set_lines` (the certified zero set).
     expected : int
         Without ``branches``: the number of main branches (see
-        :func:`~abff_vtk.interop.contour`).
+        :func:`~abff_vtk.interop.zero_set_lines`).
     resolution : int or (int, int)
-        Samples per axis of the field image drawn with ``show_field`` (the
-        curve itself is the certified zero set, not a sampled iso-line).
+        Samples ``(rows, columns)`` = ``(ny, nx)`` of the field image drawn
+        with ``show_field``, rows along ``y`` first like a grid's ``size`` (an
+        int: the same on both axes).  The curve itself is the certified zero
+        set, not a sampled iso-line.
     filename : path-like, optional
         Write the picture there as PNG (the name must end in ``.png``; the
         destination is checked before rendering, see
@@ -150,7 +152,7 @@ def plot_fit(
         if out.suffix.lower() != ".png":
             raise InputError(f"{os.fspath(filename)!r}: the picture file name must end in .png")
         check_output_file(out, what="picture (.png)")
-    lines = contour(curve, branches=branches, points=data, expected=expected)
+    lines = zero_set_lines(curve, branches=branches, points=data, expected=expected)
 
     xmin, xmax, ymin, ymax = curve.domain
     # draw order towards the camera: field < points < curve

@@ -6,9 +6,10 @@ Both algorithms are ``VTKPythonAlgorithmBase`` subclasses with two outputs:
   (point data ``"f"`` and ``"grad"``, see :func:`abff_vtk.interop.to_image_data`);
 * port 1, ``vtkPolyData``: the curve's branches as labelled polylines
   (cell data ``"branch_id"``, ``"additional"``, ``"closed"``, see
-  :func:`abff_vtk.interop.contour`), from the certified zero set.
+  :func:`abff_vtk.interop.zero_set_lines`), from the certified zero set.
 
-Both outputs carry the curve's JSON in the field data ``"abff_curve"``.
+Both outputs carry the curve's JSON in the field data ``"abff_curve"`` (the
+curve is serialised once for both).
 
 Port 1 of :class:`FitFilter` is the fit's own branch report
 (``GetResult().report.branches``, one main branch per input contour), so the
@@ -16,8 +17,11 @@ filter labels every branch exactly as :func:`abff_vtk.fit`'s report, the
 command line's picture and its ``.vtp`` file do.  :class:`CurveSource` has no
 fit: it labels the branches with :func:`abff_vtk.measures.branch_report` and
 :meth:`~CurveSource.SetExpectedBranches` main branches (the longest).
-:meth:`~_CurveOutputs.SetResolution` sets the samples of the field image on
-port 0 only; the polylines of port 1 do not depend on it.
+:meth:`~_CurveOutputs.SetResolution` sets the samples ``(rows, columns)`` =
+``(ny, nx)`` of the field image on port 0 only (rows along ``y`` first, like a
+grid's ``size``; the image has VTK's dimensions ``(nx, ny, 1)``); the
+polylines of port 1 do not depend on it and are not made again when only the
+resolution changes.
 
 :class:`FitFilter` takes ``vtkPolyData`` (its polylines, or else its points in
 order, are the contours) or ``vtkImageData`` (contours are extracted at an
@@ -48,16 +52,20 @@ from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandD
 
 from ..errors import AbffError, InputError
 from ..fitting.options import AutoSize, _check_seed, fit_arguments, parse_size
+from ..measures import branch_report
 from ..spline import ImplicitBSpline
-from .vtk_contours import contour
 from .vtk_data import (
     DEFAULT_RESOLUTION,
+    _as_point_array,
+    _attach_curve,
     _check_int,
+    _curve_json,
     _resolution,
+    _sampled_image,
     as_curve,
-    to_image_data,
     to_implicit_function,
 )
+from .vtk_lines import _branch_polylines, _check_branches
 
 __all__ = ["FitFilter", "CurveSource", "contours_from_polydata"]
 
@@ -120,6 +128,8 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
         self._resolution = _resolution(DEFAULT_RESOLUTION)
         self._expected = 1
         self._curve: ImplicitBSpline | None = None
+        # the last curve's JSON text and labelled polylines, and what they were made from
+        self._made: tuple | None = None
         #: Message of the last failure, ``None`` after a successful run.
         self.last_error: str | None = None
         #: Number of times ``RequestData`` ran (for checking pipeline behaviour).
@@ -131,22 +141,25 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
         return 1
 
     def RequestInformation(self, request, inInfo, outInfo):  # noqa: N802
-        nx, ny = self._resolution
+        ny, nx = self._resolution
         outInfo.GetInformationObject(0).Set(_SDDP.WHOLE_EXTENT(), (0, nx - 1, 0, ny - 1, 0, 0), 6)
         return 1
 
     # -- parameters ------------------------------------------------------------
-    def SetResolution(self, nx, ny=None) -> None:  # noqa: N802
-        """Samples per axis ``(nx, ny)`` of the field image on output port 0.
+    def SetResolution(self, rows, columns=None) -> None:  # noqa: N802
+        """Samples ``(rows, columns)`` = ``(ny, nx)`` of the field image on output port 0.
 
-        The polylines of port 1 are the certified zero set and do not depend on it.
+        Rows along ``y`` first, like a grid's ``size``; one value: the same on
+        both axes.  The image has VTK's dimensions ``(nx, ny, 1)``.  The
+        polylines of port 1 are the certified zero set and do not depend on it.
         """
-        value = _resolution(nx if ny is None else (nx, ny))
+        value = _resolution(rows if columns is None else (rows, columns))
         if value != self._resolution:
             self._resolution = value
             self.Modified()
 
     def GetResolution(self) -> tuple[int, int]:  # noqa: N802
+        """``(rows, columns)`` = ``(ny, nx)``, as :meth:`SetResolution` takes them."""
         return self._resolution
 
     def SetExpectedBranches(self, expected: int) -> None:  # noqa: N802
@@ -186,12 +199,35 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
                 f"ERROR: In {type(self).__name__}: {message}\n"
             )
 
-    def _write_outputs(self, curve: ImplicitBSpline, outInfo, lines) -> None:
-        """Port 0: the field sampled at the resolution; port 1: ``lines`` (from ``contour``)."""
-        image = to_image_data(curve, self._resolution, gradient=True)
+    def _write_outputs(self, curve: ImplicitBSpline, outInfo, branches=None) -> None:
+        """Port 0: the field sampled at the resolution; port 1: the labelled branches.
+
+        ``branches`` is the curve's report when known (a fit's), else it is
+        made from :meth:`SetExpectedBranches` (and the points of a fit without
+        a report).  The curve's JSON and the polylines are made once per curve
+        and labelling, not again when only the resolution changed.
+        """
+        points = self._label_points()
+        made = (curve, branches, points)  # the same objects (kept alive here) and expected count
+        known = self._made is not None and self._made[1] == self._expected
+        if not known or any(a is not b for a, b in zip(self._made[0], made, strict=True)):
+            if branches is None:
+                data = None if points is None else _as_point_array(points)
+                branches = branch_report(curve, expected=self._expected, points=data)
+            text = _curve_json(curve)
+            lines = _branch_polylines(curve, _check_branches(branches), text)
+            self._made = (made, self._expected, text, lines)
+        _, _, text, lines = self._made
+        ny, nx = self._resolution
+        image = _sampled_image(curve, nx, ny, gradient=True)
+        _attach_curve(image, curve, text)
         vtkImageData.GetData(outInfo, 0).ShallowCopy(image)
         vtkPolyData.GetData(outInfo, 1).ShallowCopy(lines)
         self._curve = curve
+
+    def _label_points(self):
+        """Points that decide the main branches when there is no report (``None``: the longest)."""
+        return None
 
     def RequestData(self, request, inInfo, outInfo):  # noqa: N802
         self.execution_count += 1
@@ -438,14 +474,13 @@ class FitFilter(_CurveOutputs):
             result = fit(contours if len(contours) > 1 else contours[0], **self._fit_arguments())
             self.fit_count += 1
             self._result, self._cache_key, self._points = result, key, contours
-        curve = self._result.curve
         report = getattr(self._result, "report", None)
-        branches = getattr(report, "branches", None)
-        if branches is not None:  # the fit's own labels: as its report says
-            lines = contour(curve, branches=branches)
-        else:  # a fit run without measuring (no report): label as it would
-            lines = contour(curve, points=self._points, expected=self._expected)
-        self._write_outputs(curve, outInfo, lines)
+        # the fit's own labels, as its report says; without a report (a fit run
+        # without measuring) the branches are labelled as it would
+        self._write_outputs(self._result.curve, outInfo, getattr(report, "branches", None))
+
+    def _label_points(self):
+        return self._points
 
 
 def _image_contours(image: vtkImageData, level: float | None, mode: str) -> list[np.ndarray]:
@@ -508,6 +543,7 @@ class CurveSource(_CurveOutputs):
         super().__init__(n_inputs=0)
         self._filename: str | None = None
         self._given: ImplicitBSpline | None = None
+        self._read: tuple | None = None  # (file stamp, curve) of the last file read
 
     def SetFileName(self, filename) -> None:  # noqa: N802
         """Read the curve from this JSON file (replaces a curve set with ``SetCurve``)."""
@@ -518,6 +554,19 @@ class CurveSource(_CurveOutputs):
 
     def GetFileName(self) -> str | None:  # noqa: N802
         return self._filename
+
+    def _load(self, filename: str) -> ImplicitBSpline:
+        """The curve of the file, read again only when the file changed (size, time, inode)."""
+        try:
+            info = os.stat(filename)
+            stamp = (filename, info.st_ino, info.st_size, info.st_mtime_ns)
+        except OSError:
+            stamp = None  # ImplicitBSpline.load says what is wrong
+        if stamp is not None and self._read is not None and self._read[0] == stamp:
+            return self._read[1]
+        curve = ImplicitBSpline.load(filename)
+        self._read = (stamp, curve) if stamp is not None else None
+        return curve
 
     def SetCurve(self, curve) -> None:  # noqa: N802
         """Use this curve (anything :func:`~abff_vtk.interop.as_curve` accepts)."""
@@ -530,7 +579,7 @@ class CurveSource(_CurveOutputs):
         if self._given is not None:
             curve = self._given
         elif self._filename is not None:
-            curve = ImplicitBSpline.load(self._filename)
+            curve = self._load(self._filename)
         else:
             raise InputError("CurveSource has neither a file name nor a curve")
-        self._write_outputs(curve, outInfo, contour(curve, expected=self._expected))
+        self._write_outputs(curve, outInfo)

@@ -6,6 +6,11 @@ no pixel units).  Image data are stored x fastest, so the array
 ``curve.evaluate_grid(xs, ys)`` (``[row = y, column = x]``) ravelled in C order
 is exactly VTK's point order.
 
+Axis order: a ``resolution`` is given like a coefficient grid ``size``, rows
+first: ``(rows, columns)``, that is ``(ny, nx)`` samples along ``y`` and
+``x`` (an int: the same on both axes).  The image it gives has VTK's
+dimensions ``(nx, ny, 1)``, x first.
+
 What lives here
 ---------------
 :func:`as_curve`
@@ -19,7 +24,7 @@ What lives here
 :func:`curve_from_field_data`
     The curve stored in a dataset's ``"abff_curve"`` field data.
 
-The branches as polylines are in :mod:`abff_vtk.interop.vtk_contours`, the
+The branches as polylines are in :mod:`abff_vtk.interop.vtk_lines`, the
 ``.vti`` / ``.vtp`` writers in :mod:`abff_vtk.interop.vtk_files`.
 
 Why a Lagrange mesh is the implicit function
@@ -112,10 +117,12 @@ def as_curve(curve) -> ImplicitBSpline:
 
 
 def _resolution(resolution) -> tuple[int, int]:
-    """``(nx, ny)`` from an int or a pair, each in ``[2, MAX_RESOLUTION]``."""
+    """``(rows, columns)`` = ``(ny, nx)`` from an int or a pair, each in ``[2, MAX_RESOLUTION]``."""
     values = (resolution, resolution) if np.ndim(resolution) == 0 else tuple(resolution)
     if len(values) != 2:
-        raise InputError(f"resolution must be an int or a pair (nx, ny), got {resolution!r}")
+        raise InputError(
+            f"resolution must be an int or a pair (rows ny, columns nx), got {resolution!r}"
+        )
     out = []
     for v in values:
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
@@ -164,12 +171,21 @@ def _run(algorithm) -> None:
             raise AbffError(f"{algorithm.GetClassName()} failed: {exc}") from exc
 
 
-def _attach_curve(dataset, curve: ImplicitBSpline) -> None:
-    """Store the curve's JSON in the field data, so a file remembers its curve."""
-    text = vtkStringArray()
-    text.SetName(CURVE_FIELD)
-    text.InsertNextValue(json.dumps(curve.to_dict()))
-    dataset.GetFieldData().AddArray(text)
+def _curve_json(curve: ImplicitBSpline) -> str:
+    """The curve's JSON text, as the field data ``"abff_curve"`` holds it."""
+    return json.dumps(curve.to_dict())
+
+
+def _attach_curve(dataset, curve: ImplicitBSpline, text: str | None = None) -> None:
+    """Store the curve's JSON in the field data, so a file remembers its curve.
+
+    ``text`` is :func:`_curve_json` of ``curve`` when the caller has it already
+    (the outputs of one curve share one serialisation).
+    """
+    array = vtkStringArray()
+    array.SetName(CURVE_FIELD)
+    array.InsertNextValue(_curve_json(curve) if text is None else text)
+    dataset.GetFieldData().AddArray(array)
 
 
 # ------------------------------------------------------------- sampled field
@@ -189,8 +205,9 @@ def to_image_data(curve, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Fals
     curve : ImplicitBSpline
         The curve (or anything :func:`as_curve` accepts).
     resolution : int or (int, int)
-        Samples per axis ``(nx, ny)``; an int uses the same count on both axes.
-        Between 2 and :data:`MAX_RESOLUTION`.
+        Samples ``(rows, columns)``, that is ``(ny, nx)``: rows along ``y``
+        first, like a coefficient grid's ``size``; an int uses the same count
+        on both axes.  Each between 2 and :data:`MAX_RESOLUTION`.
     gradient : bool
         Also store ``grad f`` as the 3-component point vectors ``"grad"``
         (``z`` component 0).
@@ -198,9 +215,10 @@ def to_image_data(curve, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Fals
     Returns
     -------
     pyvista.ImageData
-        Dimensions ``(nx, ny, 1)``, origin ``(xmin, ymin, 0)``, point data
-        ``"f"`` (active scalars) and optionally ``"grad"``; the field data
-        ``"abff_curve"`` holds the curve's JSON.
+        Dimensions ``(nx, ny, 1)`` (VTK's order, x first), origin
+        ``(xmin, ymin, 0)``, point data ``"f"`` (active scalars) and
+        optionally ``"grad"``; the field data ``"abff_curve"`` holds the
+        curve's JSON.
 
     Examples
     --------
@@ -208,14 +226,21 @@ def to_image_data(curve, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Fals
     >>> from abff_vtk import ImplicitBSpline
     >>> from abff_vtk.interop import to_image_data
     >>> curve = ImplicitBSpline.from_function(lambda x, y: x + y, order=3, size=(5, 5))
-    >>> image = to_image_data(curve, resolution=(3, 2))
+    >>> image = to_image_data(curve, resolution=(2, 3))   # 2 rows (y) of 3 columns (x)
     >>> image.dimensions
     (3, 2, 1)
     >>> bool(np.allclose(image["f"], [0.0, 0.5, 1.0, 1.0, 1.5, 2.0]))    # x fastest
     True
     """
     curve = as_curve(curve)
-    nx, ny = _resolution(resolution)
+    ny, nx = _resolution(resolution)
+    image = _sampled_image(curve, nx, ny, gradient=gradient)
+    _attach_curve(image, curve)
+    return image
+
+
+def _sampled_image(curve: ImplicitBSpline, nx: int, ny: int, *, gradient: bool) -> pv.ImageData:
+    """:func:`to_image_data` without the curve's JSON (checked arguments, ``nx`` columns)."""
     xs, ys, (sx, sy) = _sample_axes(curve, nx, ny)
     image = pv.ImageData(dimensions=(nx, ny, 1), spacing=(sx, sy, 1.0), origin=(xs[0], ys[0], 0.0))
     coef = curve.coefficients
@@ -229,7 +254,6 @@ def to_image_data(curve, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Fals
         gy = np.asarray(dy @ (ax @ coef.T).T).ravel()
         image.point_data["grad"] = np.column_stack([gx, gy, np.zeros_like(gx)])
     image.set_active_scalars("f")
-    _attach_curve(image, curve)
     return image
 
 

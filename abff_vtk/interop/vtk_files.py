@@ -13,8 +13,8 @@ import pyvista as pv
 from vtkmodules.vtkIOXML import vtkXMLImageDataWriter, vtkXMLPolyDataWriter
 
 from ..errors import InputError
-from .vtk_contours import contour
 from .vtk_data import DEFAULT_RESOLUTION, to_image_data
+from .vtk_lines import zero_set_lines
 
 __all__ = ["write_vti", "write_vtp"]
 
@@ -94,7 +94,9 @@ def write_vti(curve, path, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Tr
     path : path-like
         Ends in ``.vti``; its directory must exist.
     resolution : int or (int, int)
-        Samples per axis (see :func:`~abff_vtk.interop.to_image_data`).
+        Samples ``(rows, columns)`` = ``(ny, nx)``, rows along ``y`` first like
+        a grid's ``size`` (an int: the same on both axes); the image has VTK's
+        dimensions ``(nx, ny, 1)`` (see :func:`~abff_vtk.interop.to_image_data`).
     gradient : bool
         Also write ``"grad"``.
 
@@ -118,7 +120,7 @@ def write_vti(curve, path, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Tr
 
 
 def write_vtp(curve, path, *, branches=None, points=None, expected: int = 1) -> Path:
-    """Write the curve's certified branches (:func:`~abff_vtk.interop.contour`) as VTK XML polylines (``.vtp``).
+    """Write the curve's certified branches (:func:`~abff_vtk.interop.zero_set_lines`) as VTK XML polylines (``.vtp``).
 
     Parameters
     ----------
@@ -126,7 +128,7 @@ def write_vtp(curve, path, *, branches=None, points=None, expected: int = 1) -> 
     path : path-like
         Ends in ``.vtp``; its directory must exist.
     branches, points, expected
-        As for :func:`~abff_vtk.interop.contour`: pass a fit's ``result.report.branches`` so that
+        As for :func:`~abff_vtk.interop.zero_set_lines`: pass a fit's ``result.report.branches`` so that
         the file labels the branches exactly as the fit's report does.
 
     Returns
@@ -145,5 +147,5 @@ def write_vtp(curve, path, *, branches=None, points=None, expected: int = 1) -> 
     True
     """
     out = _output_path(path, ".vtp")
-    lines = contour(curve, branches=branches, points=points, expected=expected)
+    lines = zero_set_lines(curve, branches=branches, points=points, expected=expected)
     return _write(vtkXMLPolyDataWriter(), lines, out)

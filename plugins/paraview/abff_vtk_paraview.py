@@ -17,6 +17,8 @@ What it adds
     ``vtkImageData`` (contours extracted at an iso-level).  Output port 0
     *Field*: the fitted ``f`` as an image (``f``, ``grad``); output port 1
     *Curve*: the zero set as polylines labelled ``branch_id`` / ``additional``.
+    *Resolution* is the samples of the field image as ``(rows, columns)``,
+    that is ``(ny, nx)``: rows along ``y`` first, like *Size*.
 *abff-vtk curve reader* (``.abff.json`` / ``.json``)
     A curve JSON file as the same two outputs.
 
@@ -106,8 +108,8 @@ class ABFFCurveFit(FitFilter):
 
     @smproperty.intvector(name="Resolution", default_values=[512, 512])
     @smdomain.intrange(min=2, max=8192)
-    def SetResolution(self, nx, ny):  # noqa: N802
-        _guarded(self, FitFilter.SetResolution, int(nx), int(ny))
+    def SetResolution(self, rows, columns):  # noqa: N802
+        _guarded(self, FitFilter.SetResolution, int(rows), int(columns))
 
     @smproperty.intvector(name="ExpectedBranches", default_values=1)
     @smdomain.intrange(min=0, max=100)
@@ -156,8 +158,8 @@ class ABFFCurveReader(CurveSource):
 
     @smproperty.intvector(name="Resolution", default_values=[512, 512])
     @smdomain.intrange(min=2, max=8192)
-    def SetResolution(self, nx, ny):  # noqa: N802
-        _guarded(self, CurveSource.SetResolution, int(nx), int(ny))
+    def SetResolution(self, rows, columns):  # noqa: N802
+        _guarded(self, CurveSource.SetResolution, int(rows), int(columns))
 
     @smproperty.intvector(name="ExpectedBranches", default_values=1)
     @smdomain.intrange(min=0, max=100)

@@ -1,15 +1,18 @@
-"""The zero set of a fitted curve as labelled VTK polylines: certified (contour) and sampled cross-checks.
+"""The zero set of a fitted curve as labelled VTK polylines: certified, and sampled cross-checks.
 
-:func:`contour`
+:func:`zero_set_lines`
     The certified zero set (:func:`abff_vtk.zeroset.zero_set`, labelled by
     :func:`abff_vtk.measures.branch_report`) as labelled polylines: the same
     branches, ranks and ``additional`` flags as a fit's report and picture.
-:func:`sampled_contour`, :func:`count_branches_vtk`
+:func:`sampled_zero_lines`, :func:`count_branches_vtk`
     Cross-checks from a sampled field: the iso-line of ``vtkFlyingEdges2D``
     refined onto the curve, and branch counting through PyVista's iso-lines
     and connectivity.
 
-The coordinate convention is that of :mod:`abff_vtk.interop.vtk_data`.
+(In this package a *contour* is a list of points along an outline, the input
+of a fit; the zero set of a curve is made of *branches*, drawn as lines.)
+The coordinate convention and the axis order of ``resolution`` (rows ``ny``,
+then columns ``nx``) are those of :mod:`abff_vtk.interop.vtk_data`.
 """
 
 from __future__ import annotations
@@ -30,11 +33,11 @@ from .vtk_data import (
     _check_int,
     _resolution,
     _run,
+    _sampled_image,
     as_curve,
-    to_image_data,
 )
 
-__all__ = ["contour", "sampled_contour", "count_branches_vtk"]
+__all__ = ["zero_set_lines", "sampled_zero_lines", "count_branches_vtk"]
 
 
 # ------------------------------------------------------------------ polylines
@@ -142,7 +145,7 @@ def _components(n_points: int, polylines: list[np.ndarray]) -> np.ndarray:
     return np.array([labels[p[0]] for p in polylines])
 
 
-def sampled_contour(
+def sampled_zero_lines(
     curve,
     *,
     resolution=DEFAULT_RESOLUTION,
@@ -150,9 +153,9 @@ def sampled_contour(
     expected: int = 1,
     newton_steps: int = 4,
 ) -> pv.PolyData:
-    """The zero set from a sampled field: a cross-check of :func:`contour`.
+    """The zero set from a sampled field: a cross-check of :func:`zero_set_lines`.
 
-    This is *not* the zero set that a fit reports: :func:`contour` builds the
+    This is *not* the zero set that a fit reports: :func:`zero_set_lines` builds the
     polylines from the certified zero set (:func:`abff_vtk.zeroset.zero_set`)
     and labels them like :func:`abff_vtk.measures.branch_report`, and every
     output of the toolkit (VTP files, plots, the VTK filters) uses it.  This
@@ -170,7 +173,8 @@ def sampled_contour(
     ----------
     curve : ImplicitBSpline
     resolution : int or (int, int)
-        Samples per axis of the field the iso-line is extracted from.
+        Samples ``(rows, columns)`` = ``(ny, nx)`` of the field the iso-line is
+        extracted from (an int: the same on both axes).
     points : array_like, optional
         Data points ``(N, 2)`` (or a list of contours).  When given, the main
         branches are those nearest to most points; otherwise the longest.
@@ -193,10 +197,10 @@ def sampled_contour(
     --------
     >>> import numpy as np
     >>> from abff_vtk import ImplicitBSpline
-    >>> from abff_vtk.interop import sampled_contour
+    >>> from abff_vtk.interop import sampled_zero_lines
     >>> curve = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
     ...                                       size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
-    >>> lines = sampled_contour(curve, resolution=64)
+    >>> lines = sampled_zero_lines(curve, resolution=64)
     >>> int(lines.n_cells), int(lines["additional"].sum())
     (1, 0)
     >>> radius = np.hypot(lines.points[:, 0], lines.points[:, 1])
@@ -204,12 +208,12 @@ def sampled_contour(
     True
     """
     curve = as_curve(curve)
-    nx, ny = _resolution(resolution)
+    ny, nx = _resolution(resolution)
     expected = _check_int(expected, "expected", 0)
     newton_steps = _check_int(newton_steps, "newton_steps", 0)
     data = None if points is None else _as_point_array(points)
 
-    image = to_image_data(curve, (nx, ny))
+    image = _sampled_image(curve, nx, ny, gradient=False)  # a step: it needs no curve JSON
     lines = _zero_lines(image)
     polylines = _polylines(lines)
     output = pv.PolyData()
@@ -293,7 +297,7 @@ def _check_branches(branches) -> BranchReport:
     return branches
 
 
-def contour(curve, *, branches=None, points=None, expected: int = 1) -> pv.PolyData:
+def zero_set_lines(curve, *, branches=None, points=None, expected: int = 1) -> pv.PolyData:
     """The certified zero set ``f = 0`` as labelled polylines, one cell per branch.
 
     The branches are those of :func:`abff_vtk.zeroset.zero_set` with the labels
@@ -302,7 +306,7 @@ def contour(curve, *, branches=None, points=None, expected: int = 1) -> pv.PolyD
     picture (:func:`abff_vtk.interop.draw_fit`).  Every vertex is an exact zero
     of ``f`` on a sub-cell edge of the certified subdivision; the polylines are
     the chords between them.  For the sampled iso-line of VTK, a cross-check,
-    see :func:`sampled_contour`.
+    see :func:`sampled_zero_lines`.
 
     Parameters
     ----------
@@ -343,10 +347,10 @@ def contour(curve, *, branches=None, points=None, expected: int = 1) -> pv.PolyD
     --------
     >>> import numpy as np
     >>> from abff_vtk import ImplicitBSpline
-    >>> from abff_vtk.interop import contour
+    >>> from abff_vtk.interop import zero_set_lines
     >>> curve = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
     ...                                       size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
-    >>> lines = contour(curve)
+    >>> lines = zero_set_lines(curve)
     >>> int(lines.n_cells), int(lines["additional"].sum()), int(lines["closed"][0])
     (1, 0, 1)
     >>> radius = np.hypot(lines.points[:, 0], lines.points[:, 1])
@@ -360,12 +364,16 @@ def contour(curve, *, branches=None, points=None, expected: int = 1) -> pv.PolyD
         branches = branch_report(curve, expected=expected, points=data)
     else:
         branches = _check_branches(branches)
+    return _branch_polylines(curve, branches)
 
+
+def _branch_polylines(curve: ImplicitBSpline, branches: BranchReport, text=None) -> pv.PolyData:
+    """:func:`zero_set_lines` of a checked report; ``text``: the curve's JSON, if known."""
     output = pv.PolyData()
     if not branches.components:
         for name in ("branch_id", "additional", "closed"):
             output.cell_data[name] = np.zeros(0, dtype=np.int32)
-        _attach_curve(output, curve)
+        _attach_curve(output, curve, text)
         return output
 
     order = np.argsort(np.asarray(branches.branch_ids, dtype=np.int64), kind="stable")
@@ -392,7 +400,7 @@ def contour(curve, *, branches=None, points=None, expected: int = 1) -> pv.PolyD
     output.cell_data["additional"] = np.asarray(branches.is_additional, dtype=np.int32)[order]
     output.cell_data["closed"] = np.asarray(branches.closed, dtype=np.int32)[order]
     output.point_data["f"] = f
-    _attach_curve(output, curve)
+    _attach_curve(output, curve, text)
     return output
 
 
@@ -407,7 +415,7 @@ def count_branches_vtk(curve, *, resolution=DEFAULT_RESOLUTION) -> int:
     ----------
     curve : ImplicitBSpline
     resolution : int or (int, int)
-        Samples per axis.
+        Samples ``(rows, columns)`` = ``(ny, nx)`` (an int: the same on both axes).
 
     Returns
     -------
@@ -424,7 +432,9 @@ def count_branches_vtk(curve, *, resolution=DEFAULT_RESOLUTION) -> int:
     >>> count_branches_vtk(two_lines, resolution=64)
     2
     """
-    image = to_image_data(curve, resolution)
+    curve = as_curve(curve)
+    ny, nx = _resolution(resolution)
+    image = _sampled_image(curve, nx, ny, gradient=False)  # (to_image_data without the JSON)
     with pv.VtkErrorCatcher(raise_errors=True, send_to_logging=False):
         lines = image.contour([0.0], scalars="f", method="contour")
         if lines.n_points == 0:
