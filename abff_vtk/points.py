@@ -154,7 +154,7 @@ def _clean_contour(raw, index: int, notes: list[str]) -> np.ndarray:
     return pts
 
 
-def _check_ordered(local: np.ndarray, index: int) -> None:
+def _check_traced_outline(local: np.ndarray, index: int) -> None:
     perimeter = float(np.sum(np.linalg.norm(local - np.roll(local, -1, axis=0), axis=1)))
     # the hull's perimeter is at least twice the larger side of the bounding box
     if perimeter <= _MAX_PERIMETER_RATIO * 2.0 * float(np.max(np.ptp(local, axis=0))):
@@ -185,7 +185,7 @@ def _contours_with_notes(
     if check_outline:
         local = [frame.to_normalised(c) for c in contours]
         for i, c in enumerate(local):
-            _check_ordered(c, i)
+            _check_traced_outline(c, i)
         _check_simple(contours, local, frame.to_input)
     return contours, notes
 

@@ -430,6 +430,41 @@ def test_bad_scheduler_and_options_are_refused_up_front(tmp_path):
         run_batch([tmp_path], tmp_path / "out", fit_options={"sizes": 3})
 
 
+def test_fit_options_as_objects_or_one_by_one(inputs, tmp_path):
+    """fit's own keywords (option objects) and the command line's one-by-one values give the
+    same fits; mixing both ways for one setting is refused; the fingerprint is unchanged."""
+    from abff_vtk import AFOptions, AutoSize
+    from abff_vtk.batch.options import _check_fit_options, _fingerprint
+
+    source = [inputs / "ring.csv"]
+    flat = run_batch(source, tmp_path / "flat", scheduler="serial",
+                     fit_options={"method": "af", "size": 9, "omega2": 1e-8})  # fmt: skip
+    objects = run_batch(source, tmp_path / "objects", scheduler="serial",
+                        fit_options={"method": "af", "size": 9,
+                                     "options": AFOptions(omega2=1e-8)})  # fmt: skip
+    assert flat.done == objects.done == 1
+    assert [r.G for r in flat.rows] == [r.G for r in objects.rows]
+    for bad in ({"options": ABFFOptions(), "seed": 2}, {"size": AutoSize(), "max_size": 9}):
+        with pytest.raises(InputError, match="not both"):
+            run_batch(source, tmp_path / "bad", scheduler="serial", fit_options=bad)
+    with pytest.raises(InputError, match="ABFFOptions"):
+        run_batch(source, tmp_path / "bad", scheduler="serial",
+                  fit_options={"method": "dff", "options": ABFFOptions()})  # fmt: skip
+    # the fingerprints of the options one by one are those of the previous versions, so
+    # --resume keeps their outputs (values computed before the option objects existed)
+    known = {
+        "872a0df2ed18c72c": {"size": 9, "seed": 1},
+        "e56512abdf3ecaec": {"size": " auto", "max_size": 13, "method": "af"},
+        "2a628cff10541d41": {"strategy": "paper", "tolerance": 1e-3},
+        "0fb4366c14d1ad9d": {},
+    }
+    for fingerprint, options in known.items():
+        given, arguments = _check_fit_options(options)
+        assert _fingerprint(given, {"level": 0.0}) == fingerprint, options
+        assert set(arguments) == {"method", "order", "size", "options", "margin", "measure",
+                                  "check_outline"}  # fmt: skip
+
+
 # ------------------------------------------------------------------ resume
 def test_resume_keeps_valid_outputs_and_recomputes_the_rest(inputs, tmp_path):
     options = dict(scheduler="serial", slices="z:0:3", fit_options=FAST, extraction_options=LEVEL)

@@ -7,6 +7,7 @@ import pytest
 
 from abff_vtk import (
     ABFFOptions,
+    AutoSize,
     FitResult,
     ImplicitBSpline,
     InputError,
@@ -282,3 +283,105 @@ def test_branch_report_of_the_fit_matches_a_fresh_one():
     fresh = branch_report(result.curve, expected=1, points=pts)
     assert fresh.count == result.report.branches.count
     assert fresh.footpoint_counts == result.report.branches.footpoint_counts
+
+
+@pytest.mark.parametrize("order", ORDERS)
+def test_the_reported_zero_set_is_that_of_the_curve(suite, order):
+    """The report reuses the fit's own zero set, mapped to input units: the same as a fresh one."""
+    from scipy.spatial import cKDTree
+
+    for shape in shape_suite():
+        for method in ("abff", "af", "dff"):
+            curve, report = suite[method, order, shape.name]
+            fresh = branch_report(curve, expected=1, points=shape.points)
+            mine = report.branches
+            assert (mine.count, mine.certified, mine.level, mine.closed, mine.branch_ids) == (
+                fresh.count, fresh.certified, fresh.level, fresh.closed, fresh.branch_ids,
+            ), (method, shape.name)  # fmt: skip
+            assert mine.footpoint_counts == fresh.footpoint_counts, (method, shape.name)
+            for a, b in zip(mine.components, fresh.components, strict=True):
+                # the same polyline up to rounding (an exact circle may keep a vertex or
+                # two that the input frame merges, 1e-10 from the others)
+                near = cKDTree(b).query(a)[0].max(), cKDTree(a).query(b)[0].max()
+                assert max(near) <= 1e-9, (method, shape.name, near)
+                assert not a.flags.writeable  # a frozen report holds read-only arrays
+
+
+def test_the_report_is_read_only_and_pickles(make_circle):
+    import copy
+    import pickle
+
+    result = fit(make_circle(80), size=9)
+    timings = result.report.timings
+    assert {"dff", "calibration", "measure"} <= set(timings)
+    with pytest.raises(TypeError):
+        timings["dff"] = 0.0  # type: ignore[index]
+    for again in (pickle.loads(pickle.dumps(result)), copy.deepcopy(result)):
+        assert dict(again.report.timings) == dict(timings)
+        with pytest.raises(TypeError):
+            again.report.timings["x"] = 1.0  # type: ignore[index]
+        np.testing.assert_array_equal(again.curve.coefficients, result.curve.coefficients)
+        assert again.report.notes == result.report.notes
+    with pytest.raises(ValueError):
+        result.report.error.distances[0] = 1.0
+
+
+def test_measures_share_one_search_and_agree_with_the_public_functions():
+    from abff_vtk.measures import _measure
+
+    pts = load_shape("vers1").points
+    curve = fit(pts, "dff", size=9).curve
+    zeros = zero_set(curve)
+    branches, error = _measure(curve, pts, expected=1, zeros=zeros)
+    fresh_b = branch_report(curve, expected=1, points=pts, zeros=zeros)
+    fresh_e = geometric_error(curve, pts, zeros=zeros)
+    same = ("count", "certified", "level", "closed", "branch_ids", "footpoint_counts")
+    assert all(getattr(branches, n) == getattr(fresh_b, n) for n in same)
+    assert all(
+        np.array_equal(a, b) for a, b in zip(branches.components, fresh_b.components, strict=True)
+    )
+    assert error.G == fresh_e.G and np.array_equal(error.footpoints, fresh_e.footpoints)
+
+
+def count_distance_fits(monkeypatch):
+    """Sizes at which a distance-field fit is computed, from now on."""
+    from abff_vtk.fitting import sizing
+
+    sizes = []
+    real = sizing.fit_distance_field
+
+    def counting(local, layout, sampling=None):
+        sizes.append(layout.size)
+        return real(local, layout, sampling)
+
+    monkeypatch.setattr(sizing, "fit_distance_field", counting)
+    return sizes
+
+
+@pytest.mark.parametrize("method", ["abff", "dff"])
+def test_size_auto_fits_each_distance_field_once(monkeypatch, method):
+    sizes = count_distance_fits(monkeypatch)
+    result = fit(load_shape("xinzang").points, method, size=AutoSize(tolerance=1e-9, max_size=21))
+    assert len(result.report.sizes_tried) > 1
+    assert sizes == list(result.report.sizes_tried)  # each size once, in the order tried
+
+
+def test_a_search_that_finds_no_size_fits_the_last_one_from_its_start(monkeypatch):
+    sizes = count_distance_fits(monkeypatch)
+    result = fit(load_shape("crown1").points, size=AutoSize(max_size=5))
+    assert any("no grid up to 5 x 5" in note for note in result.report.notes)
+    assert sizes == [(5, 5)] and result.report.size == (5, 5)
+
+
+def test_a_too_coarse_grid_names_the_size_that_would_do(monkeypatch):
+    from abff_vtk.fitting import fixed
+
+    pts = load_shape("crown1").points
+    sizes = count_distance_fits(monkeypatch)
+    (note,) = [n for n in fit(pts, "dff", size=5).report.notes if "too coarse" in n]
+    assert "would represent it" in note
+    assert sizes.count((5, 5)) == 1  # the fit's own start serves the search too
+    # the limit of that search is the one in force, and the note says which
+    monkeypatch.setattr(fixed, "DEFAULT_MAX_SIZE", 5)
+    (note,) = [n for n in fit(pts, "dff", size=5).report.notes if "too coarse" in n]
+    assert "no size up to 5 does" in note
