@@ -1,8 +1,16 @@
 """abff-vtk: additional-branch-free algebraic B-spline curve fitting.
 
 The public API: :func:`fit` turns closed contour points into an
-:class:`ImplicitBSpline` curve plus a report; :func:`geometric_error` and
-:func:`branch_report` measure any curve against points.
+:class:`ImplicitBSpline` curve plus a report; the settings of one method are
+one object (:class:`ABFFOptions`, :class:`AFOptions`) and an automatic grid
+size is :class:`AutoSize`; :func:`geometric_error` and :func:`branch_report`
+measure any curve against points.
+
+>>> import abff_vtk
+>>> result = abff_vtk.fit(abff_vtk.load_shape("cncv1").points, "abff", size=13,
+...                       options=abff_vtk.ABFFOptions(strategy="fast"))
+>>> result.report.branches.ok
+True
 """
 
 from .errors import (

@@ -218,6 +218,7 @@ def test_the_same_checks_serve_callers_that_queue_fits():
     assert fit_arguments(method="dff")["options"] is None
     assert fit_arguments(method="af", omega2=0.0)["options"] == AFOptions(omega2=0.0)
     assert fit_arguments(size=" AUTO ", max_size=9)["size"] == AutoSize(max_size=9)
+    assert fit_arguments(size=AutoSize(max_size=9))["size"] == AutoSize(max_size=9)
     again = check_fit_options(**checked)
     assert again == checked
 

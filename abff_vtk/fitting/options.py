@@ -469,7 +469,8 @@ def fit_arguments(
     is built (:class:`ABFFOptions` from ``strategy``, ``seed`` and
     ``track_error``; :class:`AFOptions` from ``omega1``, ``omega2`` and
     ``normalize_sums``), ``size="auto"`` becomes ``AutoSize(tolerance,
-    max_size)``, and the whole is checked by :func:`check_fit_options`.
+    max_size)`` (an :class:`AutoSize` given as ``size`` is kept as it is),
+    and the whole is checked by :func:`check_fit_options`.
 
     Returns
     -------
@@ -494,7 +495,7 @@ def fit_arguments(
     """
     method = _check_method(method)
     order = _check_order_value(order)
-    size = parse_size(size)
+    given, size = size, parse_size(size)
     if not isinstance(size, AutoSize):
         _check_grid_for(method, order, size)
     strategy = _check_strategy(strategy)
@@ -503,8 +504,8 @@ def fit_arguments(
     seed = _check_seed(seed)
     tolerance = _check_tolerance(tolerance)
     auto = AutoSize(tolerance=tolerance, max_size=_check_max_size(max_size, least=2 * order - 1))
-    if isinstance(size, AutoSize):
-        size = auto
+    if isinstance(size, AutoSize) and not isinstance(given, AutoSize):
+        size = auto  # "auto": the search's settings are tolerance and max_size
     flags = {
         name: check_flag(value, name)
         for name, value in (
