@@ -1,8 +1,16 @@
 """abff-vtk: additional-branch-free algebraic B-spline curve fitting.
 
 The public API: :func:`fit` turns closed contour points into an
-:class:`ImplicitBSpline` curve plus a report; :func:`geometric_error` and
-:func:`branch_report` measure any curve against points.
+:class:`ImplicitBSpline` curve plus a report; the settings of one method are
+one object (:class:`ABFFOptions`, :class:`AFOptions`) and an automatic grid
+size is :class:`AutoSize`; :func:`geometric_error` and :func:`branch_report`
+measure any curve against points.
+
+>>> import abff_vtk
+>>> result = abff_vtk.fit(abff_vtk.load_shape("cncv1").points, "abff", size=13,
+...                       options=abff_vtk.ABFFOptions(strategy="fast"))
+>>> result.report.branches.ok
+True
 """
 
 from .errors import (
@@ -17,6 +25,9 @@ from .fitting import (
     GEOMETRIC_STRATEGY,
     PAPER_STRATEGY,
     STRATEGIES,
+    ABFFOptions,
+    AFOptions,
+    AutoSize,
     FitReport,
     FitResult,
     RoundReport,
@@ -38,6 +49,9 @@ __all__ = [
     "PointsFileError",
     "ImplicitBSpline",
     "fit",
+    "ABFFOptions",
+    "AFOptions",
+    "AutoSize",
     "FitResult",
     "FitReport",
     "RoundReport",
@@ -61,7 +75,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "to_image_data": "interop.vtk_data",
     "to_implicit_function": "interop.vtk_data",
-    "count_branches_vtk": "interop.vtk_contours",
+    "count_branches_vtk": "interop.vtk_lines",
     "write_vti": "interop.vtk_files",
     "write_vtp": "interop.vtk_files",
     "plot_fit": "interop.plots",
