@@ -1,6 +1,6 @@
 """Are contours simple and disjoint? An exact segment-intersection test on a tree of boxes.
 
-Used by :func:`abff_vtk.points.as_contours` (with ``check_order``): no contour
+Used by :func:`abff_vtk.points.as_contours` (with ``check_outline``): no contour
 crosses or touches itself and no two contours cross, touch or coincide, up to
 :data:`TOUCH_TOLERANCE` of the shape's size.  The segments are the leaves of a
 bounding-box tree over their order, so the cost is about ``N log N`` for an
@@ -188,7 +188,7 @@ def _check_simple(
         raise InputError(
             "the contours are too tangled to check that they are simple closed outlines "
             f"(over {_CROSSING_WORK_LIMIT:,} pairs of nearby segments); pass points ordered "
-            "along each outline, or check_order=False to skip the checks"
+            "along each outline, or check_outline=False to skip the checks"
         ) from None
     if found is None:
         return

@@ -36,20 +36,6 @@ def _to_input(
 _zeros = layout_zeros  # the zero set of coefficients on a layout (its former name here)
 
 
-def _zeros_to_input(zeros: ZeroSet, frame: Frame) -> ZeroSet:
-    """A zero set of the normalised frame in the input's units (``x * scale + centre``)."""
-    centre = np.asarray(frame.centre)
-    components = []
-    for c in zeros.components:
-        mapped = c * frame.scale + centre
-        mapped.setflags(write=False)
-        components.append(mapped)
-    return ZeroSet(
-        components=tuple(components), closed=tuple(zeros.closed), certified=zeros.certified,
-        level=zeros.level, unresolved=zeros.unresolved,
-    )  # fmt: skip
-
-
 class _ZeroSets:
     """Zero sets of coefficient grids on one layout, the last few remembered.
 
@@ -262,7 +248,7 @@ def fit_fixed_size(
         t1 = time.perf_counter()
         if final_zeros is None:
             final_zeros = layout_zeros(coef, layout)
-        zeros_in = _zeros_to_input(final_zeros, frame)
+        zeros_in = final_zeros.mapped(frame.scale, frame.centre)
         timings["zero_set"] = time.perf_counter() - t1
         allin = np.concatenate(contours)
         t1 = time.perf_counter()

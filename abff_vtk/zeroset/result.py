@@ -112,4 +112,7 @@ class ZeroSet:
                     )
                 moved.setflags(write=comp.flags.writeable)
                 components.append(moved)
-        return ZeroSet(tuple(components), self.closed, self.certified, self.level, self.unresolved)
+        return ZeroSet(
+            components=tuple(components), closed=self.closed, certified=self.certified,
+            level=self.level, unresolved=self.unresolved,
+        )  # fmt: skip
