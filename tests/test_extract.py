@@ -336,12 +336,49 @@ def test_invert_for_dark_objects_on_light_background(disc_image):
     dark = 1.0 - disc_image
     (disc,) = extract_contours(dark, level=0.5, invert=True)
     assert rms(radial_error(disc.points, DISC["cx"], DISC["cy"], DISC["r"])) <= 0.06
-    # without invert the light background is the object, with the disc as its hole
-    frame = extract_contours(dark, level=0.5)
+    # by default the light border is background, so the dark disc is the object
+    auto = extract_contours(dark, level=0.5)
+    assert (auto.foreground, auto.foreground_from_border) == ("below", True)
+    assert np.array_equal(auto[0].points, disc.points)
+    assert auto.metadata()["foreground"] == "below level"
+    # invert=False takes the light background as the object, with the disc as its hole
+    frame = extract_contours(dark, level=0.5, invert=False)
+    assert (frame.foreground, frame.foreground_from_border) == ("above", False)
     assert [c.is_hole for c in frame] == [False, True]
     # the frame runs along the image edges; marching squares cuts each of the
     # four corners with a half-pixel diagonal (1/8 pixel each)
     assert frame[0].area == pytest.approx(128 * 128 - 0.5)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, bool])
+def test_foreground_side_follows_the_image_border(dtype):
+    """Light and dark objects, binary or grey, are found without an option."""
+    y, x = np.mgrid[0:60, 0:80]
+    ellipse = ((x - 35) / 20.0) ** 2 + ((y - 28) / 12.0) ** 2 <= 1
+    top = 1 if dtype is bool else (255 if dtype is np.uint8 else 1000)
+    for objects_dark in (False, True):
+        image = (ellipse != objects_dark).astype(dtype) * top
+        (outline,) = extract_contours(image)
+        result = extract_contours(image)
+        assert result.foreground == ("below" if objects_dark else "above")
+        assert result.foreground_from_border
+        # the ellipse, not the image frame: area pi * 20 * 12 within 2 %
+        assert outline.area == pytest.approx(np.pi * 20 * 12, rel=0.02)
+        assert not outline.is_hole
+
+
+def test_object_touching_the_border_keeps_the_border_rule():
+    """A bright object covering less than half of the border stays the object."""
+    image = np.zeros((40, 40), np.uint8)
+    image[10:30, 0:25] = 200  # touches the left edge: 20 of 156 border pixels
+    (outline,) = extract_contours(image)
+    assert outline.area == pytest.approx(20 * 25.5, rel=0.05)
+    # more than half of the border bright: the dark square inside is the object
+    image = np.full((40, 40), 200, np.uint8)
+    image[10:30, 10:30] = 0
+    (outline,) = extract_contours(image)
+    assert extract_contours(image).foreground == "below"
+    assert outline.area == pytest.approx(400, rel=0.05)
 
 
 # ------------------------------------------------------- resampling, coordinates
@@ -430,7 +467,9 @@ def test_topology_matches_opencv_on_random_masks():
             while parent >= 0:
                 d, parent = d + 1, hierarchy[0][parent][3]
             depth.append(d)
-        result = extract_contours(mask, contours="all", mask_smoothing=0, min_area=0)
+        result = extract_contours(
+            mask, contours="all", mask_smoothing=0, min_area=0, invert=False
+        )
         assert len(result) == len(found), trial
         assert sum(c.is_hole for c in result) == sum(d % 2 for d in depth), trial
         case = padded[:-1, :-1] + 2 * padded[:-1, 1:] + 4 * padded[1:, 1:] + 8 * padded[1:, :-1]

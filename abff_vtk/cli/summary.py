@@ -16,7 +16,20 @@ def _report_extraction(path: str, result, *, quiet: bool = False) -> None:
     )
     if result.skipped:
         line += f"; {len(result.skipped)} unusable skipped, the first: {result.skipped[0].reason}"
-    print(line)
+    print(line + "; " + _foreground(result))
+
+
+def _foreground(result) -> str:
+    """Which side of the level was taken as the objects, and how it was chosen."""
+    dark = result.foreground == "below"
+    side = f"foreground {'below' if dark else 'above'} the level {result.level:.6g}"
+    if not result.foreground_from_border:
+        return side
+    other = "--no-invert" if dark else "--invert"
+    border = "light" if dark else "dark"
+    return (
+        f"{side} (the image border is {border}, so taken as background; {other} for the other side)"
+    )
 
 
 def _summary(label: str, npts: int, report) -> dict:

@@ -121,7 +121,7 @@ def extract_contours(
     level: float | None = None,
     channel: int | str | None = None,
     label: int | None = None,
-    invert: bool = False,
+    invert: bool | None = None,
     contours: str = "largest",
     min_area: float | None = None,
     holes: bool = True,
@@ -150,8 +150,13 @@ def extract_contours(
         channel axis.
     label : int, optional
         For label images: the boundary of the pixels equal to ``label``.
-    invert : bool
-        The foreground is below the level (dark objects on a light background).
+    invert : bool, optional
+        ``True``: the foreground is below the level (dark objects on a light
+        background); ``False``: above it.  By default (``None``) the side is
+        chosen from the picture: above, unless most of the image border lies
+        above the level (the border is taken to be background).  The side
+        taken is in :attr:`ExtractionResult.foreground`.  Label images ignore
+        ``None`` (the label is the foreground).
     contours : {"largest", "all"}
         ``"largest"``: the outer boundary with the largest area, with its
         holes; ``"all"``: every outer boundary (islands inside holes included).
@@ -418,8 +423,8 @@ def extract_contours(
         more = f" (and {len(skipped) - 1} more)" if len(skipped) > 1 else ""
         raise ExtractionError(
             f"no usable contour in {name}: {len(skipped)} found, none usable; the first: "
-            f"{first}{more}. Try another --level (or none, for Otsu's threshold), --invert for "
-            "dark objects on a light background, or a smaller --min-area or --spacing"
+            f"{first}{more}. Try another --level (or none, for Otsu's threshold), --invert or "
+            "--no-invert to choose the foreground side, or a smaller --min-area or --spacing"
         )
     return ExtractionResult(
         contours=tuple(result),
@@ -433,4 +438,6 @@ def extract_contours(
         image_shape=(int(array.shape[0]), int(array.shape[1])),
         binary=prepared.binary,
         source=name,
+        foreground=prepared.foreground,
+        foreground_from_border=prepared.from_border,
     )

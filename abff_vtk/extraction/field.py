@@ -96,12 +96,32 @@ def _otsu_level(plane: np.ndarray) -> float:
     return vmin + (float(level) + 0.5) * scale
 
 
+#: With ``invert=None`` the foreground is below the level when more than this fraction of
+#: the image border lies above it (the border is taken to be background).
+BORDER_FOREGROUND_FRACTION = 0.5
+
+
 @dataclass(frozen=True)
 class _Field:
     values: np.ndarray  # float64, foreground is values > level
     level: float
     binary: bool
     reported_level: float
+    foreground: str = "above"  # the side of reported_level taken as foreground
+    from_border: bool = False  # True when the side was chosen from the image border
+
+
+def _border(plane: np.ndarray) -> np.ndarray:
+    """The pixels of the image's outermost rows and columns (each once)."""
+    if min(plane.shape) <= 2:
+        return plane.ravel()
+    return np.concatenate([plane[0], plane[-1], plane[1:-1, 0], plane[1:-1, -1]])
+
+
+def _dark_objects(plane: np.ndarray, level: float) -> bool:
+    """True when most of the image border lies above ``level``: then the objects are dark."""
+    border = _border(plane)
+    return bool(np.count_nonzero(border > level) > BORDER_FOREGROUND_FRACTION * border.size)
 
 
 def _prepare_field(
@@ -110,9 +130,15 @@ def _prepare_field(
     level: float | None,
     channel: int | str | None,
     label: int | None,
-    invert: bool,
+    invert: bool | None,
     source: str,
 ) -> _Field:
+    """The field whose super-level set is the foreground.
+
+    ``invert=None`` decides the side from the picture: the foreground is above
+    the level unless most of the image border lies above it (dark objects on a
+    light background); ``True`` takes the pixels below, ``False`` those above.
+    """
     plane = _select_plane(image, channel, source)
     if plane.dtype == bool:
         plane = plane.astype(np.uint8)
@@ -147,7 +173,9 @@ def _prepare_field(
             )
         if invert:
             mask = ~mask
-        return _Field(mask.astype(float), 0.5, True, float(label))
+        return _Field(
+            mask.astype(float), 0.5, True, float(label), "below" if invert else "above", False
+        )
 
     vmin, vmax = plane.min(), plane.max()
     if vmin == vmax:
@@ -163,6 +191,9 @@ def _prepare_field(
         used = float(level)
         if not math.isfinite(used):
             raise InputError(f"level must be a finite number, got {level!r}")
+    from_border = invert is None
+    if from_border:  # (a level below every pixel keeps "above", for its message)
+        invert = used >= vmin and _dark_objects(plane, used)
     side, change = ("below", "raise") if invert else ("above", "lower")
     if (not invert and used >= vmax) or (invert and used <= vmin):
         raise ExtractionError(
@@ -177,11 +208,12 @@ def _prepare_field(
             f"{_fmt(vmin)}..{_fmt(vmax)}), so the only boundary is the image frame: "
             f"{'lower' if invert else 'raise'} --level"
         )
+    foreground = "below" if invert else "above"
     if binary:
         fore = plane < used if invert else plane > used
-        return _Field(fore.astype(float), 0.5, True, used)
+        return _Field(fore.astype(float), 0.5, True, used, foreground, from_border)
     values = plane.astype(float)
     threshold = used
     if invert:
         values, threshold = -values, -used
-    return _Field(values, threshold, False, used)
+    return _Field(values, threshold, False, used, foreground, from_border)

@@ -130,8 +130,11 @@ def add_extraction_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--invert",
-        action="store_true",
-        help="foreground is below the level (dark objects on a light background)",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="--invert: the foreground is below the level (dark objects on a light "
+        "background); --no-invert: above it; default: the side that leaves most of the "
+        "image border as background",
     )
     group.add_argument(
         "--channel",
@@ -210,7 +213,7 @@ def extraction_options(args: argparse.Namespace | Mapping[str, Any]) -> dict[str
     values = dict(args) if isinstance(args, Mapping) else vars(args)
     return {
         "level": values.get("level"),
-        "invert": bool(values.get("invert", False)),
+        "invert": None if values.get("invert") is None else bool(values["invert"]),
         "channel": values.get("channel"),
         "label": values.get("label"),
         "contours": "all" if values.get("all_contours") else "largest",

@@ -139,6 +139,11 @@ class ExtractionResult(Sequence):
         The file (and slice) the picture came from, for messages.
     slice : tuple or None
         ``(axis, index)`` for a volume slice.
+    foreground : {"above", "below"}
+        The side of ``level`` taken as the objects (``"below"``: dark objects).
+    foreground_from_border : bool
+        True when that side was chosen from the picture (most of the image
+        border is background), not given.
 
     Examples
     --------
@@ -165,6 +170,8 @@ class ExtractionResult(Sequence):
     binary: bool = False
     source: str = "image"
     slice: tuple[str, int] | None = None
+    foreground: str = "above"
+    foreground_from_border: bool = False
 
     def __len__(self) -> int:
         return len(self.contours)
@@ -186,5 +193,6 @@ class ExtractionResult(Sequence):
             "origin": [float(v) for v in self.origin],
             "image_shape": [int(v) for v in self.image_shape],
             "level": float(self.level),
+            "foreground": f"{self.foreground} level",
             "binary_mask": bool(self.binary),
         }
