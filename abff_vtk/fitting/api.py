@@ -96,8 +96,9 @@ def fit(
     Returns
     -------
     FitResult
-        ``result.curve`` (in the input's coordinates; ``f`` approximates the
-        signed distance, negative inside) and ``result.report``.
+        ``result.curve`` (in the input's coordinates; ``f = 0`` is the curve,
+        ``f < 0`` inside; only the DFF start approximates the signed distance,
+        calibration keeps the sign but not the scale) and ``result.report``.
 
     Examples
     --------
