@@ -100,3 +100,42 @@ def test_sphere_slices_along_each_axis(axis, index):
     r = np.sqrt(radius**2 - (plane - centre[axes[2]]) ** 2)
     zs = np.concatenate(zero_set(result.curve).components)
     assert distance_to_circle(zs, (centre[axes[0]], centre[axes[1]]), r).max() < 0.05
+
+
+@pytest.mark.integration
+def test_horse_with_no_option_is_one_branch_free_curve(tmp_path, capsys):
+    """scikit-image's horse (a dark horse on white): the border decides the side, the size
+    search (default for pictures) finds a grid that holds the legs, one certified branch."""
+    skimage_data = pytest.importorskip("skimage.data")
+    image = tmp_path / "horse.png"
+    assert cv2.imwrite(str(image), skimage_data.horse().astype(np.uint8) * 255)
+    assert main(["fit", str(image), "-o", str(tmp_path / "horse.json"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["branches"], summary["additional"], summary["certified"]) == (1, 0, True)
+    assert min(summary["size"]) > 17  # 17 x 17 cannot hold the legs apart
+    assert json.loads((tmp_path / "horse.json").read_text())["metadata"]["foreground"] == (
+        "below level"
+    )
+    # the curve follows the horse, not the image frame: 2644 outline points, RMS under 1 px
+    assert summary["points"] > 2000 and summary["rms"] < 1.0
+
+
+def test_points_files_keep_17_and_pictures_get_a_pixel_cap():
+    from abff_vtk.cli import build_parser
+    from abff_vtk.cli.commands import fit_keywords
+    from abff_vtk.fitting.sizing import pixel_max_size
+
+    args = build_parser().parse_args(["fit", "p.csv", "-o", "c.json"])
+    assert (fit_keywords(args)["size"], fit_keywords(args)["max_size"]) == ("17", 65)
+    t = np.linspace(0, 2 * np.pi, 100, endpoint=False)
+    big = np.c_[300 + 250 * np.cos(t), 200 + 100 * np.sin(t)]  # 500 px wide
+    picture = {"coordinates": "pixel", "pixel_spacing": [1.0, 1.0]}
+    keywords = fit_keywords(args, picture=picture, contours=[big])
+    assert keywords["size"] == "auto"
+    assert keywords["max_size"] == pixel_max_size([big]) == 302  # 500 * 1.2 / 2 + 2
+    # world units: the same contour in millimetres at 0.5 mm per pixel gives the same cap
+    world = {"coordinates": "world", "pixel_spacing": [0.5, 0.5]}
+    assert fit_keywords(args, picture=world, contours=[big * 0.5])["max_size"] == 302
+    # a given size or cap is kept
+    args = build_parser().parse_args(["fit", "p.png", "-o", "c.json", "--size", "21"])
+    assert fit_keywords(args, picture=picture, contours=[big])["size"] == "21"

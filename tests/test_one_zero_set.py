@@ -252,10 +252,10 @@ def test_ring_image_cli_and_filter_agree(tmp_path, capsys, spy):
 def test_two_objects_one_curve_per_contour(tmp_path, capsys, spy):
     image = two_objects_image(tmp_path / "two.png")
     summaries = run_fit(
-        capsys, image, "-o", tmp_path / "c.json", "--all-contours",
+        capsys, image, "-o", tmp_path / "c.json", "--all-contours", "--size", "17",
         "--vtp", tmp_path / "c.vtp", "--png", tmp_path / "c.png",
     )  # fmt: skip
-    assert len(summaries) == 3
+    assert len(summaries) == 3  # (--size 17: FitFilter's default for points, compared below)
     vtps = [tmp_path / f"c_{i}.vtp" for i in range(3)]
     pngs = [tmp_path / f"c_{i}.png" for i in range(3)]
     reports = check_cli_outputs(spy, summaries, vtps, pngs)

@@ -27,12 +27,30 @@ from .status import EXIT_BRANCHES, _UsageError
 from .summary import _print_summary, _report_extraction, _summary
 
 
-def fit_keywords(args: argparse.Namespace) -> dict:
-    """The parsed fit options, one value each, as :func:`abff_vtk.fitting.options.fit_arguments` takes them."""
+def fit_keywords(args: argparse.Namespace, *, picture=None, contours=()) -> dict:
+    """The parsed fit options, one value each, as :func:`abff_vtk.fitting.options.fit_arguments` takes them.
+
+    ``picture`` is the extraction's metadata when the contours were traced in a
+    picture: then the size defaults to ``"auto"`` and the largest size tried
+    to :func:`abff_vtk.fitting.sizing.pixel_max_size` of ``contours``;
+    otherwise to 17 and 65.
+    """
+    from ..fitting.options import DEFAULT_MAX_SIZE
+
+    size = args.size if args.size is not None else ("auto" if picture else "17")
+    max_size = args.max_size
+    if max_size is None:
+        max_size = DEFAULT_MAX_SIZE
+        if picture and contours:
+            from ..fitting.sizing import pixel_max_size
+
+            max_size = pixel_max_size(
+                contours, pixel_spacing=picture.get("pixel_spacing", (1.0, 1.0)), order=args.order
+            )
     return dict(
-        method=args.method, order=args.order, size=args.size, strategy=args.strategy,
+        method=args.method, order=args.order, size=size, strategy=args.strategy,
         omega1=args.omega1, omega2=args.omega2, seed=args.seed, tolerance=args.tolerance,
-        max_size=args.max_size,
+        max_size=max_size,
     )  # fmt: skip
 
 
@@ -74,10 +92,14 @@ def _cmd_fit(args) -> int:
     y_down = metadata.get("coordinates") == "pixel"
     strict_failed = False
     summaries = []
-    arguments = fit_arguments(metadata=metadata, **fit_keywords(args))
+    picture = metadata if metadata.get("coordinates") in ("pixel", "world") else None
+    fit_arguments(metadata=metadata, **fit_keywords(args))  # every option checked before any fit
     with _Outputs() as outputs:
         for i, (group, files) in enumerate(zip(groups, per, strict=True)):
             label = "curve" if len(groups) == 1 else f"contour {i}"
+            arguments = fit_arguments(
+                metadata=metadata, **fit_keywords(args, picture=picture, contours=group)
+            )
             result = fit(group if len(group) > 1 else group[0], **arguments)
             points = np.concatenate(group)
             with outputs.file(files["curve"][1]) as temporary:

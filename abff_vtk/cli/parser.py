@@ -16,13 +16,19 @@ def _add_fit_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--method", choices=("abff", "af", "dff"), default="abff")
     group.add_argument("--order", type=int, choices=(3, 4), default=3, help="B-spline order K")
     group.add_argument(
-        "--size", default="17", help="coefficient grid: N, MxN (rows y x columns x) or 'auto'"
-    )
+        "--size", default=None,
+        help="coefficient grid: N, MxN (rows y x columns x) or 'auto' (default: auto for "
+        "images and volume slices, 17 for points files)",
+    )  # fmt: skip
     group.add_argument(
         "--tolerance", type=float, default=None,
         help="with --size auto: target RMS distance in input units",
     )  # fmt: skip
-    group.add_argument("--max-size", type=int, default=65, help="with --size auto: largest m or n")
+    group.add_argument(
+        "--max-size", type=int, default=None,
+        help="with --size auto: largest m or n (default: 65 for points files; for a "
+        "picture's contour, one knot interval per 2 pixels of its extent, at least 17)",
+    )  # fmt: skip
     group.add_argument(
         "--strategy",
         default=None,

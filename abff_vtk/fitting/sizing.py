@@ -22,7 +22,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..points import Frame, outward_normals
-from ..spline import ImplicitBSpline
+from ..spline import MAX_GRID_SIDE, ImplicitBSpline
 from ..zeroset import ZeroSet, zero_set
 from .dff import field_sampling, fit_distance_field
 from .layout import GridLayout
@@ -36,6 +36,7 @@ __all__ = [
     "distance_start",
     "start_components",
     "layout_zeros",
+    "pixel_max_size",
 ]
 
 #: Knot intervals across the thinnest part that the first size allows.
@@ -111,6 +112,43 @@ def size_for_spacing(layout_domain, spacing: float, order: int) -> tuple[int, in
     n = int(np.ceil((x1 - x0) / spacing)) + order - 1
     m = int(np.ceil((y1 - y0) / spacing)) + order - 1
     return (max(m, 2 * order - 1), max(n, 2 * order - 1))
+
+
+#: Pixels per knot interval at the finest grid the size search tries on a picture's contour.
+PIXELS_PER_KNOT = 2.0
+
+#: The largest grid side the size search may try on a picture's contour is never below this.
+PIXEL_MAX_SIZE_FLOOR = 17
+
+
+def pixel_max_size(
+    contours: Sequence[np.ndarray],
+    *,
+    pixel_spacing: Sequence[float] = (1.0, 1.0),
+    order: int = 3,
+    margin: float = 0.1,
+) -> int:
+    """The largest grid side worth trying on contours traced in a picture.
+
+    A knot interval shorter than :data:`PIXELS_PER_KNOT` pixels resolves
+    nothing a pixel outline holds, so the cap follows the contours' extent in
+    pixels (with the domain margin): ``ceil(extent * (1 + 2 margin) / 2) + K - 1``,
+    at least :data:`PIXEL_MAX_SIZE_FLOOR` and at most the largest grid side.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    >>> pixel_max_size([np.c_[100 * np.cos(t), 50 * np.sin(t)]])   # 200 x 100 pixels
+    122
+    >>> pixel_max_size([np.c_[np.cos(t), np.sin(t)]], pixel_spacing=(0.01, 0.01))
+    122
+    """
+    points = np.concatenate([np.asarray(c, dtype=float) for c in contours])
+    sx, sy = (float(v) for v in pixel_spacing)
+    extent = max(np.ptp(points[:, 0]) / sx, np.ptp(points[:, 1]) / sy)
+    side = int(np.ceil(extent * (1.0 + 2.0 * margin) / PIXELS_PER_KNOT)) + order - 1
+    return int(min(max(side, PIXEL_MAX_SIZE_FLOOR), MAX_GRID_SIDE))
 
 
 def layout_zeros(coef: np.ndarray, layout: GridLayout) -> ZeroSet:
