@@ -31,7 +31,7 @@ from abff_vtk.interop import (
     write_vtp,
     zero_set_lines,
 )
-from abff_vtk.interop.picture import _EXTRA, _MAIN
+from abff_vtk.interop.picture import _EXTRA, _MAIN, TITLE_HEIGHT
 
 
 # ----------------------------------------------------------------- helpers
@@ -178,8 +178,10 @@ def check_cli_outputs(spy, summaries, vtp_names, png_names):
         picture = cv2.imread(str(png))
         redrawn = draw_fit(curve, points, **{k: v for k, v in options.items() if k != "filename"})
         assert np.array_equal(picture, redrawn)
-        assert blue_pixels(picture).sum() > 100
-        assert red_pixels(picture).any() == (report.additional > 0)
+        # the curve below the title band (whose legend shows both colours)
+        below = picture[TITLE_HEIGHT:] if options.get("title") else picture
+        assert blue_pixels(below).sum() > 100
+        assert red_pixels(below).any() == (report.additional > 0)
         reports.append(report)
     return reports
 
@@ -234,7 +236,7 @@ def test_ring_image_cli_and_filter_agree(tmp_path, capsys, spy):
     (report,) = check_cli_outputs(spy, [summary], [tmp_path / "c.vtp"], [tmp_path / "c.png"])
     lines = pv.read(tmp_path / "c.vtp")
     assert list(lines["additional"]) == [0, 0] and list(lines["closed"]) == [1, 1]
-    assert not red_pixels(cv2.imread(str(tmp_path / "c.png"))).any()
+    assert not red_pixels(cv2.imread(str(tmp_path / "c.png"))[TITLE_HEIGHT:]).any()
 
     # the same picture through VTK: the largest object with its hole, one curve
     fit_filter, port1 = image_filter(image, "largest")

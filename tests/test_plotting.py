@@ -8,7 +8,7 @@ import pyvista as pv
 from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkIOImage import vtkPNGReader
 
-from abff_vtk import InputError, branch_report
+from abff_vtk import ImplicitBSpline, InputError, branch_report
 from abff_vtk.errors import MissingFolderError, OutputFileError
 from abff_vtk.interop import ADDITIONAL_COLOR, MAIN_COLOR, POINT_COLOR, plot_fit
 
@@ -126,3 +126,29 @@ def test_branches_are_labelled_by_the_given_report(ovals):
     # the same curve without a report: the two ovals are additional
     picture = plot_fit(curve, window_size=SIZE, legend=False)
     assert _mask(picture, ADDITIONAL_COLOR).sum() > 50
+
+
+def test_draw_fit_puts_the_picture_underneath_the_right_way_up():
+    """The background's pixel [r, c] lands where the curve's (c, r) is drawn, y down or up."""
+    from abff_vtk.interop import draw_fit
+
+    image = np.full((60, 80), 255, np.uint8)
+    image[:20, :30] = 0  # a dark block at the top left of the picture (small rows)
+    curve = ImplicitBSpline.from_function(
+        lambda x, y: (x - 40) ** 2 + (y - 30) ** 2 - 15.0**2, order=3, size=(9, 9),
+        domain=(-0.5, 79.5, -0.5, 59.5),
+    )  # fmt: skip
+    down = draw_fit(curve, size=161, background=image, y_down=True)
+    up = draw_fit(curve, size=161, background=image, y_down=False)
+    assert down.shape == up.shape == (121, 161, 3)
+    # dark block: columns 0..29 of 80 and rows 0..19 of 60 -> picture scale 2
+    assert down[5:35, 5:55].mean() < 150 and down[90:, 100:].mean() > 200
+    assert up[-35:-5, 5:55].mean() < 150 and up[:30, 100:].mean() > 200
+    # world placement: the same picture at 0.5 units per pixel from origin (10, 20)
+    moved = ImplicitBSpline(curve.order, curve.knots_x * 0.5 + 10, curve.knots_y * 0.5 + 20,
+                            curve.coefficients * 0.5)  # fmt: skip
+    world = draw_fit(moved, size=161, background=image, y_down=True,
+                     pixel_spacing=(0.5, 0.5), origin=(10, 20))  # fmt: skip
+    assert np.abs(world.astype(int) - down.astype(int)).mean() < 2.0
+    titled = draw_fit(curve, size=161, title="ring.png  grid 9x9")
+    assert titled.shape[0] > 121 and titled.shape[1] == 161

@@ -80,6 +80,33 @@ def _load_contours(path: str, args) -> tuple[list[np.ndarray], dict]:
     return [c.points for c in result], result.metadata()
 
 
+def _picture_title(path: str, label: str, report, picture) -> str:
+    """The file, the contour, the grid, the error and the branches, on one line."""
+    unit = " px" if picture is not None and picture.get("coordinates") == "pixel" else ""
+    m, n = report.size
+    parts = [os.path.basename(path), label, f"grid {m}x{n}"]
+    if report.error is not None:
+        parts.append(f"G={report.error.G:.3g} RMS={report.error.rms:.3g}{unit}")
+    b = report.branches
+    if b is not None:
+        state = "certified" if b.certified else "sampled"
+        parts.append(f"branches {b.count} ({b.additional} additional, {state})")
+    return "  ".join(parts)
+
+
+def _underneath(args, picture) -> dict:
+    """``draw_fit``'s background options: the picture itself, for a 2-D image input."""
+    if picture is None or picture.get("slice"):
+        return {}
+    from ..io import read_image
+
+    return {
+        "background": read_image(args.input, max_pixels=args.max_pixels),
+        "pixel_spacing": tuple(picture["pixel_spacing"]),
+        "origin": tuple(picture["origin"]),
+    }
+
+
 def _cmd_fit(args) -> int:
     from ..fitting import fit
     from ..fitting.options import fit_arguments
@@ -89,10 +116,11 @@ def _cmd_fit(args) -> int:
     groups = [contours] if (args.one_curve or len(contours) == 1) else [[c] for c in contours]
     # the number of curves is known now: check their numbered names, still before fitting
     per = _check_fit_outputs(args, len(groups)) if len(groups) > 1 else _fit_outputs(args, 1)
-    y_down = metadata.get("coordinates") == "pixel"
+    picture = metadata if metadata.get("coordinates") in ("pixel", "world") else None
+    # image rows run down: pictures (not volume slices, whose y is the volume's) are drawn so
+    y_down = picture is not None and (metadata["coordinates"] == "pixel" or not metadata["slice"])
     strict_failed = False
     summaries = []
-    picture = metadata if metadata.get("coordinates") in ("pixel", "world") else None
     fit_arguments(metadata=metadata, **fit_keywords(args))  # every option checked before any fit
     with _Outputs() as outputs:
         for i, (group, files) in enumerate(zip(groups, per, strict=True)):
@@ -109,7 +137,9 @@ def _cmd_fit(args) -> int:
 
                 with outputs.file(files["png"][1]) as temporary:
                     draw_fit(result.curve, points, filename=temporary,
-                             branches=result.report.branches, y_down=y_down)  # fmt: skip
+                             branches=result.report.branches, y_down=y_down,
+                             title=_picture_title(args.input, label, result.report, picture),
+                             **_underneath(args, picture))  # fmt: skip
             if "vtk" in files or "vtp" in files:
                 from ..interop.vtk_files import write_vti, write_vtp
 

@@ -21,6 +21,9 @@ _MAIN = (191, 95, 31)  # BGR
 _EXTRA = (28, 26, 228)
 _POINTS = (96, 96, 96)
 
+#: Height in pixels of the band that holds the title and the legend (drawn with ``title``).
+TITLE_HEIGHT = 44
+
 
 def draw_fit(
     curve: ImplicitBSpline,
@@ -30,6 +33,10 @@ def draw_fit(
     size: int = 800,
     branches: BranchReport | None = None,
     y_down: bool = False,
+    background: np.ndarray | None = None,
+    pixel_spacing=(1.0, 1.0),
+    origin=(0.0, 0.0),
+    title: str | None = None,
 ) -> np.ndarray:
     """Draw the curve's branches (additional ones in red) and the points.
 
@@ -47,6 +54,16 @@ def draw_fit(
         Reuse a branch report instead of computing one.
     y_down : bool
         Draw with y pointing down (image coordinates); default y up.
+    background : numpy.ndarray, optional
+        The picture the points were traced in (grey, BGR or BGRA, any real
+        dtype), drawn faded underneath, the right way up: its pixel ``[r, c]``
+        is centred at ``origin + (c, r) * pixel_spacing`` in the curve's
+        coordinates (the extraction's convention).
+    pixel_spacing, origin : pair of float
+        Where ``background`` lies (see above).
+    title : str, optional
+        A line of text above the picture (for example the file, grid, error
+        and branch count); a legend of the colours is added with it.
 
     Returns
     -------
@@ -71,6 +88,9 @@ def draw_fit(
     width = int(round((x1 - x0) * scale)) + 1
     height = int(round((y1 - y0) * scale)) + 1
     picture = np.full((height, width, 3), 255, np.uint8)
+    if background is not None:
+        picture = _underlay(picture, background, (x0, y0, y1), scale, y_down,
+                            pixel_spacing, origin)  # fmt: skip
 
     def pix(xy):
         xy = np.asarray(xy, float)
@@ -84,9 +104,62 @@ def draw_fit(
     for comp, extra in zip(branches.components, branches.is_additional, strict=True):
         if len(comp) > 1:
             cv2.polylines(picture, [pix(comp)], True, _EXTRA if extra else _MAIN, 2, cv2.LINE_AA, 4)
+    if title is not None:
+        picture = _with_title(picture, title)
     if filename is not None:
         write_picture(filename, picture)
     return picture
+
+
+def _grey_bgr(image: np.ndarray) -> np.ndarray:
+    """An 8-bit BGR copy of a picture of any real dtype (its range stretched to 0..255)."""
+    image = np.asarray(image)
+    if image.ndim == 3 and image.shape[2] == 4:
+        image = image[:, :, :3]
+    if image.ndim == 3 and image.shape[2] == 2:
+        image = image[:, :, 0]
+    if image.dtype != np.uint8:
+        values = image.astype(float)
+        lo, hi = float(values.min()), float(values.max())
+        image = np.round(255 * (values - lo) / (hi - lo if hi > lo else 1.0)).astype(np.uint8)
+    if image.ndim == 2 or image.shape[2] == 1:
+        image = np.repeat(image.reshape(image.shape[0], image.shape[1], 1), 3, axis=2)
+    return np.ascontiguousarray(image)
+
+
+def _underlay(picture, background, frame, scale, y_down, pixel_spacing, origin):
+    """``picture`` with ``background`` drawn faded underneath, placed in the curve's coordinates."""
+    import cv2
+
+    x0, y0, y1 = frame
+    sx, sy = (float(v) for v in pixel_spacing)
+    ox, oy = (float(v) for v in origin)
+    # picture column = (ox + sx c - x0) scale; row = (oy + sy r - y0) scale, or from y1 when y is up
+    if y_down:
+        rows = [0.0, sy * scale, (oy - y0) * scale]
+    else:
+        rows = [0.0, -sy * scale, (y1 - oy) * scale]
+    warp = np.array([[sx * scale, 0.0, (ox - x0) * scale], rows])
+    height, width = picture.shape[:2]
+    placed = cv2.warpAffine(_grey_bgr(background), warp, (width, height),
+                            flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                            borderValue=(255, 255, 255))  # fmt: skip
+    return cv2.addWeighted(placed, 0.45, picture, 0.55, 0.0)
+
+
+def _with_title(picture: np.ndarray, title: str) -> np.ndarray:
+    """``picture`` below a white band holding ``title`` and the legend of the colours."""
+    import cv2
+
+    font, size, thick = cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1
+    band = np.full((TITLE_HEIGHT, picture.shape[1], 3), 255, np.uint8)
+    cv2.putText(band, title, (6, 17), font, size, (0, 0, 0), thick, cv2.LINE_AA)
+    x = 6
+    for text, colour in (("branch", _MAIN), ("additional branch", _EXTRA), ("points", _POINTS)):
+        cv2.line(band, (x, 33), (x + 18, 33), colour, 2, cv2.LINE_AA)
+        cv2.putText(band, text, (x + 22, 37), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        x += 34 + cv2.getTextSize(text, font, 0.4, 1)[0][0]
+    return np.vstack([band, picture])
 
 
 def write_picture(filename: str | os.PathLike, picture: np.ndarray) -> None:
