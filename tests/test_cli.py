@@ -206,3 +206,27 @@ def test_strict_exits_0_without_additional_branches(star_csv, tmp_path, capsys):
 def test_console_script_is_declared():
     text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text(encoding="utf-8")
     assert 'abff-vtk = "abff_vtk.cli:main"' in text
+
+
+def test_y_down_points_are_recorded_and_drawn_the_right_way_up(tmp_path, capsys):
+    """An L whose bar is at small y: with --y-down the bar is drawn at the top."""
+    import cv2
+
+    corners = np.array([[0, 0], [30, 0], [30, 10], [10, 10], [10, 30], [0, 30]], float)
+    ends = zip(corners, np.roll(corners, -1, 0), strict=True)
+    edges = [np.linspace(a, b, 40, endpoint=False) for a, b in ends]
+    path = tmp_path / "l.csv"
+    np.savetxt(path, np.concatenate(edges), delimiter=",")
+    rows = {}
+    for flag in ([], ["--y-down"]):
+        name = "down" if flag else "up"
+        code = main(["fit", str(path), "-o", str(tmp_path / f"{name}.json"), "--size", "21",
+                     "--png", str(tmp_path / f"{name}.png"), *flag])  # fmt: skip
+        assert code == 0
+        meta = json.loads((tmp_path / f"{name}.json").read_text()).get("metadata", {})
+        assert (meta.get("y_axis") == "down (image rows)") == bool(flag)
+        picture = cv2.imread(str(tmp_path / f"{name}.png")).astype(int)
+        blue = (picture[:, :, 0] > 150) & (picture[:, :, 2] < 100)
+        rows[name] = np.nonzero(blue)[0].mean() / picture.shape[0]
+    capsys.readouterr()
+    assert rows["down"] < 0.45 < 0.55 < rows["up"]

@@ -70,7 +70,8 @@ def _load_contours(path: str, args) -> tuple[list[np.ndarray], dict]:
     from ..points import load_points
 
     if _is_points_file(path):
-        return [load_points(path)], {}
+        y_down = getattr(args, "y_down", False)
+        return [load_points(path)], ({"y_axis": "down (image rows)"} if y_down else {})
     from ..extraction import contours_from_file, extraction_options
 
     result = contours_from_file(path, max_pixels=args.max_pixels, **extraction_options(args))
@@ -118,7 +119,9 @@ def _cmd_fit(args) -> int:
     per = _check_fit_outputs(args, len(groups)) if len(groups) > 1 else _fit_outputs(args, 1)
     picture = metadata if metadata.get("coordinates") in ("pixel", "world") else None
     # image rows run down: pictures (not volume slices, whose y is the volume's) are drawn so
-    y_down = picture is not None and (metadata["coordinates"] == "pixel" or not metadata["slice"])
+    y_down = args.y_down or (
+        picture is not None and (metadata["coordinates"] == "pixel" or not metadata["slice"])
+    )
     strict_failed = False
     summaries = []
     fit_arguments(metadata=metadata, **fit_keywords(args))  # every option checked before any fit

@@ -49,7 +49,9 @@ def _pixel_limit(text: str) -> int:
     except ValueError:
         value = 0
     if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive whole number of pixels, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected a positive whole number of pixels, got {text!r}"
+        )
     return value
 
 
@@ -81,6 +83,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_fit_options(p)
     p.add_argument("--one-curve", action="store_true",
                    help="fit all contours of the input with one curve (holes included)")  # fmt: skip
+    p.add_argument(
+        "--y-down", action="store_true",
+        help="points files: y grows downwards (image rows); recorded in the curve's metadata "
+        "and used to draw --png the right way up (contours traced in a picture always are)",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--png", default=None, help="also draw the fit to this PNG")
     p.add_argument("--vtk", default=None, help="also write the sampled field as .vti")
