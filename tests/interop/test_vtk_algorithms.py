@@ -1,4 +1,4 @@
-"""Tests of abff_vtk.interop.vtk_algorithms, the ParaView plugin module and the entry-point registry.
+"""Tests of abff_vtk.interop.vtk_algorithms and the ParaView plugin module.
 
 Pipeline mechanics (MTime, re-execution, error path) are tested with a stand-in
 for ``abff_vtk.fit`` that fits an exact circle by least squares, so they are
@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import importlib.util
 import sys
-import textwrap
 import types
 from pathlib import Path
 
@@ -25,7 +24,7 @@ import abff_vtk
 from abff_vtk import ImplicitBSpline, InputError, zero_set
 from abff_vtk.interop import CurveSource, FitFilter, contours_from_polydata
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PLUGIN_FILE = ROOT / "plugins" / "paraview" / "abff_vtk_paraview.py"
 EXAMPLE_PLUGIN = ROOT / "plugins" / "example_plugin"
 
@@ -554,74 +553,3 @@ def test_paraview_loads_plugin():
     simple = pytest.importorskip("paraview.simple", reason="ParaView is not installed here")
     simple.LoadPlugin(str(PLUGIN_FILE), ns=globals())
     assert "ABFFCurveFit" in dir(simple)
-
-
-# ------------------------------------------------------------- registry
-def _install_example_plugin(target: Path, module_value: str) -> None:
-    """Install the example plugin into ``target`` as pip would: package + dist-info."""
-    import shutil
-
-    package = EXAMPLE_PLUGIN / "abff_vtk_example_plugin"
-    shutil.copytree(package, target / "abff_vtk_example_plugin")
-    info = target / "abff_vtk_example_plugin-0.1.0.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text(
-        "Metadata-Version: 2.1\nName: abff-vtk-example-plugin\nVersion: 0.1.0\n"
-    )
-    (info / "entry_points.txt").write_text(
-        textwrap.dedent(
-            f"""\
-            [abff_vtk.point_sources]
-            example_star = {module_value}
-            broken_source = abff_vtk_no_such_module:nothing
-
-            [abff_vtk.selection_methods]
-            heaviest_row = abff_vtk_example_plugin:HEAVIEST_ROW
-            """
-        )
-    )
-
-
-def test_registry_finds_an_installed_plugin(tmp_path, monkeypatch):
-    from abff_vtk import registry
-
-    # the example plugin's own pyproject declares exactly the entry point we install
-    assert (
-        'example_star = "abff_vtk_example_plugin:star_points"'
-        in (EXAMPLE_PLUGIN / "pyproject.toml").read_text()
-    )
-    _install_example_plugin(tmp_path, "abff_vtk_example_plugin:star_points")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    found = registry.available(registry.POINT_SOURCES)
-    assert {"example_star", "broken_source"} <= set(found)
-    star = registry.load(registry.POINT_SOURCES, "example_star")
-    points = star(count=100, arms=5, depth=0.2, centre=(0.5, 0.5), radius=0.3)
-    radius = np.hypot(points[:, 0] - 0.5, points[:, 1] - 0.5)
-    assert points.shape == (100, 2)
-    assert radius.max() == pytest.approx(0.36) and radius.min() == pytest.approx(0.24, abs=2e-3)
-    with pytest.raises(registry.PluginError, match="abff-vtk-example-plugin"):
-        registry.load(registry.POINT_SOURCES, "broken_source")
-    with pytest.raises(InputError, match="example_star"):
-        registry.load(registry.POINT_SOURCES, "no_such_source")
-    with pytest.raises(InputError, match="unknown plugin group"):
-        registry.available("abff_vtk.colours")
-
-
-def test_a_plugin_selection_method_runs_in_a_fit(tmp_path, monkeypatch):
-    from abff_vtk import ABFFOptions, Strategy, fit, load_shape, registry
-
-    _install_example_plugin(tmp_path, "abff_vtk_example_plugin:star_points")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    assert "heaviest_row" in registry.available(registry.SELECTION_METHODS)
-    # the built-ins are registered in the same group
-    assert {"1O", "4IOLR", "M"} <= set(registry.available(registry.SELECTION_METHODS))
-    pts = load_shape("cncv1").points
-    strategy = Strategy(selection=("heaviest_row",) * 2, distance="geometric", damping=1e-4)
-    result = fit(pts, options=ABFFOptions(strategy=strategy))
-    dff = fit(pts, method="dff")
-    # the plugin's steps ran (K coefficients each) and improved on the DFF start
-    assert result.report.rounds[0].attempted > 0
-    assert result.report.error.G < 0.5 * dff.report.error.G
-    assert result.report.branches.count == 1
-    with pytest.raises(InputError, match="unknown selection method"):
-        Strategy(selection=("no_such_method",))

@@ -204,7 +204,7 @@ def test_strict_exits_0_without_additional_branches(star_csv, tmp_path, capsys):
 
 
 def test_console_script_is_declared():
-    text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text(encoding="utf-8")
+    text = (Path(__file__).resolve().parents[2] / "pyproject.toml").read_text(encoding="utf-8")
     assert 'abff-vtk = "abff_vtk.cli:main"' in text
 
 
