@@ -9,7 +9,19 @@ from scipy import ndimage
 
 from abff_vtk import ImplicitBSpline, fit, geometric_error
 from abff_vtk.basis import UNIFORM_BASIS
-from abff_vtk.fitting import sweep
+from abff_vtk.fitting._kernels.evaluation import projected_error
+from abff_vtk.fitting._kernels.exact import (
+    active_couplings,
+    envelope_factor,
+    envelope_substitute,
+    exact_start,
+)
+from abff_vtk.fitting._kernels.topology import (
+    components,
+    flips_are_simple,
+    grid_components,
+    is_simple,
+)
 from abff_vtk.fitting.calibration import (
     EXACT_DAMPING_FLOOR,
     GRADIENT_FLOOR,
@@ -17,7 +29,6 @@ from abff_vtk.fitting.calibration import (
     calibrate,
 )
 from abff_vtk.fitting.dff import fit_distance_field
-from abff_vtk.fitting.engine import _components
 from abff_vtk.fitting.layout import GridLayout
 from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, SWEEPS_STRATEGY
 from abff_vtk.points import Frame
@@ -34,11 +45,11 @@ def model(name="cncv1", order=3, size=17):
 def test_the_envelope_factor_solves_the_free_block_of_the_damped_matrix(order):
     coef, layout, normal, rhs, active = model(order=order)
     m, n = layout.size
-    ptr, cols, vals = sweep._active_couplings(normal, active, len(active), m, n, order)
+    ptr, cols, vals = active_couplings(normal, active, len(active), m, n, order)
     rng = np.random.default_rng(7)
     free = rng.random(len(active)) < 0.8
     damping = 1e-6
-    where, rows, first, offsets, env = sweep._envelope_factor(ptr, cols, vals, damping, free)
+    where, rows, first, offsets, env = envelope_factor(ptr, cols, vals, damping, free)
     f = np.flatnonzero(free)
     np.testing.assert_array_equal(rows, f)  # the free rows, in order
     assert np.all(where[f] == np.arange(f.size)) and np.all(where[~free] == -1)
@@ -46,7 +57,7 @@ def test_the_envelope_factor_solves_the_free_block_of_the_damped_matrix(order):
     assert env.size < 0.5 * f.size * (f.size + 1) / 2
     b = rng.normal(size=f.size)
     x = b.copy()
-    sweep._envelope_substitute(first, offsets, env, x)
+    envelope_substitute(first, offsets, env, x)
     a = dense_from_banded(normal, m, n, order)[np.ix_(active, active)]
     a += damping * np.eye(len(active))
     expected = np.linalg.solve(a[np.ix_(f, f)], b)
@@ -59,7 +70,7 @@ def test_the_exact_start_solves_the_model_and_holds_what_would_change_sign():
     held = np.zeros(m * n, dtype=bool)
     delta = np.zeros(m * n)
     # no reference sign: nothing constrains the step, one solve is the model's minimiser
-    passes = sweep._exact_start(coef, np.zeros(m * n), m, n, 3, normal, rhs, 1e-6, active,
+    passes = exact_start(coef, np.zeros(m * n), m, n, 3, normal, rhs, 1e-6, active,
                                 len(active), held, delta)  # fmt: skip
     assert passes == 1
     a = dense_from_banded(normal, m, n, 3)[np.ix_(active, active)] + 1e-6 * np.eye(len(active))
@@ -69,7 +80,7 @@ def test_the_exact_start_solves_the_model_and_holds_what_would_change_sign():
     sign = np.sign(coef)
     crossing = (coef + delta) * sign < 0
     assert crossing.any()  # the unconstrained minimiser would flip some
-    sweep._exact_start(coef, sign, m, n, 3, normal, rhs, 1e-6, active, len(active), held, delta)
+    exact_start(coef, sign, m, n, 3, normal, rhs, 1e-6, active, len(active), held, delta)
     assert np.all((coef + delta) * sign >= 0)
     assert np.all(delta[np.setdiff1d(np.arange(m * n), active)] == 0)
 
@@ -90,7 +101,7 @@ def projected(curve, pts, coef=None):
     frame = (curve.knots_x[0], curve.knots_y[0], *curve.spacing, UNIFORM_BASIS[k])
     px, py = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
     gx, gy = np.ascontiguousarray(g[:, 0]), np.ascontiguousarray(g[:, 1])
-    return sweep.projected_error(c, m, n, k, px, py, f, gx, gy, f, gx, gy, 0.0, *frame,
+    return projected_error(c, m, n, k, px, py, f, gx, gy, f, gx, gy, 0.0, *frame,
                                  GRADIENT_FLOOR)  # fmt: skip
 
 
@@ -129,7 +140,7 @@ def test_run_based_components_are_those_of_a_flood_fill():
         if trial % 3 == 0:
             grid = np.round(grid)  # exact zeros belong to f <= 0
         expected = (ndimage.label(grid > 0, eight)[1], ndimage.label(grid <= 0)[1])
-        got = _components(grid.ravel(), ny, nx, np.empty(ny * nx, np.int64),
+        got = components(grid.ravel(), ny, nx, np.empty(ny * nx, np.int64),
                           np.empty(ny * nx, np.int8))  # fmt: skip
         assert tuple(int(v) for v in got) == expected
 
@@ -143,10 +154,10 @@ def test_a_simple_sample_is_exactly_one_whose_flip_keeps_the_region_counts():
         r, c = rng.integers(1, ny - 1), rng.integers(1, nx - 1)
         flipped = grid.copy()
         flipped[r, c] = -flipped[r, c]
-        keeps = sweep.grid_components(grid) == sweep.grid_components(flipped)
-        simple = sweep.is_simple(grid > 0, r, c)
+        keeps = grid_components(grid) == grid_components(flipped)
+        simple = is_simple(grid > 0, r, c)
         assert simple == keeps
-        assert sweep.flips_are_simple(grid, flipped) == keeps
+        assert flips_are_simple(grid, flipped) == keeps
         simple_seen += simple
         other_seen += not simple
     assert simple_seen > 500 and other_seen > 500
@@ -157,14 +168,14 @@ def test_several_flips_are_judged_in_turn_and_edges_are_left_to_the_count():
     grid[2:5, 2:5] = 1.0
     grown = grid.copy()
     grown[2:5, 5] = 1.0  # the square grows by a column: one simple flip after another
-    assert sweep.flips_are_simple(grid, grown)
+    assert flips_are_simple(grid, grown)
     split = grid.copy()
     split[3, 2:5] = -1.0  # cut in two: the middle flip is not simple
-    assert not sweep.flips_are_simple(grid, split)
-    assert sweep.grid_components(split) != sweep.grid_components(grid)
+    assert not flips_are_simple(grid, split)
+    assert grid_components(split) != grid_components(grid)
     edge = grid.copy()
     edge[0, 3] = 1.0  # on the edge: not judged here, even though it adds a region
-    assert not sweep.flips_are_simple(grid, edge)
+    assert not flips_are_simple(grid, edge)
 
 
 def test_the_damping_schedule():

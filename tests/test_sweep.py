@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from abff_vtk.basis import UNIFORM_BASIS
-from abff_vtk.fitting import sweep
+from abff_vtk.fitting._kernels.bundles import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED
+from abff_vtk.fitting._kernels.sweep_round import gauss_seidel, normal_equations, sweep_round
 from abff_vtk.fitting.calibration import GRADIENT_FLOOR, _PointTable, _SignRegions, calibrate
 from abff_vtk.fitting.dff import fit_distance_field
-from abff_vtk.fitting.engine import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED
 from abff_vtk.fitting.layout import GridLayout
 from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, Strategy
 from abff_vtk.points import Frame
@@ -31,7 +31,7 @@ def residuals(coef, table, layout, geometric=True):
     return f / np.maximum(np.hypot(gx, gy), GRADIENT_FLOOR)
 
 
-def normal_equations(coef, layout, pts, geometric):
+def model_at(coef, layout, pts, geometric):
     """The point table and the banded ``J^T J``, ``J^T r`` and ``sum r^2`` at ``coef``."""
     m, n = layout.size
     order = layout.order
@@ -40,7 +40,7 @@ def normal_equations(coef, layout, pts, geometric):
     w = 2 * order - 1
     normal = np.zeros((m * n, w * w))
     rhs = np.zeros(m * n)
-    total = sweep._normal_equations(
+    total = normal_equations(
         n, order, table.fy0, table.fx0, table.by, table.bx, table.dby, table.dbx,
         f, gx, gy, geometric, GRADIENT_FLOOR, normal, rhs,
     )  # fmt: skip
@@ -55,7 +55,9 @@ def dense_from_banded(normal, m, n, order):
         for da in range(-order + 1, order):
             for db in range(-order + 1, order):
                 if 0 <= s + da < m and 0 <= t + db < n:
-                    dense[j, (s + da) * n + t + db] = normal[j, (da + order - 1) * w + db + order - 1]
+                    dense[j, (s + da) * n + t + db] = normal[
+                        j, (da + order - 1) * w + db + order - 1
+                    ]
     return dense
 
 
@@ -64,7 +66,7 @@ def dense_from_banded(normal, m, n, order):
 def test_banded_normal_equations_are_those_of_the_jacobian(order, geometric):
     coef, layout, pts = start("cncv1", order)
     m, n = layout.size
-    table, normal, rhs, total = normal_equations(coef, layout, pts, geometric)
+    table, normal, rhs, total = model_at(coef, layout, pts, geometric)
     r = residuals(coef, table, layout, geometric)
     # the Jacobian by central differences (the residual is smooth away from the floor)
     h = 1e-6
@@ -87,7 +89,7 @@ def test_banded_normal_equations_are_those_of_the_jacobian(order, geometric):
 def damped_model(name: str, order: int, size: int = 9):
     """The DFF start of a shape and the banded Gauss–Newton model there."""
     coef, layout, pts = start(name, order, size)
-    _, normal, rhs, _ = normal_equations(coef, layout, pts, True)
+    _, normal, rhs, _ = model_at(coef, layout, pts, True)
     w = 2 * order - 1
     active = np.flatnonzero(normal[:, (order - 1) * w + order - 1] > 0).astype(np.int64)
     return coef, layout, normal, rhs, active
@@ -101,7 +103,7 @@ def test_gauss_seidel_solves_the_unconstrained_damped_model():
     delta = np.zeros(m * n)
     held = np.zeros(m * n, dtype=bool)
     no_sign = np.zeros(m * n)  # no reference sign: nothing constrains the step
-    sweeps = sweep._gauss_seidel(coef, no_sign, m, n, k, normal, rhs, damping, True, active,
+    sweeps = gauss_seidel(coef, no_sign, m, n, k, normal, rhs, damping, True, active,
                                  len(active), held, delta, 20000, 0.0, 1.0)  # fmt: skip
     assert sweeps > 1
     a = dense_from_banded(normal, m, n, k)[np.ix_(active, active)] + damping * np.eye(len(active))
@@ -122,7 +124,7 @@ def run_sweep(coef, layout, pts, *, modify=True, guard=True, frozen=None, exact_
     outcome = np.array([-1.0, 0.0, 0.0, 0.0])
     frame = (layout.knots_x[0], layout.knots_y[0], *layout.spacing, UNIFORM_BASIS[k])
     out = coef.copy()
-    sweep.sweep_round(
+    sweep_round(
         out, np.sign(coef), m, n, k, table.fy0, table.fx0, table.by, table.bx, table.dby,
         table.dbx, table.px, table.py, f, gx, gy, frame, True, modify, 1e-4, exact_damping,
         GRADIENT_FLOOR, guard, probe.samples, np.iinfo(np.int64).max, 50, 1e-2, 1.5,

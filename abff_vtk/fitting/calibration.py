@@ -4,12 +4,12 @@ Starting from the DFF coefficients, every *point round* visits the raw points
 in the round's order; for each it selects a few coefficients, computes a
 damped Gauss–Newton step of the local least-squares problem (normal equation
 (11)), and keeps, modifies or discards the step depending on whether a
-coefficient would change sign (:mod:`abff_vtk.fitting.engine`).  A *sweep
-round* (not in the paper, :mod:`abff_vtk.fitting.sweep`) linearises all points
-once and calibrates every coefficient in turn on that one model, under the
-same sign rule.  Signs are judged against the *reference sign*, the sign of
-each coefficient when calibration starts, so a coefficient that "modify" set
-to zero can later grow back only with its original sign.
+coefficient would change sign (:mod:`abff_vtk.fitting._kernels.point_round`).
+A *sweep round* (not in the paper, :mod:`abff_vtk.fitting._kernels.sweep_round`)
+linearises all points once and calibrates every coefficient in turn on that
+one model, under the same sign rule.  Signs are judged against the *reference
+sign*, the sign of each coefficient when calibration starts, so a coefficient
+that "modify" set to zero can later grow back only with its original sign.
 """
 
 from __future__ import annotations
@@ -22,7 +22,9 @@ from functools import cached_property
 import numpy as np
 
 from ..basis import UNIFORM_BASIS, greville_abscissae, knot_spans, local_basis
-from . import engine, sweep
+from ._kernels import bundles, evaluation, topology
+from ._kernels.point_round import point_round
+from ._kernels.sweep_round import SWEEP, sweep_round
 from .layout import GridLayout
 from .selection import method_code
 from .strategy import Strategy
@@ -56,8 +58,8 @@ class RoundReport:
     points (normalised frame), a cheap stand-in for the geometric error that is
     exact to first order; ``distance_error`` the mean squared distance along
     a Newton step on ``grad f`` to ``f = 0`` (normalised frame,
-    :func:`abff_vtk.fitting.sweep.projected_error`), closer to ``G`` where the
-    gradient varies, and what picks the result; ``geometric_error`` is the
+    :func:`abff_vtk.fitting._kernels.evaluation.projected_error`), closer to
+    ``G`` where the gradient varies, and what picks the result; ``geometric_error`` is the
     true ``G`` when the fit was asked to track it, else ``None``.
     ``reverted`` says the round was undone because it changed the topology of
     the zero set.
@@ -76,8 +78,8 @@ class RoundReport:
     geometric_error: float | None
     seconds: float
     reverted: bool = False
-    #: mean squared distance from the points to ``f = 0`` along Newton steps on
-    #: ``grad f`` (:func:`abff_vtk.fitting.sweep.projected_error`); it picks the result
+    #: mean squared distance from the points to ``f = 0`` along Newton steps on ``grad f``
+    #: (:func:`abff_vtk.fitting._kernels.evaluation.projected_error`); it picks the result
     distance_error: float = float("nan")
 
 
@@ -136,7 +138,7 @@ class _PointTable:
     def jet(self, coef: np.ndarray, m: int, n: int, k: int):
         """``f`` and ``grad f`` at the points (compiled, one pass)."""
         f, gx, gy = (np.empty(len(self.px)) for _ in range(3))
-        sweep.point_jet(
+        evaluation.point_jet(
             np.ascontiguousarray(coef, dtype=float).ravel(), n, k, self.fy0, self.fx0,
             self.by, self.bx, self.dby, self.dbx, f, gx, gy,
         )  # fmt: skip
@@ -162,26 +164,26 @@ class _SignRegions:
         self.per = max(2, min(self.PROBE_NODES, self.PROBE_MAX // max(m, n)))
         #: the ``K`` basis values at the ``per + 1`` nodes of a knot interval
         self.samples = local_basis(np.linspace(0.0, 1.0, self.per + 1), k)
-        self.rows = sweep.sample_rows(m, k, self.per)
-        self.columns = sweep.sample_rows(n, k, self.per)
+        self.rows = topology.sample_rows(m, k, self.per)
+        self.columns = topology.sample_rows(n, k, self.per)
         self.shape = (m, n)
         self.order = k
 
     def __call__(self, coef: np.ndarray) -> tuple[int, int]:
         m, n = self.shape
-        grid = sweep.sample_grid(
+        grid = topology.sample_grid(
             np.ascontiguousarray(coef, dtype=float).ravel(), m, n, self.order, self.samples,
             *self.rows, *self.columns,
         )  # fmt: skip
         # 8-connected f > 0 against 4-connected f <= 0: the dual pair of digital
         # topology, so a curve passing between diagonal nodes does not flicker
-        positive, other = sweep.grid_components(grid)
+        positive, other = topology.grid_components(grid)
         return int(positive), int(other)
 
 
 def _errors(f, gx, gy) -> tuple[float, float]:
     """Mean squared algebraic and first-order geometric residuals (compiled, one pass)."""
-    algebraic, first_order = sweep.mean_errors(f, gx, gy, GRADIENT_FLOOR)
+    algebraic, first_order = evaluation.mean_errors(f, gx, gy, GRADIENT_FLOOR)
     return float(algebraic), float(first_order)
 
 
@@ -277,7 +279,7 @@ def calibrate(
     ``certify``, ``locate`` names the coefficients under the new component,
     which are frozen before the round or cycle runs again.  With
     ``strategy.exact_steps`` sweep rounds try exact model steps first
-    (:mod:`abff_vtk.fitting.sweep`), with a damping that falls after a whole
+    (:mod:`abff_vtk.fitting._kernels.exact`), with a damping that falls after a whole
     step and rises after a cut-back one (:func:`_next_exact_damping`); a cycle
     of exact steps that lowers neither error by ``strategy.exact_stop_ratio`` ends the
     calibration (``stop_reason="converged"``).
@@ -303,7 +305,7 @@ def calibrate(
     def distance_of() -> float:
         if outcome[0] >= 0.0:  # the sweep round measured it
             return float(outcome[0])
-        return float(sweep.projected_error(
+        return float(evaluation.projected_error(
             coef, m, n, k, table.px, table.py, f, gx, gy, f, gx, gy, 0.0, *frame, GRADIENT_FLOOR,
         ))  # fmt: skip
 
@@ -342,9 +344,9 @@ def calibrate(
     def run_round(r: int, limit: int) -> np.ndarray:
         stats = np.zeros(6, dtype=np.int64)
         swept[0] = False
-        if strategy.selection[r] == sweep.SWEEP:
+        if strategy.selection[r] == SWEEP:
             swept_regions[:] = regions  # the round starts with the reference regions
-            sweep.sweep_round(
+            sweep_round(
                 coef, ref_sign, m, n, k,
                 table.fy0, table.fx0, table.by, table.bx, table.dby, table.dbx,
                 table.px, table.py, f, gx, gy, frame,
@@ -362,7 +364,7 @@ def calibrate(
         outcome[0] = -1.0  # point rounds do not measure it, nor keep the guard grid
         cycle_quiet[0] = False
         guard_ready[0] = False
-        engine.calibrate_round(
+        point_round(
             coef, ref_sign, m, n, k,
             table.px, table.py, table.ux, table.uy, table.fy0, table.fx0,
             table.by, table.bx, table.dby, table.dbx,
@@ -378,7 +380,7 @@ def calibrate(
             float(strategy.damping), GRADIENT_FLOOR, rng, stats,
             bool(strategy.guard), samples, limit, frozen, stop_sel,
         )  # fmt: skip
-        stats[engine.TRIED] = stats[engine.ATTEMPTED]
+        stats[bundles.TRIED] = stats[bundles.ATTEMPTED]
         return stats
 
     def topology_kept(careful: bool) -> bool:
@@ -415,7 +417,7 @@ def calibrate(
 
             stats = run_round(r, _NO_LIMIT)
             reverted = not topology_kept(careful)
-            sweeping = strategy.selection[r] == sweep.SWEEP
+            sweeping = strategy.selection[r] == SWEEP
             for _ in range(MAX_FREEZES if sweeping and locate is not None else 0):
                 if not reverted:
                     break
@@ -433,7 +435,7 @@ def calibrate(
                 # find the first step that broke the topology (bisection over
                 # the number of attempted steps), freeze its coefficients for
                 # the rest of the calibration, and run the round again
-                lo, hi = 0, int(stats[engine.TRIED])
+                lo, hi = 0, int(stats[bundles.TRIED])
                 while hi - lo > 1:
                     mid = (lo + hi) // 2
                     restart(before, rng_before)
@@ -453,7 +455,9 @@ def calibrate(
                 restart(before, rng_before)
             if exact_damping[0] > 0.0 and sweeping:
                 exact_damping[0] = _next_exact_damping(
-                    exact_damping[0], not reverted and outcome[2] == 1.0, outcome[1] == 1.0,
+                    exact_damping[0],
+                    not reverted and outcome[2] == 1.0,
+                    outcome[1] == 1.0,
                     float(strategy.damping),
                 )
                 all_exact[0] &= not reverted and outcome[2] == 1.0
@@ -462,7 +466,7 @@ def calibrate(
             else:
                 reverted_in_row = 0
             if reverted or r == strategy.rounds - 1:
-                # re-evaluate from the coefficients (the engine updates f and
+                # re-evaluate from the coefficients (the rounds update f and
                 # grad f incrementally; once a cycle this also clears any drift)
                 f, gx, gy = table.jet(coef, m, n, k)
             algebraic, first_order = _errors(f, gx, gy)
@@ -475,11 +479,11 @@ def calibrate(
                     index,
                     strategy.selection[r],
                     strategy.decision[r],
-                    int(stats[engine.ATTEMPTED]),
-                    int(stats[engine.ACCEPTED]),
-                    int(stats[engine.DISCARDED]),
-                    int(stats[engine.MODIFIED]),
-                    int(stats[engine.SKIPPED]),
+                    int(stats[bundles.ATTEMPTED]),
+                    int(stats[bundles.ACCEPTED]),
+                    int(stats[bundles.DISCARDED]),
+                    int(stats[bundles.MODIFIED]),
+                    int(stats[bundles.SKIPPED]),
                     algebraic,
                     first_order,
                     tracked,
@@ -503,7 +507,7 @@ def calibrate(
             if safe_rounds < cycle_rounds and certify(cycle_coef.reshape(m, n)):
                 # the uncertified cycles before this one were fine: undo this one only
                 safe_coef, safe_rounds, safe_errors = cycle_coef, cycle_rounds, cycle_start_errors
-            if locate is not None and all(s == sweep.SWEEP for s in strategy.selection):
+            if locate is not None and all(s == SWEEP for s in strategy.selection):
                 mask = locate(safe_coef.reshape(m, n), coef.reshape(m, n))
                 if mask is not None:
                     frozen |= mask

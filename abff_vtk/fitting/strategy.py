@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from ..errors import InputError
+from ._kernels.sweep_round import SWEEP
 from .selection import SELECTION_METHODS, is_known_method
-from .sweep import SWEEP
 
 __all__ = [
     "Strategy",

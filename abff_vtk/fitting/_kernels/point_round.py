@@ -1,8 +1,12 @@
-"""The compiled calibration loop: one round of local topology-preserving calibration.
+"""Point rounds: one round of local topology-preserving calibration, point by point.
 
-Everything here is numba-compiled and works on plain arrays; the public,
-documented side is :mod:`abff_vtk.fitting.calibration`.  Coefficients are
-flattened as ``j = s * n + t`` (``s`` the y index).
+Every raw point in the round's order (an indexed max-heap of the residuals,
+or a fixed sort) selects a few coefficients, and a damped Gauss–Newton step
+of its local least-squares problem is kept, modified or discarded by the
+sign rule and the local topology guard.  Everything here is numba-compiled
+and works on plain arrays; the documented side is
+:func:`abff_vtk.fitting.calibration.calibrate`.  Coefficients are flattened
+as ``j = s * n + t`` (``s`` the y index).
 """
 
 from __future__ import annotations
@@ -10,10 +14,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .selection import select
+from ..selection import select
+from .bundles import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, SKIPPED
+from .topology import components, patch_values
 
-# stats slots; TRIED counts the changes tried against ``max_attempts`` (sweep rounds)
-ATTEMPTED, ACCEPTED, DISCARDED, MODIFIED, SKIPPED, TRIED = range(6)
+#: Step halvings tried before a geometric step that does not help is dropped.
+BACKTRACKS = 4
 
 
 @njit(cache=True, inline="always")
@@ -22,10 +28,6 @@ def _key(f, gx, gy, geometric, floor):
         g = max(np.sqrt(gx * gx + gy * gy), floor)
         return abs(f) / g
     return abs(f)
-
-
-#: Step halvings tried before a geometric step that does not help is dropped.
-BACKTRACKS = 4
 
 
 @njit(cache=True)
@@ -113,92 +115,7 @@ def _cholesky_solve(a, b, size):
 
 
 @njit(cache=True)
-def _patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, values):
-    """f sampled on knot intervals ``iy0..iy1`` x ``ix0..ix1`` (``S`` samples each).
-
-    ``samples`` holds the ``S + 1`` local basis rows.  Returns ``(ny, nx)``.
-    """
-    per = samples.shape[0] - 1
-    ny = (iy1 - iy0 + 1) * per + 1
-    nx = (ix1 - ix0 + 1) * per + 1
-    for r in range(ny):
-        iy = iy0 + min(r // per, iy1 - iy0)
-        ry = r - (iy - iy0) * per
-        for c in range(nx):
-            ix = ix0 + min(c // per, ix1 - ix0)
-            rx = c - (ix - ix0) * per
-            acc = 0.0
-            for a in range(order):
-                row = (iy + a) * n + ix
-                wa = samples[ry, a]
-                for b in range(order):
-                    acc += coef[row + b] * wa * samples[rx, b]
-            values[r * nx + c] = acc
-    return ny, nx
-
-
-@njit(cache=True, inline="always")
-def _root(parent, a):
-    while parent[a] != a:
-        parent[a] = parent[parent[a]]
-        a = parent[a]
-    return a
-
-
-@njit(cache=True)
-def _components(values, ny, nx, stack, label):
-    """Connected components of f > 0 (8-connected) and f <= 0 (4-connected), the dual pair.
-
-    Row by row in runs of one sign, each run joined (union-find) to the runs of
-    the row above that touch it: sharing a column for ``f <= 0``, or a column
-    or a corner for ``f > 0``.  ``stack`` (``ny * nx`` integers) holds the
-    union-find parents and ``label`` (``ny * nx`` bytes) the runs' signs.
-    """
-    first = np.empty(ny * nx, dtype=np.int64)
-    last = np.empty(ny * nx, dtype=np.int64)
-    row_start = np.empty(ny + 1, dtype=np.int64)
-    runs = 0
-    for r in range(ny):
-        row_start[r] = runs
-        c = 0
-        while c < nx:
-            positive = values[r * nx + c] > 0.0
-            e = c
-            while e + 1 < nx and (values[r * nx + e + 1] > 0.0) == positive:
-                e += 1
-            first[runs] = c
-            last[runs] = e
-            label[runs] = 1 if positive else 0
-            stack[runs] = runs
-            runs += 1
-            c = e + 1
-    row_start[ny] = runs
-    for r in range(1, ny):
-        j0 = row_start[r - 1]
-        for a in range(row_start[r], row_start[r + 1]):
-            reach = 1 if label[a] else 0  # a corner joins f > 0
-            while j0 < row_start[r] and last[j0] < first[a] - 1:
-                j0 += 1
-            b = j0
-            while b < row_start[r] and first[b] <= last[a] + reach:
-                if label[b] == label[a] and last[b] >= first[a] - reach:
-                    ra, rb = _root(stack, a), _root(stack, b)
-                    if ra != rb:
-                        stack[ra] = rb
-                b += 1
-    positive_count = 0
-    other_count = 0
-    for a in range(runs):
-        if stack[a] == a:
-            if label[a]:
-                positive_count += 1
-            else:
-                other_count += 1
-    return positive_count, other_count
-
-
-@njit(cache=True)
-def calibrate_round(
+def point_round(
     coef, ref_sign, m, n, order,
     px, py, ux, uy, fy0, fx0, by, bx, dby, dbx,
     fval, gxv, gyv,
@@ -207,6 +124,12 @@ def calibrate_round(
     method, influenced, geometric, modify, dynamic, skip_accepted,
     damping, floor, rng, stats, guard, samples, max_attempts, frozen, stop_sel,
 ):  # fmt: skip
+    """One point round on ``coef`` (flattened, in place); ``fval`` etc. follow each step.
+
+    ``stats`` gets the counts of :mod:`.bundles`; at most ``max_attempts``
+    steps are attempted, and ``stop_sel`` gets the selection of the first step
+    not attempted because of that limit.
+    """
     npts = px.shape[0]
     per = samples.shape[0] - 1
     patch_cap = ((3 * order) * per + 1) ** 2
@@ -393,11 +316,11 @@ def calibrate_round(
                 tmax = max(tmax, sel[q] % n)
             iy0, iy1 = max(0, smin - order + 1), min(m - order, smax)
             ix0, ix1 = max(0, tmin - order + 1), min(n - order, tmax)
-            ny, nx = _patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, pvalues)
+            ny, nx = patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, pvalues)
             for q in range(count):
                 oldc[q] = coef[sel[q]]
                 coef[sel[q]] = newc[q]
-            _patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, pafter)
+            patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, pafter)
             for q in range(count):
                 coef[sel[q]] = oldc[q]
             # the same sign at every sample means the same components: count
@@ -408,8 +331,8 @@ def calibrate_round(
                     changed = True
                     break
             if changed and (
-                _components(pvalues, ny, nx, pstack, plabel)
-                != _components(pafter, ny, nx, pstack, plabel)
+                components(pvalues, ny, nx, pstack, plabel)
+                != components(pafter, ny, nx, pstack, plabel)
             ):
                 stats[DISCARDED] += 1
                 if not skip_accepted:

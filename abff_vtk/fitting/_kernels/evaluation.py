@@ -1,0 +1,134 @@
+"""Shared compiled evaluation: ``f`` and ``grad f`` of the spline at points, basis values.
+
+Used by the point rounds, the sweep rounds and the calibration driver.  At the
+raw points, ``f`` and ``grad f`` come from the per-point basis tables of
+:class:`abff_vtk.fitting.calibration._PointTable` (:func:`point_jet`); at any
+other point (the Newton steps of :func:`projected_error`) from the uniform
+basis in monomial form (:func:`basis_jet`).  Coefficients are flattened as
+``j = s * n + t`` (``s`` the y index).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: Newton steps of the projection onto ``f = 0`` in :func:`projected_error` at most.
+PROJECTION_STEPS = 1
+
+
+@njit(cache=True)
+def point_jet(coef, n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv):
+    """``f`` and ``grad f`` at every point, in place."""
+    for p in range(fy0.shape[0]):
+        f = gx = gy = 0.0
+        for a in range(order):
+            row = (fy0[p] + a) * n + fx0[p]
+            fa = gxa = 0.0
+            for b in range(order):
+                c = coef[row + b]
+                fa += c * bx[p, b]
+                gxa += c * dbx[p, b]
+            f += by[p, a] * fa
+            gx += by[p, a] * gxa
+            gy += dby[p, a] * fa
+        fval[p], gxv[p], gyv[p] = f, gx, gy
+
+
+@njit(cache=True)
+def mean_errors(fval, gxv, gyv, floor):
+    """Mean of ``f^2`` and of ``(f / max(|grad f|, floor))^2`` over the points."""
+    algebraic = first_order = 0.0
+    for p in range(fval.shape[0]):
+        f = fval[p]
+        g = max(np.sqrt(gxv[p] * gxv[p] + gyv[p] * gyv[p]), floor)
+        algebraic += f * f
+        first_order += (f / g) ** 2
+    count = max(fval.shape[0], 1)
+    return algebraic / count, first_order / count
+
+
+@njit(cache=True)
+def basis_jet(u, count, order, monomial, value, slope):
+    """First basis index at knot coordinate ``u``, values and ``d/du`` of the ``K`` functions."""
+    span = min(max(np.floor(u), order - 1.0), count - 1.0)
+    t = u - span
+    for b in range(order):
+        v = d = 0.0
+        power = 1.0
+        for p in range(order):
+            v += monomial[p, b] * power
+            if p + 1 < order:
+                d += (p + 1) * monomial[p + 1, b] * power
+            power *= t
+        value[b] = v
+        slope[b] = d
+    return int(span) - order + 1
+
+
+@njit(cache=True)
+def value_gradient(coef, m, n, order, x, y, origin_x, origin_y, hx, hy, monomial, wx, dx, wy, dy):
+    """``f``, ``df/dx``, ``df/dy`` at one point (extrapolated outside the domain)."""
+    fx0 = basis_jet((x - origin_x) / hx, n, order, monomial, wx, dx)
+    fy0 = basis_jet((y - origin_y) / hy, m, order, monomial, wy, dy)
+    f = gx = gy = 0.0
+    for a in range(order):
+        row = (fy0 + a) * n + fx0
+        fa = ga = 0.0
+        for b in range(order):
+            c = coef[row + b]
+            fa += c * wx[b]
+            ga += c * dx[b]
+        f += wy[a] * fa
+        gx += wy[a] * ga
+        gy += dy[a] * fa
+    return f, gx / hx, gy / hy
+
+
+@njit(cache=True)
+def projected_error(coef, m, n, order, px, py, fval, gxv, gyv, dfv, dgxv, dgyv, t, origin_x,
+                    origin_y, hx, hy, monomial, floor):  # fmt: skip
+    """Mean squared distance from the points to ``f = 0`` along Newton steps on ``grad f``.
+
+    ``coef`` are the coefficients judged; ``f`` and ``grad f`` at the points
+    are ``fval + t * dfv`` etc. (known to the caller, so the first step costs
+    nothing).  From each point, ``x <- x - f grad f / |grad f|^2`` (at most half
+    a knot interval), ``PROJECTION_STEPS`` times or until ``|f| / |grad f|`` is
+    below ``1e-9`` of a knot interval; the distance is the path's chord plus
+    what is left of ``|f| / |grad f|``.  Unlike ``f / |grad f|`` at the point,
+    it cannot be fooled by a gradient that is steep at the points and flat at
+    the curve, which an exact model step finds.  A path that ends where
+    ``|grad f|`` is below ``floor`` counts at least half a knot interval.
+    """
+    wx = np.empty(order)
+    dx = np.empty(order)
+    wy = np.empty(order)
+    dy = np.empty(order)
+    limit = 0.5 * min(hx, hy)
+    total = 0.0
+    for p in range(px.shape[0]):
+        f = fval[p] + t * dfv[p]
+        gx = gxv[p] + t * dgxv[p]
+        gy = gyv[p] + t * dgyv[p]
+        x, y = px[p], py[p]
+        g = max(np.sqrt(gx * gx + gy * gy), floor)
+        rest = abs(f) / g
+        for _ in range(PROJECTION_STEPS):
+            if rest <= 1e-9 * limit:
+                break
+            step = min(rest, limit) * np.sign(f) / g
+            x -= step * gx
+            y -= step * gy
+            f, gx, gy = value_gradient(coef, m, n, order, x, y, origin_x, origin_y, hx, hy,
+                                        monomial, wx, dx, wy, dy)  # fmt: skip
+            g = max(np.sqrt(gx * gx + gy * gy), floor)
+            rest = abs(f) / g
+        ddx = x - px[p]
+        ddy = y - py[p]
+        d = np.sqrt(ddx * ddx + ddy * ddy) + rest
+        if gx * gx + gy * gy < floor * floor:
+            # f is flat where the path ends (as on a patch of zero coefficients,
+            # where f = 0 is an area, not a curve): no curve to measure to
+            d = max(d, limit)
+        total += d * d
+    return total / max(px.shape[0], 1)
