@@ -9,6 +9,7 @@ from scipy import ndimage
 
 from abff_vtk import ImplicitBSpline, fit, geometric_error
 from abff_vtk.basis import UNIFORM_BASIS
+from abff_vtk.fitting._kernels.bundles import Jet, KnotFrame, Model
 from abff_vtk.fitting._kernels.evaluation import projected_error
 from abff_vtk.fitting._kernels.exact import (
     active_couplings,
@@ -70,8 +71,8 @@ def test_the_exact_start_solves_the_model_and_holds_what_would_change_sign():
     held = np.zeros(m * n, dtype=bool)
     delta = np.zeros(m * n)
     # no reference sign: nothing constrains the step, one solve is the model's minimiser
-    passes = exact_start(coef, np.zeros(m * n), m, n, 3, normal, rhs, 1e-6, active,
-                                len(active), held, delta)  # fmt: skip
+    damped = Model(normal, rhs, 1e-6)
+    passes = exact_start(coef, np.zeros(m * n), m, n, 3, damped, active, len(active), held, delta)
     assert passes == 1
     a = dense_from_banded(normal, m, n, 3)[np.ix_(active, active)] + 1e-6 * np.eye(len(active))
     expected = np.linalg.solve(a, -rhs[active])
@@ -80,7 +81,7 @@ def test_the_exact_start_solves_the_model_and_holds_what_would_change_sign():
     sign = np.sign(coef)
     crossing = (coef + delta) * sign < 0
     assert crossing.any()  # the unconstrained minimiser would flip some
-    exact_start(coef, sign, m, n, 3, normal, rhs, 1e-6, active, len(active), held, delta)
+    exact_start(coef, sign, m, n, 3, damped, active, len(active), held, delta)
     assert np.all((coef + delta) * sign >= 0)
     assert np.all(delta[np.setdiff1d(np.arange(m * n), active)] == 0)
 
@@ -98,11 +99,10 @@ def projected(curve, pts, coef=None):
     k = curve.order
     f = curve.evaluate(pts)
     g = curve.gradient(pts)
-    frame = (curve.knots_x[0], curve.knots_y[0], *curve.spacing, UNIFORM_BASIS[k])
+    frame = KnotFrame(curve.knots_x[0], curve.knots_y[0], *curve.spacing, UNIFORM_BASIS[k])
     px, py = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
-    gx, gy = np.ascontiguousarray(g[:, 0]), np.ascontiguousarray(g[:, 1])
-    return projected_error(c, m, n, k, px, py, f, gx, gy, f, gx, gy, 0.0, *frame,
-                                 GRADIENT_FLOOR)  # fmt: skip
+    jet = Jet(f, np.ascontiguousarray(g[:, 0]), np.ascontiguousarray(g[:, 1]))
+    return projected_error(c, m, n, k, px, py, jet, jet, 0.0, frame, GRADIENT_FLOOR)
 
 
 def test_the_projected_error_is_the_distance_where_the_first_order_one_is_not():

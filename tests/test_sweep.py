@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 
 from abff_vtk.basis import UNIFORM_BASIS
-from abff_vtk.fitting._kernels.bundles import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED
+from abff_vtk.fitting._kernels.bundles import (
+    ACCEPTED,
+    ATTEMPTED,
+    DISCARDED,
+    MODIFIED,
+    KnotFrame,
+    Model,
+    SweepSettings,
+)
 from abff_vtk.fitting._kernels.sweep_round import gauss_seidel, normal_equations, sweep_round
 from abff_vtk.fitting.calibration import GRADIENT_FLOOR, _PointTable, _SignRegions, calibrate
 from abff_vtk.fitting.dff import fit_distance_field
@@ -36,14 +44,11 @@ def model_at(coef, layout, pts, geometric):
     m, n = layout.size
     order = layout.order
     table = _PointTable(pts, layout)
-    f, gx, gy = table.jet(coef, m, n, order)
+    jet = table.jet(coef, m, n, order)
     w = 2 * order - 1
     normal = np.zeros((m * n, w * w))
     rhs = np.zeros(m * n)
-    total = normal_equations(
-        n, order, table.fy0, table.fx0, table.by, table.bx, table.dby, table.dbx,
-        f, gx, gy, geometric, GRADIENT_FLOOR, normal, rhs,
-    )  # fmt: skip
+    total = normal_equations(n, order, table.basis, jet, geometric, GRADIENT_FLOOR, normal, rhs)
     return table, normal, rhs, total
 
 
@@ -103,8 +108,9 @@ def test_gauss_seidel_solves_the_unconstrained_damped_model():
     delta = np.zeros(m * n)
     held = np.zeros(m * n, dtype=bool)
     no_sign = np.zeros(m * n)  # no reference sign: nothing constrains the step
-    sweeps = gauss_seidel(coef, no_sign, m, n, k, normal, rhs, damping, True, active,
-                                 len(active), held, delta, 20000, 0.0, 1.0)  # fmt: skip
+    settings = SweepSettings(True, True, damping, 0.0, GRADIENT_FLOOR, True, 0, 20000, 0.0, 1.0)
+    model = Model(normal, rhs, damping)
+    sweeps = gauss_seidel(coef, no_sign, m, n, k, model, active, len(active), held, delta, settings)
     assert sweeps > 1
     a = dense_from_banded(normal, m, n, k)[np.ix_(active, active)] + damping * np.eye(len(active))
     expected = np.linalg.solve(a, -rhs[active])
@@ -116,25 +122,25 @@ def run_sweep(coef, layout, pts, *, modify=True, guard=True, frozen=None, exact_
     m, n = layout.size
     k = layout.order
     table = _PointTable(pts, layout)
-    f, gx, gy = table.jet(coef, m, n, k)
+    jet = table.jet(coef, m, n, k)
     probe = _SignRegions(layout)
     stats = np.zeros(6, dtype=np.int64)
-    regions = np.array(probe(coef), dtype=np.int64)  # in: the regions at the start
-    grid = np.empty((len(probe.rows[0]), len(probe.columns[0])))
-    outcome = np.array([-1.0, 0.0, 0.0, 0.0])
-    frame = (layout.knots_x[0], layout.knots_y[0], *layout.spacing, UNIFORM_BASIS[k])
+    grid = probe.grid()
+    grid.regions[:] = probe(coef)  # in: the regions at the start
+    frame = KnotFrame(layout.knots_x[0], layout.knots_y[0], *layout.spacing, UNIFORM_BASIS[k])
+    settings = SweepSettings(
+        True, modify, 1e-4, exact_damping, GRADIENT_FLOOR, guard, np.iinfo(np.int64).max, 50,
+        1e-2, 1.5,
+    )  # fmt: skip
     out = coef.copy()
-    sweep_round(
-        out, np.sign(coef), m, n, k, table.fy0, table.fx0, table.by, table.bx, table.dby,
-        table.dbx, table.px, table.py, f, gx, gy, frame, True, modify, 1e-4, exact_damping,
-        GRADIENT_FLOOR, guard, probe.samples, np.iinfo(np.int64).max, 50, 1e-2, 1.5,
+    outcome = sweep_round(
+        out, np.sign(coef), m, n, k, table.coords, table.basis, jet, frame, settings, grid,
         np.zeros(m * n, dtype=bool) if frozen is None else frozen, np.zeros(m * n, dtype=bool),
-        regions, grid, np.zeros(1, dtype=bool), True, stats, np.full(16, -1, dtype=np.int64),
-        outcome,
+        True, -1.0, stats, np.full(16, -1, dtype=np.int64),
     )  # fmt: skip
     # the round refreshed f and grad f to its result
-    np.testing.assert_allclose(f, table.jet(out, m, n, k)[0], rtol=0, atol=1e-14)
-    return out, stats, tuple(int(v) for v in regions), probe, outcome
+    np.testing.assert_allclose(jet.f, table.jet(out, m, n, k).f, rtol=0, atol=1e-14)
+    return out, stats, tuple(int(v) for v in grid.regions), probe, outcome
 
 
 @pytest.mark.parametrize("name", ["cncv1", "crown2", "triangle"])

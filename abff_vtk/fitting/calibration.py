@@ -22,9 +22,23 @@ from functools import cached_property
 import numpy as np
 
 from ..basis import UNIFORM_BASIS, greville_abscissae, knot_spans, local_basis
-from ._kernels import bundles, evaluation, topology
+from ._kernels import bundles
+from ._kernels.bundles import (
+    Greville,
+    Incidence,
+    Jet,
+    KnotFrame,
+    PointBasis,
+    PointCoordinates,
+    PointSettings,
+    ProbeGrid,
+    Sampling,
+    SweepSettings,
+)
+from ._kernels.evaluation import mean_errors, point_jet, projected_error
 from ._kernels.point_round import point_round
 from ._kernels.sweep_round import SWEEP, sweep_round
+from ._kernels.topology import grid_components, sample_grid, sample_rows
 from .layout import GridLayout
 from .selection import method_code
 from .strategy import Strategy
@@ -94,55 +108,53 @@ class CalibrationResult:
 
 
 class _PointTable:
-    """Per-point basis data and the coefficient -> points incidence (CSR)."""
+    """The raw points as the kernels take them: coordinates, basis, incidence (CSR)."""
 
     def __init__(self, points: np.ndarray, layout: GridLayout):
         m, n = layout.size
         k = layout.order
         kx, ky = layout.knots_x, layout.knots_y
         hx, hy = layout.spacing
-        self.px = np.ascontiguousarray(points[:, 0])
-        self.py = np.ascontiguousarray(points[:, 1])
-        self.fx0, tx = knot_spans(self.px, kx[0], hx, n, k)
-        self.fy0, ty = knot_spans(self.py, ky[0], hy, m, k)
-        self.ux = (self.px - kx[0]) / hx
-        self.uy = (self.py - ky[0]) / hy
-        self.bx = np.ascontiguousarray(local_basis(tx, k))
-        self.by = np.ascontiguousarray(local_basis(ty, k))
-        self.dbx = np.ascontiguousarray(local_basis(tx, k, 1) / hx)
-        self.dby = np.ascontiguousarray(local_basis(ty, k, 1) / hy)
+        px = np.ascontiguousarray(points[:, 0])
+        py = np.ascontiguousarray(points[:, 1])
+        fx0, tx = knot_spans(px, kx[0], hx, n, k)
+        fy0, ty = knot_spans(py, ky[0], hy, m, k)
+        self.coords = PointCoordinates(px, py, (px - kx[0]) / hx, (py - ky[0]) / hy)
+        self.basis = PointBasis(
+            fy0.astype(np.int64),
+            fx0.astype(np.int64),
+            np.ascontiguousarray(local_basis(ty, k)),
+            np.ascontiguousarray(local_basis(tx, k)),
+            np.ascontiguousarray(local_basis(ty, k, 1) / hy),
+            np.ascontiguousarray(local_basis(tx, k, 1) / hx),
+        )
+        self.greville = Greville(greville_abscissae(kx, k), greville_abscissae(ky, k))
         self.size = (m, n)
-        self.gvx = greville_abscissae(kx, k)
-        self.gvy = greville_abscissae(ky, k)
-        self.fx0 = self.fx0.astype(np.int64)
-        self.fy0 = self.fy0.astype(np.int64)
 
     @cached_property
-    def incidence(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Coefficient -> points (CSR): ``(ptr, point, a, b)``; only point rounds need it."""
+    def incidence(self) -> Incidence:
+        """Coefficient -> points (CSR); only point rounds need it."""
         m, n = self.size
-        k = self.bx.shape[1]
-        npts = len(self.px)
+        fy0, fx0 = self.basis.fy0, self.basis.fx0
+        k = self.basis.bx.shape[1]
+        npts = len(fy0)
         a = np.repeat(np.arange(k), k)
         b = np.tile(np.arange(k), k)
-        j = ((self.fy0[:, None] + a) * n + self.fx0[:, None] + b).ravel()
+        j = ((fy0[:, None] + a) * n + fx0[:, None] + b).ravel()
         p = np.repeat(np.arange(npts), k * k)
         order = np.argsort(j, kind="stable")
-        return (
+        return Incidence(
             np.r_[0, np.cumsum(np.bincount(j, minlength=m * n))].astype(np.int64),
             p[order].astype(np.int64),
             np.tile(a, npts)[order].astype(np.int64),
             np.tile(b, npts)[order].astype(np.int64),
         )
 
-    def jet(self, coef: np.ndarray, m: int, n: int, k: int):
+    def jet(self, coef: np.ndarray, m: int, n: int, k: int) -> Jet:
         """``f`` and ``grad f`` at the points (compiled, one pass)."""
-        f, gx, gy = (np.empty(len(self.px)) for _ in range(3))
-        evaluation.point_jet(
-            np.ascontiguousarray(coef, dtype=float).ravel(), n, k, self.fy0, self.fx0,
-            self.by, self.bx, self.dby, self.dbx, f, gx, gy,
-        )  # fmt: skip
-        return f, gx, gy
+        jet = Jet(*(np.empty(len(self.coords.x)) for _ in range(3)))
+        point_jet(np.ascontiguousarray(coef, dtype=float).ravel(), n, k, self.basis, jet)
+        return jet
 
 
 class _SignRegions:
@@ -162,28 +174,37 @@ class _SignRegions:
         k = layout.order
         # at most about PROBE_MAX nodes a side: a large grid is probed more coarsely
         self.per = max(2, min(self.PROBE_NODES, self.PROBE_MAX // max(m, n)))
-        #: the ``K`` basis values at the ``per + 1`` nodes of a knot interval
-        self.samples = local_basis(np.linspace(0.0, 1.0, self.per + 1), k)
-        self.rows = topology.sample_rows(m, k, self.per)
-        self.columns = topology.sample_rows(n, k, self.per)
+        #: the ``K`` basis values at the ``per + 1`` nodes of a knot interval, and
+        #: the knot interval and node of every probe row and column
+        self.sampling = Sampling(
+            local_basis(np.linspace(0.0, 1.0, self.per + 1), k),
+            *sample_rows(m, k, self.per),
+            *sample_rows(n, k, self.per),
+        )
         self.shape = (m, n)
         self.order = k
 
     def __call__(self, coef: np.ndarray) -> tuple[int, int]:
         m, n = self.shape
-        grid = topology.sample_grid(
-            np.ascontiguousarray(coef, dtype=float).ravel(), m, n, self.order, self.samples,
-            *self.rows, *self.columns,
-        )  # fmt: skip
+        grid = sample_grid(
+            np.ascontiguousarray(coef, dtype=float).ravel(), m, n, self.order, self.sampling
+        )
         # 8-connected f > 0 against 4-connected f <= 0: the dual pair of digital
         # topology, so a curve passing between diagonal nodes does not flicker
-        positive, other = topology.grid_components(grid)
+        positive, other = grid_components(grid)
         return int(positive), int(other)
 
+    def grid(self) -> ProbeGrid:
+        """Room for ``f`` on the probe grid and its regions, kept between sweep rounds."""
+        shape = (len(self.sampling.iy), len(self.sampling.ix))
+        return ProbeGrid(
+            self.sampling, np.empty(shape), np.zeros(1, dtype=np.bool_), np.zeros(2, dtype=np.int64)
+        )
 
-def _errors(f, gx, gy) -> tuple[float, float]:
+
+def _errors(jet: Jet) -> tuple[float, float]:
     """Mean squared algebraic and first-order geometric residuals (compiled, one pass)."""
-    algebraic, first_order = evaluation.mean_errors(f, gx, gy, GRADIENT_FLOOR)
+    algebraic, first_order = mean_errors(jet, GRADIENT_FLOOR)
     return float(algebraic), float(first_order)
 
 
@@ -289,27 +310,27 @@ def calibrate(
     table = _PointTable(points, layout)
     coef = np.ascontiguousarray(coefficients, dtype=float).ravel().copy()
     ref_sign = np.sign(coef)
-    f, gx, gy = table.jet(coef, m, n, k)
+    jet = table.jet(coef, m, n, k)
     rng = np.array([(int(seed) * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
     rounds: list[RoundReport] = []
     snapshots: list[np.ndarray] = []
-    # from the last sweep round: projected error of ``coef`` when known (else -1), its
-    # line-search scale, whether it took the exact step, whether it was quiet
-    outcome = np.array([-1.0, 0.0, 0.0, 0.0])
+    # projected error of ``coef`` when known (else -1), and the last sweep round's outcome
+    known_distance = [-1.0]
+    outcome = [None]
 
-    frame = (
+    frame = KnotFrame(
         float(layout.knots_x[0]), float(layout.knots_y[0]), *map(float, layout.spacing),
         UNIFORM_BASIS[k],
     )  # fmt: skip
 
     def distance_of() -> float:
-        if outcome[0] >= 0.0:  # the sweep round measured it
-            return float(outcome[0])
-        return float(evaluation.projected_error(
-            coef, m, n, k, table.px, table.py, f, gx, gy, f, gx, gy, 0.0, *frame, GRADIENT_FLOOR,
+        if known_distance[0] >= 0.0:  # the sweep round measured it
+            return float(known_distance[0])
+        return float(projected_error(
+            coef, m, n, k, table.coords.x, table.coords.y, jet, jet, 0.0, frame, GRADIENT_FLOOR,
         ))  # fmt: skip
 
-    _, start_first_order = _errors(f, gx, gy)
+    _, start_first_order = _errors(jet)
     start_error = distance_of()
     best_error, best_coef = start_error, coef.copy()
     # a cycle must lower one of the two errors by ``stop_ratio`` to go on
@@ -318,8 +339,6 @@ def calibrate(
     geometric = strategy.distance == "geometric"
     probe = _SignRegions(layout)
     samples = local_basis(np.linspace(0.0, 1.0, GUARD_SAMPLES + 1), k)
-    # a sweep round guards its whole step on the probe's own grid
-    probe_samples = probe.samples
     regions = probe(coef)
     reverted_in_row = 0
     careful = False  # certify every round while replaying a cycle that failed certification
@@ -331,10 +350,9 @@ def calibrate(
     stop_sel = np.full(16, -1, dtype=np.int64)
     resting = np.zeros(m * n, dtype=np.bool_)  # held by the guard for the rest of a cycle
 
-    swept_regions = np.zeros(2, dtype=np.int64)
-    # ``f`` on the probe grid, kept from one sweep round to the next while valid
-    guard_grid = np.empty((len(probe.rows[0]), len(probe.columns[0])))
-    guard_ready = np.zeros(1, dtype=np.bool_)
+    # a sweep round guards its whole step on the probe's own grid: ``f`` there, kept
+    # from one sweep round to the next while valid, and the regions it leaves
+    probe_grid = probe.grid()
     at_reference = [True]  # the probe regions of ``coef`` are the start's
     swept = [False]  # the last round was a sweep round: its regions are known
     # damping of the exact model steps of sweep rounds (Levenberg–Marquardt); 0: off
@@ -345,46 +363,43 @@ def calibrate(
         stats = np.zeros(6, dtype=np.int64)
         swept[0] = False
         if strategy.selection[r] == SWEEP:
-            swept_regions[:] = regions  # the round starts with the reference regions
-            sweep_round(
-                coef, ref_sign, m, n, k,
-                table.fy0, table.fx0, table.by, table.bx, table.dby, table.dbx,
-                table.px, table.py, f, gx, gy, frame,
+            probe_grid.regions[:] = regions  # the round starts with the reference regions
+            settings = SweepSettings(
                 geometric, strategy.decision[r] == "modify", float(strategy.damping),
                 # a replay cut at ``limit`` changes must follow the sweeps' order
                 exact_damping[0] if limit == _NO_LIMIT else 0.0,
-                GRADIENT_FLOOR, bool(strategy.guard), probe_samples,
-                limit, MAX_SWEEPS, SWEEP_TOLERANCE, SWEEP_RELAXATION,
-                frozen, resting, swept_regions, guard_grid, guard_ready, at_reference[0],
-                stats, stop_sel, outcome,
+                GRADIENT_FLOOR, bool(strategy.guard), limit, MAX_SWEEPS, SWEEP_TOLERANCE,
+                SWEEP_RELAXATION,
             )  # fmt: skip
+            outcome[0] = sweep_round(
+                coef, ref_sign, m, n, k, table.coords, table.basis, jet, frame, settings,
+                probe_grid, frozen, resting, at_reference[0], known_distance[0], stats, stop_sel,
+            )  # fmt: skip
+            known_distance[0] = outcome[0].distance
             swept[0] = True
-            cycle_quiet[0] &= outcome[3] == 1.0
+            cycle_quiet[0] &= outcome[0].quiet
             return stats
-        outcome[0] = -1.0  # point rounds do not measure it, nor keep the guard grid
+        known_distance[0] = -1.0  # point rounds do not measure it, nor keep the guard grid
         cycle_quiet[0] = False
-        guard_ready[0] = False
-        point_round(
-            coef, ref_sign, m, n, k,
-            table.px, table.py, table.ux, table.uy, table.fy0, table.fx0,
-            table.by, table.bx, table.dby, table.dbx,
-            f, gx, gy,
-            *table.incidence,
-            table.gvx, table.gvy,
+        probe_grid.ready[0] = False
+        settings = PointSettings(
             method_code(strategy.selection[r]),
             strategy.objective[r] == "influenced",
             geometric,
             strategy.decision[r] == "modify",
             strategy.order[r] == "dynamic",
             strategy.skip == "accepted",
-            float(strategy.damping), GRADIENT_FLOOR, rng, stats,
-            bool(strategy.guard), samples, limit, frozen, stop_sel,
+            float(strategy.damping), GRADIENT_FLOOR, bool(strategy.guard), limit,
+        )  # fmt: skip
+        point_round(
+            coef, ref_sign, m, n, k, table.coords, table.basis, jet, table.incidence,
+            table.greville, settings, samples, rng, frozen, stats, stop_sel,
         )  # fmt: skip
         stats[bundles.TRIED] = stats[bundles.ATTEMPTED]
         return stats
 
     def topology_kept(careful: bool) -> bool:
-        now = tuple(int(v) for v in swept_regions) if swept[0] else probe(coef)
+        now = tuple(int(v) for v in probe_grid.regions) if swept[0] else probe(coef)
         changed = now != regions
         at_reference[0] = not changed  # (the round is undone if this is not kept)
         if certify is not None and (changed or careful):
@@ -394,14 +409,14 @@ def calibrate(
         return not changed
 
     def restart(before: np.ndarray, rng_before: np.ndarray) -> None:
-        nonlocal f, gx, gy
+        nonlocal jet
         coef[:] = before
-        outcome[0] = -1.0
-        guard_ready[0] = False
+        known_distance[0] = -1.0
+        probe_grid.ready[0] = False
         at_reference[0] = False  # not known: count the regions
         rng[:] = rng_before
         resting[:] = resting_before
-        f, gx, gy = table.jet(coef, m, n, k)
+        jet = table.jet(coef, m, n, k)
 
     index = 0
     for cycle in range(int(strategy.cycles)):
@@ -456,11 +471,11 @@ def calibrate(
             if exact_damping[0] > 0.0 and sweeping:
                 exact_damping[0] = _next_exact_damping(
                     exact_damping[0],
-                    not reverted and outcome[2] == 1.0,
-                    outcome[1] == 1.0,
+                    not reverted and outcome[0].exact,
+                    outcome[0].scale == 1.0,
                     float(strategy.damping),
                 )
-                all_exact[0] &= not reverted and outcome[2] == 1.0
+                all_exact[0] &= not reverted and outcome[0].exact
             if reverted:
                 reverted_in_row += 1
             else:
@@ -468,10 +483,10 @@ def calibrate(
             if reverted or r == strategy.rounds - 1:
                 # re-evaluate from the coefficients (the rounds update f and
                 # grad f incrementally; once a cycle this also clears any drift)
-                f, gx, gy = table.jet(coef, m, n, k)
-            algebraic, first_order = _errors(f, gx, gy)
+                jet = table.jet(coef, m, n, k)
+            algebraic, first_order = _errors(jet)
             distance = distance_of()
-            outcome[0] = distance
+            known_distance[0] = distance
             seconds = time.perf_counter() - t0
             tracked = track(coef.reshape(m, n).copy()) if track is not None else None
             rounds.append(
@@ -514,8 +529,8 @@ def calibrate(
             # undo the cycles since the last certified state and replay, certifying every round
             coef[:] = safe_coef
             cycle_start_errors = safe_errors
-            outcome[0] = -1.0
-            guard_ready[0] = False
+            known_distance[0] = -1.0
+            probe_grid.ready[0] = False
             at_reference[0] = False
             rounds[safe_rounds:] = [
                 RoundReport(**{**r.__dict__, "reverted": True}) for r in rounds[safe_rounds:]
@@ -523,7 +538,7 @@ def calibrate(
             for i in range(safe_rounds, len(snapshots)):
                 snapshots[i] = safe_coef.reshape(m, n).copy()
             best_error, best_coef = _best_of(rounds, snapshots, start_error, coefficients)
-            f, gx, gy = table.jet(coef, m, n, k)
+            jet = table.jet(coef, m, n, k)
             careful = True
             reverted_in_row = 0
             continue

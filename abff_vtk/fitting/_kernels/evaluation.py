@@ -18,8 +18,10 @@ PROJECTION_STEPS = 1
 
 
 @njit(cache=True)
-def point_jet(coef, n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv):
-    """``f`` and ``grad f`` at every point, in place."""
+def point_jet(coef, n, order, basis, jet):
+    """``f`` and ``grad f`` at every point (:class:`~.bundles.PointBasis`) into ``jet``."""
+    fy0, fx0, by, bx, dby, dbx = basis
+    fval, gxv, gyv = jet
     for p in range(fy0.shape[0]):
         f = gx = gy = 0.0
         for a in range(order):
@@ -36,8 +38,9 @@ def point_jet(coef, n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv):
 
 
 @njit(cache=True)
-def mean_errors(fval, gxv, gyv, floor):
+def mean_errors(jet, floor):
     """Mean of ``f^2`` and of ``(f / max(|grad f|, floor))^2`` over the points."""
+    fval, gxv, gyv = jet
     algebraic = first_order = 0.0
     for p in range(fval.shape[0]):
         f = fval[p]
@@ -67,8 +70,13 @@ def basis_jet(u, count, order, monomial, value, slope):
 
 
 @njit(cache=True)
-def value_gradient(coef, m, n, order, x, y, origin_x, origin_y, hx, hy, monomial, wx, dx, wy, dy):
-    """``f``, ``df/dx``, ``df/dy`` at one point (extrapolated outside the domain)."""
+def value_gradient(coef, m, n, order, x, y, frame, wx, dx, wy, dy):
+    """``f``, ``df/dx``, ``df/dy`` at one point (extrapolated outside the domain).
+
+    ``frame`` is a :class:`~.bundles.KnotFrame`; ``wx`` to ``dy`` (``K`` each)
+    are scratch for the basis values and slopes.
+    """
+    origin_x, origin_y, hx, hy, monomial = frame
     fx0 = basis_jet((x - origin_x) / hx, n, order, monomial, wx, dx)
     fy0 = basis_jet((y - origin_y) / hy, m, order, monomial, wy, dy)
     f = gx = gy = 0.0
@@ -86,13 +94,13 @@ def value_gradient(coef, m, n, order, x, y, origin_x, origin_y, hx, hy, monomial
 
 
 @njit(cache=True)
-def projected_error(coef, m, n, order, px, py, fval, gxv, gyv, dfv, dgxv, dgyv, t, origin_x,
-                    origin_y, hx, hy, monomial, floor):  # fmt: skip
+def projected_error(coef, m, n, order, px, py, jet, change, t, frame, floor):
     """Mean squared distance from the points to ``f = 0`` along Newton steps on ``grad f``.
 
     ``coef`` are the coefficients judged; ``f`` and ``grad f`` at the points
-    are ``fval + t * dfv`` etc. (known to the caller, so the first step costs
-    nothing).  From each point, ``x <- x - f grad f / |grad f|^2`` (at most half
+    ``px, py`` are ``jet + t * change`` (two :class:`~.bundles.Jet`, known to
+    the caller, so the first step costs nothing; ``frame`` a
+    :class:`~.bundles.KnotFrame`).  From each point, ``x <- x - f grad f / |grad f|^2`` (at most half
     a knot interval), ``PROJECTION_STEPS`` times or until ``|f| / |grad f|`` is
     below ``1e-9`` of a knot interval; the distance is the path's chord plus
     what is left of ``|f| / |grad f|``.  Unlike ``f / |grad f|`` at the point,
@@ -100,6 +108,9 @@ def projected_error(coef, m, n, order, px, py, fval, gxv, gyv, dfv, dgxv, dgyv, 
     the curve, which an exact model step finds.  A path that ends where
     ``|grad f|`` is below ``floor`` counts at least half a knot interval.
     """
+    fval, gxv, gyv = jet
+    dfv, dgxv, dgyv = change
+    hx, hy = frame.hx, frame.hy
     wx = np.empty(order)
     dx = np.empty(order)
     wy = np.empty(order)
@@ -119,8 +130,7 @@ def projected_error(coef, m, n, order, px, py, fval, gxv, gyv, dfv, dgxv, dgyv, 
             step = min(rest, limit) * np.sign(f) / g
             x -= step * gx
             y -= step * gy
-            f, gx, gy = value_gradient(coef, m, n, order, x, y, origin_x, origin_y, hx, hy,
-                                        monomial, wx, dx, wy, dy)  # fmt: skip
+            f, gx, gy = value_gradient(coef, m, n, order, x, y, frame, wx, dx, wy, dy)
             g = max(np.sqrt(gx * gx + gy * gy), floor)
             rest = abs(f) / g
         ddx = x - px[p]

@@ -78,8 +78,9 @@ def active_couplings(normal, active, count, m, n, order):
 
 
 @njit(cache=True)
-def model_gradient(m, n, order, normal, rhs, damping, delta, grad):
-    """``grad = rhs + (J^T J + damping) delta`` from scratch."""
+def model_gradient(m, n, order, model, delta, grad):
+    """``grad = rhs + (J^T J + damping) delta`` from scratch (``model``: :class:`~.bundles.Model`)."""
+    normal, rhs, damping = model
     w = 2 * order - 1
     for j in range(m * n):
         acc = rhs[j] + damping * delta[j]
@@ -196,10 +197,11 @@ def _small_spd_solve(mat, rhs):
 
 
 @njit(cache=True)
-def exact_start(start, ref_sign, m, n, order, normal, rhs, damping, active, count, held, delta):
+def exact_start(start, ref_sign, m, n, order, model, active, count, held, delta):
     """The damped model's minimiser with the coefficients that would change sign held.
 
-    Solves ``(J^T J + damping) delta = -J^T r`` on the active coefficients not
+    Solves ``(J^T J + damping) delta = -J^T r`` (the :class:`~.bundles.Model`)
+    on the ``count`` coefficients of ``active`` not
     ``held``; a coefficient whose solution takes the opposite of its reference
     sign is held at its value and the rest solved again, at most
     ``ACTIVE_SET_PASSES`` times.  One factor serves the passes while few are
@@ -211,6 +213,7 @@ def exact_start(start, ref_sign, m, n, order, normal, rhs, damping, active, coun
     coefficient to zero) and release a hold that should not be one.  Returns
     the number of passes.
     """
+    normal, rhs, damping = model
     ptr, cols, vals = active_couplings(normal, active, count, m, n, order)
     free = np.empty(count, dtype=np.bool_)
     for q in range(count):

@@ -31,9 +31,10 @@ def _key(f, gx, gy, geometric, floor):
 
 
 @njit(cache=True)
-def _local_objective(union, npt, sel, count, delta, fval, gxv, gyv, fy0, fx0, by, bx, dby, dbx,
-                     n, order, floor):  # fmt: skip
+def _local_objective(union, npt, sel, count, delta, jet, point_basis, n, order, floor):
     """Sum of squared first-order distances of the points after the step ``delta``."""
+    fval, gxv, gyv = jet
+    fy0, fx0, by, bx, dby, dbx = point_basis
     total = 0.0
     for r in range(npt):
         p = union[r]
@@ -116,20 +117,31 @@ def _cholesky_solve(a, b, size):
 
 @njit(cache=True)
 def point_round(
-    coef, ref_sign, m, n, order,
-    px, py, ux, uy, fy0, fx0, by, bx, dby, dbx,
-    fval, gxv, gyv,
-    cp_ptr, cp_pt, cp_a, cp_b,
-    gvx, gvy,
-    method, influenced, geometric, modify, dynamic, skip_accepted,
-    damping, floor, rng, stats, guard, samples, max_attempts, frozen, stop_sel,
+    coef, ref_sign, m, n, order, coords, point_basis, jet, incidence, greville, settings,
+    samples, rng, frozen, stats, stop_sel,
 ):  # fmt: skip
-    """One point round on ``coef`` (flattened, in place); ``fval`` etc. follow each step.
+    """One point round on ``coef`` (flattened, in place); ``jet`` follows each step.
 
-    ``stats`` gets the counts of :mod:`.bundles`; at most ``max_attempts``
-    steps are attempted, and ``stop_sel`` gets the selection of the first step
-    not attempted because of that limit.
+    The points are given by their coordinates (:class:`~.bundles.PointCoordinates`),
+    basis (:class:`~.bundles.PointBasis`), ``f`` and ``grad f`` there
+    (:class:`~.bundles.Jet`) and the coefficient -> points
+    :class:`~.bundles.Incidence`; ``greville`` (:class:`~.bundles.Greville`) and
+    ``rng`` serve the selection methods; ``settings`` is a
+    :class:`~.bundles.PointSettings`; ``samples`` holds the basis rows of the
+    local guard's samples on a knot interval; a step that touches a ``frozen``
+    coefficient is skipped.  ``stats`` gets the counts of :mod:`.bundles`; at
+    most ``settings.max_attempts`` steps are attempted, and ``stop_sel`` gets
+    the selection of the first step not attempted because of that limit.
     """
+    px, py, ux, uy = coords
+    fy0, fx0, by, bx, dby, dbx = point_basis
+    fval, gxv, gyv = jet
+    cp_ptr, cp_pt, cp_a, cp_b = incidence
+    gvx, gvy = greville
+    method, influenced, geometric = settings.method, settings.influenced, settings.geometric
+    modify, dynamic, skip_accepted = settings.modify, settings.dynamic, settings.skip_accepted
+    damping, floor, guard = settings.damping, settings.floor, settings.guard
+    max_attempts = settings.max_attempts
     npts = px.shape[0]
     per = samples.shape[0] - 1
     patch_cap = ((3 * order) * per + 1) ** 2
@@ -279,8 +291,8 @@ def point_round(
                 before_obj += res[r] * res[r]
             solved = False
             for _ in range(BACKTRACKS):
-                if _local_objective(union, npt, sel, count, rhs, fval, gxv, gyv, fy0, fx0,
-                                    by, bx, dby, dbx, n, order, floor) < before_obj:  # fmt: skip
+                if _local_objective(union, npt, sel, count, rhs, jet, point_basis, n, order,
+                                    floor) < before_obj:  # fmt: skip
                     solved = True
                     break
                 for q in range(count):

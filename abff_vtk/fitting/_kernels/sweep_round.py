@@ -41,7 +41,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .bundles import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, TRIED
+from .bundles import (
+    ACCEPTED,
+    ATTEMPTED,
+    DISCARDED,
+    MODIFIED,
+    TRIED,
+    Jet,
+    Model,
+    Patch,
+    SweepOutcome,
+)
 from .evaluation import point_jet, projected_error
 from .exact import MIN_AGREEMENT, active_couplings, exact_start, model_gradient
 from .topology import (
@@ -50,7 +60,6 @@ from .topology import (
     flips_are_simple,
     grid_components,
     sample_grid,
-    sample_rows,
 )
 
 #: Name of the sweep round in a strategy's ``selection``.
@@ -62,9 +71,10 @@ GUARD_PASSES = 8
 
 
 @njit(cache=True)
-def normal_equations(n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv, geometric, floor,
-                      normal, rhs):  # fmt: skip
+def normal_equations(n, order, point_basis, jet, geometric, floor, normal, rhs):
     """Accumulate ``J^T J`` (banded) and ``J^T r``; return ``sum r^2``."""
+    fy0, fx0, by, bx, dby, dbx = point_basis
+    fval, gxv, gyv = jet
     w = 2 * order - 1
     kk = order * order
     jrow = np.empty(kk)
@@ -101,8 +111,10 @@ def normal_equations(n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv, geome
 
 
 @njit(cache=True)
-def objective(fval, gxv, gyv, dfv, dgxv, dgyv, t, geometric, floor):
-    """``sum r^2`` at the coefficients ``c + t delta`` (``df`` etc. the change at ``t = 1``)."""
+def objective(jet, change, t, geometric, floor):
+    """``sum r^2`` at the coefficients ``c + t delta`` (``change``: the jet's change at ``t = 1``)."""
+    fval, gxv, gyv = jet
+    dfv, dgxv, dgyv = change
     total = 0.0
     for p in range(fval.shape[0]):
         f = fval[p] + t * dfv[p]
@@ -116,21 +128,25 @@ def objective(fval, gxv, gyv, dfv, dgxv, dgyv, t, geometric, floor):
 
 
 @njit(cache=True)
-def gauss_seidel(start, ref_sign, m, n, order, normal, rhs, damping, modify, active, count,
-                  held, delta, max_sweeps, tolerance, relaxation):  # fmt: skip
+def gauss_seidel(start, ref_sign, m, n, order, model, active, count, held, delta, settings):
     """Projected, over-relaxed Gauss–Seidel sweeps on the damped model, ``delta`` in place.
 
-    A coefficient that would take the opposite of its reference sign is set
-    to zero ("modify") or left as it is ("discard").  Stops when a sweep gains
-    less than ``tolerance`` times the model decrease so far; returns the
-    number of sweeps.  The sweeps run on the active coefficients only, in
-    their own compact numbering (an inactive coefficient never moves, so its
-    gradient is never needed).
+    ``model`` is a :class:`~.bundles.Model`, ``settings`` a
+    :class:`~.bundles.SweepSettings` (its ``modify``, ``max_sweeps``,
+    ``tolerance`` and ``relaxation``).  A coefficient that would take the
+    opposite of its reference sign is set to zero ("modify") or left as it is
+    ("discard").  Stops when a sweep gains less than ``tolerance`` times the
+    model decrease so far; returns the number of sweeps.  The sweeps run on the
+    ``count`` coefficients of ``active`` only, in their own compact numbering
+    (an inactive coefficient never moves, so its gradient is never needed).
     """
+    normal, rhs, damping = model
+    modify, max_sweeps = settings.modify, settings.max_sweeps
+    tolerance, relaxation = settings.tolerance, settings.relaxation
     w = 2 * order - 1
     centre = (order - 1) * w + order - 1
     full = np.empty(m * n)
-    model_gradient(m, n, order, normal, rhs, damping, delta, full)
+    model_gradient(m, n, order, model, delta, full)
     ptr, cols, vals = active_couplings(normal, active, count, m, n, order)
     grad = np.empty(count)
     step_of = np.empty(count)  # the compact delta
@@ -180,44 +196,43 @@ def gauss_seidel(start, ref_sign, m, n, order, normal, rhs, damping, modify, act
 
 @njit(cache=True)
 def sweep_round(
-    coef, ref_sign, m, n, order,
-    fy0, fx0, by, bx, dby, dbx, px, py,
-    fval, gxv, gyv, frame,
-    geometric, modify, damping, exact_damping, floor, guard, samples,
-    max_attempts, max_sweeps, tolerance, relaxation,
-    frozen, resting, regions, grid, ready, at_reference,
-    stats, stop_sel, outcome,
+    coef, ref_sign, m, n, order, coords, point_basis, jet, frame, settings, probe,
+    frozen, resting, at_reference, known_distance, stats, stop_sel,
 ):  # fmt: skip
-    """One sweep round on ``coef`` (flattened, in place); ``fval`` etc. are refreshed.
+    """One sweep round on ``coef`` (flattened, in place); ``jet`` is refreshed.
 
-    The points are given by their knot spans and basis values (``fy0`` to
-    ``dbx``, as in :mod:`.point_round`) and coordinates ``px, py``;
-    ``frame`` is ``(origin_x, origin_y, hx, hy, monomial)``: the first knots,
-    the knot spacing and ``UNIFORM_BASIS[order]``.  With ``exact_damping > 0``
-    the round first tries the exact model step at that damping (see the
-    module's notes), else it runs Gauss–Seidel sweeps at ``damping``.
+    The points are given by their coordinates (:class:`~.bundles.PointCoordinates`,
+    ``x`` and ``y``), basis (:class:`~.bundles.PointBasis`) and ``f`` and
+    ``grad f`` there (:class:`~.bundles.Jet`); ``frame`` is a
+    :class:`~.bundles.KnotFrame`.  With ``settings.exact_damping > 0`` (a
+    :class:`~.bundles.SweepSettings`) the round first tries the exact model
+    step at that damping (see the module's notes), else it runs Gauss–Seidel
+    sweeps at ``settings.damping``.
 
     ``stats`` gets the counts of :mod:`.bundles`; at most
-    ``max_attempts`` coefficient changes are applied, and ``stop_sel[0]`` is
-    the coefficient of the first change not applied because of that limit.
-    ``resting`` (in and out) marks coefficients the guard held earlier in the
-    cycle; ``regions`` holds the numbers of sign regions ``f > 0`` and
-    ``f <= 0`` on the guard grid at the start (in) and after the round (out);
-    ``grid`` is ``f`` on the guard grid when ``ready[0]`` (in and out), and
+    ``settings.max_attempts`` coefficient changes are applied, and
+    ``stop_sel[0]`` is the coefficient of the first change not applied
+    because of that limit.  ``resting`` (in and out) marks coefficients the
+    guard held earlier in the cycle.  ``probe`` (a :class:`~.bundles.ProbeGrid`,
+    in and out) holds the numbers of sign regions on the guard grid at the
+    start (in) and after the round (out) and ``f`` on that grid when ready;
     ``at_reference`` says the regions at the start are the reference ones.
-    ``outcome`` (in and out): ``[0]`` the projected error of ``coef``
-    (:func:`projected_error`) when known, else ``-1``; out, ``[1]`` the
-    line-search scale of the step taken (0: none), ``[2]`` 1 if the exact
-    step was taken, ``[3]`` 1 if no guard sample changed sign.
+    ``known_distance`` is the projected error of ``coef``
+    (:func:`~.evaluation.projected_error`) when known, else ``-1``.  Returns a
+    :class:`~.bundles.SweepOutcome`.
     """
-    origin_x, origin_y, hx, hy, monomial = frame
+    px, py = coords.x, coords.y
+    fy0 = point_basis.fy0
+    fval, gxv, gyv = jet
+    sampling, grid, ready, regions = probe
+    geometric, floor = settings.geometric, settings.floor
+    damping, exact_damping = settings.damping, settings.exact_damping
     ncoef = m * n
     w = 2 * order - 1
     centre = (order - 1) * w + order - 1
     normal = np.zeros((ncoef, w * w))
     rhs = np.zeros(ncoef)
-    before = normal_equations(n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv,
-                               geometric, floor, normal, rhs)  # fmt: skip
+    before = normal_equations(n, order, point_basis, jet, geometric, floor, normal, rhs)
     # coefficients whose change the guard refused (here or earlier in the cycle) stay put
     held = frozen | resting
     active = np.empty(ncoef, dtype=np.int64)
@@ -230,48 +245,45 @@ def sweep_round(
     dfv = np.empty(npts)
     dgxv = np.empty(npts)
     dgyv = np.empty(npts)
-    per = samples.shape[0] - 1
-    iy, ly = sample_rows(m, order, per)
-    ix, lx = sample_rows(n, order, per)
+    change = Jet(dfv, dgxv, dgyv)
+    per = sampling.samples.shape[0] - 1
     patch_cap = (order * per + 1) ** 2
-    pbefore = np.empty(patch_cap)
-    pafter = np.empty(patch_cap)
-    pstack = np.empty(patch_cap, dtype=np.int64)
-    plabel = np.empty(patch_cap, dtype=np.int8)
+    patch = Patch(
+        np.empty(patch_cap),
+        np.empty(patch_cap),
+        np.empty(patch_cap, dtype=np.int64),
+        np.empty(patch_cap, dtype=np.int8),
+    )
     start = coef.copy()
     whole = True  # the last attempt went in as one step that kept the sign regions
     delta = np.zeros(ncoef)  # the model step, relative to ``start``
     base_accepted, base_modified = stats[ACCEPTED], stats[MODIFIED]
     exact = exact_damping > 0.0
-    lam = exact_damping if exact else damping
+    model = Model(normal, rhs, exact_damping if exact else damping)
     taken = 0.0
     quiet = True  # no guard sample changed sign
     trial = np.empty(ncoef)
     full = np.empty(ncoef)
-    before_distance = outcome[0]
+    before_distance = known_distance
     if exact and before_distance < 0.0:
-        before_distance = projected_error(start, m, n, order, px, py, fval, gxv, gyv, fval, gxv,
-                                          gyv, 0.0, origin_x, origin_y, hx, hy, monomial,
-                                          floor)  # fmt: skip
+        before_distance = projected_error(start, m, n, order, px, py, jet, jet, 0.0, frame, floor)
     after_distance = before_distance
     for attempt in range(GUARD_PASSES + 1):
         if exact:
-            exact_start(start, ref_sign, m, n, order, normal, rhs, lam, active, count, held,
-                         delta)  # fmt: skip
-        gauss_seidel(start, ref_sign, m, n, order, normal, rhs, lam, modify, active, count, held,
-                      delta, max_sweeps, tolerance, relaxation)  # fmt: skip
-        point_jet(delta, n, order, fy0, fx0, by, bx, dby, dbx, dfv, dgxv, dgyv)
+            exact_start(start, ref_sign, m, n, order, model, active, count, held, delta)
+        gauss_seidel(start, ref_sign, m, n, order, model, active, count, held, delta, settings)
+        point_jet(delta, n, order, point_basis, change)
         if exact:
             # the ratio of the objective's decrease to the model's: far from 1,
             # the model is no guide to large steps, so this round only sweeps
-            model_gradient(m, n, order, normal, rhs, lam, delta, full)
+            model_gradient(m, n, order, model, delta, full)
             predicted = 0.0
             for j in range(ncoef):
                 predicted -= (rhs[j] + full[j]) * delta[j]  # twice the model's decrease
-            actual = before - objective(fval, gxv, gyv, dfv, dgxv, dgyv, 1.0, geometric, floor)
+            actual = before - objective(jet, change, 1.0, geometric, floor)
             if actual < MIN_AGREEMENT * predicted:
                 exact = False
-                lam = damping
+                model = Model(normal, rhs, damping)
                 delta[:] = 0.0
                 continue
         # the objective is not linear in the coefficients: halve until it falls
@@ -284,12 +296,12 @@ def sweep_round(
                 # gradients; the sweeps are too short to)
                 for j in range(ncoef):
                     trial[j] = start[j] + scale * delta[j]
-                after_distance = projected_error(trial, m, n, order, px, py, fval, gxv, gyv, dfv,
-                                                 dgxv, dgyv, scale, origin_x, origin_y, hx, hy,
-                                                 monomial, floor)  # fmt: skip
+                after_distance = projected_error(
+                    trial, m, n, order, px, py, jet, change, scale, frame, floor
+                )
                 found = after_distance < before_distance
             else:
-                found = objective(fval, gxv, gyv, dfv, dgxv, dgyv, scale, geometric, floor) < before
+                found = objective(jet, change, scale, geometric, floor) < before
             if found:
                 break
             scale *= 0.5
@@ -297,7 +309,7 @@ def sweep_round(
             after_distance = before_distance
             if exact:  # the exact step does not help: this round only sweeps
                 exact = False
-                lam = damping
+                model = Model(normal, rhs, damping)
                 delta[:] = 0.0
                 continue
             coef[:] = start  # no step helps: the round changes nothing
@@ -306,9 +318,8 @@ def sweep_round(
             break
         taken = scale
         refused, stopped, at_once, flipped = _apply(
-            coef, start, delta, scale, active, count, held, guard, grid, ready, regions,
-            m, n, order, samples, iy, ly, ix, lx, pbefore, pafter, pstack, plabel, stats,
-            max_attempts, stop_sel, at_reference,
+            coef, start, delta, scale, active, count, held, m, n, order, probe, patch,
+            settings, stats, stop_sel, at_reference,
         )  # fmt: skip
         quiet = quiet and not flipped
         whole = at_once
@@ -320,16 +331,14 @@ def sweep_round(
         stats[ACCEPTED], stats[MODIFIED] = base_accepted, base_modified
         delta[:] = 0.0  # from zero, every model step is a descent direction
     resting |= held & ~frozen
-    point_jet(coef, n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv)
+    point_jet(coef, n, order, point_basis, jet)
     if exact and not whole and taken > 0.0:
         # went in coefficient by coefficient: measure what went in
-        after_distance = projected_error(coef, m, n, order, px, py, fval, gxv, gyv, fval, gxv,
-                                         gyv, 0.0, origin_x, origin_y, hx, hy, monomial,
-                                         floor)  # fmt: skip
+        after_distance = projected_error(coef, m, n, order, px, py, jet, jet, 0.0, frame, floor)
     if (
         after_distance >= before_distance
         if exact
-        else objective(fval, gxv, gyv, fval, gxv, gyv, 0.0, geometric, floor) >= before
+        else objective(jet, jet, 0.0, geometric, floor) >= before
     ) and taken > 0.0:
         # what the guard let through no longer helps: undo the round
         coef[:] = start
@@ -338,34 +347,35 @@ def sweep_round(
         after_distance = before_distance
         stats[DISCARDED] += stats[ACCEPTED] - base_accepted + stats[MODIFIED] - base_modified
         stats[ACCEPTED], stats[MODIFIED] = base_accepted, base_modified
-        point_jet(coef, n, order, fy0, fx0, by, bx, dby, dbx, fval, gxv, gyv)
+        point_jet(coef, n, order, point_basis, jet)
     # every coefficient counts once: changed, set to zero, or refused (held or undone)
     stats[ATTEMPTED] = stats[ACCEPTED] + stats[MODIFIED] + stats[DISCARDED]
     changed = np.any(coef != start)
     if not whole and changed:
         # changed coefficient by coefficient: count the sign regions of the result
         if not ready[0]:
-            grid[:] = sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
+            grid[:] = sample_grid(coef, m, n, order, sampling)
             ready[0] = True
         regions[0], regions[1] = grid_components(grid)
-    outcome[0] = after_distance if exact else -1.0
-    outcome[1] = taken
-    outcome[2] = 1.0 if exact and taken > 0.0 else 0.0
-    outcome[3] = 1.0 if quiet or not changed else 0.0
+    return SweepOutcome(
+        after_distance if exact else -1.0, taken, exact and taken > 0.0, quiet or not changed
+    )
 
 
 @njit(cache=True)
-def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, regions, m, n,
-           order, samples, iy, ly, ix, lx, pbefore, pafter, pstack, plabel, stats, max_attempts,
-           stop_sel, at_reference):  # fmt: skip
-    """Apply ``start + scale * delta`` under the topology guard.
+def _apply(coef, start, delta, scale, active, count, held, m, n, order, probe, patch, settings,
+           stats, stop_sel, at_reference):  # fmt: skip
+    """Apply ``start + scale * delta`` under the topology guard (``settings.guard``).
 
     First as one step, kept if the sign regions of the guard grid are still
-    ``regions``; else one coefficient at a time, a change the guard refuses
-    dropped and its coefficient held.  ``grid`` holds ``f`` on the guard grid once
-    ``ready[0]``.  Returns ``(refused, stopped, at_once, flipped)``; ``flipped``:
-    some guard sample may have changed sign.
+    ``probe.regions``; else one coefficient at a time, a change the guard
+    refuses dropped and its coefficient held.  ``probe.values`` holds ``f`` on
+    the guard grid once ``probe.ready[0]``; ``patch`` is scratch.  Returns
+    ``(refused, stopped, at_once, flipped)``; ``flipped``: some guard sample
+    may have changed sign.
     """
+    sampling, grid, ready, regions = probe
+    guard, max_attempts = settings.guard, settings.max_attempts
     refused = 0
     if guard and max_attempts >= stats[TRIED] + count:
         # the whole step at once, if the sign components of the guard grid stay the same
@@ -374,9 +384,9 @@ def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, r
             j = active[q]
             if not held[j]:
                 trial[j] = start[j] + scale * delta[j]
-        after = sample_grid(trial, m, n, order, samples, iy, ly, ix, lx)
+        after = sample_grid(trial, m, n, order, sampling)
         if not ready[0]:
-            grid[:] = sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
+            grid[:] = sample_grid(coef, m, n, order, sampling)
             ready[0] = True
         # no sample changed sign: the same regions, without counting them
         same = not np.any((grid > 0.0) != (after > 0.0))
@@ -402,7 +412,7 @@ def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, r
             ready[0] = True
             return 0, False, True, flipped
     if guard and not ready[0]:
-        grid[:] = sample_grid(coef, m, n, order, samples, iy, ly, ix, lx)
+        grid[:] = sample_grid(coef, m, n, order, sampling)
         ready[0] = True
     for q in range(count):
         j = active[q]
@@ -414,8 +424,7 @@ def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, r
             stop_sel[0] = j
             return refused, True, False, True
         stats[TRIED] += 1
-        if guard and breaks_topology(grid, j, step, m, n, order, samples, iy, ly, ix, lx,
-                                      pbefore, pafter, pstack, plabel):  # fmt: skip
+        if guard and breaks_topology(grid, j, step, m, n, order, sampling, patch):
             # refused: hold the coefficient; the next attempt solves the model around it
             stats[DISCARDED] += 1
             held[j] = True
@@ -427,5 +436,5 @@ def _apply(coef, start, delta, scale, active, count, held, guard, grid, ready, r
             stats[ACCEPTED] += 1
         coef[j] += step
         if guard:
-            add_to_grid(grid, j, step, m, n, order, samples, iy, ly, ix, lx)
+            add_to_grid(grid, j, step, m, n, order, sampling)
     return refused, False, False, True

@@ -30,8 +30,9 @@ def sample_rows(count, order, per):
 
 
 @njit(cache=True)
-def sample_grid(coef, m, n, order, samples, iy, ly, ix, lx):
-    """``f`` on the whole guard grid (``per`` samples per knot interval), axis by axis."""
+def sample_grid(coef, m, n, order, sampling):
+    """``f`` on the whole guard grid (:class:`~.bundles.Sampling`), axis by axis."""
+    samples, iy, ly, ix, lx = sampling
     nx = ix.shape[0]
     rows = np.empty((m, nx))
     for s in range(m):
@@ -192,9 +193,14 @@ def _patch_rows(s, count, order, per):
 
 
 @njit(cache=True)
-def breaks_topology(grid, j, step, m, n, order, samples, iy, ly, ix, lx, pbefore, pafter,
-                     pstack, plabel):  # fmt: skip
-    """Whether changing coefficient ``j`` by ``step`` changes the sign components near it."""
+def breaks_topology(grid, j, step, m, n, order, sampling, patch):
+    """Whether changing coefficient ``j`` by ``step`` changes the sign components near it.
+
+    ``grid`` is ``f`` on the samples of ``sampling``; ``patch`` (a
+    :class:`~.bundles.Patch` of ``(K per + 1)^2`` samples) is scratch.
+    """
+    samples, iy, ly, ix, lx = sampling
+    pbefore, pafter, pstack, plabel = patch
     per = samples.shape[0] - 1
     s, t = j // n, j % n
     r0, r1 = _patch_rows(s, m, order, per)
@@ -219,7 +225,9 @@ def breaks_topology(grid, j, step, m, n, order, samples, iy, ly, ix, lx, pbefore
 
 
 @njit(cache=True)
-def add_to_grid(grid, j, step, m, n, order, samples, iy, ly, ix, lx):
+def add_to_grid(grid, j, step, m, n, order, sampling):
+    """Add the change ``step`` of coefficient ``j`` to ``f`` on the samples of ``sampling``."""
+    samples, iy, ly, ix, lx = sampling
     per = samples.shape[0] - 1
     s, t = j // n, j % n
     r0, r1 = _patch_rows(s, m, order, per)
