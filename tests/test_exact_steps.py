@@ -10,6 +10,7 @@ from scipy import ndimage
 from abff_vtk import ImplicitBSpline, fit, geometric_error
 from abff_vtk.basis import UNIFORM_BASIS
 from abff_vtk.fitting._kernels.bundles import Jet, KnotFrame, Model
+from abff_vtk.fitting._kernels.dense import cholesky_solve
 from abff_vtk.fitting._kernels.evaluation import projected_error
 from abff_vtk.fitting._kernels.exact import (
     active_couplings,
@@ -244,3 +245,20 @@ def test_a_lower_exact_stop_ratio_buys_precision_with_rounds():
     assert len(patient.rounds) > len(default.rounds)
     assert patient.error.G < default.error.G
     assert patient.branches.additional == 0
+
+
+def test_one_cholesky_solves_spd_systems_and_fails_or_clamps_on_a_bad_pivot():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(16, 16))
+    a = a @ a.T + 1e-3 * np.eye(16)
+    b = rng.normal(size=16)
+    for size in (1, 5, 16):
+        x = b.copy()
+        assert cholesky_solve(a.copy(), x, size, False)
+        np.testing.assert_allclose(a[:size, :size] @ x[:size], b[:size], atol=1e-9)
+        np.testing.assert_array_equal(x[size:], b[size:])  # only the leading block
+    singular = np.ones((3, 3))  # rank one: the second pivot is zero
+    assert not cholesky_solve(singular.copy(), np.ones(3), 3, False)
+    x = np.ones(3)
+    assert cholesky_solve(singular.copy(), x, 3, True)  # clamped, goes on
+    assert np.all(np.isfinite(x))

@@ -36,6 +36,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .dense import cholesky_solve
+
 #: Active-set passes of the exact model solve at most.
 ACTIVE_SET_PASSES = 6
 #: Coefficients an exact solve holds at most (each costs one more substitution).
@@ -172,31 +174,6 @@ def envelope_substitute(first, start, env, b):
 
 
 @njit(cache=True)
-def _small_spd_solve(mat, rhs):
-    """``mat^{-1} rhs`` for a small symmetric positive definite ``mat`` (Cholesky, in place)."""
-    k = rhs.shape[0]
-    for i in range(k):
-        for j in range(i + 1):
-            acc = mat[i, j]
-            for p in range(j):
-                acc -= mat[i, p] * mat[j, p]
-            if i == j:
-                mat[i, i] = np.sqrt(max(acc, 1e-300))
-            else:
-                mat[i, j] = acc / mat[j, j]
-    y = rhs.copy()
-    for i in range(k):
-        for p in range(i):
-            y[i] -= mat[i, p] * y[p]
-        y[i] /= mat[i, i]
-    for i in range(k - 1, -1, -1):
-        for p in range(i + 1, k):
-            y[i] -= mat[p, i] * y[p]
-        y[i] /= mat[i, i]
-    return y
-
-
-@njit(cache=True)
 def exact_start(start, ref_sign, m, n, order, model, active, count, held, delta):
     """The damped model's minimiser with the coefficients that would change sign held.
 
@@ -264,12 +241,13 @@ def exact_start(start, ref_sign, m, n, order, model, active, count, held, delta)
             passes += 1
             # y from (E^T A^{-1} E) y = -E^T A^{-1} b, then x = A^{-1} b + A^{-1} E y
             capacitance = np.empty((k, k))
-            target = np.empty(k)
+            y = np.empty(k)
             for a in range(k):
-                target[a] = -base[hold[a]]
+                y[a] = -base[hold[a]]
                 for b in range(k):
                     capacitance[a, b] = columns[b, hold[a]]
-            y = _small_spd_solve(capacitance, target)
+            # positive definite in exact arithmetic: a pivot lost to rounding is clamped
+            cholesky_solve(capacitance, y, k, True)
             for i in range(size):
                 acc = base[i]
                 for b in range(k):

@@ -16,6 +16,7 @@ from numba import njit
 
 from ..selection import select
 from .bundles import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, SKIPPED
+from .dense import cholesky_solve
 from .topology import components, patch_values
 
 #: Step halvings tried before a geometric step that does not help is dropped.
@@ -84,35 +85,6 @@ def _sift_down(heap, pos, keys, i, size):
         i = child
     heap[i] = item
     pos[item] = i
-
-
-@njit(cache=True)
-def _cholesky_solve(a, b, size):
-    """Solve a x = b for a small symmetric positive definite a (in place); False if not SPD."""
-    for j in range(size):
-        d = a[j, j]
-        for k in range(j):
-            d -= a[j, k] * a[j, k]
-        if d <= 0.0:
-            return False
-        d = np.sqrt(d)
-        a[j, j] = d
-        for i in range(j + 1, size):
-            s = a[i, j]
-            for k in range(j):
-                s -= a[i, k] * a[j, k]
-            a[i, j] = s / d
-    for i in range(size):
-        s = b[i]
-        for k in range(i):
-            s -= a[i, k] * b[k]
-        b[i] = s / a[i, i]
-    for i in range(size - 1, -1, -1):
-        s = b[i]
-        for k in range(i + 1, size):
-            s -= a[k, i] * b[k]
-        b[i] = s / a[i, i]
-    return True
 
 
 @njit(cache=True)
@@ -282,7 +254,8 @@ def point_round(
                 normal[q1, q2] = acc
                 normal[q2, q1] = acc
             normal[q1, q1] += damping
-        solved = _cholesky_solve(normal, rhs, count)
+        # not positive definite (no damping): the step is dropped
+        solved = cholesky_solve(normal, rhs, count, False)
         if solved and geometric:
             # f / |grad f| is not linear in the coefficients: backtrack until the
             # step lowers the local objective, else drop it
