@@ -13,23 +13,21 @@ from abff_vtk.fitting._kernels.bundles import Jet, KnotFrame, Model
 from abff_vtk.fitting._kernels.dense import cholesky_solve
 from abff_vtk.fitting._kernels.evaluation import projected_error
 from abff_vtk.fitting._kernels.exact import (
+    EXACT_DAMPING_FLOOR,
     active_couplings,
     envelope_factor,
     envelope_substitute,
     exact_start,
+    next_exact_damping,
 )
+from abff_vtk.fitting._kernels.inputs import GRADIENT_FLOOR
 from abff_vtk.fitting._kernels.topology import (
     components,
     flips_are_simple,
     grid_components,
     is_simple,
 )
-from abff_vtk.fitting.calibration import (
-    EXACT_DAMPING_FLOOR,
-    GRADIENT_FLOOR,
-    _next_exact_damping,
-    calibrate,
-)
+from abff_vtk.fitting.calibration import calibrate
 from abff_vtk.fitting.dff import fit_distance_field
 from abff_vtk.fitting.layout import GridLayout
 from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, SWEEPS_STRATEGY
@@ -181,14 +179,14 @@ def test_several_flips_are_judged_in_turn_and_edges_are_left_to_the_count():
 
 def test_the_damping_schedule():
     start_damping = 1e-4
-    assert _next_exact_damping(1e-4, True, True, start_damping) == pytest.approx(1e-5)
-    assert _next_exact_damping(EXACT_DAMPING_FLOOR, True, True, start_damping) == (
+    assert next_exact_damping(1e-4, True, True, start_damping) == pytest.approx(1e-5)
+    assert next_exact_damping(EXACT_DAMPING_FLOOR, True, True, start_damping) == (
         EXACT_DAMPING_FLOOR
     )
-    assert _next_exact_damping(1e-6, True, False, start_damping) == pytest.approx(1e-5)
-    assert _next_exact_damping(1e-4, True, False, start_damping) == start_damping
-    assert _next_exact_damping(1e-6, False, False, start_damping) == pytest.approx(1e-5)
-    assert _next_exact_damping(1e-4, False, False, start_damping) == 0.0  # no more exact steps
+    assert next_exact_damping(1e-6, True, False, start_damping) == pytest.approx(1e-5)
+    assert next_exact_damping(1e-4, True, False, start_damping) == start_damping
+    assert next_exact_damping(1e-6, False, False, start_damping) == pytest.approx(1e-5)
+    assert next_exact_damping(1e-4, False, False, start_damping) == 0.0  # no more exact steps
 
 
 @pytest.mark.parametrize("order", [3, 4])

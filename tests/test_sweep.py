@@ -5,18 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from abff_vtk.basis import UNIFORM_BASIS
 from abff_vtk.fitting._kernels.bundles import (
     ACCEPTED,
     ATTEMPTED,
     DISCARDED,
     MODIFIED,
-    KnotFrame,
     Model,
     SweepSettings,
 )
+from abff_vtk.fitting._kernels.inputs import GRADIENT_FLOOR, PointTable, SignRegions
 from abff_vtk.fitting._kernels.sweep_round import gauss_seidel, normal_equations, sweep_round
-from abff_vtk.fitting.calibration import GRADIENT_FLOOR, _PointTable, _SignRegions, calibrate
+from abff_vtk.fitting.calibration import calibrate
 from abff_vtk.fitting.dff import fit_distance_field
 from abff_vtk.fitting.layout import GridLayout
 from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, Strategy
@@ -43,7 +42,7 @@ def model_at(coef, layout, pts, geometric):
     """The point table and the banded ``J^T J``, ``J^T r`` and ``sum r^2`` at ``coef``."""
     m, n = layout.size
     order = layout.order
-    table = _PointTable(pts, layout)
+    table = PointTable(pts, layout)
     jet = table.jet(coef, m, n, order)
     w = 2 * order - 1
     normal = np.zeros((m * n, w * w))
@@ -121,20 +120,19 @@ def test_gauss_seidel_solves_the_unconstrained_damped_model():
 def run_sweep(coef, layout, pts, *, modify=True, guard=True, frozen=None, exact_damping=0.0):
     m, n = layout.size
     k = layout.order
-    table = _PointTable(pts, layout)
+    table = PointTable(pts, layout)
     jet = table.jet(coef, m, n, k)
-    probe = _SignRegions(layout)
+    probe = SignRegions(layout)
     stats = np.zeros(6, dtype=np.int64)
     grid = probe.grid()
     grid.regions[:] = probe(coef)  # in: the regions at the start
-    frame = KnotFrame(layout.knots_x[0], layout.knots_y[0], *layout.spacing, UNIFORM_BASIS[k])
     settings = SweepSettings(
         True, modify, 1e-4, exact_damping, GRADIENT_FLOOR, guard, np.iinfo(np.int64).max, 50,
         1e-2, 1.5,
     )  # fmt: skip
     out = coef.copy()
     outcome = sweep_round(
-        out, np.sign(coef), m, n, k, table.coords, table.basis, jet, frame, settings, grid,
+        out, np.sign(coef), m, n, k, table.coords, table.basis, jet, table.frame, settings, grid,
         np.zeros(m * n, dtype=bool) if frozen is None else frozen, np.zeros(m * n, dtype=bool),
         True, -1.0, stats, np.full(16, -1, dtype=np.int64),
     )  # fmt: skip
@@ -153,7 +151,7 @@ def test_a_sweep_round_keeps_signs_lowers_the_error_and_reports_its_regions(
     out, stats, regions, probe, outcome = run_sweep(
         coef, layout, pts, modify=modify, exact_damping=exact_damping
     )
-    table = _PointTable(pts, layout)
+    table = PointTable(pts, layout)
     before = np.sum(residuals(coef, table, layout) ** 2)
     after = np.sum(residuals(out, table, layout) ** 2)
     assert after < 0.9 * before
@@ -179,11 +177,11 @@ def test_frozen_coefficients_do_not_move():
 def test_sweep_strategy_beats_its_start_by_far_and_keeps_the_topology():
     coef, layout, pts = start("xinzang", 3, 17)
     result = calibrate(coef.reshape(17, 17), layout, pts, GEOMETRIC_STRATEGY)
-    table = _PointTable(pts, layout)
+    table = PointTable(pts, layout)
     before = np.mean(residuals(coef, table, layout) ** 2)
     after = np.mean(residuals(result.coefficients.ravel(), table, layout) ** 2)
     assert after < before / 100
-    probe = _SignRegions(layout)
+    probe = SignRegions(layout)
     assert probe(result.coefficients.ravel()) == probe(coef)
     assert {r.selection for r in result.rounds} == {"SWEEP"}
 

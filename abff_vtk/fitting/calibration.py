@@ -17,51 +17,31 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
-from ..basis import UNIFORM_BASIS, greville_abscissae, knot_spans, local_basis
 from ._kernels import bundles
-from ._kernels.bundles import (
-    Greville,
-    Incidence,
-    Jet,
-    KnotFrame,
-    PointBasis,
-    PointCoordinates,
-    PointSettings,
-    ProbeGrid,
-    Sampling,
-    SweepSettings,
+from ._kernels.evaluation import mean_errors, projected_error
+from ._kernels.exact import next_exact_damping
+from ._kernels.inputs import (
+    GRADIENT_FLOOR,
+    PointTable,
+    SignRegions,
+    guard_samples,
+    point_settings,
+    sweep_settings,
 )
-from ._kernels.evaluation import mean_errors, point_jet, projected_error
 from ._kernels.point_round import point_round
 from ._kernels.sweep_round import SWEEP, sweep_round
-from ._kernels.topology import grid_components, sample_grid, sample_rows
 from .layout import GridLayout
-from .selection import method_code
 from .strategy import Strategy
 
 __all__ = ["RoundReport", "CalibrationResult", "calibrate"]
 
-#: |grad f| below this (normalised frame) is floored in geometric residuals.
-GRADIENT_FLOOR = 1e-2
 _NO_LIMIT = np.iinfo(np.int64).max
 #: Coefficient sets frozen at most per round before the round is undone.
 MAX_FREEZES = 3
-#: Samples per knot interval of the local topology guard.
-GUARD_SAMPLES = 4
-#: Gauss–Seidel sweeps of a sweep round at most, the relative model gain that stops
-#: them, and their over-relaxation factor.
-MAX_SWEEPS = 50
-SWEEP_TOLERANCE = 1e-2
-SWEEP_RELAXATION = 1.5
-#: Exact sweep steps (Levenberg–Marquardt): the damping falls by this factor after
-#: a whole exact step, rises by its inverse after a cut-back one, and stays
-#: above the floor; an exact step that fails at the strategy's damping ends them.
-EXACT_DAMPING_FACTOR = 0.1
-EXACT_DAMPING_FLOOR = 1e-8
 
 
 @dataclass(frozen=True)
@@ -107,117 +87,10 @@ class CalibrationResult:
     certified: bool = False
 
 
-class _PointTable:
-    """The raw points as the kernels take them: coordinates, basis, incidence (CSR)."""
-
-    def __init__(self, points: np.ndarray, layout: GridLayout):
-        m, n = layout.size
-        k = layout.order
-        kx, ky = layout.knots_x, layout.knots_y
-        hx, hy = layout.spacing
-        px = np.ascontiguousarray(points[:, 0])
-        py = np.ascontiguousarray(points[:, 1])
-        fx0, tx = knot_spans(px, kx[0], hx, n, k)
-        fy0, ty = knot_spans(py, ky[0], hy, m, k)
-        self.coords = PointCoordinates(px, py, (px - kx[0]) / hx, (py - ky[0]) / hy)
-        self.basis = PointBasis(
-            fy0.astype(np.int64),
-            fx0.astype(np.int64),
-            np.ascontiguousarray(local_basis(ty, k)),
-            np.ascontiguousarray(local_basis(tx, k)),
-            np.ascontiguousarray(local_basis(ty, k, 1) / hy),
-            np.ascontiguousarray(local_basis(tx, k, 1) / hx),
-        )
-        self.greville = Greville(greville_abscissae(kx, k), greville_abscissae(ky, k))
-        self.size = (m, n)
-
-    @cached_property
-    def incidence(self) -> Incidence:
-        """Coefficient -> points (CSR); only point rounds need it."""
-        m, n = self.size
-        fy0, fx0 = self.basis.fy0, self.basis.fx0
-        k = self.basis.bx.shape[1]
-        npts = len(fy0)
-        a = np.repeat(np.arange(k), k)
-        b = np.tile(np.arange(k), k)
-        j = ((fy0[:, None] + a) * n + fx0[:, None] + b).ravel()
-        p = np.repeat(np.arange(npts), k * k)
-        order = np.argsort(j, kind="stable")
-        return Incidence(
-            np.r_[0, np.cumsum(np.bincount(j, minlength=m * n))].astype(np.int64),
-            p[order].astype(np.int64),
-            np.tile(a, npts)[order].astype(np.int64),
-            np.tile(b, npts)[order].astype(np.int64),
-        )
-
-    def jet(self, coef: np.ndarray, m: int, n: int, k: int) -> Jet:
-        """``f`` and ``grad f`` at the points (compiled, one pass)."""
-        jet = Jet(*(np.empty(len(self.coords.x)) for _ in range(3)))
-        point_jet(np.ascontiguousarray(coef, dtype=float).ravel(), n, k, self.basis, jet)
-        return jet
-
-
-class _SignRegions:
-    """Cheap topology probe: connected regions of f > 0 and f < 0 on a sampled grid.
-
-    Sampled at ``PROBE_NODES`` nodes per knot interval (fewer on large grids,
-    so that a side has about ``PROBE_MAX`` nodes); a change in either count
-    means the zero set changed topology.  It can miss ovals smaller than the
-    sampling step; the certified count after the fit catches those.
-    """
-
-    PROBE_NODES = 8
-    PROBE_MAX = 200
-
-    def __init__(self, layout: GridLayout):
-        m, n = layout.size
-        k = layout.order
-        # at most about PROBE_MAX nodes a side: a large grid is probed more coarsely
-        self.per = max(2, min(self.PROBE_NODES, self.PROBE_MAX // max(m, n)))
-        #: the ``K`` basis values at the ``per + 1`` nodes of a knot interval, and
-        #: the knot interval and node of every probe row and column
-        self.sampling = Sampling(
-            local_basis(np.linspace(0.0, 1.0, self.per + 1), k),
-            *sample_rows(m, k, self.per),
-            *sample_rows(n, k, self.per),
-        )
-        self.shape = (m, n)
-        self.order = k
-
-    def __call__(self, coef: np.ndarray) -> tuple[int, int]:
-        m, n = self.shape
-        grid = sample_grid(
-            np.ascontiguousarray(coef, dtype=float).ravel(), m, n, self.order, self.sampling
-        )
-        # 8-connected f > 0 against 4-connected f <= 0: the dual pair of digital
-        # topology, so a curve passing between diagonal nodes does not flicker
-        positive, other = grid_components(grid)
-        return int(positive), int(other)
-
-    def grid(self) -> ProbeGrid:
-        """Room for ``f`` on the probe grid and its regions, kept between sweep rounds."""
-        shape = (len(self.sampling.iy), len(self.sampling.ix))
-        return ProbeGrid(
-            self.sampling, np.empty(shape), np.zeros(1, dtype=np.bool_), np.zeros(2, dtype=np.int64)
-        )
-
-
-def _errors(jet: Jet) -> tuple[float, float]:
+def _errors(jet: bundles.Jet) -> tuple[float, float]:
     """Mean squared algebraic and first-order geometric residuals (compiled, one pass)."""
     algebraic, first_order = mean_errors(jet, GRADIENT_FLOOR)
     return float(algebraic), float(first_order)
-
-
-def _next_exact_damping(damping: float, taken: bool, whole: bool, start: float) -> float:
-    """Levenberg–Marquardt: lower after a whole exact step, higher after a cut-back one.
-
-    An exact step that was not taken at all at the ``start`` damping ends them (0).
-    """
-    if taken and whole:
-        return max(damping * EXACT_DAMPING_FACTOR, EXACT_DAMPING_FLOOR)
-    if taken or damping < start:
-        return min(damping / EXACT_DAMPING_FACTOR, start)
-    return 0.0
 
 
 def _best_of(rounds, snapshots, start_error, start):
@@ -300,273 +173,297 @@ def calibrate(
     ``certify``, ``locate`` names the coefficients under the new component,
     which are frozen before the round or cycle runs again.  With
     ``strategy.exact_steps`` sweep rounds try exact model steps first
-    (:mod:`abff_vtk.fitting._kernels.exact`), with a damping that falls after a whole
-    step and rises after a cut-back one (:func:`_next_exact_damping`); a cycle
+    (:mod:`abff_vtk.fitting._kernels.exact`), with a damping that falls after a
+    whole step and rises after a cut-back one
+    (:func:`~abff_vtk.fitting._kernels.exact.next_exact_damping`); a cycle
     of exact steps that lowers neither error by ``strategy.exact_stop_ratio`` ends the
     calibration (``stop_reason="converged"``).
     """
-    m, n = layout.size
-    k = layout.order
-    table = _PointTable(points, layout)
-    coef = np.ascontiguousarray(coefficients, dtype=float).ravel().copy()
-    ref_sign = np.sign(coef)
-    jet = table.jet(coef, m, n, k)
-    rng = np.array([(int(seed) * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
-    rounds: list[RoundReport] = []
-    snapshots: list[np.ndarray] = []
-    # projected error of ``coef`` when known (else -1), and the last sweep round's outcome
-    known_distance = [-1.0]
-    outcome = [None]
+    return _Calibration(coefficients, layout, points, strategy, seed, track, certify, locate).run()
 
-    frame = KnotFrame(
-        float(layout.knots_x[0]), float(layout.knots_y[0]), *map(float, layout.spacing),
-        UNIFORM_BASIS[k],
-    )  # fmt: skip
 
-    def distance_of() -> float:
-        if known_distance[0] >= 0.0:  # the sweep round measured it
-            return float(known_distance[0])
+class _RoundStart(NamedTuple):
+    """What a round started from: a repair replays the round from here."""
+
+    coef: np.ndarray
+    rng: np.ndarray
+    resting: np.ndarray
+
+
+class _Calibration:
+    """One run of :func:`calibrate`: its state as attributes, one method per step."""
+
+    def __init__(self, coefficients, layout, points, strategy, seed, track, certify, locate):
+        self.strategy, self.track, self.certify, self.locate = strategy, track, certify, locate
+        self.start = coefficients
+        self.m, self.n = layout.size
+        self.k = layout.order
+        self.table = PointTable(points, layout)
+        self.coef = np.ascontiguousarray(coefficients, dtype=float).ravel().copy()
+        self.ref_sign = np.sign(self.coef)
+        self.jet = self.table.jet(self.coef, self.m, self.n, self.k)
+        self.rng = np.array([(int(seed) * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
+        self.rounds: list[RoundReport] = []
+        self.snapshots: list[np.ndarray] = []
+        self.geometric = strategy.distance == "geometric"
+        self.samples = guard_samples(self.k)
+        self.probe = SignRegions(layout)
+        self.regions = self.probe(self.coef)  # the reference regions
+        # a sweep round guards its whole step on the probe's own grid: ``f`` there, kept
+        # from one sweep round to the next while valid, and the regions it leaves
+        self.probe_grid = self.probe.grid()
+        self.at_reference = True  # the probe regions of ``coef`` are the start's
+        self.swept = False  # the last round was a sweep round: its regions are known
+        self.known_distance = -1.0  # projected error of ``coef`` when known (else -1)
+        self.outcome: bundles.SweepOutcome | None = None  # of the last sweep round
+        self.frozen = np.zeros(self.m * self.n, dtype=np.bool_)  # broke the topology
+        self.resting = np.zeros(self.m * self.n, dtype=np.bool_)  # held for the cycle
+        self.stop_sel = np.full(16, -1, dtype=np.int64)
+        # damping of the exact model steps of sweep rounds (Levenberg–Marquardt); 0: off
+        self.exact_damping = float(strategy.damping) if strategy.exact_steps else 0.0
+        self.all_exact = False  # every round of the cycle took its exact model step
+        self.cycle_quiet = True  # no probe sample changed sign in this cycle's sweep rounds
+        self.careful = False  # certify every round while replaying a cycle that failed
+        self.passed = None  # coefficients that last passed ``certify``
+        self.reverted_in_row = 0
+        self.stop_reason = "max_rounds"
+        _, first_order = _errors(self.jet)
+        self.start_error = self.distance()
+        self.best_error, self.best_coef = self.start_error, self.coef.copy()
+        # a cycle must lower one of the two errors by ``stop_ratio`` to go on
+        self.cycle_start_errors = (first_order, self.start_error)
+        # the last certified state (the start passes) and the stop rule's reference there
+        self.safe_coef, self.safe_rounds = self.coef.copy(), 0
+        self.safe_errors = self.cycle_start_errors
+
+    def distance(self) -> float:
+        """The projected distance error of ``coef`` (measured by the sweep round if known)."""
+        if self.known_distance >= 0.0:
+            return float(self.known_distance)
+        x, y = self.table.coords.x, self.table.coords.y
         return float(projected_error(
-            coef, m, n, k, table.coords.x, table.coords.y, jet, jet, 0.0, frame, GRADIENT_FLOOR,
+            self.coef, self.m, self.n, self.k, x, y, self.jet, self.jet, 0.0, self.table.frame,
+            GRADIENT_FLOOR,
         ))  # fmt: skip
 
-    _, start_first_order = _errors(jet)
-    start_error = distance_of()
-    best_error, best_coef = start_error, coef.copy()
-    # a cycle must lower one of the two errors by ``stop_ratio`` to go on
-    cycle_start_errors = (start_first_order, start_error)
-    stop_reason = "max_rounds"
-    geometric = strategy.distance == "geometric"
-    probe = _SignRegions(layout)
-    samples = local_basis(np.linspace(0.0, 1.0, GUARD_SAMPLES + 1), k)
-    regions = probe(coef)
-    reverted_in_row = 0
-    careful = False  # certify every round while replaying a cycle that failed certification
-    passed = None  # coefficients that last passed ``certify``
-    safe_coef, safe_rounds = coef.copy(), 0  # the last certified state (the start passes)
-    safe_errors = cycle_start_errors  # and the stop rule's reference there
-    cycle_quiet = [True]  # no probe sample changed sign in this cycle's sweep rounds
-    frozen = np.zeros(m * n, dtype=np.bool_)  # coefficients whose step broke the topology
-    stop_sel = np.full(16, -1, dtype=np.int64)
-    resting = np.zeros(m * n, dtype=np.bool_)  # held by the guard for the rest of a cycle
-
-    # a sweep round guards its whole step on the probe's own grid: ``f`` there, kept
-    # from one sweep round to the next while valid, and the regions it leaves
-    probe_grid = probe.grid()
-    at_reference = [True]  # the probe regions of ``coef`` are the start's
-    swept = [False]  # the last round was a sweep round: its regions are known
-    # damping of the exact model steps of sweep rounds (Levenberg–Marquardt); 0: off
-    exact_damping = [float(strategy.damping) if strategy.exact_steps else 0.0]
-    all_exact = [False]  # every round of the cycle took its exact model step
-
-    def run_round(r: int, limit: int) -> np.ndarray:
+    def run_round(self, r: int, limit: int) -> np.ndarray:
+        """Round ``r`` of the cycle, at most ``limit`` changes; returns its ``stats``."""
+        s, table = self.strategy, self.table
         stats = np.zeros(6, dtype=np.int64)
-        swept[0] = False
-        if strategy.selection[r] == SWEEP:
-            probe_grid.regions[:] = regions  # the round starts with the reference regions
-            settings = SweepSettings(
-                geometric, strategy.decision[r] == "modify", float(strategy.damping),
-                # a replay cut at ``limit`` changes must follow the sweeps' order
-                exact_damping[0] if limit == _NO_LIMIT else 0.0,
-                GRADIENT_FLOOR, bool(strategy.guard), limit, MAX_SWEEPS, SWEEP_TOLERANCE,
-                SWEEP_RELAXATION,
+        self.swept = False
+        if s.selection[r] == SWEEP:
+            self.probe_grid.regions[:] = self.regions  # it starts with the reference regions
+            # a replay cut at ``limit`` changes must follow the sweeps' order
+            exact = self.exact_damping if limit == _NO_LIMIT else 0.0
+            settings = sweep_settings(s, r, self.geometric, limit, exact)
+            self.outcome = sweep_round(
+                self.coef, self.ref_sign, self.m, self.n, self.k, table.coords, table.basis,
+                self.jet, self.table.frame, settings, self.probe_grid, self.frozen, self.resting,
+                self.at_reference, self.known_distance, stats, self.stop_sel,
             )  # fmt: skip
-            outcome[0] = sweep_round(
-                coef, ref_sign, m, n, k, table.coords, table.basis, jet, frame, settings,
-                probe_grid, frozen, resting, at_reference[0], known_distance[0], stats, stop_sel,
-            )  # fmt: skip
-            known_distance[0] = outcome[0].distance
-            swept[0] = True
-            cycle_quiet[0] &= outcome[0].quiet
+            self.known_distance = self.outcome.distance
+            self.swept = True
+            self.cycle_quiet &= self.outcome.quiet
             return stats
-        known_distance[0] = -1.0  # point rounds do not measure it, nor keep the guard grid
-        cycle_quiet[0] = False
-        probe_grid.ready[0] = False
-        settings = PointSettings(
-            method_code(strategy.selection[r]),
-            strategy.objective[r] == "influenced",
-            geometric,
-            strategy.decision[r] == "modify",
-            strategy.order[r] == "dynamic",
-            strategy.skip == "accepted",
-            float(strategy.damping), GRADIENT_FLOOR, bool(strategy.guard), limit,
-        )  # fmt: skip
+        self.known_distance = -1.0  # point rounds do not measure it, nor keep the guard grid
+        self.cycle_quiet = False
+        self.probe_grid.ready[0] = False
+        settings = point_settings(s, r, self.geometric, limit)
         point_round(
-            coef, ref_sign, m, n, k, table.coords, table.basis, jet, table.incidence,
-            table.greville, settings, samples, rng, frozen, stats, stop_sel,
+            self.coef, self.ref_sign, self.m, self.n, self.k, table.coords, table.basis,
+            self.jet, table.incidence, table.greville, settings, self.samples, self.rng,
+            self.frozen, stats, self.stop_sel,
         )  # fmt: skip
         stats[bundles.TRIED] = stats[bundles.ATTEMPTED]
         return stats
 
-    def topology_kept(careful: bool) -> bool:
-        now = tuple(int(v) for v in probe_grid.regions) if swept[0] else probe(coef)
-        changed = now != regions
-        at_reference[0] = not changed  # (the round is undone if this is not kept)
-        if certify is not None and (changed or careful):
+    def topology_kept(self) -> bool:
+        """Whether the round kept the probe's regions (or, if told, the certificate)."""
+        swept = tuple(int(v) for v in self.probe_grid.regions)
+        now = swept if self.swept else self.probe(self.coef)
+        changed = now != self.regions
+        self.at_reference = not changed  # (the round is undone if this is not kept)
+        if self.certify is not None and (changed or self.careful):
             # the sampled probe can be fooled by slivers thinner than
             # its step: let the certified count decide
-            return certify(coef.reshape(m, n))
+            return self.certify(self.coef.reshape(self.m, self.n))
         return not changed
 
-    def restart(before: np.ndarray, rng_before: np.ndarray) -> None:
-        nonlocal jet
-        coef[:] = before
-        known_distance[0] = -1.0
-        probe_grid.ready[0] = False
-        at_reference[0] = False  # not known: count the regions
-        rng[:] = rng_before
-        resting[:] = resting_before
-        jet = table.jet(coef, m, n, k)
+    def reset_to(self, coef: np.ndarray) -> None:
+        """``coef`` set from outside a round: what the rounds knew of it is gone."""
+        self.coef[:] = coef
+        self.known_distance = -1.0
+        self.probe_grid.ready[0] = False
+        self.at_reference = False  # not known: count the regions
+        self.jet = self.table.jet(self.coef, self.m, self.n, self.k)
 
-    index = 0
-    for cycle in range(int(strategy.cycles)):
-        cycle_quiet[0] = True
-        cycle_coef, cycle_rounds = coef.copy(), len(rounds)
-        all_exact[0] = exact_damping[0] > 0.0
-        resting[:] = False
-        for r in range(strategy.rounds):
-            t0 = time.perf_counter()
-            before = coef.copy()
-            rng_before = rng.copy()
-            resting_before = resting.copy()
+    def restart(self, start: _RoundStart) -> None:
+        """Back to where the round started."""
+        self.reset_to(start.coef)
+        self.rng[:] = start.rng
+        self.resting[:] = start.resting
 
-            stats = run_round(r, _NO_LIMIT)
-            reverted = not topology_kept(careful)
-            sweeping = strategy.selection[r] == SWEEP
-            for _ in range(MAX_FREEZES if sweeping and locate is not None else 0):
-                if not reverted:
-                    break
-                # freeze the coefficients under the new component and run the round again
-                mask = locate(before.reshape(m, n), coef.reshape(m, n))
-                if mask is None or not np.any(mask & ~frozen):
-                    break
-                frozen |= mask
-                restart(before, rng_before)
-                stats = run_round(r, _NO_LIMIT)
-                reverted = not topology_kept(careful)
-            for _ in range(MAX_FREEZES if strategy.guard else 0):
-                if not reverted:
-                    break
-                # find the first step that broke the topology (bisection over
-                # the number of attempted steps), freeze its coefficients for
-                # the rest of the calibration, and run the round again
-                lo, hi = 0, int(stats[bundles.TRIED])
-                while hi - lo > 1:
-                    mid = (lo + hi) // 2
-                    restart(before, rng_before)
-                    run_round(r, mid)
-                    if topology_kept(careful):
-                        lo = mid
-                    else:
-                        hi = mid
-                restart(before, rng_before)
-                stop_sel[:] = -1
-                run_round(r, lo)
-                frozen[stop_sel[stop_sel >= 0]] = True
-                restart(before, rng_before)
-                stats = run_round(r, _NO_LIMIT)
-                reverted = not topology_kept(careful)
-            if reverted:
-                restart(before, rng_before)
-            if exact_damping[0] > 0.0 and sweeping:
-                exact_damping[0] = _next_exact_damping(
-                    exact_damping[0],
-                    not reverted and outcome[0].exact,
-                    outcome[0].scale == 1.0,
-                    float(strategy.damping),
-                )
-                all_exact[0] &= not reverted and outcome[0].exact
-            if reverted:
-                reverted_in_row += 1
-            else:
-                reverted_in_row = 0
-            if reverted or r == strategy.rounds - 1:
-                # re-evaluate from the coefficients (the rounds update f and
-                # grad f incrementally; once a cycle this also clears any drift)
-                jet = table.jet(coef, m, n, k)
-            algebraic, first_order = _errors(jet)
-            distance = distance_of()
-            known_distance[0] = distance
-            seconds = time.perf_counter() - t0
-            tracked = track(coef.reshape(m, n).copy()) if track is not None else None
-            rounds.append(
-                RoundReport(
-                    index,
-                    strategy.selection[r],
-                    strategy.decision[r],
-                    int(stats[bundles.ATTEMPTED]),
-                    int(stats[bundles.ACCEPTED]),
-                    int(stats[bundles.DISCARDED]),
-                    int(stats[bundles.MODIFIED]),
-                    int(stats[bundles.SKIPPED]),
-                    algebraic,
-                    first_order,
-                    tracked,
-                    seconds,
-                    bool(reverted),
-                    distance,
-                )  # fmt: skip
-            )
-            snapshots.append(coef.reshape(m, n).copy())
-            if distance < best_error and not reverted:
-                best_error, best_coef = distance, coef.copy()
-            index += 1
-            if reverted_in_row >= strategy.rounds:
-                stop_reason = "topology"
+    def repaired(self, r: int, start: _RoundStart, stats, reverted: bool, freeze):
+        """While the round broke the topology, ``freeze`` coefficients and run it again.
+
+        At most ``MAX_FREEZES`` times; ``freeze(r, start, stats)`` is ``False``
+        when it has nothing (new) to freeze.  Returns the last ``stats, reverted``.
+        """
+        for _ in range(MAX_FREEZES):
+            if not reverted or not freeze(r, start, stats):
                 break
-        # a cycle in which no probe sample changed sign is certified with a later one
-        # (the result is always certified: here, or by ``fit`` at the end)
-        checked = certify is not None and not careful and not cycle_quiet[0]
-        if checked and not certify(coef.reshape(m, n)):
-            passed = None
-            if safe_rounds < cycle_rounds and certify(cycle_coef.reshape(m, n)):
-                # the uncertified cycles before this one were fine: undo this one only
-                safe_coef, safe_rounds, safe_errors = cycle_coef, cycle_rounds, cycle_start_errors
-            if locate is not None and all(s == SWEEP for s in strategy.selection):
-                mask = locate(safe_coef.reshape(m, n), coef.reshape(m, n))
-                if mask is not None:
-                    frozen |= mask
-            # undo the cycles since the last certified state and replay, certifying every round
-            coef[:] = safe_coef
-            cycle_start_errors = safe_errors
-            known_distance[0] = -1.0
-            probe_grid.ready[0] = False
-            at_reference[0] = False
-            rounds[safe_rounds:] = [
-                RoundReport(**{**r.__dict__, "reverted": True}) for r in rounds[safe_rounds:]
-            ]
-            for i in range(safe_rounds, len(snapshots)):
-                snapshots[i] = safe_coef.reshape(m, n).copy()
-            best_error, best_coef = _best_of(rounds, snapshots, start_error, coefficients)
-            jet = table.jet(coef, m, n, k)
-            careful = True
-            reverted_in_row = 0
-            continue
-        if checked or careful:
-            # certified now (a careful cycle certified every round it kept)
-            passed = coef.copy()
-            safe_coef, safe_rounds = coef.copy(), len(rounds)
-            safe_errors = None  # this cycle's errors, set below
-        careful = False  # the replayed cycle passed round by round: back to cycle checks
-        if stop_reason == "topology":
-            break
-        cycle_errors = (rounds[-1].first_order_error, rounds[-1].distance_error)
-        if strategy.stop_ratio is not None and cycle < strategy.cycles - 1:
+            self.restart(start)
+            stats = self.run_round(r, _NO_LIMIT)
+            reverted = not self.topology_kept()
+        return stats, reverted
+
+    def freeze_located(self, r: int, start: _RoundStart, stats) -> bool:
+        """Freeze the coefficients under the new component (``locate``)."""
+        m, n = self.m, self.n
+        mask = self.locate(start.coef.reshape(m, n), self.coef.reshape(m, n))
+        if mask is None or not np.any(mask & ~self.frozen):
+            return False
+        self.frozen |= mask
+        return True
+
+    def freeze_bisected(self, r: int, start: _RoundStart, stats) -> bool:
+        """Freeze the coefficients of the first step that broke the topology.
+
+        Found by bisection over the number of attempted steps; they stay frozen
+        for the rest of the calibration.
+        """
+        lo, hi = 0, int(stats[bundles.TRIED])
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            self.restart(start)
+            self.run_round(r, mid)
+            if self.topology_kept():
+                lo = mid
+            else:
+                hi = mid
+        self.restart(start)
+        self.stop_sel[:] = -1
+        self.run_round(r, lo)
+        self.frozen[self.stop_sel[self.stop_sel >= 0]] = True
+        return True
+
+    def calibration_round(self, r: int) -> None:
+        """Round ``r`` of the cycle with its repairs, reported."""
+        s = self.strategy
+        t0 = time.perf_counter()
+        start = _RoundStart(self.coef.copy(), self.rng.copy(), self.resting.copy())
+        stats = self.run_round(r, _NO_LIMIT)
+        reverted = not self.topology_kept()
+        sweeping = s.selection[r] == SWEEP
+        if sweeping and self.locate is not None:
+            stats, reverted = self.repaired(r, start, stats, reverted, self.freeze_located)
+        if s.guard:
+            stats, reverted = self.repaired(r, start, stats, reverted, self.freeze_bisected)
+        if reverted:
+            self.restart(start)
+        if self.exact_damping > 0.0 and sweeping:
+            exact = not reverted and self.outcome.exact
+            self.exact_damping = next_exact_damping(
+                self.exact_damping, exact, self.outcome.scale == 1.0, float(s.damping)
+            )
+            self.all_exact &= exact
+        self.reverted_in_row = self.reverted_in_row + 1 if reverted else 0
+        if reverted or r == s.rounds - 1:
+            # re-evaluate from the coefficients (the rounds update f and
+            # grad f incrementally; once a cycle this also clears any drift)
+            self.jet = self.table.jet(self.coef, self.m, self.n, self.k)
+        algebraic, first_order = _errors(self.jet)
+        distance = self.distance()
+        self.known_distance = distance
+        seconds = time.perf_counter() - t0
+        shaped = self.coef.reshape(self.m, self.n)
+        tracked = self.track(shaped.copy()) if self.track is not None else None
+        counts = (int(stats[i]) for i in (bundles.ATTEMPTED, bundles.ACCEPTED, bundles.DISCARDED,
+                                          bundles.MODIFIED, bundles.SKIPPED))  # fmt: skip
+        self.rounds.append(RoundReport(
+            len(self.rounds), s.selection[r], s.decision[r], *counts, algebraic, first_order,
+            tracked, seconds, bool(reverted), distance,
+        ))  # fmt: skip
+        self.snapshots.append(shaped.copy())
+        if distance < self.best_error and not reverted:
+            self.best_error, self.best_coef = distance, self.coef.copy()
+
+    def undo_uncertified(self, cycle_coef: np.ndarray, cycle_rounds: int) -> None:
+        """Undo the cycles since the last certified state, to replay them certifying every round."""
+        m, n = self.m, self.n
+        self.passed = None
+        if self.safe_rounds < cycle_rounds and self.certify(cycle_coef.reshape(m, n)):
+            # the uncertified cycles before this one were fine: undo this one only
+            self.safe_coef, self.safe_rounds = cycle_coef, cycle_rounds
+            self.safe_errors = self.cycle_start_errors
+        if self.locate is not None and all(x == SWEEP for x in self.strategy.selection):
+            mask = self.locate(self.safe_coef.reshape(m, n), self.coef.reshape(m, n))
+            if mask is not None:
+                self.frozen |= mask
+        self.reset_to(self.safe_coef)
+        self.cycle_start_errors = self.safe_errors
+        safe = self.safe_rounds
+        self.rounds[safe:] = [
+            RoundReport(**{**x.__dict__, "reverted": True}) for x in self.rounds[safe:]
+        ]
+        for i in range(safe, len(self.snapshots)):
+            self.snapshots[i] = self.safe_coef.reshape(m, n).copy()
+        self.best_error, self.best_coef = _best_of(
+            self.rounds, self.snapshots, self.start_error, self.start
+        )
+        self.careful = True
+        self.reverted_in_row = 0
+
+    def converged(self, cycle: int) -> bool:
+        """Whether the cycle gained too little to go on (and moves the stop rule's reference)."""
+        s = self.strategy
+        cycle_errors = (self.rounds[-1].first_order_error, self.rounds[-1].distance_error)
+        if s.stop_ratio is not None and cycle < s.cycles - 1:
             # exact rounds solve their models: gaining less than exact_stop_ratio
             # in a cycle of them is a (local) optimum, not a slow descent
-            ratio = strategy.stop_ratio
-            if all_exact[0]:
-                ratio = max(ratio, strategy.exact_stop_ratio)
+            ratio = max(s.stop_ratio, s.exact_stop_ratio) if self.all_exact else s.stop_ratio
             if all(
                 now <= 0 or was / max(now, 1e-300) < ratio
-                for was, now in zip(cycle_start_errors, cycle_errors, strict=True)
+                for was, now in zip(self.cycle_start_errors, cycle_errors, strict=True)
             ):
-                stop_reason = "converged"
+                return True
+        self.cycle_start_errors = tuple(map(min, self.cycle_start_errors, cycle_errors))
+        if self.safe_errors is None:
+            self.safe_errors = self.cycle_start_errors
+        return False
+
+    def run(self) -> CalibrationResult:
+        """The cycles of the strategy until they stop; the result."""
+        s, m, n = self.strategy, self.m, self.n
+        for cycle in range(int(s.cycles)):
+            self.cycle_quiet = True
+            cycle_coef, cycle_rounds = self.coef.copy(), len(self.rounds)
+            self.all_exact = self.exact_damping > 0.0
+            self.resting[:] = False
+            for r in range(s.rounds):
+                self.calibration_round(r)
+                if self.reverted_in_row >= s.rounds:
+                    self.stop_reason = "topology"
+                    break
+            # a cycle in which no probe sample changed sign is certified with a later one
+            # (the result is always certified: here, or by ``fit`` at the end)
+            checked = self.certify is not None and not self.careful and not self.cycle_quiet
+            if checked and not self.certify(self.coef.reshape(m, n)):
+                self.undo_uncertified(cycle_coef, cycle_rounds)
+                continue
+            if checked or self.careful:
+                # certified now (a careful cycle certified every round it kept)
+                self.passed = self.coef.copy()
+                self.safe_coef, self.safe_rounds = self.coef.copy(), len(self.rounds)
+                self.safe_errors = None  # this cycle's errors, set below
+            self.careful = False  # the replayed cycle passed round by round: back to cycles
+            if self.stop_reason == "topology":
                 break
-        cycle_start_errors = tuple(map(min, cycle_start_errors, cycle_errors))
-        if safe_errors is None:
-            safe_errors = cycle_start_errors
-    certified = passed is not None and np.array_equal(passed, best_coef)
-    return CalibrationResult(
-        best_coef.reshape(m, n), tuple(rounds), tuple(snapshots), stop_reason, certified
-    )
+            if self.converged(cycle):
+                self.stop_reason = "converged"
+                break
+        certified = self.passed is not None and np.array_equal(self.passed, self.best_coef)
+        return CalibrationResult(
+            self.best_coef.reshape(m, n), tuple(self.rounds), tuple(self.snapshots),
+            self.stop_reason, certified,
+        )  # fmt: skip

@@ -2,9 +2,9 @@
 
 Used by the point rounds, the sweep rounds and the calibration driver.  At the
 raw points, ``f`` and ``grad f`` come from the per-point basis tables of
-:class:`abff_vtk.fitting.calibration._PointTable` (:func:`point_jet`); at any
-other point (the Newton steps of :func:`projected_error`) from the uniform
-basis in monomial form (:func:`basis_jet`).  Coefficients are flattened as
+:class:`~.inputs.PointTable` (:func:`point_jet`); at any other point (the
+Newton steps of :func:`projected_error`) from the uniform basis in monomial
+form (:func:`basis_jet`).  Coefficients are flattened as
 ``j = s * n + t`` (``s`` the y index).
 """
 
@@ -100,8 +100,9 @@ def projected_error(coef, m, n, order, px, py, jet, change, t, frame, floor):
     ``coef`` are the coefficients judged; ``f`` and ``grad f`` at the points
     ``px, py`` are ``jet + t * change`` (two :class:`~.bundles.Jet`, known to
     the caller, so the first step costs nothing; ``frame`` a
-    :class:`~.bundles.KnotFrame`).  From each point, ``x <- x - f grad f / |grad f|^2`` (at most half
-    a knot interval), ``PROJECTION_STEPS`` times or until ``|f| / |grad f|`` is
+    :class:`~.bundles.KnotFrame`).  From each point,
+    ``x <- x - f grad f / |grad f|^2`` (at most half a knot interval),
+    ``PROJECTION_STEPS`` times or until ``|f| / |grad f|`` is
     below ``1e-9`` of a knot interval; the distance is the path's chord plus
     what is left of ``|f| / |grad f|``.  Unlike ``f / |grad f|`` at the point,
     it cannot be fooled by a gradient that is steep at the points and flat at

@@ -21,9 +21,10 @@ Levenberg–Marquardt step:
 
 The calibration lowers ``lambda`` tenfold after a whole exact step (down to
 ``1e-8``), raises it after a cut-back one, and ends exact steps when one
-fails at the strategy's damping
-(:func:`abff_vtk.fitting.calibration.calibrate`).  On smooth shapes a few
-exact rounds reach what the sweeps reach in sixty, and go further; on sharp
+fails at the strategy's damping (:func:`next_exact_damping`, plain Python,
+called between rounds by :func:`abff_vtk.fitting.calibration.calibrate`).
+On smooth shapes a few exact rounds reach what the sweeps reach in sixty,
+and go further; on sharp
 ones the trust test sends the rounds back to sweeps, which fit them better.
 
 Also here: the banded model restricted to the active coefficients
@@ -45,6 +46,23 @@ MAX_HOLDS = 64
 #: An exact step is tried only if the objective falls by at least this share of
 #: what the model predicts (the trust-region ratio).
 MIN_AGREEMENT = 0.75
+#: Exact sweep steps (Levenberg–Marquardt): the damping falls by this factor after
+#: a whole exact step, rises by its inverse after a cut-back one, and stays
+#: above the floor; an exact step that fails at the strategy's damping ends them.
+EXACT_DAMPING_FACTOR = 0.1
+EXACT_DAMPING_FLOOR = 1e-8
+
+
+def next_exact_damping(damping: float, taken: bool, whole: bool, start: float) -> float:
+    """Levenberg–Marquardt: lower after a whole exact step, higher after a cut-back one.
+
+    An exact step that was not taken at all at the ``start`` damping ends them (0).
+    """
+    if taken and whole:
+        return max(damping * EXACT_DAMPING_FACTOR, EXACT_DAMPING_FLOOR)
+    if taken or damping < start:
+        return min(damping / EXACT_DAMPING_FACTOR, start)
+    return 0.0
 
 
 @njit(cache=True)
@@ -81,7 +99,7 @@ def active_couplings(normal, active, count, m, n, order):
 
 @njit(cache=True)
 def model_gradient(m, n, order, model, delta, grad):
-    """``grad = rhs + (J^T J + damping) delta`` from scratch (``model``: :class:`~.bundles.Model`)."""
+    """``grad = rhs + (J^T J + damping) delta`` from scratch (a :class:`~.bundles.Model`)."""
     normal, rhs, damping = model
     w = 2 * order - 1
     for j in range(m * n):

@@ -112,7 +112,7 @@ def normal_equations(n, order, point_basis, jet, geometric, floor, normal, rhs):
 
 @njit(cache=True)
 def objective(jet, change, t, geometric, floor):
-    """``sum r^2`` at the coefficients ``c + t delta`` (``change``: the jet's change at ``t = 1``)."""
+    """``sum r^2`` at the coefficients ``c + t delta`` (``change``: the jet's at ``t = 1``)."""
     fval, gxv, gyv = jet
     dfv, dgxv, dgyv = change
     total = 0.0
