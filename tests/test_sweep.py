@@ -30,15 +30,15 @@ def start(name: str, order: int, size: int = 9):
     return fit_distance_field([local], layout).ravel().copy(), layout, local
 
 
-def residuals(coef, table, layout, geometric=True):
+def residuals(coef, table, layout, distance_residuals=True):
     m, n = layout.size
     f, gx, gy = table.jet(coef, m, n, layout.order)
-    if not geometric:
+    if not distance_residuals:
         return f
     return f / np.maximum(np.hypot(gx, gy), GRADIENT_FLOOR)
 
 
-def model_at(coef, layout, pts, geometric):
+def model_at(coef, layout, pts, distance_residuals):
     """The point table and the banded ``J^T J``, ``J^T r`` and ``sum r^2`` at ``coef``."""
     m, n = layout.size
     order = layout.order
@@ -47,7 +47,9 @@ def model_at(coef, layout, pts, geometric):
     w = 2 * order - 1
     normal = np.zeros((m * n, w * w))
     rhs = np.zeros(m * n)
-    total = normal_equations(n, order, table.basis, jet, geometric, GRADIENT_FLOOR, normal, rhs)
+    total = normal_equations(
+        n, order, table.basis, jet, distance_residuals, GRADIENT_FLOOR, normal, rhs
+    )
     return table, normal, rhs, total
 
 
@@ -66,12 +68,12 @@ def dense_from_banded(normal, m, n, order):
 
 
 @pytest.mark.parametrize("order", [3, 4])
-@pytest.mark.parametrize("geometric", [True, False])
-def test_banded_normal_equations_are_those_of_the_jacobian(order, geometric):
+@pytest.mark.parametrize("distance_residuals", [True, False])
+def test_banded_normal_equations_are_those_of_the_jacobian(order, distance_residuals):
     coef, layout, pts = start("cncv1", order)
     m, n = layout.size
-    table, normal, rhs, total = model_at(coef, layout, pts, geometric)
-    r = residuals(coef, table, layout, geometric)
+    table, normal, rhs, total = model_at(coef, layout, pts, distance_residuals)
+    r = residuals(coef, table, layout, distance_residuals)
     # the Jacobian by central differences (the residual is smooth away from the floor)
     h = 1e-6
     jac = np.empty((len(pts), m * n))
@@ -79,8 +81,8 @@ def test_banded_normal_equations_are_those_of_the_jacobian(order, geometric):
         e = np.zeros(m * n)
         e[j] = h
         jac[:, j] = (
-            residuals(coef + e, table, layout, geometric)
-            - residuals(coef - e, table, layout, geometric)
+            residuals(coef + e, table, layout, distance_residuals)
+            - residuals(coef - e, table, layout, distance_residuals)
         ) / (2 * h)
     assert total == pytest.approx(np.sum(r * r), rel=1e-12)
     np.testing.assert_allclose(rhs, jac.T @ r, rtol=0, atol=1e-7 * np.abs(rhs).max())

@@ -205,7 +205,8 @@ class _Calibration:
         self.rng = np.array([(int(seed) * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
         self.rounds: list[RoundReport] = []
         self.snapshots: list[np.ndarray] = []
-        self.geometric = strategy.distance == "geometric"
+        # the strategy's "geometric" distance: residuals f / |grad f|, first-order distances
+        self.distance_residuals = strategy.distance == "geometric"
         self.samples = guard_samples(self.k)
         self.probe = SignRegions(layout)
         self.regions = self.probe(self.coef)  # the reference regions
@@ -255,7 +256,7 @@ class _Calibration:
             self.probe_grid.regions[:] = self.regions  # it starts with the reference regions
             # a replay cut at ``limit`` changes must follow the sweeps' order
             exact = self.exact_damping if limit == _NO_LIMIT else 0.0
-            settings = sweep_settings(s, r, self.geometric, limit, exact)
+            settings = sweep_settings(s, r, self.distance_residuals, limit, exact)
             self.outcome = sweep_round(
                 self.coef, self.ref_sign, self.m, self.n, self.k, table.coords, table.basis,
                 self.jet, self.table.frame, settings, self.probe_grid, self.frozen, self.resting,
@@ -268,7 +269,7 @@ class _Calibration:
         self.known_distance = -1.0  # point rounds do not measure it, nor keep the guard grid
         self.cycle_quiet = False
         self.probe_grid.ready[0] = False
-        settings = point_settings(s, r, self.geometric, limit)
+        settings = point_settings(s, r, self.distance_residuals, limit)
         point_round(
             self.coef, self.ref_sign, self.m, self.n, self.k, table.coords, table.basis,
             self.jet, table.incidence, table.greville, settings, self.samples, self.rng,

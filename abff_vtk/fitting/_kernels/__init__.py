@@ -1,9 +1,11 @@
 """The compiled calibration kernels (numba, nopython), private to :mod:`abff_vtk.fitting`.
 
-One concept per module, imported in this order (no module imports a later one):
+One concept per module, each importing only the ones above it:
 
 ``bundles``
     Named slots and bundles of the kernels' arguments and results.
+``dense``
+    The small dense Cholesky solve.
 ``evaluation``
     ``f`` and ``grad f`` of the spline at points, basis values, the error measures.
 ``topology``
@@ -14,6 +16,10 @@ One concept per module, imported in this order (no module imports a later one):
     One point round (local steps, point by point).
 ``sweep_round``
     One sweep round (one model of all points, Gauss–Seidel or exact steps).
+``inputs``
+    What the rounds are given, built from a layout and a strategy (NumPy).
 
+The kernels' flag ``distance_residuals`` chooses residuals ``f / |grad f|``
+(first-order distances; the strategies' ``distance="geometric"``) over ``f``.
 The documented side is :func:`abff_vtk.fitting.calibration.calibrate`.
 """

@@ -130,7 +130,8 @@ class PointSettings(NamedTuple):
     method: int
     #: the local objective holds every point the selection influences (else the point only)
     influenced: bool
-    geometric: bool
+    #: residuals ``f / max(|grad f|, floor)`` (first-order distances), else ``f``
+    distance_residuals: bool
     #: a step that would flip a coefficient's sign sets it to zero (else is discarded)
     modify: bool
     #: points in the order of their current residual (else of their first)
@@ -148,7 +149,8 @@ class PointSettings(NamedTuple):
 class SweepSettings(NamedTuple):
     """What one sweep round does."""
 
-    geometric: bool
+    #: residuals ``f / max(|grad f|, floor)`` (first-order distances), else ``f``
+    distance_residuals: bool
     #: a coefficient that would flip its sign is set to zero (else left as it is)
     modify: bool
     #: damping of the Gauss–Seidel sweeps

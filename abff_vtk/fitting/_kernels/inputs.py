@@ -146,12 +146,14 @@ def guard_samples(order: int) -> np.ndarray:
     return local_basis(np.linspace(0.0, 1.0, GUARD_SAMPLES + 1), order)
 
 
-def point_settings(strategy: Strategy, r: int, geometric: bool, limit: int) -> PointSettings:
+def point_settings(
+    strategy: Strategy, r: int, distance_residuals: bool, limit: int
+) -> PointSettings:
     """Round ``r`` of ``strategy`` as a point round, at most ``limit`` steps."""
     return PointSettings(
         method_code(strategy.selection[r]),
         strategy.objective[r] == "influenced",
-        geometric,
+        distance_residuals,
         strategy.decision[r] == "modify",
         strategy.order[r] == "dynamic",
         strategy.skip == "accepted",
@@ -163,14 +165,14 @@ def point_settings(strategy: Strategy, r: int, geometric: bool, limit: int) -> P
 
 
 def sweep_settings(
-    strategy: Strategy, r: int, geometric: bool, limit: int, exact_damping: float
+    strategy: Strategy, r: int, distance_residuals: bool, limit: int, exact_damping: float
 ) -> SweepSettings:
     """Round ``r`` of ``strategy`` as a sweep round, at most ``limit`` changes.
 
     ``exact_damping``: of the exact model step (0: none).
     """
     return SweepSettings(
-        geometric,
+        distance_residuals,
         strategy.decision[r] == "modify",
         float(strategy.damping),
         exact_damping,

@@ -19,13 +19,13 @@ from .bundles import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, SKIPPED
 from .dense import cholesky_solve
 from .topology import components, patch_values
 
-#: Step halvings tried before a geometric step that does not help is dropped.
+#: Step halvings tried before a step on distance residuals that does not help is dropped.
 BACKTRACKS = 4
 
 
 @njit(cache=True, inline="always")
-def _key(f, gx, gy, geometric, floor):
-    if geometric:
+def _key(f, gx, gy, distance_residuals, floor):
+    if distance_residuals:
         g = max(np.sqrt(gx * gx + gy * gy), floor)
         return abs(f) / g
     return abs(f)
@@ -110,8 +110,9 @@ def point_round(
     fval, gxv, gyv = jet
     cp_ptr, cp_pt, cp_a, cp_b = incidence
     gvx, gvy = greville
-    method, influenced, geometric = settings.method, settings.influenced, settings.geometric
-    modify, dynamic, skip_accepted = settings.modify, settings.dynamic, settings.skip_accepted
+    method, influenced = settings.method, settings.influenced
+    distance_residuals, modify = settings.distance_residuals, settings.modify
+    dynamic, skip_accepted = settings.dynamic, settings.skip_accepted
     damping, floor, guard = settings.damping, settings.floor, settings.guard
     max_attempts = settings.max_attempts
     npts = px.shape[0]
@@ -138,7 +139,7 @@ def point_round(
     newc = np.empty(16)
     keys = np.empty(npts)
     for p in range(npts):
-        keys[p] = _key(fval[p], gxv[p], gyv[p], geometric, floor)
+        keys[p] = _key(fval[p], gxv[p], gyv[p], distance_residuals, floor)
     # processing order: indexed max-heap (dynamic) or a fixed sort (static)
     heap = np.empty(npts, dtype=np.int64)
     pos = np.full(npts, -1, dtype=np.int64)
@@ -226,7 +227,7 @@ def point_round(
             p = union[r]
             g = 1.0
             gx, gy = gxv[p], gyv[p]
-            if geometric:
+            if distance_residuals:
                 g = max(np.sqrt(gx * gx + gy * gy), floor)
             res[r] = fval[p] / g
             for q in range(count):
@@ -237,7 +238,7 @@ def point_round(
                     jac[r, q] = 0.0
                     continue
                 basis = by[p, a] * bx[p, b]
-                if geometric:
+                if distance_residuals:
                     dgb = gx * by[p, a] * dbx[p, b] + gy * dby[p, a] * bx[p, b]
                     jac[r, q] = basis / g - fval[p] * dgb / (g * g * g)
                 else:
@@ -256,7 +257,7 @@ def point_round(
             normal[q1, q1] += damping
         # not positive definite (no damping): the step is dropped
         solved = cholesky_solve(normal, rhs, count, False)
-        if solved and geometric:
+        if solved and distance_residuals:
             # f / |grad f| is not linear in the coefficients: backtrack until the
             # step lowers the local objective, else drop it
             before_obj = 0.0
@@ -353,7 +354,7 @@ def point_round(
                         continue
                     stamp[p] = tick
                     old = keys[p]
-                    keys[p] = _key(fval[p], gxv[p], gyv[p], geometric, floor)
+                    keys[p] = _key(fval[p], gxv[p], gyv[p], distance_residuals, floor)
                     i = pos[p]
                     if i >= 0:
                         if keys[p] > old:

@@ -71,7 +71,7 @@ GUARD_PASSES = 8
 
 
 @njit(cache=True)
-def normal_equations(n, order, point_basis, jet, geometric, floor, normal, rhs):
+def normal_equations(n, order, point_basis, jet, distance_residuals, floor, normal, rhs):
     """Accumulate ``J^T J`` (banded) and ``J^T r``; return ``sum r^2``."""
     fy0, fx0, by, bx, dby, dbx = point_basis
     fval, gxv, gyv = jet
@@ -82,7 +82,7 @@ def normal_equations(n, order, point_basis, jet, geometric, floor, normal, rhs):
     for p in range(fy0.shape[0]):
         f, gx, gy = fval[p], gxv[p], gyv[p]
         g, slope = 1.0, False
-        if geometric:
+        if distance_residuals:
             norm = np.sqrt(gx * gx + gy * gy)
             slope = norm > floor
             g = norm if slope else floor
@@ -111,14 +111,14 @@ def normal_equations(n, order, point_basis, jet, geometric, floor, normal, rhs):
 
 
 @njit(cache=True)
-def objective(jet, change, t, geometric, floor):
+def objective(jet, change, t, distance_residuals, floor):
     """``sum r^2`` at the coefficients ``c + t delta`` (``change``: the jet's at ``t = 1``)."""
     fval, gxv, gyv = jet
     dfv, dgxv, dgyv = change
     total = 0.0
     for p in range(fval.shape[0]):
         f = fval[p] + t * dfv[p]
-        if geometric:
+        if distance_residuals:
             gx = gxv[p] + t * dgxv[p]
             gy = gyv[p] + t * dgyv[p]
             g = max(np.sqrt(gx * gx + gy * gy), floor)
@@ -225,14 +225,14 @@ def sweep_round(
     fy0 = point_basis.fy0
     fval, gxv, gyv = jet
     sampling, grid, ready, regions = probe
-    geometric, floor = settings.geometric, settings.floor
+    distance_residuals, floor = settings.distance_residuals, settings.floor
     damping, exact_damping = settings.damping, settings.exact_damping
     ncoef = m * n
     w = 2 * order - 1
     centre = (order - 1) * w + order - 1
     normal = np.zeros((ncoef, w * w))
     rhs = np.zeros(ncoef)
-    before = normal_equations(n, order, point_basis, jet, geometric, floor, normal, rhs)
+    before = normal_equations(n, order, point_basis, jet, distance_residuals, floor, normal, rhs)
     # coefficients whose change the guard refused (here or earlier in the cycle) stay put
     held = frozen | resting
     active = np.empty(ncoef, dtype=np.int64)
@@ -280,7 +280,7 @@ def sweep_round(
             predicted = 0.0
             for j in range(ncoef):
                 predicted -= (rhs[j] + full[j]) * delta[j]  # twice the model's decrease
-            actual = before - objective(jet, change, 1.0, geometric, floor)
+            actual = before - objective(jet, change, 1.0, distance_residuals, floor)
             if actual < MIN_AGREEMENT * predicted:
                 exact = False
                 model = Model(normal, rhs, damping)
@@ -301,7 +301,7 @@ def sweep_round(
                 )
                 found = after_distance < before_distance
             else:
-                found = objective(jet, change, scale, geometric, floor) < before
+                found = objective(jet, change, scale, distance_residuals, floor) < before
             if found:
                 break
             scale *= 0.5
@@ -338,7 +338,7 @@ def sweep_round(
     if (
         after_distance >= before_distance
         if exact
-        else objective(jet, jet, 0.0, geometric, floor) >= before
+        else objective(jet, jet, 0.0, distance_residuals, floor) >= before
     ) and taken > 0.0:
         # what the guard let through no longer helps: undo the round
         coef[:] = start
