@@ -4,8 +4,12 @@ Used by the point rounds, the sweep rounds and the calibration driver.  At the
 raw points, ``f`` and ``grad f`` come from the per-point basis tables of
 :class:`~.inputs.PointTable` (:func:`point_jet`); at any other point (the
 Newton steps of :func:`projected_error`) from the uniform basis in monomial
-form (:func:`basis_jet`).  Coefficients are flattened as
-``j = s * n + t`` (``s`` the y index).
+form (:func:`basis_jet`); both contract the coefficients with
+:func:`tensor_jet`.  The tables themselves come from
+:func:`abff_vtk.basis.local_basis` (NumPy powers and a matrix product), whose
+last bits differ from :func:`basis_jet`'s for ``K = 4``, so the points keep
+their tables.  Coefficients are flattened as ``j = s * n + t`` (``s`` the y
+index).
 """
 
 from __future__ import annotations
@@ -17,24 +21,39 @@ from numba import njit
 PROJECTION_STEPS = 1
 
 
+@njit(cache=True, inline="always")
+def tensor_jet(coef, n, order, fy0, fx0, wy, dy, wx, dx):
+    """``f`` and its two slopes from the ``K`` basis values and slopes along each axis.
+
+    ``fy0, fx0``: the first coefficient row and column of the ``K x K`` block;
+    ``wy, dy`` (``wx, dx``): values and slopes of its ``K`` y (x) basis
+    functions.  Returns ``(f, sum wy dx c, sum dy wx c)``.  The one evaluator of
+    :func:`point_jet` and :func:`value_gradient`, in one fixed operation order:
+    along x first (``fa = sum_b c wx_b``), then along y.
+    """
+    f = gx = gy = 0.0
+    for a in range(order):
+        row = (fy0 + a) * n + fx0
+        fa = ga = 0.0
+        for b in range(order):
+            c = coef[row + b]
+            fa += c * wx[b]
+            ga += c * dx[b]
+        f += wy[a] * fa
+        gx += wy[a] * ga
+        gy += dy[a] * fa
+    return f, gx, gy
+
+
 @njit(cache=True)
-def point_jet(coef, n, order, basis, jet):
+def point_jet(coef, n, order, point_basis, jet):
     """``f`` and ``grad f`` at every point (:class:`~.bundles.PointBasis`) into ``jet``."""
-    fy0, fx0, by, bx, dby, dbx = basis
+    fy0, fx0, by, bx, dby, dbx = point_basis
     fval, gxv, gyv = jet
     for p in range(fy0.shape[0]):
-        f = gx = gy = 0.0
-        for a in range(order):
-            row = (fy0[p] + a) * n + fx0[p]
-            fa = gxa = 0.0
-            for b in range(order):
-                c = coef[row + b]
-                fa += c * bx[p, b]
-                gxa += c * dbx[p, b]
-            f += by[p, a] * fa
-            gx += by[p, a] * gxa
-            gy += dby[p, a] * fa
-        fval[p], gxv[p], gyv[p] = f, gx, gy
+        fval[p], gxv[p], gyv[p] = tensor_jet(
+            coef, n, order, fy0[p], fx0[p], by[p], dby[p], bx[p], dbx[p]
+        )
 
 
 @njit(cache=True)
@@ -79,17 +98,8 @@ def value_gradient(coef, m, n, order, x, y, frame, wx, dx, wy, dy):
     origin_x, origin_y, hx, hy, monomial = frame
     fx0 = basis_jet((x - origin_x) / hx, n, order, monomial, wx, dx)
     fy0 = basis_jet((y - origin_y) / hy, m, order, monomial, wy, dy)
-    f = gx = gy = 0.0
-    for a in range(order):
-        row = (fy0 + a) * n + fx0
-        fa = ga = 0.0
-        for b in range(order):
-            c = coef[row + b]
-            fa += c * wx[b]
-            ga += c * dx[b]
-        f += wy[a] * fa
-        gx += wy[a] * ga
-        gy += dy[a] * fa
+    f, gx, gy = tensor_jet(coef, n, order, fy0, fx0, wy, dy, wx, dx)
+    # slopes in knot units, divided here (the point tables hold d/dx and d/dy already)
     return f, gx / hx, gy / hy
 
 

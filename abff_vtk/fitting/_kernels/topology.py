@@ -245,6 +245,10 @@ def patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, values):
     """f sampled on knot intervals ``iy0..iy1`` x ``ix0..ix1`` (``S`` samples each).
 
     ``samples`` holds the ``S + 1`` local basis rows.  Returns ``(ny, nx)``.
+    One sum over the ``K x K`` products ``c * w_y * w_x`` per sample, unlike
+    :func:`sample_grid`'s sums axis by axis: the point rounds' guard decides on
+    the signs of these values, whose last bits the two orders round
+    differently, so each keeps its own.
     """
     per = samples.shape[0] - 1
     ny = (iy1 - iy0 + 1) * per + 1
