@@ -22,6 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._kernels import bundles
+from ._kernels.bundles import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, SKIPPED, TRIED
 from ._kernels.evaluation import mean_errors, projected_error
 from ._kernels.exact import next_exact_damping
 from ._kernels.inputs import (
@@ -42,6 +43,8 @@ __all__ = ["RoundReport", "CalibrationResult", "calibrate"]
 _NO_LIMIT = np.iinfo(np.int64).max
 #: Coefficient sets frozen at most per round before the round is undone.
 MAX_FREEZES = 3
+#: The ``stats`` slots a round reports, in :class:`RoundReport`'s order.
+_REPORTED = (ATTEMPTED, ACCEPTED, DISCARDED, MODIFIED, SKIPPED)
 
 
 @dataclass(frozen=True)
@@ -254,12 +257,12 @@ class _Calibration:
         self.swept = False
         if s.selection[r] == SWEEP:
             self.probe_grid.regions[:] = self.regions  # it starts with the reference regions
-            # a replay cut at ``limit`` changes must follow the sweeps' order
+            # a replay cut at ``limit`` changes must follow the sweeps' order: no exact step
             exact = self.exact_damping if limit == _NO_LIMIT else 0.0
             settings = sweep_settings(s, r, self.distance_residuals, limit, exact)
             self.outcome = sweep_round(
                 self.coef, self.ref_sign, self.m, self.n, self.k, table.coords, table.basis,
-                self.jet, self.table.frame, settings, self.probe_grid, self.frozen, self.resting,
+                self.jet, table.frame, settings, self.probe_grid, self.frozen, self.resting,
                 self.at_reference, self.known_distance, stats, self.stop_sel,
             )  # fmt: skip
             self.known_distance = self.outcome.distance
@@ -275,13 +278,15 @@ class _Calibration:
             self.jet, table.incidence, table.greville, settings, self.samples, self.rng,
             self.frozen, stats, self.stop_sel,
         )  # fmt: skip
-        stats[bundles.TRIED] = stats[bundles.ATTEMPTED]
+        stats[TRIED] = stats[ATTEMPTED]
         return stats
 
     def topology_kept(self) -> bool:
         """Whether the round kept the probe's regions (or, if told, the certificate)."""
-        swept = tuple(int(v) for v in self.probe_grid.regions)
-        now = swept if self.swept else self.probe(self.coef)
+        if self.swept:  # the sweep round counted them
+            now = tuple(self.probe_grid.regions.tolist())
+        else:
+            now = self.probe(self.coef)
         changed = now != self.regions
         self.at_reference = not changed  # (the round is undone if this is not kept)
         if self.certify is not None and (changed or self.careful):
@@ -333,7 +338,7 @@ class _Calibration:
         Found by bisection over the number of attempted steps; they stay frozen
         for the rest of the calibration.
         """
-        lo, hi = 0, int(stats[bundles.TRIED])
+        lo, hi = 0, int(stats[TRIED])
         while hi - lo > 1:
             mid = (lo + hi) // 2
             self.restart(start)
@@ -356,9 +361,9 @@ class _Calibration:
         stats = self.run_round(r, _NO_LIMIT)
         reverted = not self.topology_kept()
         sweeping = s.selection[r] == SWEEP
-        if sweeping and self.locate is not None:
+        if reverted and sweeping and self.locate is not None:
             stats, reverted = self.repaired(r, start, stats, reverted, self.freeze_located)
-        if s.guard:
+        if reverted and s.guard:
             stats, reverted = self.repaired(r, start, stats, reverted, self.freeze_bisected)
         if reverted:
             self.restart(start)
@@ -379,8 +384,7 @@ class _Calibration:
         seconds = time.perf_counter() - t0
         shaped = self.coef.reshape(self.m, self.n)
         tracked = self.track(shaped.copy()) if self.track is not None else None
-        counts = (int(stats[i]) for i in (bundles.ATTEMPTED, bundles.ACCEPTED, bundles.DISCARDED,
-                                          bundles.MODIFIED, bundles.SKIPPED))  # fmt: skip
+        counts = [stats.item(i) for i in _REPORTED]  # Python ints
         self.rounds.append(RoundReport(
             len(self.rounds), s.selection[r], s.decision[r], *counts, algebraic, first_order,
             tracked, seconds, bool(reverted), distance,
