@@ -9,15 +9,26 @@ from scipy import ndimage
 
 from abff_vtk import ImplicitBSpline, fit, geometric_error
 from abff_vtk.basis import UNIFORM_BASIS
-from abff_vtk.fitting import sweep
-from abff_vtk.fitting.calibration import (
+from abff_vtk.fitting._kernels.bundles import Jet, KnotFrame, Model
+from abff_vtk.fitting._kernels.dense import cholesky_solve
+from abff_vtk.fitting._kernels.evaluation import projected_error
+from abff_vtk.fitting._kernels.exact import (
     EXACT_DAMPING_FLOOR,
-    GRADIENT_FLOOR,
-    _next_exact_damping,
-    calibrate,
+    active_couplings,
+    envelope_factor,
+    envelope_substitute,
+    exact_start,
+    next_exact_damping,
 )
+from abff_vtk.fitting._kernels.inputs import GRADIENT_FLOOR
+from abff_vtk.fitting._kernels.topology import (
+    components,
+    flips_are_simple,
+    grid_components,
+    is_simple,
+)
+from abff_vtk.fitting.calibration import calibrate
 from abff_vtk.fitting.dff import fit_distance_field
-from abff_vtk.fitting.engine import _components
 from abff_vtk.fitting.layout import GridLayout
 from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, SWEEPS_STRATEGY
 from abff_vtk.points import Frame
@@ -34,11 +45,11 @@ def model(name="cncv1", order=3, size=17):
 def test_the_envelope_factor_solves_the_free_block_of_the_damped_matrix(order):
     coef, layout, normal, rhs, active = model(order=order)
     m, n = layout.size
-    ptr, cols, vals = sweep._active_couplings(normal, active, len(active), m, n, order)
+    ptr, cols, vals = active_couplings(normal, active, len(active), m, n, order)
     rng = np.random.default_rng(7)
     free = rng.random(len(active)) < 0.8
     damping = 1e-6
-    where, rows, first, offsets, env = sweep._envelope_factor(ptr, cols, vals, damping, free)
+    where, rows, first, offsets, env = envelope_factor(ptr, cols, vals, damping, free)
     f = np.flatnonzero(free)
     np.testing.assert_array_equal(rows, f)  # the free rows, in order
     assert np.all(where[f] == np.arange(f.size)) and np.all(where[~free] == -1)
@@ -46,7 +57,7 @@ def test_the_envelope_factor_solves_the_free_block_of_the_damped_matrix(order):
     assert env.size < 0.5 * f.size * (f.size + 1) / 2
     b = rng.normal(size=f.size)
     x = b.copy()
-    sweep._envelope_substitute(first, offsets, env, x)
+    envelope_substitute(first, offsets, env, x)
     a = dense_from_banded(normal, m, n, order)[np.ix_(active, active)]
     a += damping * np.eye(len(active))
     expected = np.linalg.solve(a[np.ix_(f, f)], b)
@@ -59,8 +70,8 @@ def test_the_exact_start_solves_the_model_and_holds_what_would_change_sign():
     held = np.zeros(m * n, dtype=bool)
     delta = np.zeros(m * n)
     # no reference sign: nothing constrains the step, one solve is the model's minimiser
-    passes = sweep._exact_start(coef, np.zeros(m * n), m, n, 3, normal, rhs, 1e-6, active,
-                                len(active), held, delta)  # fmt: skip
+    damped = Model(normal, rhs, 1e-6)
+    passes = exact_start(coef, np.zeros(m * n), m, n, 3, damped, active, len(active), held, delta)
     assert passes == 1
     a = dense_from_banded(normal, m, n, 3)[np.ix_(active, active)] + 1e-6 * np.eye(len(active))
     expected = np.linalg.solve(a, -rhs[active])
@@ -69,7 +80,7 @@ def test_the_exact_start_solves_the_model_and_holds_what_would_change_sign():
     sign = np.sign(coef)
     crossing = (coef + delta) * sign < 0
     assert crossing.any()  # the unconstrained minimiser would flip some
-    sweep._exact_start(coef, sign, m, n, 3, normal, rhs, 1e-6, active, len(active), held, delta)
+    exact_start(coef, sign, m, n, 3, damped, active, len(active), held, delta)
     assert np.all((coef + delta) * sign >= 0)
     assert np.all(delta[np.setdiff1d(np.arange(m * n), active)] == 0)
 
@@ -87,11 +98,10 @@ def projected(curve, pts, coef=None):
     k = curve.order
     f = curve.evaluate(pts)
     g = curve.gradient(pts)
-    frame = (curve.knots_x[0], curve.knots_y[0], *curve.spacing, UNIFORM_BASIS[k])
+    frame = KnotFrame(curve.knots_x[0], curve.knots_y[0], *curve.spacing, UNIFORM_BASIS[k])
     px, py = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
-    gx, gy = np.ascontiguousarray(g[:, 0]), np.ascontiguousarray(g[:, 1])
-    return sweep.projected_error(c, m, n, k, px, py, f, gx, gy, f, gx, gy, 0.0, *frame,
-                                 GRADIENT_FLOOR)  # fmt: skip
+    jet = Jet(f, np.ascontiguousarray(g[:, 0]), np.ascontiguousarray(g[:, 1]))
+    return projected_error(c, m, n, k, px, py, jet, jet, 0.0, frame, GRADIENT_FLOOR)
 
 
 def test_the_projected_error_is_the_distance_where_the_first_order_one_is_not():
@@ -129,7 +139,7 @@ def test_run_based_components_are_those_of_a_flood_fill():
         if trial % 3 == 0:
             grid = np.round(grid)  # exact zeros belong to f <= 0
         expected = (ndimage.label(grid > 0, eight)[1], ndimage.label(grid <= 0)[1])
-        got = _components(grid.ravel(), ny, nx, np.empty(ny * nx, np.int64),
+        got = components(grid.ravel(), ny, nx, np.empty(ny * nx, np.int64),
                           np.empty(ny * nx, np.int8))  # fmt: skip
         assert tuple(int(v) for v in got) == expected
 
@@ -143,10 +153,10 @@ def test_a_simple_sample_is_exactly_one_whose_flip_keeps_the_region_counts():
         r, c = rng.integers(1, ny - 1), rng.integers(1, nx - 1)
         flipped = grid.copy()
         flipped[r, c] = -flipped[r, c]
-        keeps = sweep.grid_components(grid) == sweep.grid_components(flipped)
-        simple = sweep.is_simple(grid > 0, r, c)
+        keeps = grid_components(grid) == grid_components(flipped)
+        simple = is_simple(grid > 0, r, c)
         assert simple == keeps
-        assert sweep.flips_are_simple(grid, flipped) == keeps
+        assert flips_are_simple(grid, flipped) == keeps
         simple_seen += simple
         other_seen += not simple
     assert simple_seen > 500 and other_seen > 500
@@ -157,26 +167,26 @@ def test_several_flips_are_judged_in_turn_and_edges_are_left_to_the_count():
     grid[2:5, 2:5] = 1.0
     grown = grid.copy()
     grown[2:5, 5] = 1.0  # the square grows by a column: one simple flip after another
-    assert sweep.flips_are_simple(grid, grown)
+    assert flips_are_simple(grid, grown)
     split = grid.copy()
     split[3, 2:5] = -1.0  # cut in two: the middle flip is not simple
-    assert not sweep.flips_are_simple(grid, split)
-    assert sweep.grid_components(split) != sweep.grid_components(grid)
+    assert not flips_are_simple(grid, split)
+    assert grid_components(split) != grid_components(grid)
     edge = grid.copy()
     edge[0, 3] = 1.0  # on the edge: not judged here, even though it adds a region
-    assert not sweep.flips_are_simple(grid, edge)
+    assert not flips_are_simple(grid, edge)
 
 
 def test_the_damping_schedule():
     start_damping = 1e-4
-    assert _next_exact_damping(1e-4, True, True, start_damping) == pytest.approx(1e-5)
-    assert _next_exact_damping(EXACT_DAMPING_FLOOR, True, True, start_damping) == (
+    assert next_exact_damping(1e-4, True, True, start_damping) == pytest.approx(1e-5)
+    assert next_exact_damping(EXACT_DAMPING_FLOOR, True, True, start_damping) == (
         EXACT_DAMPING_FLOOR
     )
-    assert _next_exact_damping(1e-6, True, False, start_damping) == pytest.approx(1e-5)
-    assert _next_exact_damping(1e-4, True, False, start_damping) == start_damping
-    assert _next_exact_damping(1e-6, False, False, start_damping) == pytest.approx(1e-5)
-    assert _next_exact_damping(1e-4, False, False, start_damping) == 0.0  # no more exact steps
+    assert next_exact_damping(1e-6, True, False, start_damping) == pytest.approx(1e-5)
+    assert next_exact_damping(1e-4, True, False, start_damping) == start_damping
+    assert next_exact_damping(1e-6, False, False, start_damping) == pytest.approx(1e-5)
+    assert next_exact_damping(1e-4, False, False, start_damping) == 0.0  # no more exact steps
 
 
 @pytest.mark.parametrize("order", [3, 4])
@@ -233,3 +243,20 @@ def test_a_lower_exact_stop_ratio_buys_precision_with_rounds():
     assert len(patient.rounds) > len(default.rounds)
     assert patient.error.G < default.error.G
     assert patient.branches.additional == 0
+
+
+def test_one_cholesky_solves_spd_systems_and_fails_or_clamps_on_a_bad_pivot():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(16, 16))
+    a = a @ a.T + 1e-3 * np.eye(16)
+    b = rng.normal(size=16)
+    for size in (1, 5, 16):
+        x = b.copy()
+        assert cholesky_solve(a.copy(), x, size, False)
+        np.testing.assert_allclose(a[:size, :size] @ x[:size], b[:size], atol=1e-9)
+        np.testing.assert_array_equal(x[size:], b[size:])  # only the leading block
+    singular = np.ones((3, 3))  # rank one: the second pivot is zero
+    assert not cholesky_solve(singular.copy(), np.ones(3), 3, False)
+    x = np.ones(3)
+    assert cholesky_solve(singular.copy(), x, 3, True)  # clamped, goes on
+    assert np.all(np.isfinite(x))

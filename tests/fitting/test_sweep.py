@@ -5,11 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from abff_vtk.basis import UNIFORM_BASIS
-from abff_vtk.fitting import sweep
-from abff_vtk.fitting.calibration import GRADIENT_FLOOR, _PointTable, _SignRegions, calibrate
+from abff_vtk.fitting._kernels.bundles import (
+    ACCEPTED,
+    ATTEMPTED,
+    DISCARDED,
+    MODIFIED,
+    Model,
+    SweepSettings,
+)
+from abff_vtk.fitting._kernels.inputs import GRADIENT_FLOOR, PointTable, SignRegions
+from abff_vtk.fitting._kernels.sweep_round import gauss_seidel, normal_equations, sweep_round
+from abff_vtk.fitting.calibration import calibrate
 from abff_vtk.fitting.dff import fit_distance_field
-from abff_vtk.fitting.engine import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED
 from abff_vtk.fitting.layout import GridLayout
 from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, Strategy
 from abff_vtk.points import Frame
@@ -23,27 +30,26 @@ def start(name: str, order: int, size: int = 9):
     return fit_distance_field([local], layout).ravel().copy(), layout, local
 
 
-def residuals(coef, table, layout, geometric=True):
+def residuals(coef, table, layout, distance_residuals=True):
     m, n = layout.size
     f, gx, gy = table.jet(coef, m, n, layout.order)
-    if not geometric:
+    if not distance_residuals:
         return f
     return f / np.maximum(np.hypot(gx, gy), GRADIENT_FLOOR)
 
 
-def normal_equations(coef, layout, pts, geometric):
+def model_at(coef, layout, pts, distance_residuals):
     """The point table and the banded ``J^T J``, ``J^T r`` and ``sum r^2`` at ``coef``."""
     m, n = layout.size
     order = layout.order
-    table = _PointTable(pts, layout)
-    f, gx, gy = table.jet(coef, m, n, order)
+    table = PointTable(pts, layout)
+    jet = table.jet(coef, m, n, order)
     w = 2 * order - 1
     normal = np.zeros((m * n, w * w))
     rhs = np.zeros(m * n)
-    total = sweep._normal_equations(
-        n, order, table.fy0, table.fx0, table.by, table.bx, table.dby, table.dbx,
-        f, gx, gy, geometric, GRADIENT_FLOOR, normal, rhs,
-    )  # fmt: skip
+    total = normal_equations(
+        n, order, table.basis, jet, distance_residuals, GRADIENT_FLOOR, normal, rhs
+    )
     return table, normal, rhs, total
 
 
@@ -55,17 +61,19 @@ def dense_from_banded(normal, m, n, order):
         for da in range(-order + 1, order):
             for db in range(-order + 1, order):
                 if 0 <= s + da < m and 0 <= t + db < n:
-                    dense[j, (s + da) * n + t + db] = normal[j, (da + order - 1) * w + db + order - 1]
+                    dense[j, (s + da) * n + t + db] = normal[
+                        j, (da + order - 1) * w + db + order - 1
+                    ]
     return dense
 
 
 @pytest.mark.parametrize("order", [3, 4])
-@pytest.mark.parametrize("geometric", [True, False])
-def test_banded_normal_equations_are_those_of_the_jacobian(order, geometric):
+@pytest.mark.parametrize("distance_residuals", [True, False])
+def test_banded_normal_equations_are_those_of_the_jacobian(order, distance_residuals):
     coef, layout, pts = start("cncv1", order)
     m, n = layout.size
-    table, normal, rhs, total = normal_equations(coef, layout, pts, geometric)
-    r = residuals(coef, table, layout, geometric)
+    table, normal, rhs, total = model_at(coef, layout, pts, distance_residuals)
+    r = residuals(coef, table, layout, distance_residuals)
     # the Jacobian by central differences (the residual is smooth away from the floor)
     h = 1e-6
     jac = np.empty((len(pts), m * n))
@@ -73,8 +81,8 @@ def test_banded_normal_equations_are_those_of_the_jacobian(order, geometric):
         e = np.zeros(m * n)
         e[j] = h
         jac[:, j] = (
-            residuals(coef + e, table, layout, geometric)
-            - residuals(coef - e, table, layout, geometric)
+            residuals(coef + e, table, layout, distance_residuals)
+            - residuals(coef - e, table, layout, distance_residuals)
         ) / (2 * h)
     assert total == pytest.approx(np.sum(r * r), rel=1e-12)
     np.testing.assert_allclose(rhs, jac.T @ r, rtol=0, atol=1e-7 * np.abs(rhs).max())
@@ -87,7 +95,7 @@ def test_banded_normal_equations_are_those_of_the_jacobian(order, geometric):
 def damped_model(name: str, order: int, size: int = 9):
     """The DFF start of a shape and the banded Gauss–Newton model there."""
     coef, layout, pts = start(name, order, size)
-    _, normal, rhs, _ = normal_equations(coef, layout, pts, True)
+    _, normal, rhs, _ = model_at(coef, layout, pts, True)
     w = 2 * order - 1
     active = np.flatnonzero(normal[:, (order - 1) * w + order - 1] > 0).astype(np.int64)
     return coef, layout, normal, rhs, active
@@ -101,8 +109,9 @@ def test_gauss_seidel_solves_the_unconstrained_damped_model():
     delta = np.zeros(m * n)
     held = np.zeros(m * n, dtype=bool)
     no_sign = np.zeros(m * n)  # no reference sign: nothing constrains the step
-    sweeps = sweep._gauss_seidel(coef, no_sign, m, n, k, normal, rhs, damping, True, active,
-                                 len(active), held, delta, 20000, 0.0, 1.0)  # fmt: skip
+    settings = SweepSettings(True, True, damping, 0.0, GRADIENT_FLOOR, True, 0, 20000, 0.0, 1.0)
+    model = Model(normal, rhs, damping)
+    sweeps = gauss_seidel(coef, no_sign, m, n, k, model, active, len(active), held, delta, settings)
     assert sweeps > 1
     a = dense_from_banded(normal, m, n, k)[np.ix_(active, active)] + damping * np.eye(len(active))
     expected = np.linalg.solve(a, -rhs[active])
@@ -113,26 +122,25 @@ def test_gauss_seidel_solves_the_unconstrained_damped_model():
 def run_sweep(coef, layout, pts, *, modify=True, guard=True, frozen=None, exact_damping=0.0):
     m, n = layout.size
     k = layout.order
-    table = _PointTable(pts, layout)
-    f, gx, gy = table.jet(coef, m, n, k)
-    probe = _SignRegions(layout)
+    table = PointTable(pts, layout)
+    jet = table.jet(coef, m, n, k)
+    probe = SignRegions(layout)
     stats = np.zeros(6, dtype=np.int64)
-    regions = np.array(probe(coef), dtype=np.int64)  # in: the regions at the start
-    grid = np.empty((len(probe.rows[0]), len(probe.columns[0])))
-    outcome = np.array([-1.0, 0.0, 0.0, 0.0])
-    frame = (layout.knots_x[0], layout.knots_y[0], *layout.spacing, UNIFORM_BASIS[k])
+    grid = probe.grid()
+    grid.regions[:] = probe(coef)  # in: the regions at the start
+    settings = SweepSettings(
+        True, modify, 1e-4, exact_damping, GRADIENT_FLOOR, guard, np.iinfo(np.int64).max, 50,
+        1e-2, 1.5,
+    )  # fmt: skip
     out = coef.copy()
-    sweep.sweep_round(
-        out, np.sign(coef), m, n, k, table.fy0, table.fx0, table.by, table.bx, table.dby,
-        table.dbx, table.px, table.py, f, gx, gy, frame, True, modify, 1e-4, exact_damping,
-        GRADIENT_FLOOR, guard, probe.samples, np.iinfo(np.int64).max, 50, 1e-2, 1.5,
+    outcome = sweep_round(
+        out, np.sign(coef), m, n, k, table.coords, table.basis, jet, table.frame, settings, grid,
         np.zeros(m * n, dtype=bool) if frozen is None else frozen, np.zeros(m * n, dtype=bool),
-        regions, grid, np.zeros(1, dtype=bool), True, stats, np.full(16, -1, dtype=np.int64),
-        outcome,
+        True, -1.0, stats, np.full(16, -1, dtype=np.int64),
     )  # fmt: skip
     # the round refreshed f and grad f to its result
-    np.testing.assert_allclose(f, table.jet(out, m, n, k)[0], rtol=0, atol=1e-14)
-    return out, stats, tuple(int(v) for v in regions), probe, outcome
+    np.testing.assert_allclose(jet.f, table.jet(out, m, n, k).f, rtol=0, atol=1e-14)
+    return out, stats, tuple(int(v) for v in grid.regions), probe, outcome
 
 
 @pytest.mark.parametrize("name", ["cncv1", "crown2", "triangle"])
@@ -145,7 +153,7 @@ def test_a_sweep_round_keeps_signs_lowers_the_error_and_reports_its_regions(
     out, stats, regions, probe, outcome = run_sweep(
         coef, layout, pts, modify=modify, exact_damping=exact_damping
     )
-    table = _PointTable(pts, layout)
+    table = PointTable(pts, layout)
     before = np.sum(residuals(coef, table, layout) ** 2)
     after = np.sum(residuals(out, table, layout) ** 2)
     assert after < 0.9 * before
@@ -171,11 +179,11 @@ def test_frozen_coefficients_do_not_move():
 def test_sweep_strategy_beats_its_start_by_far_and_keeps_the_topology():
     coef, layout, pts = start("xinzang", 3, 17)
     result = calibrate(coef.reshape(17, 17), layout, pts, GEOMETRIC_STRATEGY)
-    table = _PointTable(pts, layout)
+    table = PointTable(pts, layout)
     before = np.mean(residuals(coef, table, layout) ** 2)
     after = np.mean(residuals(result.coefficients.ravel(), table, layout) ** 2)
     assert after < before / 100
-    probe = _SignRegions(layout)
+    probe = SignRegions(layout)
     assert probe(result.coefficients.ravel()) == probe(coef)
     assert {r.selection for r in result.rounds} == {"SWEEP"}
 

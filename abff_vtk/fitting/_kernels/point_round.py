@@ -1,8 +1,12 @@
-"""The compiled calibration loop: one round of local topology-preserving calibration.
+"""Point rounds: one round of local topology-preserving calibration, point by point.
 
-Everything here is numba-compiled and works on plain arrays; the public,
-documented side is :mod:`abff_vtk.fitting.calibration`.  Coefficients are
-flattened as ``j = s * n + t`` (``s`` the y index).
+Every raw point in the round's order (an indexed max-heap of the residuals,
+or a fixed sort) selects a few coefficients, and a damped Gauss–Newton step
+of its local least-squares problem is kept, modified or discarded by the
+sign rule and the local topology guard.  Everything here is numba-compiled
+and works on plain arrays; the documented side is
+:func:`abff_vtk.fitting.calibration.calibrate`.  Coefficients are flattened
+as ``j = s * n + t`` (``s`` the y index).
 """
 
 from __future__ import annotations
@@ -10,28 +14,28 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .selection import select
+from ..selection import select
+from .bundles import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, SKIPPED
+from .dense import cholesky_solve
+from .topology import components, patch_values
 
-# stats slots; TRIED counts the changes tried against ``max_attempts`` (sweep rounds)
-ATTEMPTED, ACCEPTED, DISCARDED, MODIFIED, SKIPPED, TRIED = range(6)
+#: Step halvings tried before a step on distance residuals that does not help is dropped.
+BACKTRACKS = 4
 
 
 @njit(cache=True, inline="always")
-def _key(f, gx, gy, geometric, floor):
-    if geometric:
+def _key(f, gx, gy, distance_residuals, floor):
+    if distance_residuals:
         g = max(np.sqrt(gx * gx + gy * gy), floor)
         return abs(f) / g
     return abs(f)
 
 
-#: Step halvings tried before a geometric step that does not help is dropped.
-BACKTRACKS = 4
-
-
 @njit(cache=True)
-def _local_objective(union, npt, sel, count, delta, fval, gxv, gyv, fy0, fx0, by, bx, dby, dbx,
-                     n, order, floor):  # fmt: skip
+def _local_objective(union, npt, sel, count, delta, jet, point_basis, n, order, floor):
     """Sum of squared first-order distances of the points after the step ``delta``."""
+    fval, gxv, gyv = jet
+    fy0, fx0, by, bx, dby, dbx = point_basis
     total = 0.0
     for r in range(npt):
         p = union[r]
@@ -84,129 +88,33 @@ def _sift_down(heap, pos, keys, i, size):
 
 
 @njit(cache=True)
-def _cholesky_solve(a, b, size):
-    """Solve a x = b for a small symmetric positive definite a (in place); False if not SPD."""
-    for j in range(size):
-        d = a[j, j]
-        for k in range(j):
-            d -= a[j, k] * a[j, k]
-        if d <= 0.0:
-            return False
-        d = np.sqrt(d)
-        a[j, j] = d
-        for i in range(j + 1, size):
-            s = a[i, j]
-            for k in range(j):
-                s -= a[i, k] * a[j, k]
-            a[i, j] = s / d
-    for i in range(size):
-        s = b[i]
-        for k in range(i):
-            s -= a[i, k] * b[k]
-        b[i] = s / a[i, i]
-    for i in range(size - 1, -1, -1):
-        s = b[i]
-        for k in range(i + 1, size):
-            s -= a[k, i] * b[k]
-        b[i] = s / a[i, i]
-    return True
-
-
-@njit(cache=True)
-def _patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, values):
-    """f sampled on knot intervals ``iy0..iy1`` x ``ix0..ix1`` (``S`` samples each).
-
-    ``samples`` holds the ``S + 1`` local basis rows.  Returns ``(ny, nx)``.
-    """
-    per = samples.shape[0] - 1
-    ny = (iy1 - iy0 + 1) * per + 1
-    nx = (ix1 - ix0 + 1) * per + 1
-    for r in range(ny):
-        iy = iy0 + min(r // per, iy1 - iy0)
-        ry = r - (iy - iy0) * per
-        for c in range(nx):
-            ix = ix0 + min(c // per, ix1 - ix0)
-            rx = c - (ix - ix0) * per
-            acc = 0.0
-            for a in range(order):
-                row = (iy + a) * n + ix
-                wa = samples[ry, a]
-                for b in range(order):
-                    acc += coef[row + b] * wa * samples[rx, b]
-            values[r * nx + c] = acc
-    return ny, nx
-
-
-@njit(cache=True, inline="always")
-def _root(parent, a):
-    while parent[a] != a:
-        parent[a] = parent[parent[a]]
-        a = parent[a]
-    return a
-
-
-@njit(cache=True)
-def _components(values, ny, nx, stack, label):
-    """Connected components of f > 0 (8-connected) and f <= 0 (4-connected), the dual pair.
-
-    Row by row in runs of one sign, each run joined (union-find) to the runs of
-    the row above that touch it: sharing a column for ``f <= 0``, or a column
-    or a corner for ``f > 0``.  ``stack`` (``ny * nx`` integers) holds the
-    union-find parents and ``label`` (``ny * nx`` bytes) the runs' signs.
-    """
-    first = np.empty(ny * nx, dtype=np.int64)
-    last = np.empty(ny * nx, dtype=np.int64)
-    row_start = np.empty(ny + 1, dtype=np.int64)
-    runs = 0
-    for r in range(ny):
-        row_start[r] = runs
-        c = 0
-        while c < nx:
-            positive = values[r * nx + c] > 0.0
-            e = c
-            while e + 1 < nx and (values[r * nx + e + 1] > 0.0) == positive:
-                e += 1
-            first[runs] = c
-            last[runs] = e
-            label[runs] = 1 if positive else 0
-            stack[runs] = runs
-            runs += 1
-            c = e + 1
-    row_start[ny] = runs
-    for r in range(1, ny):
-        j0 = row_start[r - 1]
-        for a in range(row_start[r], row_start[r + 1]):
-            reach = 1 if label[a] else 0  # a corner joins f > 0
-            while j0 < row_start[r] and last[j0] < first[a] - 1:
-                j0 += 1
-            b = j0
-            while b < row_start[r] and first[b] <= last[a] + reach:
-                if label[b] == label[a] and last[b] >= first[a] - reach:
-                    ra, rb = _root(stack, a), _root(stack, b)
-                    if ra != rb:
-                        stack[ra] = rb
-                b += 1
-    positive_count = 0
-    other_count = 0
-    for a in range(runs):
-        if stack[a] == a:
-            if label[a]:
-                positive_count += 1
-            else:
-                other_count += 1
-    return positive_count, other_count
-
-
-@njit(cache=True)
-def calibrate_round(
-    coef, ref_sign, m, n, order,
-    px, py, ux, uy, fy0, fx0, by, bx, dby, dbx,
-    fval, gxv, gyv,
-    cp_ptr, cp_pt, cp_a, cp_b,
-    gvx, gvy,
-    method, influenced, geometric, modify, dynamic, skip_accepted,
-    damping, floor, rng, stats, guard, samples, max_attempts, frozen, stop_sel,
+def point_round(
+    coef, ref_sign, m, n, order, coords, point_basis, jet, incidence, greville, settings,
+    samples, rng, frozen, stats, stop_sel,
 ):  # fmt: skip
+    """One point round on ``coef`` (flattened, in place); ``jet`` follows each step.
+
+    The points are given by their coordinates (:class:`~.bundles.PointCoordinates`),
+    basis (:class:`~.bundles.PointBasis`), ``f`` and ``grad f`` there
+    (:class:`~.bundles.Jet`) and the coefficient -> points
+    :class:`~.bundles.Incidence`; ``greville`` (:class:`~.bundles.Greville`) and
+    ``rng`` serve the selection methods; ``settings`` is a
+    :class:`~.bundles.PointSettings`; ``samples`` holds the basis rows of the
+    local guard's samples on a knot interval; a step that touches a ``frozen``
+    coefficient is skipped.  ``stats`` gets the counts of :mod:`.bundles`; at
+    most ``settings.max_attempts`` steps are attempted, and ``stop_sel`` gets
+    the selection of the first step not attempted because of that limit.
+    """
+    px, py, ux, uy = coords
+    fy0, fx0, by, bx, dby, dbx = point_basis
+    fval, gxv, gyv = jet
+    cp_ptr, cp_pt, cp_a, cp_b = incidence
+    gvx, gvy = greville
+    method, influenced = settings.method, settings.influenced
+    distance_residuals, modify = settings.distance_residuals, settings.modify
+    dynamic, skip_accepted = settings.dynamic, settings.skip_accepted
+    damping, floor, guard = settings.damping, settings.floor, settings.guard
+    max_attempts = settings.max_attempts
     npts = px.shape[0]
     per = samples.shape[0] - 1
     patch_cap = ((3 * order) * per + 1) ** 2
@@ -231,7 +139,7 @@ def calibrate_round(
     newc = np.empty(16)
     keys = np.empty(npts)
     for p in range(npts):
-        keys[p] = _key(fval[p], gxv[p], gyv[p], geometric, floor)
+        keys[p] = _key(fval[p], gxv[p], gyv[p], distance_residuals, floor)
     # processing order: indexed max-heap (dynamic) or a fixed sort (static)
     heap = np.empty(npts, dtype=np.int64)
     pos = np.full(npts, -1, dtype=np.int64)
@@ -319,7 +227,7 @@ def calibrate_round(
             p = union[r]
             g = 1.0
             gx, gy = gxv[p], gyv[p]
-            if geometric:
+            if distance_residuals:
                 g = max(np.sqrt(gx * gx + gy * gy), floor)
             res[r] = fval[p] / g
             for q in range(count):
@@ -330,7 +238,7 @@ def calibrate_round(
                     jac[r, q] = 0.0
                     continue
                 basis = by[p, a] * bx[p, b]
-                if geometric:
+                if distance_residuals:
                     dgb = gx * by[p, a] * dbx[p, b] + gy * dby[p, a] * bx[p, b]
                     jac[r, q] = basis / g - fval[p] * dgb / (g * g * g)
                 else:
@@ -347,8 +255,9 @@ def calibrate_round(
                 normal[q1, q2] = acc
                 normal[q2, q1] = acc
             normal[q1, q1] += damping
-        solved = _cholesky_solve(normal, rhs, count)
-        if solved and geometric:
+        # not positive definite (no damping): the step is dropped
+        solved = cholesky_solve(normal, rhs, count, False)
+        if solved and distance_residuals:
             # f / |grad f| is not linear in the coefficients: backtrack until the
             # step lowers the local objective, else drop it
             before_obj = 0.0
@@ -356,8 +265,8 @@ def calibrate_round(
                 before_obj += res[r] * res[r]
             solved = False
             for _ in range(BACKTRACKS):
-                if _local_objective(union, npt, sel, count, rhs, fval, gxv, gyv, fy0, fx0,
-                                    by, bx, dby, dbx, n, order, floor) < before_obj:  # fmt: skip
+                if _local_objective(union, npt, sel, count, rhs, jet, point_basis, n, order,
+                                    floor) < before_obj:  # fmt: skip
                     solved = True
                     break
                 for q in range(count):
@@ -393,11 +302,11 @@ def calibrate_round(
                 tmax = max(tmax, sel[q] % n)
             iy0, iy1 = max(0, smin - order + 1), min(m - order, smax)
             ix0, ix1 = max(0, tmin - order + 1), min(n - order, tmax)
-            ny, nx = _patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, pvalues)
+            ny, nx = patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, pvalues)
             for q in range(count):
                 oldc[q] = coef[sel[q]]
                 coef[sel[q]] = newc[q]
-            _patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, pafter)
+            patch_values(coef, n, order, iy0, iy1, ix0, ix1, samples, pafter)
             for q in range(count):
                 coef[sel[q]] = oldc[q]
             # the same sign at every sample means the same components: count
@@ -408,8 +317,8 @@ def calibrate_round(
                     changed = True
                     break
             if changed and (
-                _components(pvalues, ny, nx, pstack, plabel)
-                != _components(pafter, ny, nx, pstack, plabel)
+                components(pvalues, ny, nx, pstack, plabel)
+                != components(pafter, ny, nx, pstack, plabel)
             ):
                 stats[DISCARDED] += 1
                 if not skip_accepted:
@@ -445,7 +354,7 @@ def calibrate_round(
                         continue
                     stamp[p] = tick
                     old = keys[p]
-                    keys[p] = _key(fval[p], gxv[p], gyv[p], geometric, floor)
+                    keys[p] = _key(fval[p], gxv[p], gyv[p], distance_residuals, floor)
                     i = pos[p]
                     if i >= 0:
                         if keys[p] > old:
