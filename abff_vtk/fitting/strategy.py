@@ -50,7 +50,7 @@ class Strategy:
     selection : tuple of str
         ``C[N]``: coefficient-selection method of each round (see
         :mod:`abff_vtk.fitting.selection`), or ``"SWEEP"`` for a sweep round
-        (not in the paper, see :mod:`abff_vtk.fitting.sweep`): one
+        (not in the paper, see :mod:`abff_vtk.fitting._kernels.sweep_round`): one
         Gauss–Newton model of all points, solved one coefficient at a time.
         ``order`` and ``objective`` do not apply to a sweep round.
     decision : tuple of str
@@ -80,7 +80,7 @@ class Strategy:
         (see :func:`abff_vtk.fitting.calibration.calibrate`); not in the paper.
     exact_steps : bool
         Sweep rounds first try the exact minimiser of their damped model
-        (Levenberg–Marquardt, see :mod:`abff_vtk.fitting.sweep`); not in the paper.
+        (Levenberg–Marquardt, see :mod:`abff_vtk.fitting._kernels.sweep_round`); not in the paper.
     exact_stop_ratio : float
         The ``stop_ratio`` of a cycle in which every round took its exact step
         (such a cycle is at an optimum of its models, not in a slow descent):
@@ -207,7 +207,7 @@ LOCAL_STRATEGY = PAPER_STRATEGY.with_(
 )
 
 #: Our default: cycles of three sweep rounds on geometric residuals (see
-#: :mod:`abff_vtk.fitting.sweep`), each trying the exact step of its model
+#: :mod:`abff_vtk.fitting._kernels.sweep_round`), each trying the exact step of its model
 #: first (Levenberg–Marquardt) and Gauss–Seidel sweeps when that fails, a
 #: coefficient that would change sign set to zero, every change guarded
 #: against a topology change, for up to 20 cycles (60 rounds) until a cycle

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from abff_vtk import ImplicitBSpline, fit, geometric_error
+from abff_vtk import ABFFOptions, ImplicitBSpline, fit, geometric_error
 from abff_vtk.basis import UNIFORM_BASIS
 from abff_vtk.fitting._kernels.bundles import Jet, KnotFrame, Model
 from abff_vtk.fitting._kernels.dense import cholesky_solve
@@ -192,8 +192,8 @@ def test_the_damping_schedule():
 @pytest.mark.parametrize("order", [3, 4])
 def test_exact_steps_fit_a_smooth_shape_far_better_than_sweeps_alone(order):
     pts = load_shape("cncv1").points
-    exact = fit(pts, order=order, strategy=GEOMETRIC_STRATEGY).report
-    sweeps = fit(pts, order=order, strategy=SWEEPS_STRATEGY).report
+    exact = fit(pts, order=order, options=ABFFOptions(strategy=GEOMETRIC_STRATEGY)).report
+    sweeps = fit(pts, order=order, options=ABFFOptions(strategy=SWEEPS_STRATEGY)).report
     assert exact.error.G < 0.5 * sweeps.error.G
     assert exact.branches.additional == 0 and exact.branches.certified
     assert len(exact.rounds) < len(sweeps.rounds)
@@ -239,7 +239,9 @@ def test_quiet_cycles_leave_their_certificate_to_the_fit_which_gives_it():
 def test_a_lower_exact_stop_ratio_buys_precision_with_rounds():
     pts = load_shape("cncv1").points
     default = fit(pts).report
-    patient = fit(pts, strategy=GEOMETRIC_STRATEGY.with_(exact_stop_ratio=1.002)).report
+    patient = fit(
+        pts, options=ABFFOptions(strategy=GEOMETRIC_STRATEGY.with_(exact_stop_ratio=1.002))
+    ).report
     assert len(patient.rounds) > len(default.rounds)
     assert patient.error.G < default.error.G
     assert patient.branches.additional == 0
