@@ -31,26 +31,27 @@ def fit_keywords(args: argparse.Namespace, *, picture=None, contours=()) -> dict
     """The parsed fit options, one value each, as :func:`abff_vtk.fitting.options.fit_arguments` takes them.
 
     ``picture`` is the extraction's metadata when the contours were traced in a
-    picture: then the size defaults to ``"auto"`` and the largest size tried
-    to :func:`abff_vtk.fitting.sizing.pixel_max_size` of ``contours``;
-    otherwise to 17 and 65.
+    picture: then the size defaults to ``"auto"``, the largest size tried to
+    :func:`abff_vtk.fitting.sizing.pixel_max_size` of ``contours`` and the
+    smallest to 17; otherwise to 17 and 65.
     """
     from ..fitting.options import DEFAULT_MAX_SIZE
+    from ..fitting.sizing import PICTURE_MIN_SIZE, pixel_max_size
 
     size = args.size if args.size is not None else ("auto" if picture else "17")
     max_size = args.max_size
     if max_size is None:
         max_size = DEFAULT_MAX_SIZE
         if picture and contours:
-            from ..fitting.sizing import pixel_max_size
-
             max_size = pixel_max_size(
                 contours, pixel_spacing=picture.get("pixel_spacing", (1.0, 1.0)), order=args.order
             )
+    # pictures: never coarser than the fixed default (nor above a smaller --max-size)
+    min_size = min(PICTURE_MIN_SIZE, max_size) if picture else None
     return dict(
         method=args.method, order=args.order, size=size, strategy=args.strategy,
         omega1=args.omega1, omega2=args.omega2, seed=args.seed, tolerance=args.tolerance,
-        max_size=max_size,
+        max_size=max_size, min_size=min_size,
     )  # fmt: skip
 
 

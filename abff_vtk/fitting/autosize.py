@@ -116,7 +116,7 @@ def fit_auto(
     if method == "af" and max_size > af_side:
         max_size = af_side
         stopped = f"at {af_side} x {af_side}, the AF limit of {MAX_AF_COEFFICIENTS:,} coefficients"
-    for local, grid in candidate_sizes(contours, order, margin, max_size):
+    for local, grid in candidate_sizes(contours, order, margin, max_size, size.min_size):
         cost = grid[0] * grid[1]
         if len(tried) >= MAX_TRIES:
             stopped = f"after {MAX_TRIES} sizes"

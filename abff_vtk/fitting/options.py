@@ -242,18 +242,24 @@ class AutoSize:
     max_size : int
         Largest ``m`` or ``n`` tried: an integer from ``2K - 1`` (for the
         order ``K`` of the fit, checked by the fit) to 1025.
+    min_size : int, optional
+        Smallest ``m`` or ``n`` tried, at most ``max_size``.  Default: none
+        beyond what the shape's narrowest feature gives (which may be as small
+        as ``2K - 1``).  The command line uses 17 for contours traced in
+        pictures, so that the search is never coarser than the fixed default.
 
     Raises
     ------
     InputError
-        A tolerance that is not a positive finite number, a ``max_size`` that
-        is not an integer from 5 to 1025.
+        A tolerance that is not a positive finite number, a ``max_size`` or
+        ``min_size`` that is not an integer from 5 to 1025, a ``min_size``
+        above ``max_size``.
 
     Examples
     --------
     >>> from abff_vtk import AutoSize
     >>> AutoSize(max_size=33)
-    AutoSize(tolerance=None, max_size=33)
+    AutoSize(tolerance=None, max_size=33, min_size=None)
     >>> AutoSize(max_size=3.5)
     Traceback (most recent call last):
     ...
@@ -262,10 +268,23 @@ class AutoSize:
 
     tolerance: float | None = None
     max_size: int = DEFAULT_MAX_SIZE
+    min_size: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tolerance", _check_tolerance(self.tolerance))
         object.__setattr__(self, "max_size", _check_max_size(self.max_size))
+        if self.min_size is not None:
+            least = check_integer(
+                self.min_size, "min_size", minimum=_LEAST_SIDE, maximum=MAX_GRID_SIDE,
+                hint=f"; it is the smallest grid side size='auto' tries, {_LEAST_SIDE} to "
+                f"{MAX_GRID_SIDE}",
+            )  # fmt: skip
+            if least > self.max_size:
+                raise InputError(
+                    f"min_size {least} is above max_size {self.max_size}: the size search "
+                    "tries sides from min_size to max_size; lower min_size or raise max_size"
+                )
+            object.__setattr__(self, "min_size", least)
 
 
 #: The option class of each method (``None``: the method has none).
@@ -287,7 +306,7 @@ def parse_size(size) -> tuple[int, int] | AutoSize:
     --------
     >>> from abff_vtk.fitting.options import parse_size
     >>> parse_size(" 9X13 "), parse_size(11), parse_size("auto")
-    ((9, 13), (11, 11), AutoSize(tolerance=None, max_size=65))
+    ((9, 13), (11, 11), AutoSize(tolerance=None, max_size=65, min_size=None))
     """
     if isinstance(size, AutoSize):
         return size
@@ -452,6 +471,7 @@ def fit_arguments(
     seed=0,
     tolerance=None,
     max_size=DEFAULT_MAX_SIZE,
+    min_size=None,
     track_error=False,
     measure=True,
     check_outline=True,
@@ -465,11 +485,11 @@ def fit_arguments(
     those the method does not use (so ``--omega1 -1`` is refused with method
     ``abff`` too), in the order ``method``, ``order``, ``size``, ``strategy``,
     ``omega1``, ``omega2``, ``margin``, ``seed``, ``tolerance``,
-    ``max_size``, the flags and ``metadata``; then the method's option object
+    ``max_size``, ``min_size``, the flags and ``metadata``; then the method's option object
     is built (:class:`ABFFOptions` from ``strategy``, ``seed`` and
     ``track_error``; :class:`AFOptions` from ``omega1``, ``omega2`` and
     ``normalize_sums``), ``size="auto"`` becomes ``AutoSize(tolerance,
-    max_size)`` (an :class:`AutoSize` given as ``size`` is kept as it is),
+    max_size, min_size)`` (an :class:`AutoSize` given as ``size`` is kept as it is),
     and the whole is checked by :func:`check_fit_options`.
 
     Returns
@@ -487,7 +507,7 @@ def fit_arguments(
     >>> from abff_vtk.fitting.options import fit_arguments
     >>> arguments = fit_arguments(method="abff", size="auto", strategy="fast", max_size=33)
     >>> arguments["options"], arguments["size"]
-    (ABFFOptions(strategy='fast', seed=0, track_error=False), AutoSize(tolerance=None, max_size=33))
+    (ABFFOptions(strategy='fast', seed=0, track_error=False), AutoSize(tolerance=None, max_size=33, min_size=None))
     >>> fit_arguments(method="dff", omega1=-1.0)
     Traceback (most recent call last):
     ...
@@ -503,7 +523,10 @@ def fit_arguments(
     margin = _check_margin(margin)
     seed = _check_seed(seed)
     tolerance = _check_tolerance(tolerance)
-    auto = AutoSize(tolerance=tolerance, max_size=_check_max_size(max_size, least=2 * order - 1))
+    auto = AutoSize(
+        tolerance=tolerance, max_size=_check_max_size(max_size, least=2 * order - 1),
+        min_size=min_size,
+    )  # fmt: skip
     if isinstance(size, AutoSize) and not isinstance(given, AutoSize):
         size = auto  # "auto": the search's settings are tolerance and max_size
     flags = {

@@ -37,6 +37,7 @@ __all__ = [
     "start_components",
     "layout_zeros",
     "pixel_max_size",
+    "PICTURE_MIN_SIZE",
 ]
 
 #: Knot intervals across the thinnest part that the first size allows.
@@ -117,8 +118,9 @@ def size_for_spacing(layout_domain, spacing: float, order: int) -> tuple[int, in
 #: Pixels per knot interval at the finest grid the size search tries on a picture's contour.
 PIXELS_PER_KNOT = 2.0
 
-#: The largest grid side the size search may try on a picture's contour is never below this.
-PIXEL_MAX_SIZE_FLOOR = 17
+#: The smallest grid side the command line's size search tries on a picture's contour (the
+#: fixed default), and the floor of :func:`pixel_max_size`.
+PICTURE_MIN_SIZE = 17
 
 
 def pixel_max_size(
@@ -133,7 +135,7 @@ def pixel_max_size(
     A knot interval shorter than :data:`PIXELS_PER_KNOT` pixels resolves
     nothing a pixel outline holds, so the cap follows the contours' extent in
     pixels (with the domain margin): ``ceil(extent * (1 + 2 margin) / 2) + K - 1``,
-    at least :data:`PIXEL_MAX_SIZE_FLOOR` and at most the largest grid side.
+    at least :data:`PICTURE_MIN_SIZE` and at most the largest grid side.
 
     Examples
     --------
@@ -148,7 +150,7 @@ def pixel_max_size(
     sx, sy = (float(v) for v in pixel_spacing)
     extent = max(np.ptp(points[:, 0]) / sx, np.ptp(points[:, 1]) / sy)
     side = int(np.ceil(extent * (1.0 + 2.0 * margin) / PIXELS_PER_KNOT)) + order - 1
-    return int(min(max(side, PIXEL_MAX_SIZE_FLOOR), MAX_GRID_SIDE))
+    return int(min(max(side, PICTURE_MIN_SIZE), MAX_GRID_SIDE))
 
 
 def layout_zeros(coef: np.ndarray, layout: GridLayout) -> ZeroSet:
@@ -191,8 +193,11 @@ def start_components(local, order, size, margin) -> int:
     return distance_start(local, order, size, margin).zeros.count
 
 
-def candidate_sizes(contours, order, margin, max_size):
-    """Candidate sizes: from the feature width (at least 8 intervals), growing by GROWTH."""
+def candidate_sizes(contours, order, margin, max_size, min_size=None):
+    """Candidate sizes: from the feature width (at least 8 intervals), growing by GROWTH.
+
+    Each side is at least ``min_size`` (when given) and at most ``max_size``.
+    """
     frame = Frame.of(contours)
     local = [frame.to_normalised(c) for c in contours]
     probe = GridLayout.around(local, order=order, size=(2 * order, 2 * order), margin=margin)
@@ -200,6 +205,8 @@ def candidate_sizes(contours, order, margin, max_size):
     width = feature_width(local)
     spacing = min(max(width / INTERVALS_PER_FEATURE, extent / 60.0), extent / 8.0)
     size = size_for_spacing(probe.domain, spacing, order)
+    if min_size is not None:
+        size = (max(size[0], min_size), max(size[1], min_size))
     while True:
         size = (min(size[0], max_size), min(size[1], max_size))
         yield local, size

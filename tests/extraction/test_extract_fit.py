@@ -131,7 +131,8 @@ def test_points_files_keep_17_and_pictures_get_a_pixel_cap():
     big = np.c_[300 + 250 * np.cos(t), 200 + 100 * np.sin(t)]  # 500 px wide
     picture = {"coordinates": "pixel", "pixel_spacing": [1.0, 1.0]}
     keywords = fit_keywords(args, picture=picture, contours=[big])
-    assert keywords["size"] == "auto"
+    assert (keywords["size"], keywords["min_size"]) == ("auto", 17)
+    assert fit_keywords(args)["min_size"] is None
     assert keywords["max_size"] == pixel_max_size([big]) == 302  # 500 * 1.2 / 2 + 2
     # world units: the same contour in millimetres at 0.5 mm per pixel gives the same cap
     world = {"coordinates": "world", "pixel_spacing": [0.5, 0.5]}
@@ -139,3 +140,18 @@ def test_points_files_keep_17_and_pictures_get_a_pixel_cap():
     # a given size or cap is kept
     args = build_parser().parse_args(["fit", "p.png", "-o", "c.json", "--size", "21"])
     assert fit_keywords(args, picture=picture, contours=[big])["size"] == "21"
+
+
+def test_the_size_search_starts_at_min_size():
+    from abff_vtk import AutoSize, InputError
+
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    ellipse = np.c_[3 * np.cos(t), np.sin(t)]
+    free = fit(ellipse, size=AutoSize()).report.size
+    floored = fit(ellipse, size=AutoSize(min_size=21)).report
+    assert min(free) < 21 <= min(floored.size)  # the shape alone would start coarser
+    assert floored.branches.ok and floored.sizes_tried[0] == floored.size
+    with pytest.raises(InputError, match="min_size 40 is above max_size 33"):
+        AutoSize(min_size=40, max_size=33)
+    with pytest.raises(InputError, match="min_size must be an integer"):
+        AutoSize(min_size=20.0)
