@@ -32,25 +32,28 @@ def fit_keywords(args: argparse.Namespace, *, picture=None, contours=()) -> dict
 
     ``picture`` is the extraction's metadata when the contours were traced in a
     picture: then the size defaults to ``"auto"``, the largest size tried to
-    :func:`abff_vtk.fitting.sizing.pixel_max_size` of ``contours`` and the
-    smallest to 17; otherwise to 17 and 65.
+    :func:`abff_vtk.fitting.sizing.pixel_max_size` of ``contours``, the
+    smallest to 17 and the RMS tolerance to a quarter pixel; otherwise to 17,
+    65 and the fit's own default.
     """
     from ..fitting.options import DEFAULT_MAX_SIZE
-    from ..fitting.sizing import PICTURE_MIN_SIZE, pixel_max_size
+    from ..fitting.sizing import PICTURE_MIN_SIZE, PICTURE_TOLERANCE, pixel_max_size
 
     size = args.size if args.size is not None else ("auto" if picture else "17")
+    spacing = picture.get("pixel_spacing", (1.0, 1.0)) if picture else (1.0, 1.0)
+    tolerance = args.tolerance
+    if tolerance is None and picture:  # pixels, in the contour's units
+        tolerance = PICTURE_TOLERANCE * float(np.sqrt(abs(spacing[0] * spacing[1])))
     max_size = args.max_size
     if max_size is None:
         max_size = DEFAULT_MAX_SIZE
         if picture and contours:
-            max_size = pixel_max_size(
-                contours, pixel_spacing=picture.get("pixel_spacing", (1.0, 1.0)), order=args.order
-            )
+            max_size = pixel_max_size(contours, pixel_spacing=spacing, order=args.order)
     # pictures: never coarser than the fixed default (nor above a smaller --max-size)
     min_size = min(PICTURE_MIN_SIZE, max_size) if picture else None
     return dict(
         method=args.method, order=args.order, size=size, strategy=args.strategy,
-        omega1=args.omega1, omega2=args.omega2, seed=args.seed, tolerance=args.tolerance,
+        omega1=args.omega1, omega2=args.omega2, seed=args.seed, tolerance=tolerance,
         max_size=max_size, min_size=min_size,
     )  # fmt: skip
 

@@ -22,12 +22,13 @@ def _add_fit_options(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     group.add_argument(
         "--tolerance", type=float, default=None,
-        help="with --size auto: target RMS distance in input units",
+        help="with --size auto: target RMS distance in input units (default: 0.1%% of the "
+        "points' extent; a quarter pixel for pictures)",
     )  # fmt: skip
     group.add_argument(
         "--max-size", type=int, default=None,
         help="with --size auto: largest m or n (default: 65 for points files; for a "
-        "picture's contour, one knot interval per 2 pixels of its extent, at least 17)",
+        "picture's contour, one knot interval per 4 pixels of its extent, at least 17)",
     )  # fmt: skip
     group.add_argument(
         "--strategy",

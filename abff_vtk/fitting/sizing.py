@@ -38,6 +38,7 @@ __all__ = [
     "layout_zeros",
     "pixel_max_size",
     "PICTURE_MIN_SIZE",
+    "PICTURE_TOLERANCE",
 ]
 
 #: Knot intervals across the thinnest part that the first size allows.
@@ -116,7 +117,12 @@ def size_for_spacing(layout_domain, spacing: float, order: int) -> tuple[int, in
 
 
 #: Pixels per knot interval at the finest grid the size search tries on a picture's contour.
-PIXELS_PER_KNOT = 2.0
+#: (And the default RMS tolerance of that search, in pixels: :data:`PICTURE_TOLERANCE`.)
+PIXELS_PER_KNOT = 4.0
+
+#: Default RMS tolerance of the command line's size search on a picture's contour, in pixels:
+#: thresholded outlines carry about this much pixel noise, which no grid should chase.
+PICTURE_TOLERANCE = 0.25
 
 #: The smallest grid side the command line's size search tries on a picture's contour (the
 #: fixed default), and the floor of :func:`pixel_max_size`.
@@ -132,18 +138,20 @@ def pixel_max_size(
 ) -> int:
     """The largest grid side worth trying on contours traced in a picture.
 
-    A knot interval shorter than :data:`PIXELS_PER_KNOT` pixels resolves
-    nothing a pixel outline holds, so the cap follows the contours' extent in
-    pixels (with the domain margin): ``ceil(extent * (1 + 2 margin) / 2) + K - 1``,
+    Knot intervals of :data:`PIXELS_PER_KNOT` pixels resolve features of a
+    few pixels (the horse's legs need about five), and finer grids cost
+    more than they resolve in a pixel outline, so the cap follows the
+    contours' extent in pixels (with the domain margin):
+    ``ceil(extent * (1 + 2 margin) / 4) + K - 1``,
     at least :data:`PICTURE_MIN_SIZE` and at most the largest grid side.
 
     Examples
     --------
     >>> import numpy as np
     >>> t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
-    >>> pixel_max_size([np.c_[100 * np.cos(t), 50 * np.sin(t)]])   # 200 x 100 pixels
+    >>> pixel_max_size([np.c_[200 * np.cos(t), 50 * np.sin(t)]])   # 400 x 100 pixels
     122
-    >>> pixel_max_size([np.c_[np.cos(t), np.sin(t)]], pixel_spacing=(0.01, 0.01))
+    >>> pixel_max_size([np.c_[2 * np.cos(t), np.sin(t)]], pixel_spacing=(0.01, 0.01))
     122
     """
     points = np.concatenate([np.asarray(c, dtype=float) for c in contours])

@@ -131,12 +131,13 @@ def test_points_files_keep_17_and_pictures_get_a_pixel_cap():
     big = np.c_[300 + 250 * np.cos(t), 200 + 100 * np.sin(t)]  # 500 px wide
     picture = {"coordinates": "pixel", "pixel_spacing": [1.0, 1.0]}
     keywords = fit_keywords(args, picture=picture, contours=[big])
-    assert (keywords["size"], keywords["min_size"]) == ("auto", 17)
+    assert (keywords["size"], keywords["min_size"], keywords["tolerance"]) == ("auto", 17, 0.25)
     assert fit_keywords(args)["min_size"] is None
-    assert keywords["max_size"] == pixel_max_size([big]) == 302  # 500 * 1.2 / 2 + 2
+    assert keywords["max_size"] == pixel_max_size([big]) == 152  # 500 * 1.2 / 4 + 2
     # world units: the same contour in millimetres at 0.5 mm per pixel gives the same cap
     world = {"coordinates": "world", "pixel_spacing": [0.5, 0.5]}
-    assert fit_keywords(args, picture=world, contours=[big * 0.5])["max_size"] == 302
+    assert fit_keywords(args, picture=world, contours=[big * 0.5])["tolerance"] == 0.125
+    assert fit_keywords(args, picture=world, contours=[big * 0.5])["max_size"] == 152
     # a given size or cap is kept
     args = build_parser().parse_args(["fit", "p.png", "-o", "c.json", "--size", "21"])
     assert fit_keywords(args, picture=picture, contours=[big])["size"] == "21"
