@@ -111,7 +111,7 @@ def fit_auto(
     work = 0
     started = time.perf_counter()
     stopped = None
-    start = None
+    start = closest = None
     af_side = math.isqrt(MAX_AF_COEFFICIENTS)
     if method == "af" and max_size > af_side:
         max_size = af_side
@@ -131,6 +131,9 @@ def fit_auto(
         tried.append(grid)
         work += cost
         start = distance_start(local, order, grid, margin)
+        # the start closest to the expected topology (the finer on ties), for the fallback
+        if closest is None or _off(start, contours) <= _off(closest, contours):
+            closest = start
         if start.zeros.count != len(contours):
             continue
         work += cost
@@ -148,15 +151,20 @@ def fit_auto(
     limit = f"up to {max(s[0] for s in tried)} x {max(s[1] for s in tried)}"
     why = f" (the search stopped {stopped})" if stopped else ""
     if best is None and last is None:
+        # fit at the size whose start came closest (its start is known: the fit starts from it)
+        size = closest.layout.size if closest is not None else tried[-1]
         note = (
             f"no grid {limit} lets the distance-field fit represent this shape with the "
+            f"expected number of branches{why}; raise max_size (fitted at {size[0]} x "
+            f"{size[1]}, whose start came closest: {closest.zeros.count} component(s) for "
+            f"{len(contours)})"
+            if closest is not None
+            else f"no grid {limit} lets the distance-field fit represent this shape with the "
             f"expected number of branches{why}; raise max_size"
         )
-        # the start of the last size tried is known: the fit starts from it
-        known = start if start is not None and start.layout.size == tried[-1] else None
         return fit_fixed_size(
-            contours, size=tried[-1], sizes_tried=tuple(tried),
-            extra_notes=(*extra_notes, note), start=None if method == "af" else known, **kwargs,
+            contours, size=size, sizes_tried=tuple(tried),
+            extra_notes=(*extra_notes, note), start=None if method == "af" else closest, **kwargs,
         )  # fmt: skip
     chosen = best or last
     rms = chosen.report.error.rms if chosen.report.error else float("nan")
@@ -166,6 +174,16 @@ def fit_auto(
         f"{m} x {n}, with RMS {rms:.3g}"
     )
     return _with_notes(chosen, tried, (note,))
+
+
+def _off(start, contours) -> float:
+    """How far a start's zero set is from the expected number of components.
+
+    Missing components count half more than extra ones: a curve that loses
+    an outline is worse than one with an extra branch (it can have none).
+    """
+    count, expected = start.zeros.count, len(contours)
+    return abs(count - expected) + (0.5 if count < expected else 0.0)
 
 
 def _with_notes(result, tried, notes):
