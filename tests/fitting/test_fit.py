@@ -366,6 +366,42 @@ def test_size_auto_fits_each_distance_field_once(monkeypatch, method):
     assert sizes == list(result.report.sizes_tried)  # each size once, in the order tried
 
 
+def test_a_search_that_finds_no_size_fits_the_closest_one_from_its_start():
+    """No size represents the shape: the fit is at the size whose start had the fewest wrong
+    components (missing ones weighing more), checked against every size's own start."""
+    from abff_vtk.fitting.sizing import distance_start
+    from abff_vtk.points import Frame
+
+    # two thin rings close together: 17 x 17 and the sizes after it cannot hold them apart
+    t = np.linspace(0, 2 * np.pi, 300, endpoint=False)
+    rings = [np.c_[np.cos(t), np.sin(t)], np.c_[0.97 * np.cos(t), 0.97 * np.sin(-t)]]
+    result = fit(rings, size=AutoSize(max_size=25))
+    report = result.report
+    assert any("whose start came closest" in note for note in report.notes)
+    frame = Frame.of(rings)
+    local = [frame.to_normalised(c) for c in rings]
+    off = {}
+    for size in report.sizes_tried:
+        count = distance_start(local, 3, size, 0.1).zeros.count
+        off[size] = abs(count - 2) + (0.5 if count < 2 else 0.0)
+    assert off[report.size] == min(off.values())
+    assert report.size == max(s for s in report.sizes_tried if off[s] == min(off.values()))
+
+
+def test_missing_components_weigh_more_than_extra_ones():
+    from types import SimpleNamespace
+
+    from abff_vtk.fitting.autosize import _off
+
+    def start(count):
+        return SimpleNamespace(zeros=SimpleNamespace(count=count))
+
+    two = [None, None]  # two contours expected
+    assert _off(start(2), two) == 0
+    assert _off(start(3), two) < _off(start(1), two) < _off(start(4), two)
+    assert _off(start(0), two) > _off(start(4), two)
+
+
 def test_a_search_that_finds_no_size_fits_the_last_one_from_its_start(monkeypatch):
     sizes = count_distance_fits(monkeypatch)
     result = fit(load_shape("crown1").points, size=AutoSize(max_size=5))
