@@ -126,6 +126,8 @@ def _cmd_fit(args) -> int:
     y_down = args.y_down or (
         picture is not None and (metadata["coordinates"] == "pixel" or not metadata["slice"])
     )
+    # the picture drawn under every --png, read once
+    underneath = _underneath(args, picture) if "png" in per[0] else {}
     strict_failed = False
     summaries = []
     fit_arguments(metadata=metadata, **fit_keywords(args))  # every option checked before any fit
@@ -146,7 +148,7 @@ def _cmd_fit(args) -> int:
                     draw_fit(result.curve, points, filename=temporary,
                              branches=result.report.branches, y_down=y_down,
                              title=_picture_title(args.input, label, result.report, picture),
-                             **_underneath(args, picture))  # fmt: skip
+                             **underneath)  # fmt: skip
             if "vtk" in files or "vtp" in files:
                 from ..interop.vtk_files import write_vti, write_vtp
 
