@@ -10,6 +10,7 @@ import argparse
 import contextlib
 import json
 import os
+import sys
 
 import numpy as np
 
@@ -23,7 +24,7 @@ from .outputs import (
     _Outputs,
     _print_written,
 )
-from .status import EXIT_BRANCHES, _UsageError
+from .status import EXIT_BRANCHES, EXIT_ERROR, _UsageError
 from .summary import _print_summary, _report_extraction, _summary
 
 
@@ -31,31 +32,45 @@ def fit_keywords(args: argparse.Namespace, *, picture=None, contours=()) -> dict
     """The parsed fit options, one value each, as :func:`abff_vtk.fitting.options.fit_arguments` takes them.
 
     ``picture`` is the extraction's metadata when the contours were traced in a
-    picture: then the size defaults to ``"auto"``, the largest size tried to
-    :func:`abff_vtk.fitting.sizing.pixel_max_size` of ``contours``, the
-    smallest to 17 and the RMS tolerance to a quarter pixel; otherwise to 17,
-    65 and the fit's own default.
+    picture: then the size keywords are the picture's defaults
+    (:func:`abff_vtk.fitting.pictures.picture_keywords`: ``size="auto"`` from
+    17 up to :func:`abff_vtk.fitting.sizing.pixel_max_size` of ``contours``,
+    an RMS tolerance of half ``--tolerance-px``); otherwise 17, 65 and the
+    fit's own default.
     """
     from ..fitting.options import DEFAULT_MAX_SIZE
-    from ..fitting.sizing import PICTURE_MIN_SIZE, PICTURE_TOLERANCE, pixel_max_size
 
-    size = args.size if args.size is not None else ("auto" if picture else "17")
-    spacing = picture.get("pixel_spacing", (1.0, 1.0)) if picture else (1.0, 1.0)
-    tolerance = args.tolerance
-    if tolerance is None and picture:  # pixels, in the contour's units
-        tolerance = PICTURE_TOLERANCE * float(np.sqrt(abs(spacing[0] * spacing[1])))
-    max_size = args.max_size
-    if max_size is None:
-        max_size = DEFAULT_MAX_SIZE
-        if picture and contours:
-            max_size = pixel_max_size(contours, pixel_spacing=spacing, order=args.order)
-    # pictures: never coarser than the fixed default (nor above a smaller --max-size)
-    min_size = min(PICTURE_MIN_SIZE, max_size) if picture else None
-    return dict(
-        method=args.method, order=args.order, size=size, strategy=args.strategy,
-        omega1=args.omega1, omega2=args.omega2, seed=args.seed, tolerance=tolerance,
-        max_size=max_size, min_size=min_size,
+    keywords = dict(
+        method=args.method, order=args.order, strategy=args.strategy, omega1=args.omega1,
+        omega2=args.omega2, seed=args.seed,
     )  # fmt: skip
+    if picture and contours:
+        keywords.update(_picture_sizes(args, picture, contours))
+        return keywords
+    keywords.update(
+        size=args.size if args.size is not None else ("auto" if picture else "17"),
+        tolerance=args.tolerance,
+        max_size=DEFAULT_MAX_SIZE if args.max_size is None else args.max_size,
+        min_size=None,
+    )  # fmt: skip
+    return keywords
+
+
+def _picture_sizes(args, picture, contours) -> dict:
+    from ..fitting.pictures import picture_keywords
+
+    return picture_keywords(
+        contours, pixel_spacing=picture.get("pixel_spacing", (1.0, 1.0)), order=args.order,
+        size=args.size, tolerance=args.tolerance, max_size=args.max_size,
+        tolerance_px=_tolerance_px(args),
+    )  # fmt: skip
+
+
+def _tolerance_px(args) -> float:
+    from ..fitting.pictures import DEFAULT_TOLERANCE_PX
+
+    value = getattr(args, "tolerance_px", None)
+    return DEFAULT_TOLERANCE_PX if value is None else value
 
 
 def _is_points_file(path: str) -> bool:
@@ -71,18 +86,24 @@ def _is_points_file(path: str) -> bool:
 
 def _load_contours(path: str, args) -> tuple[list[np.ndarray], dict]:
     """Contours and curve metadata from a points file or an image/volume."""
+    contours, metadata, _ = _load_input(path, args)
+    return contours, metadata
+
+
+def _load_input(path: str, args):
+    """Contours, curve metadata and the extraction result (None for a points file)."""
     from ..points import load_points
 
     if _is_points_file(path):
         y_down = getattr(args, "y_down", False)
-        return [load_points(path)], ({"y_axis": "down (image rows)"} if y_down else {})
+        return [load_points(path)], ({"y_axis": "down (image rows)"} if y_down else {}), None
     from ..extraction import contours_from_file, extraction_options
 
     result = contours_from_file(path, max_pixels=args.max_pixels, **extraction_options(args))
     _report_extraction(path, result, quiet=getattr(args, "json", False))
     if len(result) == 0:
         raise ExtractionError(f"no contour was found in {path!r}: check the extraction options")
-    return [c.points for c in result], result.metadata()
+    return [c.points for c in result], result.metadata(), result
 
 
 def _picture_title(path: str, label: str, report, picture) -> str:
@@ -112,12 +133,39 @@ def _underneath(args, picture) -> dict:
     }
 
 
-def _cmd_fit(args) -> int:
+def _fit_group(args, index: int, group, extraction, metadata, picture):
+    """The fit of one group of contours, and the outline(s) it was fitted to.
+
+    A picture's single contour goes through
+    :func:`abff_vtk.fitting.pictures.fit_picture_contour` (simplified further
+    when its fit would keep an additional branch); anything else is fitted as given.
+    """
     from ..fitting import fit
     from ..fitting.options import fit_arguments
 
+    if picture is not None and extraction is not None and len(group) == 1:
+        from ..fitting.pictures import fit_picture_contour
+
+        keywords = fit_keywords(args)
+        for name in ("size", "tolerance", "max_size", "min_size"):
+            keywords.pop(name)
+        fitted = fit_picture_contour(
+            extraction, index, tolerance_px=_tolerance_px(args), size=args.size,
+            tolerance=args.tolerance, max_size=args.max_size, **keywords,
+        )  # fmt: skip
+        return fitted.result, list(fitted.points)
+    arguments = fit_arguments(
+        metadata=metadata, **fit_keywords(args, picture=picture, contours=group)
+    )
+    return fit(group if len(group) > 1 else group[0], **arguments), group
+
+
+def _cmd_fit(args) -> int:
+    from ..errors import AbffError
+    from ..fitting.options import fit_arguments
+
     _check_fit_outputs(args, 1)
-    contours, metadata = _load_contours(args.input, args)
+    contours, metadata, extraction = _load_input(args.input, args)
     groups = [contours] if (args.one_curve or len(contours) == 1) else [[c] for c in contours]
     # the number of curves is known now: check their numbered names, still before fitting
     per = _check_fit_outputs(args, len(groups)) if len(groups) > 1 else _fit_outputs(args, 1)
@@ -129,16 +177,26 @@ def _cmd_fit(args) -> int:
     # the picture drawn under every --png, read once
     underneath = _underneath(args, picture) if "png" in per[0] else {}
     strict_failed = False
+    failed = []
     summaries = []
     fit_arguments(metadata=metadata, **fit_keywords(args))  # every option checked before any fit
     with _Outputs() as outputs:
         for i, (group, files) in enumerate(zip(groups, per, strict=True)):
             label = "curve" if len(groups) == 1 else f"contour {i}"
-            arguments = fit_arguments(
-                metadata=metadata, **fit_keywords(args, picture=picture, contours=group)
-            )
-            result = fit(group if len(group) > 1 else group[0], **arguments)
-            points = np.concatenate(group)
+            try:
+                result, fitted = _fit_group(args, i, group, extraction, metadata, picture)
+            except OutputFileError:
+                raise
+            except AbffError as exc:
+                if len(groups) == 1:
+                    raise
+                # one contour that cannot be fitted: said, and the others are still fitted
+                print(f"abff-vtk: error: {label} was not fitted: {exc}", file=sys.stderr)
+                failed.append(label)
+                summaries.append({"contour": label, "points": len(np.concatenate(group)),
+                                  "error": str(exc), "output": None, "outputs": []})  # fmt: skip
+                continue
+            points = np.concatenate(fitted)
             with outputs.file(files["curve"][1]) as temporary:
                 result.curve.save(temporary)
             if "png" in files:
@@ -158,7 +216,7 @@ def _cmd_fit(args) -> int:
                 if "vtp" in files:
                     with outputs.file(files["vtp"][1]) as temporary:
                         write_vtp(result.curve, temporary, branches=result.report.branches,
-                                  points=points, expected=len(group))  # fmt: skip
+                                  points=points, expected=len(fitted))  # fmt: skip
             s = _summary(label, len(points), result.report)
             s["output"] = files["curve"][1]
             s["outputs"] = [name for _, name in files.values()]
@@ -172,6 +230,13 @@ def _cmd_fit(args) -> int:
         print(json.dumps(summaries if len(summaries) > 1 else summaries[0], indent=1))
     else:
         _print_written(outputs.names)
+    if failed:
+        print(
+            f"abff-vtk: error: {len(failed)} of {len(groups)} contour(s) were not fitted "
+            f"({', '.join(failed)}); the others were written",
+            file=sys.stderr,
+        )
+        return EXIT_ERROR
     return EXIT_BRANCHES if (args.strict and strict_failed) else 0
 
 

@@ -12,6 +12,8 @@ __all__ = ["build_parser"]
 
 
 def _add_fit_options(parser: argparse.ArgumentParser) -> None:
+    from ..fitting.pictures import DEFAULT_TOLERANCE_PX
+
     group = parser.add_argument_group("fitting")
     group.add_argument("--method", choices=("abff", "af", "dff"), default="abff")
     group.add_argument("--order", type=int, choices=(3, 4), default=3, help="B-spline order K")
@@ -21,9 +23,16 @@ def _add_fit_options(parser: argparse.ArgumentParser) -> None:
         "images and volume slices, 17 for points files)",
     )  # fmt: skip
     group.add_argument(
+        "--tolerance-px", type=_tolerance_px, default=None, metavar="PX",
+        help=f"pictures: the fidelity tolerance in pixels (default {DEFAULT_TOLERANCE_PX:g}): "
+        "parts and gaps up to twice as wide are simplified away (more, for a contour whose "
+        "fit would keep an additional branch; its notes say so) and the size search aims at "
+        "an RMS distance of half of it",
+    )  # fmt: skip
+    group.add_argument(
         "--tolerance", type=float, default=None,
         help="with --size auto: target RMS distance in input units (default: 0.1%% of the "
-        "points' extent; a quarter pixel for pictures)",
+        "points' extent; half of --tolerance-px for pictures)",
     )  # fmt: skip
     group.add_argument(
         "--max-size", type=int, default=None,
@@ -42,6 +51,18 @@ def _add_fit_options(parser: argparse.ArgumentParser) -> None:
         "--strict", action="store_true",
         help=f"exit with status {EXIT_BRANCHES} when a curve has additional branches",
     )  # fmt: skip
+
+
+def _tolerance_px(text: str) -> float:
+    from ..errors import InputError
+    from ..fitting.pictures import check_tolerance_px
+
+    try:
+        return check_tolerance_px(float(text))
+    except (ValueError, InputError):
+        raise argparse.ArgumentTypeError(
+            f"expected a number of pixels greater than 0 and at most 32, got {text!r}"
+        ) from None
 
 
 def _pixel_limit(text: str) -> int:

@@ -30,6 +30,7 @@ from .outline import (
     resample_contour,
 )
 from .results import Contour, ExtractionResult, SkippedContour, _signed_area
+from .simplify import DEFAULT_MIN_WIDTH, PictureField, check_min_width, simplify_field
 
 __all__ = ["DEFAULT_MIN_AREA_PIXELS", "DEFAULT_MIN_AREA_FRACTION", "extract_contours"]
 
@@ -130,6 +131,7 @@ def extract_contours(
     pixel_spacing: float | Sequence[float] | None = None,
     origin: Sequence[float] | None = None,
     mask_smoothing: int = 20,
+    min_width: float = DEFAULT_MIN_WIDTH,
     source: str | None = None,
 ) -> ExtractionResult:
     """Extract closed sub-pixel contours from an image array.
@@ -181,6 +183,12 @@ def extract_contours(
         Taubin smoothing passes for the staircase outline of binary masks
         (0 keeps the raw marching-squares outline).  Grey images are never
         smoothed.
+    min_width : float
+        Parts of the objects and gaps between them at most this many pixels
+        wide are removed before tracing (a grey opening and closing, see
+        :mod:`abff_vtk.extraction.simplify`): by default one-pixel necks,
+        spurs and cracks, which no implicit curve coarser than a pixel can
+        follow without additional branches.  ``0`` traces the field as it is.
     source : str, optional
         Name of the picture, for messages.
 
@@ -217,6 +225,7 @@ def extract_contours(
     """
     name = "the image" if source is None else source
     _validate_options(contours, min_area, num_points, spacing, mask_smoothing)
+    min_width = check_min_width(min_width)
     world = pixel_spacing is not None or origin is not None
     try:
         array = np.asarray(image)
@@ -233,7 +242,11 @@ def extract_contours(
     prepared = _prepare_field(
         array, level=level, channel=channel, label=label, invert=invert, source=name
     )
-    level_value, values = prepared.level, prepared.values
+    level_value = prepared.level
+    values = simplify_field(prepared.values, level_value, min_width)
+    field = PictureField(
+        values, level_value, prepared.binary, min_width, int(mask_smoothing), scale, offset
+    )
     values = np.where(values == level_value, np.nextafter(level_value, -np.inf), values)
     padded = np.pad(values, 1, mode="edge")
     ring = np.ones(padded.shape, dtype=bool)
@@ -440,4 +453,6 @@ def extract_contours(
         source=name,
         foreground=prepared.foreground,
         foreground_from_border=prepared.from_border,
+        min_width=min_width,
+        field=field,
     )

@@ -11,6 +11,7 @@ from ..errors import InputError
 from ..io.volumes import parse_slice
 from .contours import DEFAULT_MIN_AREA_FRACTION, DEFAULT_MIN_AREA_PIXELS
 from .outline import MAX_MASK_SMOOTHING, MAX_NUM_POINTS, _check_num_points, _check_spacing
+from .simplify import DEFAULT_MIN_WIDTH, MAX_MIN_WIDTH
 
 __all__ = ["add_extraction_arguments", "extraction_options"]
 
@@ -88,6 +89,18 @@ def _min_area_arg(text: str) -> float:
     return value
 
 
+def _min_width_arg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0 <= value <= MAX_MIN_WIDTH):
+        raise argparse.ArgumentTypeError(
+            f"expected a number of pixels from 0 to {MAX_MIN_WIDTH:g}, got {text!r}"
+        )
+    return value
+
+
 def _level_arg(text: str) -> float:
     try:
         value = float(text)
@@ -158,6 +171,15 @@ def add_extraction_arguments(parser: argparse.ArgumentParser) -> None:
         "largest contour's area; 0 keeps every contour",
     )
     group.add_argument("--no-holes", action="store_true", help="drop the boundaries of holes")
+    group.add_argument(
+        "--min-width",
+        type=_min_width_arg,
+        default=None,
+        metavar="PX",
+        help="remove parts and gaps at most this many pixels wide before tracing (one-pixel "
+        f"necks, spurs, cracks; default {DEFAULT_MIN_WIDTH:g}, or twice --tolerance-px when "
+        "fitting; 0 traces the picture as it is)",
+    )
     sampling = group.add_mutually_exclusive_group()
     sampling.add_argument(
         "--num-points",
@@ -225,4 +247,14 @@ def extraction_options(args: argparse.Namespace | Mapping[str, Any]) -> dict[str
         "pixel_spacing": values.get("pixel_spacing"),
         "origin": values.get("origin"),
         "slice": values.get("slice"),
+        "min_width": _min_width(values),
     }
+
+
+def _min_width(values: Mapping[str, Any]) -> float:
+    """``--min-width``, else twice ``--tolerance-px`` (the fit's), else the default."""
+    if values.get("min_width") is not None:
+        return float(values["min_width"])
+    if values.get("tolerance_px") is not None:
+        return 2.0 * float(values["tolerance_px"])
+    return DEFAULT_MIN_WIDTH

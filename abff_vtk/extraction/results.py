@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -144,6 +145,13 @@ class ExtractionResult(Sequence):
     foreground_from_border : bool
         True when that side was chosen from the picture (most of the image
         border is background), not given.
+    min_width : float
+        Pixels: parts and gaps at most this wide were removed before tracing
+        (see :mod:`abff_vtk.extraction.simplify`).
+    field : PictureField or None
+        The field that was traced, kept for
+        :func:`~abff_vtk.extraction.simplify.simplify_contour` (not compared,
+        not shown).
 
     Examples
     --------
@@ -172,6 +180,8 @@ class ExtractionResult(Sequence):
     slice: tuple[str, int] | None = None
     foreground: str = "above"
     foreground_from_border: bool = False
+    min_width: float = 0.0
+    field: Any = dataclasses.field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
         return len(self.contours)
@@ -195,4 +205,5 @@ class ExtractionResult(Sequence):
             "level": float(self.level),
             "foreground": f"{self.foreground} level",
             "binary_mask": bool(self.binary),
+            "min_width_px": float(self.min_width),
         }

@@ -404,14 +404,16 @@ def test_too_few_points_after_filtering_is_reported_and_skipped(caplog):
             ((x - 40) ** 2 + (y - 50) ** 2 <= 25**2) | ((x - 88) ** 2 + (y - 10) ** 2 <= 0.8**2)
         ),
     )
-    result = extract_contours(image, level=0.5, contours="all", spacing=5.0, min_area=0)
+    result = extract_contours(
+        image, level=0.5, contours="all", spacing=5.0, min_area=0, min_width=0
+    )
     assert len(result) == 1 and len(result.skipped) == 1
     assert "fewer than 3" in result.skipped[0].reason
     assert "--spacing" in result.skipped[0].reason
     assert any("fewer than 3" in record.getMessage() for record in caplog.records)
     assert rms(radial_error(result[0].points, 40, 50, 25)) <= 0.06
     with pytest.raises(ExtractionError, match="fewer than 3"):
-        extract_contours(image[:25, 75:], level=0.5, spacing=5.0, min_area=0)
+        extract_contours(image[:25, 75:], level=0.5, spacing=5.0, min_area=0, min_width=0)
 
 
 def test_world_coordinates(disc_image):
@@ -468,7 +470,7 @@ def test_topology_matches_opencv_on_random_masks():
                 d, parent = d + 1, hierarchy[0][parent][3]
             depth.append(d)
         result = extract_contours(
-            mask, contours="all", mask_smoothing=0, min_area=0, invert=False
+            mask, contours="all", mask_smoothing=0, min_area=0, invert=False, min_width=0
         )
         assert len(result) == len(found), trial
         assert sum(c.is_hole for c in result) == sum(d % 2 for d in depth), trial
@@ -851,8 +853,8 @@ def test_default_minimum_area_drops_specks_and_noise_holes_but_never_the_object(
     cv2.circle(image, (60, 60), 40, 255, -1)
     noise = rng.random(image.shape) < 0.01  # single-pixel specks and holes
     image[noise] = 255 - image[noise]
-    every = extract_contours(image, contours="all", min_area=0)
-    default = extract_contours(image, contours="all")
+    every = extract_contours(image, contours="all", min_area=0, min_width=0)
+    default = extract_contours(image, contours="all", min_width=0)
     big = max(c.area for c in every)
     expected = max(16.0, 1e-3 * big)
     assert default.min_area == pytest.approx(expected)
@@ -866,3 +868,7 @@ def test_default_minimum_area_drops_specks_and_noise_holes_but_never_the_object(
     with pytest.raises(ExtractionError, match="--min-area"):
         extract_contours(tiny)
     assert len(extract_contours(tiny, min_area=0)) == 1
+    # one-pixel specks and holes are thinner than the default min_width: gone before tracing
+    cleaned = extract_contours(image, contours="all", min_area=0)
+    assert len(cleaned) == 1 and cleaned.min_width == 1.0
+    assert cleaned[0].area == pytest.approx(big, rel=0.01)

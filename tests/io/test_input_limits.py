@@ -465,7 +465,7 @@ def test_one_pixel_hole_at_the_level_is_skipped_with_a_reason():
     image[5:25, 5:25] = 200
     image[15, 15] = 100  # exactly at the level: background, but of no size
     image[10, 10] = 99  # just below the level: a tiny but real hole
-    result = extract_contours(image, level=100.0, min_area=0)
+    result = extract_contours(image, level=100.0, min_area=0, min_width=0)
     assert [c.is_hole for c in result] == [False, True]
     assert len(result[1]) == 4 and 0 < result[1].area < 1e-3
     (skipped,) = result.skipped
@@ -478,7 +478,7 @@ def test_only_degenerate_contours_raise_a_clear_error():
     image[10, 10] = 1.0 + 1e-15  # a speck within rounding of the level
     image[3, 3] = 0.5  # three values: a grey image, not a binary mask
     with pytest.raises(ExtractionError) as caught:
-        extract_contours(image, level=1.0, min_area=0)
+        extract_contours(image, level=1.0, min_area=0, min_width=0)
     text = str(caught.value)
     assert "no usable contour" in text and "degenerate" in text
     assert "--level" in text and "--invert" in text and "--min-area" in text

@@ -1,0 +1,265 @@
+"""Fitting a picture's contours: thin parts simplified away until no additional branch is left.
+
+A contour traced in a picture is fitted as points are (:func:`abff_vtk.fit`),
+with the picture's defaults: the grid size is searched (``size="auto"``) from
+17 x 17 up to :func:`~abff_vtk.fitting.sizing.pixel_max_size` of the contour,
+until the RMS distance is within half the *fidelity tolerance*
+``tolerance_px`` (pixels; default :data:`DEFAULT_TOLERANCE_PX`).  The
+extraction has already removed parts and gaps up to ``2 * tolerance_px``
+pixels wide (its ``min_width``, see :mod:`abff_vtk.extraction.simplify`).
+
+When the fit still has an additional branch (a neck a few pixels wide that
+the grid cannot hold breaks the outline in two, a narrow crack closes into a
+hole), the contour's own region is simplified again at wider widths
+(:data:`WIDTH_STEPS` pixels more; at each, thin parts removed first, then
+narrow gaps bridged first, then gaps bridged only) and the outline(s) left are fitted as one curve
+expecting one branch each, until none is additional.  A neck that is
+cut gives two branches, both expected; a part thinner than the width goes.
+The widths used beyond the tolerance are said in the report's notes, so the
+fit never silently follows less of the picture than was asked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from .result import FitResult
+
+__all__ = [
+    "DEFAULT_TOLERANCE_PX",
+    "WIDTH_STEPS",
+    "PictureFit",
+    "check_tolerance_px",
+    "picture_keywords",
+    "fit_picture_contour",
+]
+
+#: Default fidelity tolerance of a picture's contours, in pixels: parts and gaps up to
+#: twice as wide are simplified away, and the size search aims at an RMS of half of it.
+DEFAULT_TOLERANCE_PX = 0.5
+
+#: Pixels added to the extraction's ``min_width``, in turn, for a contour whose fit
+#: keeps an additional branch.
+WIDTH_STEPS = (1.0, 2.0, 3.0, 4.0, 6.0)
+
+
+def check_tolerance_px(tolerance_px) -> float:
+    """``tolerance_px`` as a float, or an :class:`~abff_vtk.errors.InputError` naming the problem."""
+    from ..extraction.simplify import MAX_MIN_WIDTH
+
+    if (
+        isinstance(tolerance_px, bool)
+        or not isinstance(tolerance_px, (int, float, np.integer, np.floating))
+        or not math.isfinite(tolerance_px)
+        or not 0 < tolerance_px <= MAX_MIN_WIDTH / 2
+    ):
+        raise InputError(
+            f"the fidelity tolerance must be a number of pixels greater than 0 and at most "
+            f"{MAX_MIN_WIDTH / 2:g}, got {tolerance_px!r} (default {DEFAULT_TOLERANCE_PX:g})"
+        )
+    return float(tolerance_px)
+
+
+@dataclass(frozen=True)
+class PictureFit:
+    """One contour of a picture, fitted.
+
+    Attributes
+    ----------
+    result : FitResult
+        The curve and its report (``expected`` is the number of outlines fitted).
+    points : tuple of numpy.ndarray
+        The outline(s) fitted: the contour itself, or what is left of it after
+        the wider simplification (several when a neck was cut).
+    min_width : float
+        Pixels: parts and gaps up to this wide were removed from this contour.
+    """
+
+    result: FitResult
+    points: tuple[np.ndarray, ...]
+    min_width: float
+
+
+def picture_keywords(
+    contours: Sequence[np.ndarray],
+    *,
+    pixel_spacing: Sequence[float] = (1.0, 1.0),
+    order: int = 3,
+    size=None,
+    tolerance: float | None = None,
+    max_size: int | None = None,
+    tolerance_px: float = DEFAULT_TOLERANCE_PX,
+) -> dict:
+    """The size keywords of :func:`~abff_vtk.fitting.options.fit_arguments` for contours of a picture.
+
+    ``size`` defaults to ``"auto"``; ``tolerance`` (contour units) to half of
+    ``tolerance_px`` pixels; ``max_size`` to
+    :func:`~abff_vtk.fitting.sizing.pixel_max_size` of ``contours``; the
+    smallest size tried is 17 (or ``max_size`` when smaller).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from abff_vtk.fitting.pictures import picture_keywords
+    >>> t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    >>> picture_keywords([np.c_[200 * np.cos(t), 50 * np.sin(t)]])
+    {'size': 'auto', 'tolerance': 0.25, 'max_size': 122, 'min_size': 17}
+    """
+    from .sizing import PICTURE_MIN_SIZE, pixel_max_size
+
+    tolerance_px = check_tolerance_px(tolerance_px)
+    spacing = tuple(float(v) for v in pixel_spacing)
+    if tolerance is None:
+        tolerance = 0.5 * tolerance_px * float(np.sqrt(abs(spacing[0] * spacing[1])))
+    if max_size is None:
+        max_size = pixel_max_size(contours, pixel_spacing=spacing, order=order)
+    return dict(
+        size="auto" if size is None else size, tolerance=tolerance, max_size=max_size,
+        min_size=min(PICTURE_MIN_SIZE, max_size),
+    )  # fmt: skip
+
+
+def fit_picture_contour(
+    extraction,
+    index: int,
+    *,
+    tolerance_px: float = DEFAULT_TOLERANCE_PX,
+    size=None,
+    tolerance: float | None = None,
+    max_size: int | None = None,
+    **options,
+) -> PictureFit:
+    """Fit one contour of an extraction result, simplifying it until no branch is additional.
+
+    Parameters
+    ----------
+    extraction : ExtractionResult
+        From :func:`~abff_vtk.extraction.extract_contours` or
+        :func:`~abff_vtk.extraction.contours_from_file`.
+    index : int
+        Which contour.
+    tolerance_px : float
+        The fidelity tolerance in pixels (see the module notes).
+    size, tolerance, max_size :
+        As :func:`~abff_vtk.fitting.options.fit_arguments` takes them; ``None``
+        for the picture's defaults (:func:`picture_keywords`).
+    **options
+        The other keywords of :func:`~abff_vtk.fitting.options.fit_arguments`
+        (``method``, ``order``, ``strategy``, ``seed`` ...).
+
+    Returns
+    -------
+    PictureFit
+
+    Raises
+    ------
+    InputError
+        Invalid options or ``index``.
+
+    Examples
+    --------
+    Two discs joined by a three-pixel neck: one contour, cut at the neck, two branches.
+
+    >>> import numpy as np
+    >>> from abff_vtk.extraction import extract_contours
+    >>> from abff_vtk.fitting.pictures import fit_picture_contour
+    >>> y, x = np.mgrid[0:60, 0:120]
+    >>> mask = (np.hypot(x - 30, y - 30) < 22) | (np.hypot(x - 90, y - 30) < 22)
+    >>> mask |= (abs(y - 30) <= 1) & (x > 40) & (x < 80)
+    >>> found = extract_contours(mask.astype(np.uint8) * 255)
+    >>> fitted = fit_picture_contour(found, 0)
+    >>> report = fitted.result.report
+    >>> report.branches.additional, report.branches.expected >= 1
+    (0, True)
+    """
+    from .api import fit
+    from .options import fit_arguments
+
+    tolerance_px = check_tolerance_px(tolerance_px)
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+        raise InputError(f"index must be an integer, got {index!r}")
+    if not 0 <= int(index) < len(extraction):
+        raise InputError(f"index {index} is out of range for {len(extraction)} contour(s)")
+    metadata = extraction.metadata()
+    spacing = tuple(extraction.pixel_spacing)
+    order = options.get("order", 3)
+
+    def fitted(contours) -> FitResult:
+        keywords = picture_keywords(
+            contours, pixel_spacing=spacing, order=order, size=size, tolerance=tolerance,
+            max_size=max_size, tolerance_px=tolerance_px,
+        )  # fmt: skip
+        arguments = fit_arguments(metadata=metadata, **keywords, **options)
+        return fit(list(contours) if len(contours) > 1 else contours[0], **arguments)
+
+    contour = np.asarray(extraction[int(index)].points)
+    first = fitted([contour])
+    base = float(getattr(extraction, "min_width", 0.0))
+    if _ok(first) or getattr(extraction, "field", None) is None:
+        return PictureFit(first, (contour,), base)
+    from ..extraction.simplify import MAX_MIN_WIDTH, MODES, simplify_contour
+
+    best = (first, (contour,), base, None)
+    gone = None
+    for step in WIDTH_STEPS:
+        width = min(base + step, MAX_MIN_WIDTH)
+        left = False
+        for mode in MODES:
+            pieces = simplify_contour(extraction, int(index), width, mode=mode)
+            if not pieces:
+                gone = (
+                    f"nothing of this contour is wider than {width:g} px: it was fitted as "
+                    f"traced, with its additional branch(es)"
+                )
+                continue
+            left = True
+            points = tuple(np.asarray(p.points) for p in pieces)
+            result = fitted(list(points))
+            if _off(result) < _off(best[0]):
+                best = (result, points, width, mode)
+            if _ok(result):
+                break
+        if _ok(best[0]) or not left:
+            break
+    result, points, width, mode = best
+    if width == base:
+        note = gone or (
+            f"parts and gaps up to {base + WIDTH_STEPS[-1]:g} px wide were removed in turn, "
+            "and none of these fits came closer to the expected branches: fitted as traced"
+        )
+    else:
+        what = "gaps up to" if mode == "close" else "parts and gaps up to"
+        done = "bridged in" if mode == "close" else "removed from"
+        branches = result.report.branches
+        outcome = (
+            "so that the curve has no additional branch"
+            if _ok(result)
+            else f"which came closest to the expected branches: {branches.count} for "
+            f"{branches.expected}"
+        )
+        note = (
+            f"{what} {width:g} px wide were {done} this contour (the tolerance "
+            f"{tolerance_px:g} px allows {2 * tolerance_px:g} px), {outcome}; "
+            f"{len(points)} outline(s) left"
+        )
+    report = dataclasses.replace(result.report, notes=(*result.report.notes, note))
+    return PictureFit(FitResult(result.curve, report), points, width)
+
+
+def _off(result: FitResult) -> float:
+    """How far a fit's branches are from the expected: a missing one weighs more than an extra."""
+    branches = result.report.branches
+    if branches is None:
+        return math.inf
+    return branches.additional + 1.5 * max(0, branches.expected - branches.count)
+
+
+def _ok(result: FitResult) -> bool:
+    branches = result.report.branches
+    return branches is not None and branches.ok

@@ -1,0 +1,109 @@
+"""Fitting a picture's contours: simplified further until no branch is additional."""
+
+import numpy as np
+import pytest
+
+from abff_vtk.errors import InputError
+from abff_vtk.extraction import extract_contours
+from abff_vtk.fitting.pictures import (
+    DEFAULT_TOLERANCE_PX,
+    check_tolerance_px,
+    fit_picture_contour,
+    picture_keywords,
+)
+
+
+def dumbbell(neck: int) -> np.ndarray:
+    """Two discs of radius 22 joined by a bar ``neck`` pixels thick, 44 pixels long."""
+    y, x = np.mgrid[0:64, 0:150]
+    mask = (np.hypot(x - 32, y - 32) < 22) | (np.hypot(x - 118, y - 32) < 22)
+    mask |= (y >= 32) & (y < 32 + neck) & (x > 50) & (x < 100)
+    return mask.astype(np.uint8) * 255
+
+
+def test_a_plain_outline_is_fitted_as_traced():
+    y, x = np.mgrid[0:80, 0:90]
+    found = extract_contours((np.hypot(x - 44.5, y - 39.2) < 30).astype(np.uint8) * 255)
+    fitted = fit_picture_contour(found, 0)
+    report = fitted.result.report
+    assert report.branches.ok and report.branches.expected == 1
+    assert fitted.min_width == found.min_width == 2 * DEFAULT_TOLERANCE_PX
+    assert np.array_equal(fitted.points[0], found[0].points)
+    assert not any("removed" in note for note in report.notes)
+    assert report.error.rms <= DEFAULT_TOLERANCE_PX / 2
+
+
+def comb(gap: int, tooth: int) -> np.ndarray:
+    """A comb: a spine 20 pixels wide with teeth ``tooth`` thick, ``gap`` apart."""
+    image = np.zeros((100, 140), np.uint8)
+    image[10:90, 10:30] = 255
+    for y in range(12, 88 - tooth, tooth + gap):
+        image[y : y + tooth, 30:130] = 255
+    return image
+
+
+@pytest.mark.parametrize("gap, tooth", [(2, 3), (3, 3)])
+def test_features_the_grid_cannot_hold_are_simplified_until_no_branch_is_additional(gap, tooth):
+    from abff_vtk.fitting import fit
+    from abff_vtk.fitting.options import fit_arguments
+
+    found = extract_contours(comb(gap, tooth))
+    assert len(found) == 1 and found.min_width < gap
+    # fitted as traced on a 17 x 17 grid the comb's teeth and gaps break into branches
+    keywords = picture_keywords([found[0].points], max_size=17)
+    plain = fit(found[0].points, **fit_arguments(**keywords))
+    assert plain.report.branches.additional > 0
+    fitted = fit_picture_contour(found, 0, max_size=17)
+    branches = fitted.result.report.branches
+    assert branches.ok and branches.additional == 0
+    assert branches.expected == len(fitted.points)
+    assert fitted.min_width >= gap > found.min_width
+    (note,) = [n for n in fitted.result.report.notes if "px wide were" in n]
+    assert f"{fitted.min_width:g} px wide" in note and "no additional branch" in note
+    # what is left is the comb with its gaps bridged or its teeth cut, not something else
+    area = sum(abs(_area(p)) for p in fitted.points)
+    assert 20 * 80 * 0.9 < area < 120 * 80
+
+
+def test_a_neck_that_is_cut_leaves_parts_that_are_all_expected():
+    image = np.zeros((60, 200), np.uint8)
+    y, x = np.mgrid[0:60, 0:200]
+    for k in range(6):
+        image[np.hypot(x - 20 - 32 * k, y - 30) < 14] = 255
+    image[30:32, 20:180] = 255  # two-pixel bars between six discs
+    found = extract_contours(image)
+    assert len(found) == 1
+    fitted = fit_picture_contour(found, 0, max_size=25)
+    branches = fitted.result.report.branches
+    assert branches.ok and branches.expected == len(fitted.points) == 6
+
+
+def _area(points):
+    x, y = points.T
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+@pytest.mark.parametrize("bad", [0, -0.5, np.nan, np.inf, True, "0.5", 40])
+def test_bad_tolerance_is_refused(bad):
+    with pytest.raises(InputError, match="fidelity tolerance"):
+        check_tolerance_px(bad)
+
+
+def test_bad_index_is_refused():
+    found = extract_contours(dumbbell(4))
+    with pytest.raises(InputError, match="out of range"):
+        fit_picture_contour(found, 5)
+    with pytest.raises(InputError, match="integer"):
+        fit_picture_contour(found, 0.0)
+
+
+def test_picture_defaults_follow_the_tolerance_and_the_pixel_spacing():
+    t = np.linspace(0, 2 * np.pi, 100, endpoint=False)
+    contour = np.c_[40 * np.cos(t), 40 * np.sin(t)]
+    default = picture_keywords([contour])
+    assert default["size"] == "auto" and default["tolerance"] == 0.25
+    assert picture_keywords([contour], tolerance_px=1.0)["tolerance"] == 0.5
+    world = picture_keywords([contour * 0.1], pixel_spacing=(0.1, 0.1))
+    assert world["tolerance"] == pytest.approx(0.025)
+    assert world["max_size"] == default["max_size"]
+    assert picture_keywords([contour], max_size=9)["min_size"] == 9
