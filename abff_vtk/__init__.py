@@ -87,6 +87,8 @@ _LAZY = {
     "read_volume": "io",
     "volume_slice": "io",
     "extract_slice_contours": "extraction",
+    "fit_picture_contour": "fitting.pictures",
+    "PictureFit": "fitting.pictures",
 }
 __all__ += list(_LAZY)
 

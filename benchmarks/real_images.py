@@ -11,7 +11,9 @@ Per picture: the exit status, the number of curves, their additional branches
 (a curve is counted when its zero set has more components than its contour
 expects), uncertified curves, the worst and the median of the curves' maximum
 deviation from their extracted outline (``max`` of the fit summary, pixels),
-the notes, and the wall time.
+how many curves were simplified further than the tolerance (their notes say
+so) and how many lie within the default fidelity tolerance of the outline
+they fitted, the notes, and the wall time.
 """
 
 from __future__ import annotations
@@ -36,6 +38,9 @@ SKIMAGE_IMAGES = (
 )  # fmt: skip
 
 TIMEOUT = 600.0
+
+#: The fidelity tolerance the command line uses by default (``--tolerance-px``), pixels.
+TOLERANCE_PX = 0.5
 
 
 def _generated() -> dict[str, np.ndarray]:
@@ -99,6 +104,8 @@ def run_one(name: str, image: np.ndarray, work: Path) -> dict:
         with_additional=sum(bool(s["additional"]) for s in summaries),
         additional=sum(s["additional"] or 0 for s in summaries),
         uncertified=sum(not s["certified"] for s in summaries),
+        within=sum(m <= TOLERANCE_PX for m in maxes),
+        simplified=sum(any("px wide were" in n for n in s["notes"]) for s in summaries),
         worst_max=max(maxes) if maxes else None,
         median_max=float(np.median(maxes)) if maxes else None,
         sizes=sorted({f"{s['size'][0]}x{s['size'][1]}" for s in summaries}),
@@ -123,14 +130,16 @@ def report(rows: list[dict], seconds: float) -> str:
         f"{seconds:.0f} s in all.",
         "",
         "| picture | shape | exit | curves | with additional branches | additional | "
-        "uncertified | worst max dev (px) | median max dev (px) | grids | s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        f"uncertified | simplified further | max dev <= {TOLERANCE_PX:g} px | "
+        "worst max dev (px) | median max dev (px) | grids | s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['image']} | {r.get('shape', '')} | {r['exit']} | {_fmt(r.get('curves'))} | "
             f"{_fmt(r.get('with_additional'))} | {_fmt(r.get('additional'))} | "
-            f"{_fmt(r.get('uncertified'))} | {_fmt(r.get('worst_max'))} | "
+            f"{_fmt(r.get('uncertified'))} | {_fmt(r.get('simplified'))} | "
+            f"{_fmt(r.get('within'))} | {_fmt(r.get('worst_max'))} | "
             f"{_fmt(r.get('median_max'))} | {', '.join(r.get('sizes', []))} | "
             f"{r['seconds']:.1f} |"
         )
@@ -144,7 +153,9 @@ def report(rows: list[dict], seconds: float) -> str:
         "additional branch.",
         f"- Curves in all: {sum(r['curves'] for r in ok)}; with additional branches: "
         f"{sum(r['with_additional'] for r in ok)}; uncertified: "
-        f"{sum(r['uncertified'] for r in ok)}.",
+        f"{sum(r['uncertified'] for r in ok)}; simplified further than the tolerance (see "
+        f"their notes): {sum(r['simplified'] for r in ok)}; with a max deviation within "
+        f"{TOLERANCE_PX:g} px of the outline they fitted: {sum(r['within'] for r in ok)}.",
     ]
     failed = [r for r in rows if r["exit"] != 0]
     for r in failed:

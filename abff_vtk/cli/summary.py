@@ -4,9 +4,13 @@ from __future__ import annotations
 
 
 def _report_extraction(path: str, result, *, quiet: bool = False) -> None:
-    """One line: what was kept, dropped below the minimum area, and skipped (not with --json)."""
-    if quiet:
-        return
+    """One line: what was kept, dropped below the minimum area, and skipped.
+
+    With ``quiet`` (``--json``, whose standard output is the JSON alone) the line goes to
+    standard error, so that nothing is dropped without a word.
+    """
+    import sys
+
     unit = "px^2" if result.coordinates == "pixel" else "units^2"
     holes = sum(c.is_hole for c in result)
     line = (
@@ -16,7 +20,10 @@ def _report_extraction(path: str, result, *, quiet: bool = False) -> None:
     )
     if result.skipped:
         line += f"; {len(result.skipped)} unusable skipped, the first: {result.skipped[0].reason}"
-    print(line + "; " + _foreground(result))
+    width = getattr(result, "min_width", 0.0)
+    if width:
+        line += f"; parts and gaps up to {width:g} px wide removed (--min-width sets it)"
+    print(line + "; " + _foreground(result), file=sys.stderr if quiet else sys.stdout)
 
 
 def _foreground(result) -> str:

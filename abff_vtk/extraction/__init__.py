@@ -10,7 +10,10 @@ How a contour is made
 1. The picture is reduced to one scalar field ``f`` (a channel, the grey
    conversion, a label mask) and a level ``L``; the *foreground* is ``f > L``
    (``f < L`` with ``invert=True``).  Pixels exactly at the level count as
-   background.
+   background.  Parts of the foreground and gaps in it at most ``min_width``
+   pixels wide (default 1: one-pixel necks, spurs, cracks and diagonal
+   touches) are removed by a grey opening and closing (:mod:`.simplify`);
+   every other pixel keeps its value.
 2. The field is padded by one pixel whose value mirrors the border pixel about
    the level, so an object that touches the image border closes exactly along
    the image edge (``x = -0.5``, ``x = width - 0.5``, and likewise in y; an
@@ -60,7 +63,8 @@ Modules
 -------
 :mod:`.field` (the scalar field and its level), :mod:`.marching` (marching
 squares), :mod:`.outline` (cleaning, smoothing, resampling),
-:mod:`.coordinates` (pixel <-> world), :mod:`.results` (:class:`Contour`,
+:mod:`.coordinates` (pixel <-> world), :mod:`.simplify` (thin parts and narrow
+gaps removed before tracing), :mod:`.results` (:class:`Contour`,
 :class:`SkippedContour`, :class:`ExtractionResult`), :mod:`.contours`
 (:func:`extract_contours`: contours of an array with their hierarchy),
 :mod:`.sources` (contours of a volume slice or a file), :mod:`.options` (the
@@ -72,6 +76,7 @@ from .coordinates import pixel_to_world, world_to_pixel
 from .options import add_extraction_arguments, extraction_options
 from .outline import MAX_MASK_SMOOTHING, MAX_NUM_POINTS, resample_contour
 from .results import Contour, ExtractionResult, SkippedContour
+from .simplify import DEFAULT_MIN_WIDTH, simplify_contour
 from .sources import contours_from_file, extract_slice_contours
 
 __all__ = [
@@ -82,10 +87,12 @@ __all__ = [
     "DEFAULT_MIN_AREA_FRACTION",
     "MAX_NUM_POINTS",
     "MAX_MASK_SMOOTHING",
+    "DEFAULT_MIN_WIDTH",
     "extract_contours",
     "extract_slice_contours",
     "contours_from_file",
     "resample_contour",
+    "simplify_contour",
     "pixel_to_world",
     "world_to_pixel",
     "add_extraction_arguments",

@@ -143,10 +143,10 @@ def fit_auto(
         )  # fmt: skip
         last = result
         ok = result.report.branches is not None and result.report.branches.ok
-        rms = result.report.error.rms if result.report.error else np.inf
-        if ok and (best is None or rms < best.report.error.rms):
+        score = _score(result, tolerance, size.max_deviation)
+        if ok and (best is None or score < _score(best, tolerance, size.max_deviation)):
             best = result
-        if ok and rms <= tolerance:
+        if ok and score <= 1.0:
             return _with_notes(result, tried, ())
     limit = f"up to {max(s[0] for s in tried)} x {max(s[1] for s in tried)}"
     why = f" (the search stopped {stopped})" if stopped else ""
@@ -168,12 +168,26 @@ def fit_auto(
         )  # fmt: skip
     chosen = best or last
     rms = chosen.report.error.rms if chosen.report.error else float("nan")
+    worst = chosen.report.error.max if chosen.report.error else float("nan")
     m, n = chosen.report.size
-    note = (
-        f"the tolerance {tolerance:.3g} was not reached {limit}{why}: the closest was "
-        f"{m} x {n}, with RMS {rms:.3g}"
-    )
+    asked = f"the tolerance {tolerance:.3g}"
+    got = f"RMS {rms:.3g}"
+    if size.max_deviation is not None:
+        asked += f" (and largest distance {size.max_deviation:.3g})"
+        got += f", largest distance {worst:.3g}"
+    note = f"{asked} was not reached {limit}{why}: the closest was {m} x {n}, with {got}"
     return _with_notes(chosen, tried, (note,))
+
+
+def _score(result, tolerance: float, max_deviation: float | None) -> float:
+    """How far a fit is from the targets: at most 1 when the RMS (and largest) distance meet them."""
+    error = result.report.error
+    if error is None:
+        return np.inf
+    score = error.rms / tolerance
+    if max_deviation is not None:
+        score = max(score, error.max / max_deviation)
+    return float(score)
 
 
 def _off(start, contours) -> float:

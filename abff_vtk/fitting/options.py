@@ -104,6 +104,13 @@ def _check_tolerance(tolerance) -> float | None:
                       hint="; it is the target RMS distance of size='auto', in input units")  # fmt: skip
 
 
+def _check_max_deviation(max_deviation) -> float | None:
+    if max_deviation is None:
+        return None
+    return check_real(max_deviation, "max_deviation", minimum=0.0, exclusive_minimum=True,
+                      hint="; it is the largest distance size='auto' accepts, in input units")  # fmt: skip
+
+
 def _check_max_size(max_size, least: int = _LEAST_SIDE) -> int:
     return check_integer(
         max_size, "max_size", minimum=least, maximum=MAX_GRID_SIDE,
@@ -230,8 +237,8 @@ class AutoSize:
     ``size="auto"`` is ``AutoSize()``.  The search (see
     :func:`abff_vtk.fitting.autosize.fit_auto`) grows the grid from the
     shape's narrowest feature until the distance-field start has the expected
-    branches, then until the RMS distance meets ``tolerance`` or a side
-    reaches ``max_size``.
+    branches, then until the RMS distance meets ``tolerance`` (and the largest
+    distance ``max_deviation``, when given) or a side reaches ``max_size``.
 
     Parameters
     ----------
@@ -247,6 +254,11 @@ class AutoSize:
         beyond what the shape's narrowest feature gives (which may be as small
         as ``2K - 1``).  The command line uses 17 for contours traced in
         pictures, so that the search is never coarser than the fixed default.
+    max_deviation : float, optional
+        Largest distance of a point from the curve the search accepts, in input
+        units (a finite number greater than 0); by default only the RMS distance
+        is asked for.  The command line asks for it on pictures (see
+        :mod:`abff_vtk.fitting.pictures`).
 
     Raises
     ------
@@ -259,7 +271,7 @@ class AutoSize:
     --------
     >>> from abff_vtk import AutoSize
     >>> AutoSize(max_size=33)
-    AutoSize(tolerance=None, max_size=33, min_size=None)
+    AutoSize(tolerance=None, max_size=33, min_size=None, max_deviation=None)
     >>> AutoSize(max_size=3.5)
     Traceback (most recent call last):
     ...
@@ -269,9 +281,11 @@ class AutoSize:
     tolerance: float | None = None
     max_size: int = DEFAULT_MAX_SIZE
     min_size: int | None = None
+    max_deviation: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tolerance", _check_tolerance(self.tolerance))
+        object.__setattr__(self, "max_deviation", _check_max_deviation(self.max_deviation))
         object.__setattr__(self, "max_size", _check_max_size(self.max_size))
         if self.min_size is not None:
             least = check_integer(
@@ -306,7 +320,7 @@ def parse_size(size) -> tuple[int, int] | AutoSize:
     --------
     >>> from abff_vtk.fitting.options import parse_size
     >>> parse_size(" 9X13 "), parse_size(11), parse_size("auto")
-    ((9, 13), (11, 11), AutoSize(tolerance=None, max_size=65, min_size=None))
+    ((9, 13), (11, 11), AutoSize(tolerance=None, max_size=65, min_size=None, max_deviation=None))
     """
     if isinstance(size, AutoSize):
         return size
@@ -472,6 +486,7 @@ def fit_arguments(
     tolerance=None,
     max_size=DEFAULT_MAX_SIZE,
     min_size=None,
+    max_deviation=None,
     track_error=False,
     measure=True,
     check_outline=True,
@@ -485,11 +500,11 @@ def fit_arguments(
     those the method does not use (so ``--omega1 -1`` is refused with method
     ``abff`` too), in the order ``method``, ``order``, ``size``, ``strategy``,
     ``omega1``, ``omega2``, ``margin``, ``seed``, ``tolerance``,
-    ``max_size``, ``min_size``, the flags and ``metadata``; then the method's option object
+    ``max_size``, ``min_size``, ``max_deviation``, the flags and ``metadata``; then the method's option object
     is built (:class:`ABFFOptions` from ``strategy``, ``seed`` and
     ``track_error``; :class:`AFOptions` from ``omega1``, ``omega2`` and
     ``normalize_sums``), ``size="auto"`` becomes ``AutoSize(tolerance,
-    max_size, min_size)`` (an :class:`AutoSize` given as ``size`` is kept as it is),
+    max_size, min_size, max_deviation)`` (an :class:`AutoSize` given as ``size`` is kept as it is),
     and the whole is checked by :func:`check_fit_options`.
 
     Returns
@@ -507,7 +522,7 @@ def fit_arguments(
     >>> from abff_vtk.fitting.options import fit_arguments
     >>> arguments = fit_arguments(method="abff", size="auto", strategy="fast", max_size=33)
     >>> arguments["options"], arguments["size"]
-    (ABFFOptions(strategy='fast', seed=0, track_error=False), AutoSize(tolerance=None, max_size=33, min_size=None))
+    (ABFFOptions(strategy='fast', seed=0, track_error=False), AutoSize(tolerance=None, max_size=33, min_size=None, max_deviation=None))
     >>> fit_arguments(method="dff", omega1=-1.0)
     Traceback (most recent call last):
     ...
@@ -525,7 +540,7 @@ def fit_arguments(
     tolerance = _check_tolerance(tolerance)
     auto = AutoSize(
         tolerance=tolerance, max_size=_check_max_size(max_size, least=2 * order - 1),
-        min_size=min_size,
+        min_size=min_size, max_deviation=max_deviation,
     )  # fmt: skip
     if isinstance(size, AutoSize) and not isinstance(given, AutoSize):
         size = auto  # "auto": the search's settings are tolerance and max_size

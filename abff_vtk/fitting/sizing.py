@@ -128,6 +128,12 @@ PICTURE_TOLERANCE = 0.25
 #: fixed default), and the floor of :func:`pixel_max_size`.
 PICTURE_MIN_SIZE = 17
 
+#: Pixels per knot interval that :func:`pixel_max_size` allows on a small contour ...
+FINE_PIXELS_PER_KNOT = 1.5
+
+#: ... up to this grid side (a contour of about 40 pixels), where fits cost milliseconds.
+SMALL_PICTURE_SIZE = 33
+
 
 def pixel_max_size(
     contours: Sequence[np.ndarray],
@@ -143,7 +149,11 @@ def pixel_max_size(
     more than they resolve in a pixel outline, so the cap follows the
     contours' extent in pixels (with the domain margin):
     ``ceil(extent * (1 + 2 margin) / 4) + K - 1``,
-    at least :data:`PICTURE_MIN_SIZE` and at most the largest grid side.
+    at least :data:`PICTURE_MIN_SIZE` and at most the largest grid side.  A
+    small contour may go finer, to a knot interval per
+    :data:`FINE_PIXELS_PER_KNOT` pixels up to :data:`SMALL_PICTURE_SIZE`: its
+    fits cost milliseconds, and a 17 x 17 grid on a 30-pixel coin is two
+    pixels per knot, coarser than its outline's corners.
 
     Examples
     --------
@@ -153,12 +163,17 @@ def pixel_max_size(
     122
     >>> pixel_max_size([np.c_[2 * np.cos(t), np.sin(t)]], pixel_spacing=(0.01, 0.01))
     122
+    >>> pixel_max_size([np.c_[10 * np.cos(t), 10 * np.sin(t)]])   # a 20-pixel disc
+    18
     """
     points = np.concatenate([np.asarray(c, dtype=float) for c in contours])
     sx, sy = (float(v) for v in pixel_spacing)
     extent = max(np.ptp(points[:, 0]) / sx, np.ptp(points[:, 1]) / sy)
     side = int(np.ceil(extent * (1.0 + 2.0 * margin) / PIXELS_PER_KNOT)) + order - 1
-    return int(min(max(side, PICTURE_MIN_SIZE), MAX_GRID_SIDE))
+    # small contours are cheap to fit finely: a knot per 1.5 pixels, up to SMALL_PICTURE_SIZE
+    fine = int(np.ceil(extent * (1.0 + 2.0 * margin) / FINE_PIXELS_PER_KNOT)) + order - 1
+    floor = max(PICTURE_MIN_SIZE, min(fine, SMALL_PICTURE_SIZE))
+    return int(min(max(side, floor), MAX_GRID_SIDE))
 
 
 def layout_zeros(coef: np.ndarray, layout: GridLayout) -> ZeroSet:
