@@ -120,6 +120,19 @@ def _picture_title(path: str, label: str, report, picture) -> str:
     return "  ".join(parts)
 
 
+def _overview_title(path: str, drawn, contours: int) -> str:
+    """The overview's title: the file, the curves drawn and their branches."""
+    branches = [b for _, _, b in drawn if b is not None]
+    extra = sum(b.additional for b in branches)
+    count = sum(b.count for b in branches)
+    uncertified = sum(not b.certified for b in branches)
+    state = "certified" if not uncertified else f"{uncertified} uncertified"
+    return (
+        f"{os.path.basename(path)}  {len(drawn)} of {contours} contour(s) fitted  "
+        f"branches {count} ({extra} additional, {state})"
+    )
+
+
 def _underneath(args, picture) -> dict:
     """``draw_fit``'s background options: the picture itself, for a 2-D image input."""
     if picture is None or picture.get("slice"):
@@ -179,6 +192,7 @@ def _cmd_fit(args) -> int:
     strict_failed = False
     failed = []
     summaries = []
+    drawn = []  # (curve, points, branches) of every curve, for the overview picture
     fit_arguments(metadata=metadata, **fit_keywords(args))  # every option checked before any fit
     with _Outputs() as outputs:
         for i, (group, files) in enumerate(zip(groups, per, strict=True)):
@@ -197,6 +211,7 @@ def _cmd_fit(args) -> int:
                                   "error": str(exc), "output": None, "outputs": []})  # fmt: skip
                 continue
             points = np.concatenate(fitted)
+            drawn.append((result.curve, points, result.report.branches))
             with outputs.file(files["curve"][1]) as temporary:
                 result.curve.save(temporary)
             if "png" in files:
@@ -225,6 +240,13 @@ def _cmd_fit(args) -> int:
                 _print_summary(s)
             if result.report.branches is not None and not result.report.branches.ok:
                 strict_failed = True
+        if len(groups) > 1 and args.png is not None and drawn:
+            from ..interop.picture import draw_fits
+
+            with outputs.file(args.png) as temporary:
+                draw_fits(drawn, filename=temporary, y_down=y_down,
+                          title=_overview_title(args.input, drawn, len(groups)),
+                          **underneath)  # fmt: skip
     # every file is in place now
     if args.json:
         print(json.dumps(summaries if len(summaries) > 1 else summaries[0], indent=1))

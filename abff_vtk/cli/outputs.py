@@ -90,7 +90,12 @@ def _check_fit_outputs(args, count: int) -> list[dict[str, tuple[str, str]]]:
             if name is not None and not name.lower().endswith(suffix):
                 raise InputError(f"--{option} {name!r}: the file name must end in {suffix}")
     per = _fit_outputs(args, count)
-    check_outputs([item for files in per for item in files.values()], inputs=[args.input])
+    items = [item for files in per for item in files.values()]
+    if count > 1 and args.png is not None:  # the overview of every curve, under the name given
+        from ..interop.picture import check_picture_name
+
+        items.append(("overview picture (--png)", check_picture_name(args.png)))
+    check_outputs(items, inputs=[args.input])
     return per
 
 

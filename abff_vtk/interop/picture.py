@@ -15,7 +15,7 @@ from ..files import _name, atomic_path
 from ..measures import BranchReport, branch_report
 from ..spline import ImplicitBSpline
 
-__all__ = ["check_picture_name", "draw_fit", "write_picture"]
+__all__ = ["check_picture_name", "draw_fit", "draw_fits", "write_picture"]
 
 _MAIN = (191, 95, 31)  # BGR
 _EXTRA = (28, 26, 228)
@@ -79,11 +79,66 @@ def draw_fit(
     >>> draw_fit(c, size=200).shape
     (200, 200, 3)
     """
-    import cv2
-
     if branches is None:
         branches = branch_report(curve, points=points)
-    x0, x1, y0, y1 = curve.domain
+    return draw_fits(
+        [(curve, points, branches)], filename=filename, size=size, y_down=y_down,
+        background=background, pixel_spacing=pixel_spacing, origin=origin, title=title,
+    )  # fmt: skip
+
+
+def draw_fits(
+    fits,
+    *,
+    filename: str | os.PathLike | None = None,
+    size: int = 800,
+    y_down: bool = False,
+    background: np.ndarray | None = None,
+    pixel_spacing=(1.0, 1.0),
+    origin=(0.0, 0.0),
+    title: str | None = None,
+) -> np.ndarray:
+    """Draw several fitted curves in one picture: an overview of a picture's contours.
+
+    Parameters
+    ----------
+    fits : sequence of (ImplicitBSpline, points or None, BranchReport or None)
+        Each curve with the points it was fitted to and its branch report
+        (computed when None).
+    filename, size, y_down, background, pixel_spacing, origin, title :
+        As :func:`draw_fit`.  The picture covers every curve's domain, and the
+        whole of ``background`` when it is given.
+
+    Returns
+    -------
+    numpy.ndarray
+        The BGR picture.
+
+    Examples
+    --------
+    >>> from abff_vtk import ImplicitBSpline
+    >>> from abff_vtk.interop import draw_fits
+    >>> def disc(cx):
+    ...     return ImplicitBSpline.from_function(lambda x, y: (x - cx) ** 2 + y**2 - 0.25,
+    ...                                          order=3, size=(9, 9), domain=(cx - 1, cx + 1, -1, 1))
+    >>> draw_fits([(disc(0.0), None, None), (disc(3.0), None, None)], size=400).shape
+    (134, 400, 3)
+    """
+    import cv2
+
+    fits = [(c, p, b if b is not None else branch_report(c, points=p)) for c, p, b in fits]
+    if not fits:
+        raise InputError("draw_fits needs at least one (curve, points, branches)")
+    domains = np.array([c.domain for c, _, _ in fits], dtype=float)
+    x0, x1 = domains[:, 0].min(), domains[:, 1].max()
+    y0, y1 = domains[:, 2].min(), domains[:, 3].max()
+    if background is not None and len(fits) > 1:
+        rows, cols = np.asarray(background).shape[:2]
+        sx, sy = (float(v) for v in pixel_spacing)
+        ox, oy = (float(v) for v in origin)
+        xs = sorted((ox - 0.5 * sx, ox + (cols - 0.5) * sx))
+        ys = sorted((oy - 0.5 * sy, oy + (rows - 0.5) * sy))
+        x0, x1, y0, y1 = min(x0, xs[0]), max(x1, xs[1]), min(y0, ys[0]), max(y1, ys[1])
     scale = (size - 1) / max(x1 - x0, y1 - y0)
     width = int(round((x1 - x0) * scale)) + 1
     height = int(round((y1 - y0) * scale)) + 1
@@ -98,12 +153,17 @@ def draw_fit(
         row = (xy[:, 1] - y0) * scale if y_down else (y1 - xy[:, 1]) * scale
         return np.round(np.c_[col, row] * 16).astype(np.int32)  # 4 fractional bits
 
-    if points is not None:
-        for p in pix(points):
-            cv2.circle(picture, (int(p[0]), int(p[1])), 3 * 16, _POINTS, -1, cv2.LINE_AA, 4)
-    for comp, extra in zip(branches.components, branches.is_additional, strict=True):
-        if len(comp) > 1:
-            cv2.polylines(picture, [pix(comp)], True, _EXTRA if extra else _MAIN, 2, cv2.LINE_AA, 4)
+    dot = 3 if len(fits) == 1 else 1
+    for _, points, _ in fits:
+        if points is not None:
+            for p in pix(points):
+                cv2.circle(picture, (int(p[0]), int(p[1])), dot * 16, _POINTS, -1,
+                           cv2.LINE_AA, 4)  # fmt: skip
+    for _, _, branches in fits:
+        for comp, extra in zip(branches.components, branches.is_additional, strict=True):
+            if len(comp) > 1:
+                cv2.polylines(picture, [pix(comp)], True, _EXTRA if extra else _MAIN, 2,
+                              cv2.LINE_AA, 4)  # fmt: skip
     if title is not None:
         picture = _with_title(picture, title)
     if filename is not None:

@@ -40,10 +40,20 @@ def test_a_one_pixel_neck_is_cut_by_default_and_kept_with_min_width_0(tmp_path, 
     png = discs_with_neck(tmp_path / "neck.png")
     (tmp_path / "a").mkdir()
     code, out, _ = run(capsys, "fit", png, "-o", tmp_path / "a" / "x.json", "--all-contours",
-                       "--json")  # fmt: skip
+                       "--json", "--png", tmp_path / "a" / "x.png")  # fmt: skip
     assert code == 0
     summaries = json.loads(out)
     assert len(summaries) == 2 and all(s["additional"] == 0 for s in summaries)
+    # one picture per curve, and the overview of both under the name given
+    assert sorted(p.name for p in (tmp_path / "a").glob("*.png")) == ["x.png", "x_0.png",
+                                                                       "x_1.png"]  # fmt: skip
+    overview = cv2.imread(str(tmp_path / "a" / "x.png"))
+    single = cv2.imread(str(tmp_path / "a" / "x_0.png"))
+    blue = (overview[..., 0] > 150) & (overview[..., 2] < 120)  # the branches' colour
+    # both discs' curves are drawn: blue pixels in the left and the right half
+    half = overview.shape[1] // 2
+    assert blue[:, :half].sum() > 100 and blue[:, half:].sum() > 100
+    assert overview.shape[1] > single.shape[1] * 0.9
     curve = ImplicitBSpline.load(summaries[0]["output"])
     assert curve.metadata["min_width_px"] == 1.0
     code, out, _ = run(capsys, "fit", png, "-o", tmp_path / "b.json", "--json", "--min-width",
