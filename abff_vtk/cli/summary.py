@@ -23,7 +23,10 @@ def _report_extraction(path: str, result, *, quiet: bool = False) -> None:
     width = getattr(result, "min_width", 0.0)
     if width:
         line += f"; parts and gaps up to {width:g} px wide removed (--min-width sets it)"
-    print(line + "; " + _foreground(result), file=sys.stderr if quiet else sys.stdout)
+    stream = sys.stderr if quiet else sys.stdout
+    print(line + "; " + _foreground(result), file=stream)
+    for note in getattr(result, "notes", ()):
+        print(f"note: {note}", file=stream)
 
 
 def _foreground(result) -> str:

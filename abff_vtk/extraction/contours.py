@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike
 from ..errors import ExtractionError, InputError
 from ..io.arguments import _fmt
 from .coordinates import _world_map
-from .field import _prepare_field
+from .field import _dark_objects, _prepare_field
 from .marching import _marching_squares
 from .outline import (
     MAX_MASK_SMOOTHING,
@@ -79,6 +79,33 @@ def _hole_background(contour: np.ndarray, inside: np.ndarray, back_labels: np.nd
         if cv2.pointPolygonTest(contour, (float(x[i]), float(y[i])), False) > 0:
             return int(lab)
     return -1
+
+
+#: A contour that runs along at least this fraction of one image edge ...
+EDGE_FRACTION = 0.5
+
+#: ... as a strip (its area over its length along the edge squared is below this) is
+#: taken for background (an uneven illumination, a table) when choosing the largest object ...
+STRIP_RATIO = 0.2
+
+#: ... if another object has at least this fraction of its area.
+OTHER_AREA_FRACTION = 0.1
+
+
+def _edge_strip(points: np.ndarray, area: float, shape: tuple[int, int]) -> bool:
+    """Whether a pixel-frame outline is a strip along most of one image edge.
+
+    On an edge the outline has a point per pixel (it closes along the edge), so
+    the points on it count its length there.
+    """
+    rows, cols = shape
+    x, y = points[:, 0], points[:, 1]
+    for values, edge, length in ((x, -0.5, rows), (x, cols - 0.5, rows), (y, -0.5, cols),
+                                 (y, rows - 0.5, cols)):  # fmt: skip
+        along = np.count_nonzero(np.abs(values - edge) < 1e-6)
+        if along >= EDGE_FRACTION * length and area < STRIP_RATIO * along**2:
+            return True
+    return False
 
 
 def _validate_options(
@@ -257,6 +284,12 @@ def extract_contours(
     binary = inside.astype(np.uint8)
     found, hierarchy = cv2.findContours(binary, cv2.RETR_TREE, cv2.CHAIN_APPROX_NONE)
     if not found:
+        if min_width >= 1.0 and np.any(prepared.values > level_value):
+            raise ExtractionError(
+                f"every object in {name} is at most {_fmt(min_width)} px wide, and parts that "
+                "thin are removed before tracing: lower --min-width (0 keeps them), or "
+                "--tolerance-px, which sets it to twice its value"
+            )
         raise ExtractionError(f"no contour found in {name}: check --level and --channel")
     parents = hierarchy[0][:, 3].astype(np.int64)
     depth = _hierarchy_depths(parents)
@@ -292,7 +325,22 @@ def extract_contours(
             f"{_fmt(min_area)} {unit} (largest {_fmt(largest)}): lower --min-area"
         )
     kept_outers.sort(key=lambda k: -outer_area[k])
+    notes: list[str] = []
     if contours == "largest":
+        edge = [
+            _edge_strip(loops.loop(outer_loop[component_of(k)]) - 1.0,
+                        abs(loops.area[outer_loop[component_of(k)]]), array.shape[:2])
+            for k in kept_outers
+        ]  # fmt: skip
+        others = [k for k, e in zip(kept_outers, edge, strict=True) if not e]
+        first = kept_outers[0]
+        if edge[0] and others and outer_area[others[0]] >= OTHER_AREA_FRACTION * outer_area[first]:
+            notes.append(
+                f"the largest contour of {name} is a strip along most of an image edge "
+                "(uneven background, most likely): the largest of the others was taken; "
+                "--all-contours keeps both"
+            )
+            kept_outers = others
         kept_outers = kept_outers[:1]
 
     children: dict[int, list[int]] = {}
@@ -439,8 +487,18 @@ def extract_contours(
             f"{first}{more}. Try another --level (or none, for Otsu's threshold), --invert or "
             "--no-invert to choose the foreground side, or a smaller --min-area or --spacing"
         )
+    if not prepared.from_border and _dark_objects(values, level_value):  # border foreground
+        notes.append(
+            f"most of the border of {name} is foreground ({prepared.foreground} the level): "
+            "the largest contour may be the frame of the picture around its objects; "
+            + ("--invert" if prepared.foreground == "above" else "--no-invert")
+            + " takes the other side, or leave both out to decide from the border"
+        )
+    for note in notes:
+        logger.info("%s", note)
     return ExtractionResult(
         contours=tuple(result),
+        notes=tuple(notes),
         skipped=tuple(skipped),
         min_area=float(min_area),
         dropped=dropped,

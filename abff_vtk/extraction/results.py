@@ -148,6 +148,9 @@ class ExtractionResult(Sequence):
     min_width : float
         Pixels: parts and gaps at most this wide were removed before tracing
         (see :mod:`abff_vtk.extraction.simplify`).
+    notes : tuple of str
+        What the caller should know, for example that most of the image border
+        is foreground (the largest contour may be the picture's frame).
     field : PictureField or None
         The field that was traced, kept for
         :func:`~abff_vtk.extraction.simplify.simplify_contour` (not compared,
@@ -181,6 +184,7 @@ class ExtractionResult(Sequence):
     foreground: str = "above"
     foreground_from_border: bool = False
     min_width: float = 0.0
+    notes: tuple[str, ...] = ()
     field: Any = dataclasses.field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:

@@ -173,9 +173,14 @@ def fit_auto(
     asked = f"the tolerance {tolerance:.3g}"
     got = f"RMS {rms:.3g}"
     if size.max_deviation is not None:
-        asked += f" (and largest distance {size.max_deviation:.3g})"
+        asked = (
+            f"the RMS tolerance {tolerance:.3g} and the largest distance "
+            f"{size.max_deviation:.3g} were not both reached"
+        )
         got += f", largest distance {worst:.3g}"
-    note = f"{asked} was not reached {limit}{why}: the closest was {m} x {n}, with {got}"
+    else:
+        asked += " was not reached"
+    note = f"{asked} {limit}{why}: the closest was {m} x {n}, with {got}"
     return _with_notes(chosen, tried, (note,))
 
 

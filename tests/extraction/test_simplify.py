@@ -132,3 +132,45 @@ def test_nothing_wide_enough_gives_no_piece_and_bad_calls_are_refused():
     by_hand = ExtractionResult(contours=found.contours)
     with pytest.raises(InputError, match="keeps no picture field"):
         simplify_contour(by_hand, 0, 2.0)
+
+
+def test_a_width_wider_than_every_object_says_what_to_change():
+    from abff_vtk.errors import ExtractionError
+
+    image = np.zeros((60, 60), np.uint8)
+    image[20:36, 20:36] = 255  # 16 pixels wide
+    assert len(extract_contours(image, min_width=15)) == 1
+    with pytest.raises(ExtractionError, match="at most 20 px wide.*--min-width.*--tolerance-px"):
+        extract_contours(image, min_width=20)
+
+
+def test_a_side_that_leaves_the_frame_is_noted():
+    image = np.full((60, 60), 255, np.uint8)
+    image[15:45, 15:45] = 0  # a dark square on a light picture
+    frame = extract_contours(image, invert=False)
+    assert frame.notes and "--invert" in frame.notes[0] and "frame" in frame.notes[0]
+    assert not extract_contours(image).notes  # the default takes the square
+    assert not extract_contours(image, invert=True).notes
+
+
+def test_background_along_an_edge_is_not_taken_for_the_largest_object():
+    image = np.zeros((100, 120), np.uint8)
+    image[0:20, :] = 200  # a bright band along the whole top edge: uneven background
+    y, x = np.mgrid[0:100, 0:120]
+    image[np.hypot(x - 60, y - 65) < 20] = 200
+    (disc,) = extract_contours(image)
+    assert disc.area == pytest.approx(np.pi * 20**2, rel=0.03)
+    assert "a strip along most of an image edge" in extract_contours(image).notes[0]
+    assert len(extract_contours(image, contours="all")) == 2
+    # a speck is no reason to drop the band: it is kept, without a note
+    speck = np.zeros((100, 120), np.uint8)
+    speck[0:20, :] = 200
+    speck[70:76, 60:66] = 200
+    band = extract_contours(speck)
+    assert band[0].area > 20 * 110 and not band.notes
+    # an object cut by one edge over less than half of it stays the object
+    half = np.zeros((100, 120), np.uint8)
+    half[np.hypot(x, y - 50) < 30] = 200
+    half[np.hypot(x - 90, y - 50) < 12] = 200
+    (cut,) = extract_contours(half)
+    assert cut.area > np.pi * 30**2 / 2 * 0.95 and not extract_contours(half).notes
