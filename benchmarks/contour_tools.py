@@ -415,6 +415,23 @@ def tool_ours(picture: Picture, png: Path, work: Path) -> Result:
     return result
 
 
+def _on_curve(curve, polyline: np.ndarray, closed: bool) -> np.ndarray:
+    """Dense points on the curve itself along one zero-set component.
+
+    The certified zero set's polylines are chords between exact zeros on sub-cell
+    edges, several pixels long on a coarse grid; measuring them would measure the
+    chords.  The polyline is resampled every 0.05 px and each sample is moved onto
+    ``f = 0`` by Newton steps along the gradient.
+    """
+    dense = _resample(polyline, 0.05, closed)
+    for _ in range(8):
+        value, gradient = curve.evaluate(dense), curve.gradient(dense)
+        norm2 = np.einsum("ij,ij->i", gradient, gradient)
+        step = np.where(norm2 > 0, value / np.where(norm2 > 0, norm2, 1.0), 0.0)
+        dense = dense - step[:, None] * gradient
+    return dense
+
+
 def _read_fits(stdout: str, work: Path, result: Result) -> None:
     """The zero sets of the curves the CLI wrote, and its notes, into ``result``."""
     from abff_vtk import ImplicitBSpline
@@ -435,7 +452,10 @@ def _read_fits(stdout: str, work: Path, result: Result) -> None:
             result.notes.append(
                 f"{s['contour']}: zero set has {zeros.count} components, summary {s['branches']}"
             )
-        result.pieces += [np.asarray(c, float) for c in zeros.components]
+        result.pieces += [
+            _on_curve(curve, np.asarray(c, float), closed)
+            for c, closed in zip(zeros.components, zeros.closed, strict=True)
+        ]
         result.closed += list(zeros.closed)
         if s["additional"]:
             result.notes.append(f"{s['contour']}: {s['additional']} additional branch(es)")
