@@ -9,7 +9,9 @@ from typing import Any
 
 from ..errors import AbffError, InputError
 from ..extraction import add_extraction_arguments, extraction_options
+from ..extraction.simplify import MAX_MIN_WIDTH
 from ..fitting import METHODS
+from ..fitting.pictures import DEFAULT_TOLERANCE_PX, check_tolerance_px
 from .engines import DEFAULT_DASK_TIMEOUT
 from .options import DEFAULT_MAX_PIXELS, DEFAULT_MAX_POINTS
 from .plan import SliceSelection
@@ -50,6 +52,16 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _tolerance_px(text: str) -> float:
+    try:
+        return check_tolerance_px(float(text))
+    except (ValueError, InputError):
+        raise argparse.ArgumentTypeError(
+            f"expected a number of pixels greater than 0 and at most {MAX_MIN_WIDTH / 2:g}, "
+            f"got {text!r}"
+        ) from None
+
+
 def _slices_arg(text: str) -> SliceSelection:
     try:
         return SliceSelection.parse(text)
@@ -63,9 +75,15 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, fit_arguments: bool 
     Adds the inputs, ``-o/--outdir``, the engine and resume options, the
     extraction options of :func:`abff_vtk.extraction.add_extraction_arguments`
     and (with ``fit_arguments``) the fit options ``--method``, ``--order``,
-    ``--size``, ``--strategy``, ``--seed``, ``--tolerance``, ``--max-size``.
-    Pass ``fit_arguments=False`` when the caller adds its own fit options
-    with the same destinations.
+    ``--size``, ``--strategy``, ``--seed``, ``--tolerance-px``,
+    ``--tolerance``, ``--max-size``.  Pass ``fit_arguments=False`` when the
+    caller adds its own fit options with the same destinations.
+
+    As with ``abff-vtk fit``, the contours of pictures (images and volume
+    slices) get the picture's defaults (``--size auto`` from 17 up to one knot
+    interval per 4 pixels of the contour's extent, an RMS tolerance of half
+    ``--tolerance-px``; a contour whose fit would keep an additional branch is
+    simplified further), points files those of :func:`abff_vtk.fit` (17 x 17).
 
     Examples
     --------
@@ -165,20 +183,39 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, fit_arguments: bool 
             help="B-spline order: 3 quadratic (default), 4 cubic",
         )
         fitting.add_argument(
-            "--size", default=None, metavar="N|MxN|auto", help="coefficient grid (default 17x17)"
+            "--size",
+            default=None,
+            metavar="N|MxN|auto",
+            help="coefficient grid (default: auto for images and volume slices, 17 for points "
+            "files)",
         )
         fitting.add_argument("--strategy", default=None, help="ABFF calibration strategy by name")
         fitting.add_argument(
             "--seed", type=int, default=None, help="seed of random choices (default 0)"
         )
         fitting.add_argument(
+            "--tolerance-px",
+            type=_tolerance_px,
+            default=None,
+            metavar="PX",
+            help=f"pictures: the fidelity tolerance in pixels (default {DEFAULT_TOLERANCE_PX:g}): "
+            "parts and gaps up to twice as wide are removed before tracing (unless --min-width "
+            "is given), more from a contour whose fit would keep an additional branch (its curve's "
+            "notes say so), and the size search aims at an RMS distance of half of it",
+        )
+        fitting.add_argument(
             "--tolerance",
             type=float,
             default=None,
-            help="with --size auto: target RMS distance in input units",
+            help="with --size auto: target RMS distance in input units (default: 0.1%% of the "
+            "points' extent; half of --tolerance-px for pictures)",
         )
         fitting.add_argument(
-            "--max-size", type=int, default=None, help="with --size auto: largest grid side tried"
+            "--max-size",
+            type=int,
+            default=None,
+            help="with --size auto: largest grid side tried (default: 65 for points files; for "
+            "a picture's contour, one knot interval per 4 pixels of its extent, at least 17)",
         )
         fitting.add_argument(
             "--strict",
@@ -200,7 +237,8 @@ def batch_options(args: argparse.Namespace | Mapping[str, Any]) -> dict[str, Any
     """
     values = dict(args) if isinstance(args, Mapping) else vars(args)
     fit_opts = {}
-    for name in ("method", "order", "size", "strategy", "seed", "tolerance", "max_size"):
+    names = ("method", "order", "size", "strategy", "seed", "tolerance_px", "tolerance", "max_size")
+    for name in names:
         if values.get(name) is not None:
             fit_opts[name] = values[name]
     return {

@@ -91,11 +91,14 @@ from ..io import Volume, volume_slice
 from ..spline import ImplicitBSpline
 from .engines import DEFAULT_DASK_TIMEOUT, _check_engine, _make_engine
 from .options import (
+    _PICTURE_DEFAULTS,
+    _PICTURE_PARAMETERS,
     DEFAULT_MAX_PIXELS,
     DEFAULT_MAX_POINTS,
     _check_extraction_options,
     _check_fit_options,
     _fingerprint,
+    _picture_options,
 )
 from .outputs import (
     EXTRA_OUTPUTS,
@@ -231,7 +234,8 @@ def run_batch(
         Keep the items whose curve file exists, loads with
         :meth:`~abff_vtk.ImplicitBSpline.load` and was made for the same item
         from the same input file (size and modification time) with the same
-        options; compute the others.
+        options (fit and extraction options, and for pictures the fidelity
+        tolerance and the version of their defaults); compute the others.
     quiet : bool
         No progress bar (there is none either when stderr is not a terminal).
     fit_options : mapping, optional
@@ -241,12 +245,29 @@ def run_batch(
         (``strategy``, ``seed``, ``track_error``, ``omega1``, ``omega2``,
         ``normalize_sums``, ``tolerance``, ``max_size``: see
         :func:`abff_vtk.fitting.options.fit_arguments`), not both ways for the
-        same settings.
+        same settings; and ``tolerance_px``, the fidelity tolerance of the
+        contours of pictures (pixels, default
+        :data:`~abff_vtk.fitting.pictures.DEFAULT_TOLERANCE_PX`).
+
+        A points file's contour is fitted with these options, with
+        :func:`abff_vtk.fit`'s defaults (a 17 x 17 grid) for the others.
+        The contours of pictures (images, image arrays, volume slices) are
+        fitted as ``abff-vtk fit IMAGE`` fits them
+        (:func:`abff_vtk.fitting.pictures.fit_picture_contour`): ``size``,
+        ``tolerance`` and ``max_size`` default to the picture's size search
+        (``"auto"`` from 17 up to
+        :func:`~abff_vtk.fitting.sizing.pixel_max_size` of the contour, to an
+        RMS distance of half ``tolerance_px`` pixels), and a contour whose fit
+        keeps an additional branch is simplified further, in its own region,
+        until none is; the curve's ``batch`` metadata then says so
+        (``notes``, ``min_width_px``, ``outlines``).
     extraction_options : mapping, optional
         Keyword arguments of :func:`abff_vtk.extraction.extract_contours`
         (``level``, ``contours``, ``num_points``, ...), as returned by
         :func:`abff_vtk.extraction.extraction_options`; a ``slice`` entry there
-        selects one slice of every volume.
+        selects one slice of every volume.  ``min_width`` defaults to twice
+        ``tolerance_px`` (as ``--tolerance-px`` sets ``--min-width``; with the
+        default tolerance, the extractor's default).
     chunk_size : int, optional
         Units per task.  Default: guided, each task gets a quarter of the
         units still to submit divided by the workers, at most
@@ -317,6 +338,10 @@ def run_batch(
     # batch takes, or what a command line cannot even express, is a usage error.
     fit_opts, fit_arguments = _check_fit_options(fit_options)
     ext_opts, single = _check_extraction_options(extraction_options)
+    picture_options = _picture_options(fit_opts, fit_arguments)
+    given_extraction = dict(ext_opts)
+    if ext_opts.get("min_width") is None:  # twice the tolerance, as --tolerance-px sets it
+        ext_opts["min_width"] = 2.0 * picture_options["tolerance_px"]
     try:
         if slices is None and single is not None:
             slices = SliceSelection.parse(
@@ -369,8 +394,16 @@ def run_batch(
             raise
         except InputError as exc:
             raise BatchOptionError(str(exc)) from exc
-        fingerprint = _fingerprint(fit_opts, ext_opts)
-        job = _Job(fit_arguments, ext_opts, int(max_points), int(max_pixels), fingerprint)
+        # points files: the fingerprint of the options as given, that of the versions before
+        # pictures had their own defaults (points are fitted as they were); pictures: with
+        # the extraction's width, the tolerance and the version of the picture defaults
+        plain = {k: v for k, v in fit_opts.items() if k not in _PICTURE_PARAMETERS}
+        fingerprint = _fingerprint(plain, given_extraction)
+        pictures = {"tolerance_px": picture_options["tolerance_px"], "defaults": _PICTURE_DEFAULTS}
+        job = _Job(
+            fit_arguments, ext_opts, int(max_points), int(max_pixels), fingerprint,
+            picture_options, _fingerprint(plain, ext_opts, pictures),
+        )  # fmt: skip
         tables = (os.path.join(root, RESULTS_CSV), os.path.join(root, RESULTS_JSONL))
         _check_destinations(plan, root, outputs, [("results table", t) for t in tables])
         if resume:
@@ -456,7 +489,7 @@ def _execute(
             return None
         done: dict[int, ItemResult] = {}
         if resume:
-            complete, done = _resume_state(unit, root, job.fingerprint)
+            complete, done = _resume_state(unit, root, job.fingerprint_of(unit))
             stop = keep_extras(done)
             if complete or stop is not None:
                 finish(unit.position, [done[k] for k in sorted(done)])

@@ -1,5 +1,13 @@
 """The work of one unit, in a worker: read the picture, extract its contours, fit each one.
 
+A points file's contour is fitted with the batch's fit options as given
+(:func:`abff_vtk.fit`); a picture's contours (images, image arrays, volume
+slices) as ``abff-vtk fit IMAGE`` fits them, each with
+:func:`~abff_vtk.fitting.pictures.fit_picture_contour` (the picture's size
+defaults, and a contour whose fit keeps an additional branch simplified
+further), which needs the extraction result: it is kept from the extraction
+to the fits of the unit, in the worker, and not sent back.
+
 Also the initializer of the pool's worker processes: they ignore Ctrl-C and
 exit with the batch (``PR_SET_PDEATHSIG`` on Linux, a watchdog thread
 everywhere).  Everything here runs in the worker; nothing writes a file.
@@ -38,7 +46,21 @@ class _Job:
     extraction_options: dict[str, Any]
     max_points: int
     max_pixels: int
-    fingerprint: str
+    fingerprint: str  # of points files' fits
+    # keyword arguments of fit_picture_contour (but extraction and index), see
+    # options._picture_options; None: pictures are fitted as points are
+    picture_options: dict[str, Any] | None = None
+    picture_fingerprint: str | None = None
+
+    def fingerprint_of(self, unit: WorkUnit) -> str:
+        """The fingerprint of the options a unit's curves are made with (``resume`` compares it)."""
+        if _is_picture(unit) and self.picture_fingerprint is not None:
+            return self.picture_fingerprint
+        return self.fingerprint
+
+
+def _is_picture(unit: WorkUnit) -> bool:
+    return unit.kind not in ("points", "points-array")
 
 
 @dataclass(frozen=True)
@@ -75,17 +97,18 @@ def _plane(array: np.ndarray, axis: str, index: int) -> np.ndarray:
     return np.array(array[:, :, index])
 
 
-def _pictures(task: _Task, job: _Job) -> tuple[list[tuple[np.ndarray, bool]], dict[str, Any]]:
-    """The contours of a unit (points, is_hole) and the metadata to store with them."""
+def _pictures(task: _Task, job: _Job):
+    """The contours of a unit (points, is_hole), the metadata to store with them, and the
+    :class:`~abff_vtk.extraction.ExtractionResult` they come from (``None`` for points)."""
     unit = task.unit
     options = dict(job.extraction_options)
-    if unit.kind in ("points", "points-array"):
+    if not _is_picture(unit):
         points = (
             load_points(unit.path)
             if unit.kind == "points"
             else np.asarray(task.payload, dtype=float)
         )
-        return [(points, False)], {"source": unit.source, "coordinates": "input"}
+        return [(points, False)], {"source": unit.source, "coordinates": "input"}, None
     if unit.kind in ("image", "image-array"):
         if unit.kind == "image":
             image = read_image(unit.path, max_pixels=job.max_pixels)
@@ -124,7 +147,7 @@ def _pictures(task: _Task, job: _Job) -> tuple[list[tuple[np.ndarray, bool]], di
         result = replace(result, slice=(axis, int(index)))
     else:
         raise InputError(unit.error or f"cannot process a unit of kind {unit.kind!r}")
-    return [(c.points, c.is_hole) for c in result], result.metadata()
+    return [(c.points, c.is_hole) for c in result], result.metadata(), result
 
 
 class _NoContour(Exception):
@@ -160,8 +183,41 @@ def _empty_slice(image: np.ndarray, options: Mapping[str, Any]) -> bool:
     return level <= vmin if invert else level >= vmax
 
 
-def _fit_item(unit: WorkUnit, k: int, count: int, points, is_hole: bool, meta, job: _Job):
-    """Fit one contour: ``(row, curve dict or None)``."""
+def _fit_picture(extraction, k: int, options: Mapping[str, Any]):
+    """Contour ``k`` of a picture fitted by :func:`~abff_vtk.fitting.pictures.fit_picture_contour`."""
+    from ..fitting.options import AutoSize
+    from ..fitting.pictures import fit_picture_contour, picture_keywords
+
+    options = dict(options)
+    tolerance_px = options.pop("tolerance_px")
+    size, tolerance = options.pop("size"), options.pop("tolerance")
+    max_size = options.pop("max_size")
+    min_size = options.pop("min_size", None)
+    if min_size is not None and (size is None or size == "auto"):
+        # the smallest side tried, given: the picture's size search, from there
+        keywords = picture_keywords(
+            [extraction[k].points], pixel_spacing=extraction.pixel_spacing,
+            order=options["order"], tolerance=tolerance, max_size=max_size,
+            tolerance_px=tolerance_px,
+        )  # fmt: skip
+        size = AutoSize(keywords["tolerance"], keywords["max_size"], min_size)
+    return fit_picture_contour(
+        extraction, k, tolerance_px=tolerance_px, size=size, tolerance=tolerance,
+        max_size=max_size, **options,
+    )  # fmt: skip
+
+
+def _fit_item(
+    unit: WorkUnit, k: int, count: int, points, is_hole: bool, meta, job: _Job, extraction=None
+):
+    """Fit one contour: ``(row, curve dict or None)``.
+
+    With ``extraction`` (a picture's, and the job's ``picture_options``) the
+    contour is fitted as :func:`_fit_picture` does, and the curve's ``batch``
+    record gains the fidelity tolerance, the width of what was removed, the
+    number of outlines fitted and the fit's notes; ``points`` is then the
+    number of points fitted (those of the outlines left).
+    """
     base = {
         "source": unit.source,
         "slice": unit.slice_label,
@@ -181,8 +237,20 @@ def _fit_item(unit: WorkUnit, k: int, count: int, points, is_hole: bool, meta, j
             ),
         ), None
     t0 = time.perf_counter()
+    extra: dict[str, Any] = {}
     try:
-        result = fit(points, metadata=dict(meta), **job.fit_options)
+        if extraction is not None and job.picture_options is not None:
+            fitted = _fit_picture(extraction, k, job.picture_options)
+            result = fitted.result
+            n = int(sum(len(p) for p in fitted.points))
+            extra = {
+                "tolerance_px": float(job.picture_options["tolerance_px"]),
+                "min_width_px": float(fitted.min_width),
+                "outlines": len(fitted.points),
+                "notes": [str(note) for note in result.report.notes],
+            }
+        else:
+            result = fit(points, metadata=dict(meta), **job.fit_options)
         report = result.report
         err, br = report.error, report.branches
         if err is None or br is None or br.count == 0:
@@ -207,9 +275,10 @@ def _fit_item(unit: WorkUnit, k: int, count: int, points, is_hole: bool, meta, j
         **base,
         "contours": count,
         "points": n,
-        "options": job.fingerprint,
+        "options": job.fingerprint_of(unit),
         "input": unit.stamp,
         **measures,
+        **extra,
     }
     row = ItemResult(
         **base, status="done", points=n, time=seconds, output=unit.output_name(k), **measures
@@ -221,7 +290,7 @@ def _run_task(task: _Task, job: _Job) -> _Outcome:
     unit = task.unit
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        pictures, meta = _pictures(task, job)
+        pictures, meta, extraction = _pictures(task, job)
     except _NoContour as exc:
         row = ItemResult(
             unit.source,
@@ -250,7 +319,7 @@ def _run_task(task: _Task, job: _Job) -> _Outcome:
     for k, (points, is_hole) in enumerate(pictures):
         if k in task.done:
             continue
-        row, curve = _fit_item(unit, k, len(pictures), points, is_hole, meta, job)
+        row, curve = _fit_item(unit, k, len(pictures), points, is_hole, meta, job, extraction)
         rows.append(row)
         if curve is not None:
             curves[k] = curve

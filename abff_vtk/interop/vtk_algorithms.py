@@ -52,6 +52,7 @@ from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandD
 
 from ..errors import AbffError, InputError
 from ..fitting.options import AutoSize, _check_seed, fit_arguments, parse_size
+from ..fitting.pictures import DEFAULT_TOLERANCE_PX, check_tolerance_px
 from ..measures import branch_report
 from ..spline import ImplicitBSpline
 from .vtk_data import (
@@ -262,9 +263,33 @@ class FitFilter(_CurveOutputs):
     together with the filter's other fit options, so a combination that
     :func:`abff_vtk.fit` would refuse (for instance a size under ``2K - 1``
     for the order ``K``) is refused by the setter and never stored; plus the
-    sampling of the field image (``SetResolution``) and, for images, the iso-level (``SetLevel``) and
-    which contours are fitted (``SetContours``: the largest object with its
-    holes, or all objects with their holes; all of them with one curve).
+    sampling of the field image (``SetResolution``).
+
+    For image input, the extraction options of ``abff-vtk fit IMAGE`` (see
+    :func:`abff_vtk.extraction.extract_contours`): the iso-level
+    (``SetLevel``), the side of it that is the objects (``SetInvert``), which
+    contours are fitted (``SetContours``: the largest object with its holes,
+    or all objects with their holes; all of them with one curve), the
+    smallest area kept (``SetMinArea``), whether holes are kept
+    (``SetHoles``), and the width of the thin parts and gaps removed before
+    tracing (``SetMinWidth``, in pixels; by default twice the fidelity
+    tolerance ``SetTolerancePx``).
+
+    Sizes. An image's contours are fitted as the command line fits a
+    picture's (:mod:`abff_vtk.fitting.pictures`): without ``SetSize`` the
+    grid is searched (``size="auto"``) from 17 up to
+    :func:`~abff_vtk.fitting.sizing.pixel_max_size` of the contours, until
+    the RMS distance is half of ``SetTolerancePx`` pixels; a single contour
+    whose fit keeps an additional branch is simplified further, in its own
+    region, until none is (:func:`~abff_vtk.fitting.pictures.fit_picture_contour`;
+    the report's notes say how far, and port 1 then has one main branch per
+    outline left).  Several contours (holes, or ``SetContours("all")``) are
+    fitted together as traced, with the picture's size search.  An explicit
+    ``SetSize`` wins over the search, for images too (a single contour is
+    still simplified further when its fit needs it); ``SetSize(None)`` goes
+    back to the defaults.  ``vtkPolyData`` input is fitted on ``GetSize()``,
+    17 x 17 unless set; ``SetTolerancePx`` and the extraction options do not
+    apply to it.
 
     Port 1 holds the branches of the fit's report (``GetResult().report.branches``):
     ``"branch_id"`` is its ``branch_ids``, ``"additional"`` its
@@ -289,8 +314,14 @@ class FitFilter(_CurveOutputs):
         self._size = (17, 17)
         self._strategy: Any = None
         self._seed = 0
+        self._size_set = False  # SetSize called: its grid for image input too
         self._level: float | None = None
         self._contour_mode = "largest"
+        self._invert: bool | None = None
+        self._min_area: float | None = None
+        self._holes = True
+        self._min_width: float | None = None
+        self._tolerance_px = DEFAULT_TOLERANCE_PX
         self._cache_key: tuple | None = None
         self._result: Any = None
         self._points: list[np.ndarray] | None = None
@@ -382,16 +413,37 @@ class FitFilter(_CurveOutputs):
 
         Each side must be at least ``2K - 1`` for the order ``K`` (5 for order
         3, 7 for order 4), within the limits :func:`abff_vtk.fit` sets for the
-        method.  ``"auto"`` is not supported by the filter.
+        method.  ``"auto"`` is not supported by the filter (image input
+        searches the size by default).
+
+        A size set here is used for every input, images included (instead of
+        their size search).  ``SetSize(None)`` goes back to the defaults: the
+        picture's size search for image input, 17 x 17 for ``vtkPolyData``.
         """
+        if rows is None and columns is None:
+            if self._size_set or self._size != (17, 17):
+                self._check_change("size", (17, 17))
+                self._size, self._size_set = (17, 17), False
+                self.Modified()
+            return
         size = parse_size(rows if columns is None else (rows, columns))
         if isinstance(size, AutoSize):
             raise InputError(
-                "FitFilter does not support size 'auto'; give the grid as N or (m, n) integers"
+                "FitFilter does not support size 'auto'; give the grid as N or (m, n) integers "
+                "(image input searches the size unless SetSize is called; SetSize(None) goes "
+                "back to that)"
             )
-        self._set("_size", self._check_change("size", size)["size"])
+        size = self._check_change("size", size)["size"]
+        if size != self._size or not self._size_set:
+            self._size, self._size_set = size, True
+            self.Modified()
 
     def GetSize(self) -> tuple[int, int]:  # noqa: N802
+        """The grid of ``vtkPolyData`` input (17 x 17 unless set), and of image input after ``SetSize``.
+
+        Without ``SetSize`` image input searches the size: the grid it chose
+        is ``GetResult().report.size``.
+        """
         return self._size
 
     def SetStrategy(self, strategy) -> None:  # noqa: N802
@@ -436,42 +488,170 @@ class FitFilter(_CurveOutputs):
     def GetContours(self) -> str:  # noqa: N802
         return self._contour_mode
 
+    def SetInvert(self, invert: bool | None) -> None:  # noqa: N802
+        """For image input: which side of the level is the objects.
+
+        ``True``: below it (dark objects on a light background); ``False``:
+        above it; ``None`` (default): the side that leaves most of the image
+        border as background (``--invert`` / ``--no-invert`` of the command line).
+        """
+        if invert is not None and not isinstance(invert, (bool, np.bool_)):
+            raise InputError(
+                f"invert must be True (objects below the level), False (above it) or None "
+                f"(the side the image border says), got {invert!r}"
+            )
+        self._set("_invert", None if invert is None else bool(invert))
+
+    def GetInvert(self) -> bool | None:  # noqa: N802
+        return self._invert
+
+    def SetMinArea(self, min_area: float | None) -> None:  # noqa: N802
+        """For image input: drop contours enclosing less area (world units squared; ``--min-area``).
+
+        ``None`` (default): the extractor's default, the larger of a few
+        pixels and a small fraction of the largest contour's area; ``0``
+        keeps every contour.
+        """
+        if min_area is not None:
+            if isinstance(min_area, bool) or not isinstance(
+                min_area, (int, float, np.integer, np.floating)
+            ):
+                raise InputError(
+                    f"min_area must be a number >= 0 (an area) or None (the default), got "
+                    f"{min_area!r}"
+                )
+            min_area = float(min_area)
+            if not (np.isfinite(min_area) and min_area >= 0):
+                raise InputError(
+                    f"min_area must be a finite number >= 0 (0 keeps every contour), got "
+                    f"{min_area!r}"
+                )
+        self._set("_min_area", min_area)
+
+    def GetMinArea(self) -> float | None:  # noqa: N802
+        return self._min_area
+
+    def SetHoles(self, holes: bool) -> None:  # noqa: N802
+        """For image input: keep the boundaries of holes (default ``True``; ``--no-holes``)."""
+        if not isinstance(holes, (bool, np.bool_)):
+            raise InputError(f"holes must be True or False, got {holes!r}")
+        self._set("_holes", bool(holes))
+
+    def GetHoles(self) -> bool:  # noqa: N802
+        return self._holes
+
+    def SetMinWidth(self, min_width: float | None) -> None:  # noqa: N802
+        """For image input: remove parts and gaps at most this many pixels wide before tracing.
+
+        One-pixel necks, spurs and cracks (see
+        :mod:`abff_vtk.extraction.simplify`); from 0 (trace the image as it
+        is) to 64 pixels.  ``None`` (default): twice :meth:`SetTolerancePx`,
+        as ``abff-vtk fit --min-width`` does.
+        """
+        if min_width is not None:
+            from ..extraction.simplify import check_min_width
+
+            min_width = check_min_width(min_width)
+        self._set("_min_width", min_width)
+
+    def GetMinWidth(self) -> float | None:  # noqa: N802
+        """The width set with :meth:`SetMinWidth` (``None``: twice the tolerance, see :meth:`GetEffectiveMinWidth`)."""
+        return self._min_width
+
+    def GetEffectiveMinWidth(self) -> float:  # noqa: N802
+        """The width the extraction of image input uses: :meth:`SetMinWidth`, else twice the tolerance."""
+        return 2.0 * self._tolerance_px if self._min_width is None else self._min_width
+
+    def SetTolerancePx(self, tolerance_px: float) -> None:  # noqa: N802
+        """For image input: the fidelity tolerance in pixels (default 0.5; ``--tolerance-px``).
+
+        Parts and gaps up to twice as wide are removed before tracing (unless
+        :meth:`SetMinWidth` says otherwise), further ones from a contour whose
+        fit would keep an additional branch, and the size search aims at an
+        RMS distance of half of it.  Greater than 0, at most 32.
+        """
+        self._set("_tolerance_px", check_tolerance_px(tolerance_px))
+
+    def GetTolerancePx(self) -> float:  # noqa: N802
+        return self._tolerance_px
+
     # -- results ---------------------------------------------------------------
     def GetResult(self):  # noqa: N802
         """The :class:`FitResult` of the last fit (curve and report), or ``None``."""
         return self._result
 
     # -- execution -------------------------------------------------------------
-    def _contours(self, data) -> list[np.ndarray]:
-        if isinstance(data, vtkPolyData):
-            return contours_from_polydata(data)
-        if isinstance(data, vtkImageData):
-            return _image_contours(data, self._level, self._contour_mode)
-        raise InputError(
-            f"FitFilter needs vtkPolyData or vtkImageData input, got {type(data).__name__}"
+    def _extraction_options(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`~abff_vtk.extraction.extract_contours` for image input."""
+        return dict(
+            level=self._level,
+            invert=self._invert,
+            contours=self._contour_mode,
+            min_area=self._min_area,
+            holes=self._holes,
+            min_width=self.GetEffectiveMinWidth(),
         )
+
+    def _fit_polydata(self, data) -> tuple[Any, list[np.ndarray]]:
+        contours = contours_from_polydata(data)
+        fit = _fit_function()
+        result = fit(contours if len(contours) > 1 else contours[0], **self._fit_arguments())
+        return result, contours
+
+    def _fit_image(self, data) -> tuple[Any, list[np.ndarray]]:
+        """An image's contours fitted as ``abff-vtk fit IMAGE --one-curve`` fits them."""
+        from ..fitting.api import fit
+        from ..fitting.pictures import fit_picture_contour, picture_keywords
+
+        found = _image_contours(data, **self._extraction_options())
+        options = self._fit_options()
+        given = options.pop("size")
+        size = given if self._size_set else None  # None: the picture's size search
+        if len(found) == 1:
+            fitted = fit_picture_contour(
+                found, 0, tolerance_px=self._tolerance_px, size=size, **options
+            )
+            return _in_vtk_frame(fitted.result), list(fitted.points)
+        contours = [np.asarray(c.points, dtype=float) for c in found]
+        keywords = picture_keywords(
+            contours, pixel_spacing=found.pixel_spacing, order=self._order, size=size,
+            tolerance_px=self._tolerance_px,
+        )  # fmt: skip
+        arguments = fit_arguments(metadata=found.metadata(), **keywords, **options)
+        return _in_vtk_frame(fit(contours, **arguments)), contours
 
     def _execute(self, inInfo, outInfo) -> None:
         data = vtkDataObject.GetData(inInfo[0], 0)
         if data is None:
             raise InputError("FitFilter has no input; connect a vtkPolyData or vtkImageData")
+        if not isinstance(data, (vtkPolyData, vtkImageData)):
+            raise InputError(
+                f"FitFilter needs vtkPolyData or vtkImageData input, got {type(data).__name__}"
+            )
         key = (
             id(data),
             data.GetMTime(),
             self._method,
             self._order,
             self._size,
+            self._size_set,
             repr(self._strategy),
             self._seed,
             self._level,
             self._contour_mode,
+            self._invert,
+            self._min_area,
+            self._holes,
+            self._min_width,
+            self._tolerance_px,
         )
         if key != self._cache_key or self._result is None:
-            contours = self._contours(data)
-            fit = _fit_function()
             self._result = None
             self._cache_key = None
-            result = fit(contours if len(contours) > 1 else contours[0], **self._fit_arguments())
+            if isinstance(data, vtkPolyData):
+                result, contours = self._fit_polydata(data)
+            else:
+                result, contours = self._fit_image(data)
             self.fit_count += 1
             self._result, self._cache_key, self._points = result, key, contours
         report = getattr(self._result, "report", None)
@@ -483,12 +663,26 @@ class FitFilter(_CurveOutputs):
         return self._points
 
 
-def _image_contours(image: vtkImageData, level: float | None, mode: str) -> list[np.ndarray]:
-    """Contours of a 2-D image in its world coordinates, via :mod:`abff_vtk.extraction`.
+def _in_vtk_frame(result):
+    """``result`` with its curve's metadata saying that y is VTK's (it grows with ``j``, up)."""
+    import dataclasses
+
+    curve = result.curve
+    metadata = {**curve.metadata, "y_axis": "up (VTK world: y grows with the image's j index)"}
+    curve = ImplicitBSpline(curve.order, curve.knots_x, curve.knots_y, curve.coefficients, metadata)
+    return dataclasses.replace(result, curve=curve)
+
+
+def _image_contours(image: vtkImageData, **options):
+    """The contours of a 2-D image in its world coordinates, via :mod:`abff_vtk.extraction`.
 
     VTK stores point ``(i, j)`` at ``origin + (i sx, j sy)``, x fastest, so the
     scalars reshaped to ``(ny, nx)`` have row ``j``; passing the image's
     origin and spacing makes the extractor return VTK's world coordinates.
+    ``options`` are keyword arguments of
+    :func:`~abff_vtk.extraction.extract_contours`; the result is its
+    :class:`~abff_vtk.extraction.ExtractionResult` (with the field, for
+    :func:`~abff_vtk.fitting.pictures.fit_picture_contour`).
     """
     from ..extraction import extract_contours
 
@@ -509,15 +703,13 @@ def _image_contours(image: vtkImageData, level: float | None, mode: str) -> list
     values = vtk_to_numpy(scalars).reshape(ny, nx)
     ox, oy, _ = image.GetOrigin()
     sx, sy, _ = image.GetSpacing()
-    found = extract_contours(
+    return extract_contours(
         values,
-        level=level,
-        contours=mode,
         pixel_spacing=(sx, sy),
         origin=(ox, oy),
         source="the input vtkImageData",
+        **options,
     )
-    return [np.asarray(c.points, dtype=float) for c in found]
 
 
 class CurveSource(_CurveOutputs):

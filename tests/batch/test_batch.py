@@ -47,6 +47,15 @@ LEVEL = {"level": 0.0}
 REAL_FIT = batch_worker.fit
 
 
+def use_fit(monkeypatch, function) -> None:
+    """Make the batch's workers fit with ``function``: points files through the worker's
+    ``fit``, pictures through ``fit_picture_contour``'s (:mod:`abff_vtk.fitting.api`)."""
+    import abff_vtk.fitting.api as fitting_api
+
+    monkeypatch.setattr(batch_worker, "fit", function)
+    monkeypatch.setattr(fitting_api, "fit", function)
+
+
 # ------------------------------------------------------------------ inputs
 def blob_volume(slices: int = 6, side: int = 32) -> np.ndarray:
     """Signed distance-like field whose z slices are three-lobed blobs of varying size."""
@@ -372,7 +381,7 @@ def test_worker_killed_mid_batch_then_resume(tmp_path, monkeypatch):
     """A worker dies (os._exit) on one input: the batch finishes, records it, resume fixes it."""
     folder = poison_folder(tmp_path / "in")
     out = tmp_path / "out"
-    monkeypatch.setattr(batch_worker, "fit", poisoned_exit)  # reaches the children through fork
+    use_fit(monkeypatch, poisoned_exit)  # reaches the children through fork
     summary = run_batch([folder], out, workers=2, chunk_size=2, mp_context="fork", fit_options=FAST)
     failed = summary.failures
     assert [Path(r.source).name for r in failed] == ["img5_poison.png"]
@@ -383,7 +392,7 @@ def test_worker_killed_mid_batch_then_resume(tmp_path, monkeypatch):
     assert [r["status"] for r in table].count("failed") == 1 and len(table) == 8
     assert not list(out.glob(".*.tmp"))
 
-    monkeypatch.setattr(batch_worker, "fit", REAL_FIT)
+    use_fit(monkeypatch, REAL_FIT)
     again = run_batch([folder], out, workers=2, resume=True, fit_options=FAST)
     assert (again.done, again.skipped, again.failed) == (1, 7, 0)
     assert [r.source for r in again.rows if r.status == "done"] == [str(folder / "img5_poison.png")]
@@ -397,7 +406,7 @@ def test_worker_killed_mid_batch_then_resume(tmp_path, monkeypatch):
 def test_raise_inside_a_dask_worker_then_resume(tmp_path, monkeypatch, distributed):
     folder = poison_folder(tmp_path / "in")
     out = tmp_path / "out"
-    monkeypatch.setattr(batch_worker, "fit", poisoned_raise)  # in-process workers share the module
+    use_fit(monkeypatch, poisoned_raise)  # in-process workers share the module
     with distributed.LocalCluster(
         n_workers=2,
         threads_per_worker=1,
@@ -412,7 +421,7 @@ def test_raise_inside_a_dask_worker_then_resume(tmp_path, monkeypatch, distribut
             ("img5_poison.png", "RuntimeError: simulated bug inside a worker"),
         ]
         assert summary.done == 7 and "tcp://" in summary.engine
-        monkeypatch.setattr(batch_worker, "fit", REAL_FIT)
+        use_fit(monkeypatch, REAL_FIT)
         again = run_batch([folder], out, scheduler=address, resume=True, fit_options=FAST)
     assert (again.done, again.skipped, again.failed) == (1, 7, 0)
 
@@ -463,6 +472,164 @@ def test_fit_options_as_objects_or_one_by_one(inputs, tmp_path):
         assert _fingerprint(given, {"level": 0.0}) == fingerprint, options
         assert set(arguments) == {"method", "order", "size", "options", "margin", "measure",
                                   "check_outline"}  # fmt: skip
+
+
+# ------------------------------------------------------- picture defaults
+def comb(gap: int = 2, tooth: int = 3) -> np.ndarray:
+    """A spine 20 pixels wide with teeth ``tooth`` thick, ``gap`` apart: no grid of the size
+    search holds the gaps, so the contour is simplified further (the gaps bridged)."""
+    image = np.zeros((100, 140), np.uint8)
+    image[10:90, 10:30] = 255
+    for y in range(12, 88 - tooth, tooth + gap):
+        image[y : y + tooth, 30:130] = 255
+    return image
+
+
+def dumbbell(neck: int) -> np.ndarray:
+    """Two discs of radius 22 joined by a bar ``neck`` pixels thick."""
+    y, x = np.mgrid[0:64, 0:150]
+    mask = (np.hypot(x - 32, y - 32) < 22) | (np.hypot(x - 118, y - 32) < 22)
+    mask |= (y >= 32) & (y < 32 + neck) & (x > 50) & (x < 100)
+    return mask.astype(np.uint8) * 255
+
+
+def cli_curves(folder: Path, source: Path, *options) -> list[ImplicitBSpline]:
+    """The curves ``abff-vtk fit SOURCE`` writes (one per contour)."""
+    from abff_vtk.cli import main
+
+    folder.mkdir()
+    assert main(["fit", str(source), "-o", str(folder / "c.json"), *options]) == 0
+    return [ImplicitBSpline.load(p) for p in sorted(folder.glob("c*.json"))]
+
+
+@pytest.fixture(scope="module")
+def pictures(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("pictures")
+    for name, array in (("comb", comb()), ("neck1", dumbbell(1)), ("neck3", dumbbell(3))):
+        assert cv2.imwrite(str(folder / f"{name}.png"), array)
+    circle_csv(folder / "ring.csv")
+    return folder
+
+
+def test_pictures_are_fitted_as_the_command_line_fits_them(pictures, tmp_path, capsys):
+    """Each contour of a picture: the picture's size search and, when its fit keeps an
+    additional branch, the further simplification; points files: fit's defaults."""
+    sources = [pictures / n for n in ("comb.png", "neck1.png", "neck3.png", "ring.csv")]
+    summary = run_batch(sources, tmp_path / "out", scheduler="serial", quiet=True,
+                        extraction_options={"contours": "all"})  # fmt: skip
+    assert summary.done == 5 and summary.failed == 0, summary.failures
+    rows = {(Path(r.source).stem, r.contour): r for r in summary.rows}
+    # the one-pixel bar is removed before tracing (min width twice 0.5 px): two discs
+    assert sorted(rows) == [("comb", 0), ("neck1", 0), ("neck1", 1), ("neck3", 0), ("ring", 0)]
+    assert all(r.additional_branches == 0 and r.branches >= 1 for r in summary.rows)
+    curves = {key: ImplicitBSpline.load(tmp_path / "out" / r.output) for key, r in rows.items()}
+    for name in ("comb", "neck1", "neck3"):
+        expected = cli_curves(tmp_path / name, pictures / f"{name}.png", "--all-contours")
+        assert len(expected) == sum(key[0] == name for key in rows)
+        for k, curve in enumerate(expected):
+            assert np.array_equal(curves[name, k].coefficients, curve.coefficients), (name, k)
+            assert np.array_equal(curves[name, k].knots_x, curve.knots_x), (name, k)
+    assert curves["neck3", 0].coefficients.shape != (17, 17)  # searched
+    # the comb: its gaps bridged beyond the tolerance's width, said in the record
+    record = curves["comb", 0].metadata["batch"]
+    assert record["additional_branches"] == 0 and record["tolerance_px"] == 0.5
+    assert record["min_width_px"] > 1.0 and record["outlines"] >= 1
+    (note,) = [n for n in record["notes"] if "px wide were" in n]
+    assert "so that the curve has no additional branch" in note
+    assert f"{record['min_width_px']:g} px wide" in note
+    assert rows["comb", 0].points == record["points"]
+    # plain contours are fitted as traced, and say so
+    assert curves["neck3", 0].metadata["batch"]["min_width_px"] == 1.0
+    assert not any("px wide were" in n for n in curves["neck3", 0].metadata["batch"]["notes"])
+    # the points file: fit's defaults, a 17 x 17 grid, and the record of before
+    ring = curves["ring", 0]
+    assert ring.coefficients.shape == (17, 17) and "notes" not in ring.metadata["batch"]
+    reference = fit(np.loadtxt(pictures / "ring.csv", delimiter=",", skiprows=1))
+    assert np.array_equal(ring.coefficients, reference.curve.coefficients)
+
+
+def test_a_volume_slice_gets_the_picture_defaults_too(inputs, tmp_path, capsys):
+    summary = run_batch([inputs / "ct.npy"], tmp_path / "out", scheduler="serial",
+                        slices="z:2", extraction_options=LEVEL)  # fmt: skip
+    assert summary.done == 1, summary.failures
+    curve = ImplicitBSpline.load(tmp_path / "out" / summary.rows[0].output)
+    (expected,) = cli_curves(tmp_path / "cli", inputs / "ct.npy", "--slice", "z:2", "--level", "0")
+    assert np.array_equal(curve.coefficients, expected.coefficients)
+    assert curve.metadata["batch"]["tolerance_px"] == 0.5
+
+
+def test_size_options_given_replace_the_picture_defaults(pictures, tmp_path):
+    source = [pictures / "neck3.png"]
+    sizes = {}
+    for name, options in (
+        ("default", {}),
+        ("fixed", {"size": 19}),
+        ("capped", {"max_size": 17}),
+        ("from", {"min_size": 25}),
+        ("coarse", {"tolerance_px": 2.0}),
+    ):
+        summary = run_batch(source, tmp_path / name, scheduler="serial", fit_options=options)
+        assert summary.done == 1 and summary.rows[0].additional_branches == 0, summary.failures
+        curve = ImplicitBSpline.load(tmp_path / name / summary.rows[0].output)
+        sizes[name] = curve.coefficients.shape
+    assert sizes["default"] == (21, 41)
+    assert sizes["fixed"] == (19, 19)
+    assert sizes["capped"] == (17, 17)
+    assert min(sizes["from"]) >= 25
+    assert sizes["coarse"] == (17, 17)  # an RMS of 1 px is met at once
+
+
+def test_tolerance_px_is_checked_and_sets_the_min_width(tmp_path):
+    with pytest.raises(InputError, match="fidelity tolerance"):
+        run_batch([tmp_path], tmp_path / "out", fit_options={"tolerance_px": -1})
+    parser = argparse.ArgumentParser(prog="abff-vtk batch")
+    add_batch_arguments(parser)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["in", "-o", "out", "--tolerance-px", "-1"])
+    from abff_vtk.batch import batch_options
+
+    options = batch_options(parser.parse_args(["in", "-o", "out", "--tolerance-px", "0.4"]))
+    assert options["fit_options"] == {"tolerance_px": 0.4}
+    assert options["extraction_options"]["min_width"] == 0.8
+    options = batch_options(parser.parse_args(["in", "-o", "o", "--tolerance-px", "0.4",
+                                               "--min-width", "3"]))  # fmt: skip
+    assert options["extraction_options"]["min_width"] == 3.0
+    assert (
+        batch_options(parser.parse_args(["in", "-o", "o"]))["extraction_options"]["min_width"]
+        == 1.0
+    )
+
+
+def test_resume_recomputes_pictures_when_the_tolerance_changes(pictures, tmp_path):
+    from abff_vtk.batch.options import _check_fit_options, _fingerprint
+
+    sources = [pictures / "neck3.png", pictures / "ring.csv"]
+    out = tmp_path / "out"
+    first = run_batch(sources, out, scheduler="serial")
+    assert first.done == 2
+    again = run_batch(sources, out, scheduler="serial", resume=True)
+    assert (again.done, again.skipped) == (0, 2)
+    same = run_batch(sources, out, scheduler="serial", resume=True,
+                     fit_options={"tolerance_px": 0.5})  # the default, given  # fmt: skip
+    assert (same.done, same.skipped) == (0, 2)
+    finer = run_batch(sources, out, scheduler="serial", resume=True,
+                      fit_options={"tolerance_px": 0.3})  # fmt: skip
+    status = {Path(r.source).name: r.status for r in finer.rows}
+    assert status == {"neck3.png": "done", "ring.csv": "skipped"}  # points do not depend on it
+    picture = ImplicitBSpline.load(out / "neck3_c00.json")
+    assert picture.metadata["batch"]["tolerance_px"] == 0.3
+    assert picture.metadata["min_width_px"] == 0.6  # twice the tolerance, as --tolerance-px
+    # a picture's curve made with the options' fingerprint of before (a 17 x 17 default) is
+    # not kept: its fingerprint is the one points files still have
+    old = _fingerprint(_check_fit_options({})[0], {})
+    assert ImplicitBSpline.load(out / "ring_c00.json").metadata["batch"]["options"] == old
+    data = json.loads((out / "neck3_c00.json").read_text())
+    data["metadata"]["batch"]["options"] = old
+    (out / "neck3_c00.json").write_text(json.dumps(data))
+    stale = run_batch(sources, out, scheduler="serial", resume=True)
+    assert {Path(r.source).name: r.status for r in stale.rows} == {
+        "neck3.png": "done", "ring.csv": "skipped",
+    }  # fmt: skip
 
 
 # ------------------------------------------------------------------ resume
@@ -520,7 +687,7 @@ def test_interrupt_leaves_only_complete_files(inputs, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return REAL_FIT(points, **options)
 
-    monkeypatch.setattr(batch_worker, "fit", interrupted_fit)
+    use_fit(monkeypatch, interrupted_fit)
     options = dict(scheduler="serial", slices="z", fit_options=FAST, extraction_options=LEVEL)
     with pytest.raises(KeyboardInterrupt):
         run_batch([inputs / "ct.npy"], tmp_path, **options)
@@ -529,7 +696,7 @@ def test_interrupt_leaves_only_complete_files(inputs, tmp_path, monkeypatch):
     for name in files[:2]:
         ImplicitBSpline.load(tmp_path / name)
     assert [r["slice"] for r in table_rows(tmp_path)] == ["z:0", "z:1"]
-    monkeypatch.setattr(batch_worker, "fit", REAL_FIT)
+    use_fit(monkeypatch, REAL_FIT)
     done = run_batch([inputs / "ct.npy"], tmp_path, resume=True, **options)
     assert (done.done, done.skipped, done.failed) == (4, 2, 0)
 

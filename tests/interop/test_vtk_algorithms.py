@@ -3,7 +3,9 @@
 Pipeline mechanics (MTime, re-execution, error path) are tested with a stand-in
 for ``abff_vtk.fit`` that fits an exact circle by least squares, so they are
 fast and independent of the fitting code; ``test_real_fit_in_pipeline`` runs
-the toolkit's own ``abff_vtk.fit``.
+the toolkit's own ``abff_vtk.fit``.  Image input is always fitted for real (as
+``abff-vtk fit IMAGE`` fits a picture), and compared with the command line's
+curves.
 """
 
 from __future__ import annotations
@@ -173,7 +175,7 @@ def test_implicit_function_of_filter_cuts_a_plane(circle_fit):
     assert np.max(np.abs(np.hypot(cut.points[:, 0], cut.points[:, 1]) - 1.0)) < 1e-3
 
 
-def test_image_input_in_world_coordinates(circle_fit):
+def test_image_input_in_world_coordinates():
     # an anti-aliased disc of radius 3 world units about (10, 20), spacing 0.25
     image = pv.ImageData(dimensions=(60, 50, 1), spacing=(0.25, 0.25, 1), origin=(3.0, 14.0, 0))
     d = np.hypot(image.points[:, 0] - 10.0, image.points[:, 1] - 20.0)
@@ -183,10 +185,14 @@ def test_image_input_in_world_coordinates(circle_fit):
     fit_filter.SetLevel(0.5)
     fit_filter.Update()
     assert fit_filter.last_error is None
-    points = circle_fit.calls[-1]["points"]
+    (points,) = fit_filter._label_points()  # the contour fitted, in world coordinates
     assert np.max(np.abs(np.hypot(points[:, 0] - 10, points[:, 1] - 20) - 3.0)) < 0.02
     lines = pv.wrap(fit_filter.GetOutputDataObject(1))
-    assert lines.n_cells == 1
+    assert lines.n_cells == 1 and int(lines["additional"].sum()) == 0
+    assert np.max(np.abs(np.hypot(lines.points[:, 0] - 10, lines.points[:, 1] - 20) - 3.0)) < 0.05
+    metadata = fit_filter.GetCurve().metadata
+    assert metadata["coordinates"] == "world" and metadata["pixel_spacing"] == [0.25, 0.25]
+    assert metadata["y_axis"].startswith("up")
 
 
 def test_contour_filter_regions_match_core_count(ovals):
@@ -313,11 +319,52 @@ def test_fit_failure_goes_through_vtk(monkeypatch):
         ("SetExpectedBranches", -1),
         ("SetLevel", float("inf")),
         ("SetContours", "some"),
+        ("SetTolerancePx", -1),
+        ("SetTolerancePx", 0),
+        ("SetTolerancePx", 33),
+        ("SetTolerancePx", None),
+        ("SetTolerancePx", "0.5"),
+        ("SetMinWidth", -1),
+        ("SetMinWidth", 65),
+        ("SetMinWidth", float("nan")),
+        ("SetMinWidth", True),
+        ("SetMinArea", -1),
+        ("SetMinArea", float("inf")),
+        ("SetMinArea", "10"),
+        ("SetInvert", "yes"),
+        ("SetInvert", 1),
+        ("SetHoles", None),
+        ("SetHoles", "no"),
     ],
 )
 def test_bad_parameters_raise_in_python(setter, value):
     with pytest.raises(InputError):
         getattr(FitFilter(), setter)(value)
+
+
+def test_bad_image_settings_say_what_is_accepted_and_store_nothing():
+    fit_filter = FitFilter()
+    mtime = fit_filter.GetMTime()
+    with pytest.raises(InputError, match="fidelity tolerance .* greater than 0"):
+        fit_filter.SetTolerancePx(-1)
+    with pytest.raises(InputError, match="min_width must be a number of pixels from 0 to 64"):
+        fit_filter.SetMinWidth(-1)
+    with pytest.raises(InputError, match="min_area must be a finite number >= 0"):
+        fit_filter.SetMinArea(-1.0)
+    with pytest.raises(InputError, match="invert must be True .* False .* or None"):
+        fit_filter.SetInvert("yes")
+    assert fit_filter.GetMTime() == mtime
+    assert (fit_filter.GetTolerancePx(), fit_filter.GetMinWidth()) == (0.5, None)
+    assert (fit_filter.GetMinArea(), fit_filter.GetInvert(), fit_filter.GetHoles()) == (
+        None, None, True,
+    )  # fmt: skip
+    assert fit_filter.GetEffectiveMinWidth() == 1.0
+    fit_filter.SetTolerancePx(0.25)
+    assert fit_filter.GetEffectiveMinWidth() == 0.5  # twice the tolerance ...
+    fit_filter.SetMinWidth(np.float64(3))
+    assert fit_filter.GetEffectiveMinWidth() == 3.0  # ... unless set
+    fit_filter.SetMinWidth(None)
+    assert fit_filter.GetEffectiveMinWidth() == 0.5
 
 
 def test_size_under_2k_minus_1_is_refused_naming_size_and_minimum():
@@ -409,6 +456,150 @@ def test_valid_fit_settings_are_stored_and_refit(circle_fit):
 
 
 # ------------------------------------------------------------- real fitting
+def dumbbell(neck: int = 1) -> np.ndarray:
+    """Two discs of radius 22 joined by a bar ``neck`` pixels thick (rows: y, columns: x)."""
+    y, x = np.mgrid[0:64, 0:150]
+    mask = (np.hypot(x - 32, y - 32) < 22) | (np.hypot(x - 118, y - 32) < 22)
+    mask |= (y >= 32) & (y < 32 + neck) & (x > 50) & (x < 100)
+    return mask.astype(np.uint8) * 255
+
+
+def picture(array: np.ndarray) -> pv.ImageData:
+    """``array`` as a VTK image whose world coordinates are its pixel coordinates."""
+    image = pv.ImageData(dimensions=(array.shape[1], array.shape[0], 1))
+    image["values"] = np.ascontiguousarray(array).ravel()  # x fastest: row j is y = j
+    return image
+
+
+def cli_curves(tmp_path, array, *options) -> list[ImplicitBSpline]:
+    """The curves of ``abff-vtk fit PICTURE.png [options]``."""
+    import cv2
+
+    from abff_vtk.cli import main
+
+    folder = tmp_path / f"cli{len(list(tmp_path.iterdir()))}"
+    folder.mkdir()
+    assert cv2.imwrite(str(folder / "picture.png"), array)
+    assert main(["fit", str(folder / "picture.png"), "-o", str(folder / "c.json"), *options]) == 0
+    return [ImplicitBSpline.load(p) for p in sorted(folder.glob("c*.json"))]
+
+
+@pytest.mark.parametrize(
+    ("neck", "setters", "options", "outlines"),
+    [
+        # one contour, the size search (21 x 41 here, where the filter's grid was 17 x 17)
+        (3, {}, [], 1),
+        # traced as it is on a grid too coarse for the one-pixel bar: the bar is cut
+        (1, {"SetMinWidth": 0, "SetSize": 17}, ["--min-width", "0", "--size", "17"], 2),
+        # the bar removed before tracing, both discs fitted with one curve, searched to a
+        # tolerance of 0.1 px (22 x 22)
+        (
+            1,
+            {"SetContours": "all", "SetTolerancePx": 0.1, "SetMinWidth": 1},
+            ["--all-contours", "--one-curve", "--tolerance-px", "0.1", "--min-width", "1"],
+            2,
+        ),
+    ],
+)
+def test_image_input_is_fitted_as_the_command_line_fits_a_picture(
+    tmp_path, capsys, neck, setters, options, outlines
+):
+    array = dumbbell(neck)
+    (expected,) = cli_curves(tmp_path, array, *options)
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(picture(array))
+    for name, value in setters.items():
+        getattr(fit_filter, name)(value)
+    errors = Errors(fit_filter)
+    assert fit_filter.Update(), errors.messages
+    result = fit_filter.GetResult()
+    assert np.array_equal(result.curve.knots_x, expected.knots_x)
+    assert np.array_equal(result.curve.knots_y, expected.knots_y)
+    assert np.array_equal(result.curve.coefficients, expected.coefficients)
+    branches = result.report.branches
+    assert branches.additional == 0 and branches.expected == branches.count == outlines
+    lines = pv.wrap(fit_filter.GetOutputDataObject(1))
+    assert lines.n_cells == outlines and int(lines["additional"].sum()) == 0
+    assert (result.report.size == (17, 17)) == ("SetSize" in setters)
+    cut = [n for n in result.report.notes if "px wide were removed" in n]
+    assert len(cut) == ("SetMinWidth" in setters and "SetSize" in setters)
+
+
+def test_a_neck_the_grid_cannot_hold_is_cut_not_left_as_an_additional_branch():
+    from abff_vtk.extraction import extract_contours
+
+    array = dumbbell(1)
+    # traced as it is, the contour fitted on 17 x 17 has an additional branch ...
+    (traced,) = extract_contours(array, min_width=0)
+    assert abff_vtk.fit(traced.points, size=17).report.branches.additional > 0
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(picture(array))
+    fit_filter.SetSize(17)
+    fit_filter.SetMinWidth(0)
+    assert fit_filter.Update(), fit_filter.last_error
+    # ... the filter cuts the bar instead: two discs, both expected branches
+    report = fit_filter.GetResult().report
+    assert (report.branches.count, report.branches.additional) == (2, 0)
+    assert "no additional branch; 2 outline(s) left" in report.notes[-1]
+    assert len(fit_filter._label_points()) == 2
+    assert fit_filter.fit_count == 1
+    # by default (min width twice the tolerance) the bar goes before tracing: the largest disc
+    fit_filter.SetMinWidth(None)
+    assert fit_filter.Update() and fit_filter.fit_count == 2
+    report = fit_filter.GetResult().report
+    assert (report.branches.count, report.branches.additional) == (1, 0)
+    assert not any("px wide were removed" in n for n in report.notes)
+
+
+def ring_and_dot() -> np.ndarray:
+    """A ring (a disc with a hole) and a small disc beside it."""
+    y, x = np.mgrid[0:48, 0:80]
+    ring = (np.hypot(x - 24, y - 24) < 18) & (np.hypot(x - 24, y - 24) >= 8)
+    dot = np.hypot(x - 62, y - 24) < 6
+    return ((ring | dot) * 255).astype(np.uint8)
+
+
+def test_extraction_settings_choose_what_is_fitted_and_refit_only_on_change():
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(picture(ring_and_dot()))
+
+    def fitted():
+        assert fit_filter.Update(), fit_filter.last_error
+        branches = fit_filter.GetResult().report.branches
+        assert branches.additional == 0
+        return branches.expected
+
+    assert fitted() == 2  # the largest object with its hole
+    fit_filter.SetHoles(False)
+    assert fitted() == 1
+    fit_filter.SetContours("all")
+    assert fitted() == 2  # the ring's outline and the dot
+    fit_filter.SetMinArea(200.0)  # the dot encloses about 113 px^2
+    assert fitted() == 1
+    fit_filter.SetHoles(True)
+    fit_filter.SetMinArea(0)
+    assert fitted() == 3
+    # the light background is the object: the frame, with the ring and the dot as holes
+    fit_filter.SetInvert(True)
+    assert fitted() >= 3
+    fit_filter.SetInvert(None)  # from the border: the ring and the dot again
+    assert fitted() == 3
+    count = fit_filter.fit_count
+    for name, value in (("SetInvert", None), ("SetMinArea", 0.0), ("SetHoles", True),
+                        ("SetTolerancePx", 0.5), ("SetMinWidth", None)):  # fmt: skip
+        getattr(fit_filter, name)(value)  # the values it has: nothing to do
+    assert fitted() == 3 and fit_filter.fit_count == count
+    for name, value in (("SetTolerancePx", 1.0), ("SetMinWidth", 2.0), ("SetSize", 21)):
+        getattr(fit_filter, name)(value)
+        fitted()
+        count += 1
+        assert fit_filter.fit_count == count, name
+    assert fit_filter.GetResult().report.size == (21, 21)
+    fit_filter.SetSize(None)  # back to the size search
+    fitted()
+    assert fit_filter.fit_count == count + 1 and fit_filter.GetSize() == (17, 17)
+
+
 def test_real_fit_in_pipeline():
     t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
     r = 1.0 + 0.2 * np.cos(3 * t)
