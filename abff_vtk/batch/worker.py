@@ -185,25 +185,13 @@ def _empty_slice(image: np.ndarray, options: Mapping[str, Any]) -> bool:
 
 def _fit_picture(extraction, k: int, options: Mapping[str, Any]):
     """Contour ``k`` of a picture fitted by :func:`~abff_vtk.fitting.pictures.fit_picture_contour`."""
-    from ..fitting.options import AutoSize
-    from ..fitting.pictures import fit_picture_contour, picture_keywords
+    from ..fitting.pictures import fit_picture_contour
 
     options = dict(options)
-    tolerance_px = options.pop("tolerance_px")
-    size, tolerance = options.pop("size"), options.pop("tolerance")
-    max_size = options.pop("max_size")
-    min_size = options.pop("min_size", None)
-    if min_size is not None and (size is None or size == "auto"):
-        # the smallest side tried, given: the picture's size search, from there
-        keywords = picture_keywords(
-            [extraction[k].points], pixel_spacing=extraction.pixel_spacing,
-            order=options["order"], tolerance=tolerance, max_size=max_size,
-            tolerance_px=tolerance_px,
-        )  # fmt: skip
-        size = AutoSize(keywords["tolerance"], keywords["max_size"], min_size)
     return fit_picture_contour(
-        extraction, k, tolerance_px=tolerance_px, size=size, tolerance=tolerance,
-        max_size=max_size, **options,
+        extraction, k, tolerance_px=options.pop("tolerance_px"), size=options.pop("size"),
+        tolerance=options.pop("tolerance"), max_size=options.pop("max_size"),
+        min_size=options.pop("min_size", None), **options,
     )  # fmt: skip
 
 

@@ -107,6 +107,7 @@ def picture_keywords(
     size=None,
     tolerance: float | None = None,
     max_size: int | None = None,
+    min_size: int | None = None,
     tolerance_px: float = DEFAULT_TOLERANCE_PX,
     binary: bool = True,
 ) -> dict:
@@ -141,7 +142,8 @@ def picture_keywords(
         max_size = pixel_max_size(contours, pixel_spacing=spacing, order=order)
     return dict(
         size="auto" if size is None else size, tolerance=tolerance, max_size=max_size,
-        min_size=min(PICTURE_MIN_SIZE, max_size), max_deviation=max_deviation,
+        min_size=min(PICTURE_MIN_SIZE, max_size) if min_size is None else min_size,
+        max_deviation=max_deviation,
     )  # fmt: skip
 
 
@@ -153,6 +155,7 @@ def fit_picture_contour(
     size=None,
     tolerance: float | None = None,
     max_size: int | None = None,
+    min_size: int | None = None,
     **options,
 ) -> PictureFit:
     """Fit one contour of an extraction result, simplifying it until no branch is additional.
@@ -166,7 +169,7 @@ def fit_picture_contour(
         Which contour.
     tolerance_px : float
         The fidelity tolerance in pixels (see the module notes).
-    size, tolerance, max_size :
+    size, tolerance, max_size, min_size :
         As :func:`~abff_vtk.fitting.options.fit_arguments` takes them; ``None``
         for the picture's defaults (:func:`picture_keywords`).
     **options
@@ -213,7 +216,7 @@ def fit_picture_contour(
     def fitted(contours) -> FitResult:
         keywords = picture_keywords(
             contours, pixel_spacing=spacing, order=order, size=size, tolerance=tolerance,
-            max_size=max_size, tolerance_px=tolerance_px, binary=bool(extraction.binary),
+            max_size=max_size, min_size=min_size, tolerance_px=tolerance_px, binary=bool(extraction.binary),
         )  # fmt: skip
         arguments = fit_arguments(metadata=metadata, **keywords, **options)
         return fit(list(contours) if len(contours) > 1 else contours[0], **arguments)
