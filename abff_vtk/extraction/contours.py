@@ -170,8 +170,10 @@ def extract_contours(
         blue, green, red, alpha), any real dtype or bool.
     level : float, optional
         Threshold in image units: the foreground is ``image > level``.  By
-        default Otsu's threshold for grey images, and half-way between the two
-        values for a binary mask.
+        default half-way between the smallest and the largest value for a
+        binary mask and for a mask drawn anti-aliased (at least 90 % of the
+        pixels at those two values: the half-coverage boundary), Otsu's
+        threshold for other grey images.
     channel : int or str, optional
         For colour images: ``"gray"`` (the default: BT.601 luma of blue, green
         and red; alpha is ignored), ``"blue"``, ``"green"``, ``"red"``,

@@ -96,6 +96,10 @@ def _otsu_level(plane: np.ndarray) -> float:
     return vmin + (float(level) + 0.5) * scale
 
 
+#: A picture with at least this fraction of its pixels at its smallest or largest value is
+#: a mask drawn anti-aliased (only edge pixels in between): its default level is half-way.
+ANTI_ALIASED_FRACTION = 0.9
+
 #: With ``invert=None`` the foreground is below the level when more than this fraction of
 #: the image border lies above it (the border is taken to be background).
 BORDER_FOREGROUND_FRACTION = 0.5
@@ -183,10 +187,14 @@ def _prepare_field(
             f"{source} is constant (every pixel is {_fmt(float(vmin))}), so it has no "
             "contour: check the file, or choose another --channel"
         )
-    binary = bool(np.all((plane == vmin) | (plane == vmax)))
+    extreme = np.count_nonzero((plane == vmin) | (plane == vmax))
+    binary = extreme == plane.size
     vmin, vmax = float(vmin), float(vmax)
     if level is None:
-        used = 0.5 * (vmin + vmax) if binary else _otsu_level(plane)
+        # a mask, or a mask drawn anti-aliased (its edge pixels in between): half-way, the
+        # half-coverage boundary; any other picture: Otsu's threshold
+        two_valued = binary or extreme >= ANTI_ALIASED_FRACTION * plane.size
+        used = 0.5 * (vmin + vmax) if two_valued else _otsu_level(plane)
     else:
         used = float(level)
         if not math.isfinite(used):

@@ -103,15 +103,22 @@ def test_antialiased_disc_reaches_subpixel_accuracy(centre):
     assert rms(naive) > 0.3 and np.mean(naive) < -0.2
 
 
-def test_eight_bit_png_with_otsu_level(tmp_path, disc_image):
+def test_eight_bit_png_levels_half_way_when_anti_aliased_else_otsu(tmp_path, disc_image):
     path = tmp_path / "disc.png"
     assert cv2.imwrite(str(path), np.round(disc_image * 255).astype(np.uint8))
     result = contours_from_file(path)
-    expected_level, _ = cv2.threshold(read_image(path), 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
-    assert result.level == expected_level
+    # a mask drawn anti-aliased (only edge pixels between 0 and 255): the half-coverage level
+    assert result.level == 127.5
     error = radial_error(result[0].points, DISC["cx"], DISC["cy"], DISC["r"])
-    assert rms(error) <= 0.06
+    assert rms(error) <= 0.06 and abs(np.mean(error)) < 0.02  # no bias from the level
     assert result.source.endswith("disc.png'")
+    # a grey picture (shading everywhere): Otsu's threshold
+    rng = np.random.default_rng(5)
+    shaded = np.clip(disc_image * 200 + 30 + rng.normal(0, 8, disc_image.shape), 0, 255)
+    path = tmp_path / "shaded.png"
+    assert cv2.imwrite(str(path), np.round(shaded).astype(np.uint8))
+    expected_level, _ = cv2.threshold(read_image(path), 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    assert contours_from_file(path).level == expected_level
 
 
 def test_points_match_vtk_flying_edges(disc_image):
@@ -168,8 +175,13 @@ def test_annulus_gives_outer_boundary_and_hole():
 
 def test_island_inside_a_hole():
     cx, cy = 60.3, 58.9
-    image = coverage((120, 120), lambda x, y: (np.hypot(x - cx, y - cy) <= 45)
-                     & ((np.hypot(x - cx, y - cy) > 30) | (np.hypot(x - cx, y - cy) <= 12)))
+    image = coverage(
+        (120, 120),
+        lambda x, y: (
+            (np.hypot(x - cx, y - cy) <= 45)
+            & ((np.hypot(x - cx, y - cy) > 30) | (np.hypot(x - cx, y - cy) <= 12))
+        ),
+    )
     every = extract_contours(image, level=0.5, contours="all")
     assert [(c.is_hole, c.parent) for c in every] == [(False, None), (True, 0), (False, 1)]
     for contour, radius in zip(every, (45, 30, 12), strict=True):
@@ -585,8 +597,10 @@ def test_sphere_array_sliced_along_each_axis(sphere):
     pixel = extract_slice_contours(volume, "z", 16, level=0.0, world=False)
     world = extract_slice_contours(volume, "z", 16, level=0.0)
     assert pixel.coordinates == "pixel"
-    assert np.allclose(world_to_pixel(world[0].points, pixel_spacing=SPACING[:2],
-                                      origin=ORIGIN[:2]), pixel[0].points)
+    assert np.allclose(
+        world_to_pixel(world[0].points, pixel_spacing=SPACING[:2], origin=ORIGIN[:2]),
+        pixel[0].points,
+    )
 
 
 @pytest.mark.parametrize("suffix", [".vti", ".mha", ".mhd", ".nii", ".nii.gz"])
