@@ -318,8 +318,39 @@ class ImplicitBSpline:
         """Evaluate ``f`` at ``(N, 2)`` points; see :meth:`evaluate`."""
         return self.evaluate(points)
 
+    @property
+    def outside_value(self) -> float:
+        """The value ``f`` starts from outside the domain: at least 0 and ``f`` on its boundary.
+
+        On each edge of the domain ``f`` is a one-dimensional spline; the largest
+        of its B-spline coefficients bounds it from above (the convex hull
+        property), and the largest of those and 0 is this value.  See
+        :meth:`evaluate`.
+        """
+        cached = self.__dict__.get("_outside_value")
+        if cached is None:
+            x0, x1, y0, y1 = self.domain
+            rows = collocation_array(np.array([y0, y1]), self.knots_y, self.order)
+            cols = collocation_array(np.array([x0, x1]), self.knots_x, self.order)
+            edges = np.concatenate([(rows @ self.coefficients).ravel(),
+                                    (self.coefficients @ cols.T).ravel()])  # fmt: skip
+            cached = max(0.0, float(np.max(edges)))
+            object.__setattr__(self, "_outside_value", cached)
+        return cached
+
     def evaluate(self, points) -> np.ndarray:
         """Values ``f(x, y)`` at ``(N, 2)`` points.
+
+        Inside the domain (:attr:`domain`, edges included) the spline's value.
+        Outside it the spline is not defined, and extrapolating its polynomials
+        would make spurious zeros: there ``f(p) = c + |p - q|``, with ``q`` the
+        nearest point of the domain and ``c`` the :attr:`outside_value` (at
+        least 0 and ``f`` anywhere on the domain's boundary).  So ``f`` is positive
+        (outside the curve) and grows with the distance from the domain, and it
+        steps up, never down, as a point leaves the domain: no zero crossing
+        and no iso-line of a level up to ``c`` is added outside.
+        :func:`abff_vtk.interop.to_implicit_function` follows the same rule.  A
+        NaN or infinite coordinate gives NaN.
 
         Examples
         --------
@@ -328,8 +359,30 @@ class ImplicitBSpline:
         ...                                       domain=(0.0, 1.0, 0.0, 1.0))
         >>> curve.evaluate([[0.75, 0.2]]).round(12)
         array([0.25])
+        >>> round(curve.outside_value, 12)   # f <= 0.5 on the boundary; this bound: 2/3
+        0.666666666667
+        >>> curve.evaluate([[1.5, 0.2], [-1.0, 0.2]]).round(6)   # 2/3 + 0.5, 2/3 + 1
+        array([1.166667, 1.666667])
         """
-        return self._apply(points, 0, lambda c, bx, by: np.einsum("na,nab,nb->n", by[0], c, bx[0]))
+        pts = as_point_array(points, finite=False)
+        x0, x1, y0, y1 = self.domain
+        with np.errstate(invalid="ignore"):
+            gap = np.hypot(
+                np.maximum(np.maximum(x0 - pts[:, 0], pts[:, 0] - x1), 0.0),
+                np.maximum(np.maximum(y0 - pts[:, 1], pts[:, 1] - y1), 0.0),
+            )
+        # within rounding of the domain's edge (a zero-set vertex computed on it) is inside
+        slack = 64 * np.finfo(float).eps * max(abs(x0), abs(x1), abs(y0), abs(y1), x1 - x0)
+        outside = gap > slack
+        values = np.empty(len(pts))
+        inner = ~outside
+        values[inner] = self._apply(
+            pts[inner], 0, lambda c, bx, by: np.einsum("na,nab,nb->n", by[0], c, bx[0])
+        )
+        if np.any(outside):
+            values[outside] = self.outside_value + gap[outside]
+        values[~np.all(np.isfinite(pts), axis=1)] = np.nan
+        return values
 
     def gradient(self, points) -> np.ndarray:
         """``(N, 2)`` array of ``(df/dx, df/dy)``."""

@@ -176,11 +176,26 @@ def test_curve_evaluation_matches_scipy(order, m, n, domain, rng, reference_eval
 
 
 @pytest.mark.parametrize("order", ORDERS)
-def test_curve_evaluation_outside_domain_extends_boundary_pieces(order, rng, reference_eval):
+def test_curve_evaluation_outside_domain_is_positive_and_grows(order, rng, reference_eval):
+    """Outside the domain: the outside value plus the distance to the domain."""
     curve = random_curve(rng, order, 6, 9, (0.0, 2.0, -1.0, 1.0))
     x0, x1, y0, y1 = curve.domain
     pts = np.c_[rng.uniform(x0 - 0.3, x1 + 0.3, 300), rng.uniform(y0 - 0.3, y1 + 0.3, 300)]
-    np.testing.assert_allclose(curve.evaluate(pts), reference_eval(curve, pts), atol=1e-11)
+    nearest = np.clip(pts, [x0, y0], [x1, y1])
+    gap = np.hypot(*(pts - nearest).T)
+    assert np.count_nonzero(gap > 0) > 50
+    # the outside value bounds 0 and f on the boundary (checked densely here), not by much
+    t = np.linspace(0.0, 1.0, 2001)
+    ring = np.concatenate(
+        [np.c_[x0 + (x1 - x0) * t, np.full_like(t, y)] for y in (y0, y1)]
+        + [np.c_[np.full_like(t, x), y0 + (y1 - y0) * t] for x in (x0, x1)]
+    )
+    top = max(0.0, float(np.max(reference_eval(curve, ring))))
+    assert top - 1e-12 <= curve.outside_value <= top + np.ptp(curve.coefficients)
+    assert np.all(curve.outside_value >= reference_eval(curve, nearest[gap > 0]) - 1e-12)
+    expected = np.where(gap > 0, curve.outside_value + gap, reference_eval(curve, pts))
+    np.testing.assert_allclose(curve.evaluate(pts), expected, atol=1e-11)
+    assert np.all(curve.evaluate(pts[gap > 0]) > 0)
 
 
 @pytest.mark.parametrize("order", ORDERS)

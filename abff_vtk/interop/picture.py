@@ -122,7 +122,7 @@ def draw_fits(
     ...     return ImplicitBSpline.from_function(lambda x, y: (x - cx) ** 2 + y**2 - 0.25,
     ...                                          order=3, size=(9, 9), domain=(cx - 1, cx + 1, -1, 1))
     >>> draw_fits([(disc(0.0), None, None), (disc(3.0), None, None)], size=400).shape
-    (134, 400, 3)
+    (161, 400, 3)
     """
     import cv2
 

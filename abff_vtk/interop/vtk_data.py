@@ -50,7 +50,14 @@ from collections.abc import Mapping
 import numpy as np
 import pyvista as pv
 from vtkmodules.vtkCommonCore import vtkStringArray
-from vtkmodules.vtkCommonDataModel import vtkImplicitDataSet, vtkLagrangeQuadrilateral
+from vtkmodules.vtkCommonDataModel import (
+    vtkBox,
+    vtkImplicitBoolean,
+    vtkImplicitDataSet,
+    vtkImplicitSum,
+    vtkLagrangeQuadrilateral,
+    vtkPlane,
+)
 from vtkmodules.vtkCommonTransforms import vtkTransform
 
 from ..basis import collocation_matrix
@@ -317,34 +324,30 @@ def to_lagrange_grid(curve) -> pv.UnstructuredGrid:
     return grid
 
 
-def _default_out_value(values: np.ndarray) -> float:
-    """Value outside the domain: the boundary's dominant sign, at least max |f|."""
-    boundary = np.concatenate([values[0], values[-1], values[:, 0], values[:, -1]])
-    sign = 1.0 if np.sum(np.sign(boundary)) >= 0 else -1.0
-    scale = float(np.max(np.abs(values)))
-    return sign * (scale if scale > 0 else 1.0)
-
-
-def to_implicit_function(curve, *, out_value: float | None = None) -> vtkImplicitDataSet:
+def to_implicit_function(curve, *, out_value: float | None = None) -> vtkImplicitSum:
     """The curve's field ``f(x, y)`` as a ``vtkImplicitFunction``.
 
     Construction: ``vtkImplicitDataSet`` over :func:`to_lagrange_grid` (exact
-    to rounding inside the domain, value and gradient), with a ``vtkTransform``
-    that projects every point onto ``z = 0``; in 3-D the function is therefore
-    the cylinder ``F(x, y, z) = f(x, y)`` with ``dF/dz = 0``.
+    to rounding inside the domain, value and gradient), plus the distance from
+    the domain (``vtkBox``, clipped at 0 by a ``vtkImplicitBoolean``), in a
+    ``vtkImplicitSum``; every part has a ``vtkTransform`` that projects points
+    onto ``z = 0``, so in 3-D the function is the cylinder ``F(x, y, z) = f(x, y)``
+    with ``dF/dz = 0``.  Outside the domain the value is the curve's
+    :attr:`~abff_vtk.ImplicitBSpline.outside_value` plus the distance from the
+    domain, as :meth:`abff_vtk.ImplicitBSpline.evaluate` gives: positive, growing,
+    with no spurious zero crossing; the gradient there points away from the domain.
 
     Parameters
     ----------
     curve : ImplicitBSpline
     out_value : float, optional
-        Value returned outside the domain (with gradient ``(0, 0, 0)``).
-        Default: the sign ``f`` mostly has on the domain boundary, times
-        ``max |f|`` over the nodes, so that leaving the domain creates no
-        spurious zero crossing when the curve lies inside it.
+        The value just outside the domain, from which it grows with the distance
+        (default: the curve's ``outside_value``; another value departs from
+        ``evaluate``).
 
     Returns
     -------
-    vtkmodules.vtkCommonDataModel.vtkImplicitDataSet
+    vtkmodules.vtkCommonDataModel.vtkImplicitSum
         Usable with ``vtkCutter``, ``vtkClipPolyData``, ``vtkClipDataSet``,
         ``vtkExtractGeometry``, ``vtkSampleFunction``, ``vtkImplicitBoolean`` …
 
@@ -366,23 +369,45 @@ def to_implicit_function(curve, *, out_value: float | None = None) -> vtkImplici
     0.0
     >>> [round(g, 12) for g in function.FunctionGradient(0.5, 0.0, 0.0)]
     [1.0, 0.0, 0.0]
+    >>> outside = [[3.0, 0.0]]                              # as evaluate, outside the domain
+    >>> round(function.FunctionValue(3.0, 0.0, 0.0) - float(curve.evaluate(outside)[0]), 9)
+    0.0
     """
     curve = as_curve(curve)
-    grid = to_lagrange_grid(curve)
     if out_value is None:
-        values = np.asarray(grid.point_data["f"])
-        rows = curve.shape[0] - curve.order + 1
-        values = values.reshape(rows * (curve.order - 1) + 1, -1)
-        out_value = _default_out_value(values)
+        out_value = curve.outside_value
     elif not np.isfinite(out_value):
         raise InputError(f"out_value must be a finite number, got {out_value!r}")
-    function = vtkImplicitDataSet()
-    function.SetDataSet(grid)
-    function.SetOutValue(float(out_value))
-    function.SetOutGradient(0.0, 0.0, 0.0)
     projection = vtkTransform()
     projection.Scale(1.0, 1.0, 0.0)
-    function.SetTransform(projection)
+    field = vtkImplicitDataSet()
+    field.SetDataSet(to_lagrange_grid(curve))
+    field.SetOutValue(float(out_value))
+    field.SetOutGradient(0.0, 0.0, 0.0)
+    field.SetTransform(projection)
+    x0, x1, y0, y1 = curve.domain
+    box = vtkBox()  # signed distance from the domain's rectangle (z is projected to 0)
+    box.SetBounds(x0, x1, y0, y1, -1.0, 1.0)
+    box.SetTransform(projection)
+    zero = vtkPlane()  # 0 everywhere once z is projected to 0
+    zero.SetNormal(0.0, 0.0, 1.0)
+    zero.SetOrigin(0.0, 0.0, 0.0)
+    zero.SetTransform(projection)
+    clipped = vtkImplicitBoolean()  # max(box, 0): the distance from the domain
+    clipped.SetOperationTypeToIntersection()
+    clipped.AddFunction(box)
+    clipped.AddFunction(zero)
+    # vtkImplicitBoolean (VTK 9.7) returns the negated gradient of the function it picks;
+    # a second one restores it (and stays right if a later VTK changes that)
+    distance = vtkImplicitBoolean()
+    distance.SetOperationTypeToIntersection()
+    distance.AddFunction(clipped)
+    function = vtkImplicitSum()
+    function.SetNormalizeByWeight(False)
+    function.AddFunction(field, 1.0)
+    function.AddFunction(distance, 1.0)
+    # the parts must live as long as the sum (VTK holds references; Python keeps them too)
+    function._parts = (field, distance, clipped, box, zero, projection)
     return function
 
 

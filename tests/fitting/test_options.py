@@ -540,8 +540,19 @@ def test_evaluation_at_nan_points_is_nan_and_leaves_the_others_alone(small_curve
     assert grid[0, 0] == small_curve.evaluate_grid([0.0], [0.2])[0, 0]
 
 
-def test_far_outside_the_domain_the_value_overflows_without_an_error(small_curve):
-    assert not np.isfinite(small_curve([[1e300, 0.0]])[0])
+def test_outside_the_domain_the_value_is_positive_and_grows_with_the_distance(small_curve):
+    x0, x1, y0, y1 = small_curve.domain
+    width = x1 - x0
+    edge = np.array([[x1, 0.5 * (y0 + y1)]])
+    steps = np.array([0.0, 0.01, 0.1, 1.0, 10.0]) * width
+    values = small_curve(edge + np.c_[steps, np.zeros_like(steps)])
+    assert np.all(values[1:] > 0) and np.all(np.diff(values) > 0)
+    assert values[-1] == pytest.approx(small_curve.outside_value + steps[-1])
+    assert small_curve.outside_value >= max(values[0], 0.0)
+    # far away: finite while the distance is, infinite beyond, never an error
+    assert small_curve([[1e300, 0.0]])[0] > 1e299
+    assert small_curve([[1e308, 1e308]])[0] > 1e308
+    assert np.isnan(small_curve([[np.nan, 0.0], [np.inf, 0.0]])).all()
 
 
 @pytest.mark.parametrize(

@@ -211,15 +211,23 @@ def test_implicit_function_on_domain_edges(circle):
     assert np.max(np.abs(values - circle_field(edge[:, 0], edge[:, 1]))) < EXACT
 
 
-def test_implicit_function_outside_domain(circle):
+def test_implicit_function_outside_domain_follows_evaluate(circle):
     function = to_implicit_function(circle)
-    inside_max = np.max(np.abs(to_image_data(circle, 64)["f"]))
-    # the curve lies inside the domain and f > 0 on its boundary: outside is positive,
-    # at least as large as any value inside, and flat
-    for x, y in [(-1.5, 0.0), (0.0, 2.0), (3.0, -3.0)]:
-        assert function.FunctionValue(x, y, 0.0) >= inside_max - EXACT
-        assert function.FunctionGradient(x, y, 0.0) == (0.0, 0.0, 0.0)
-    assert to_implicit_function(circle, out_value=-7.0).FunctionValue(5, 5, 0) == -7.0
+    x0, x1, y0, y1 = circle.domain
+    # outside: the curve's outside value plus the distance from the domain, as in Python
+    points = np.array([[x0 - 0.5, 0.0], [0.0, y1 + 2.0], [x1 + 3.0, y0 - 3.0], [x1 + 1e-6, 0.1]])
+    values = np.array([function.FunctionValue(x, y, 0.0) for x, y in points])
+    np.testing.assert_allclose(values, circle.evaluate(points), atol=EXACT)
+    assert np.all(values > 0) and values[2] > values[1] > values[0]
+    # the gradient points away from the domain
+    gx, gy, gz = function.FunctionGradient(x1 + 3.0, 0.0, 0.0)
+    assert (gx, gy, gz) == pytest.approx((1.0, 0.0, 0.0))
+    # inside, the distance part adds nothing: the exact field
+    inside = np.array([[0.1, 0.2], [x0 + 1e-3, y0 + 1e-3]])
+    values = [function.FunctionValue(x, y, 5.0) for x, y in inside]
+    np.testing.assert_allclose(values, circle.evaluate(inside), atol=EXACT)
+    shifted = to_implicit_function(circle, out_value=-7.0)
+    assert shifted.FunctionValue(x1 + 2.0, 0.0, 0) == pytest.approx(-5.0)
     with pytest.raises(InputError):
         to_implicit_function(circle, out_value=float("nan"))
 
