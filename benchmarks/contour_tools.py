@@ -29,7 +29,8 @@ y = row.  Run::
     python benchmarks/contour_tools.py /tmp/out --quick         # a small subset
 
 Per tool and picture: closed pieces against the truth's number of boundaries, pieces
-that cross themselves, the enclosed-area error, the symmetric maximum distance
+that cross themselves, the enclosed-area error (renders: against the analytic area;
+masks: against the mask's pixel count), the symmetric maximum distance
 between the curve and the true boundary and the RMS distance from the curve to it
 (analytic truths only), and the wall time.
 """
@@ -196,7 +197,8 @@ def render(kind: str, r: float, rng: np.random.Generator) -> tuple[Picture, Pict
     mask = np.where(grey >= 128, 255, 0).astype(np.uint8)  # coverage >= 0.5 (grey 127.5)
     return (
         Picture(name, "anti-aliased", grey, truth, len(truth), area, info),
-        Picture(name, "binary mask", mask, truth, len(truth), area, info),
+        # a mask's area is its own (pixel count): what users compare a smoothed outline with
+        Picture(name, "binary mask", mask, truth, len(truth), float(np.count_nonzero(mask)), info),
     )
 
 
@@ -814,8 +816,10 @@ def report(rows, pictures, seconds, startup, command) -> str:
         "`python -m abff_vtk fit IMAGE.png -o DIR/x.json --all-contours --json` (one process "
         "per picture, time including Python's start-up) and the zero sets of its curves.",
         f"Renders: {SUPERSAMPLING} x {SUPERSAMPLING} supersampled, box-averaged, 8-bit; the mask "
-        f"is coverage >= 0.5; random sub-pixel centre and rotation (seed {SEED}). scikit-image masks "
-        f"are padded with {PAD} background pixels; their truth is the mask (area: pixel count).",
+        f"is coverage >= 0.5; random sub-pixel centre and rotation (seed {SEED}). Area errors: "
+        "renders against the analytic area, masks against their pixel count (the mask, as "
+        f"users compare). scikit-image masks are padded with {PAD} background pixels; their "
+        "truth is the mask.",
         "Frame: pixel centres at integers, x = column, y = row, for every tool and the truth.",
         "Distances (px): max = symmetric (truth -> curve and curve -> truth), RMS = curve -> "
         f"truth over the curve sampled every {CURVE_SPACING:g} px; truths sampled every "
