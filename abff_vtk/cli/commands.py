@@ -62,7 +62,8 @@ def _picture_sizes(args, picture, contours) -> dict:
     return picture_keywords(
         contours, pixel_spacing=picture.get("pixel_spacing", (1.0, 1.0)), order=args.order,
         size=args.size, tolerance=args.tolerance, max_size=args.max_size,
-        tolerance_px=_tolerance_px(args), binary=bool(picture.get("binary_mask", True)),
+        tolerance_px=_tolerance_px(args),
+        anti_aliased=bool(picture.get("anti_aliased_mask", False)),
     )  # fmt: skip
 
 

@@ -510,6 +510,7 @@ def extract_contours(
         origin=offset,
         image_shape=(int(array.shape[0]), int(array.shape[1])),
         binary=prepared.binary,
+        anti_aliased=prepared.anti_aliased,
         source=name,
         foreground=prepared.foreground,
         foreground_from_border=prepared.from_border,

@@ -113,6 +113,7 @@ class _Field:
     reported_level: float
     foreground: str = "above"  # the side of reported_level taken as foreground
     from_border: bool = False  # True when the side was chosen from the image border
+    anti_aliased: bool = False  # a mask drawn anti-aliased (see ANTI_ALIASED_FRACTION)
 
 
 def _border(plane: np.ndarray) -> np.ndarray:
@@ -189,11 +190,12 @@ def _prepare_field(
         )
     extreme = np.count_nonzero((plane == vmin) | (plane == vmax))
     binary = extreme == plane.size
+    anti_aliased = not binary and extreme >= ANTI_ALIASED_FRACTION * plane.size
     vmin, vmax = float(vmin), float(vmax)
     if level is None:
         # a mask, or a mask drawn anti-aliased (its edge pixels in between): half-way, the
         # half-coverage boundary; any other picture: Otsu's threshold
-        two_valued = binary or extreme >= ANTI_ALIASED_FRACTION * plane.size
+        two_valued = binary or anti_aliased
         used = 0.5 * (vmin + vmax) if two_valued else _otsu_level(plane)
     else:
         used = float(level)
@@ -224,4 +226,4 @@ def _prepare_field(
     threshold = used
     if invert:
         values, threshold = -values, -used
-    return _Field(values, threshold, False, used, foreground, from_border)
+    return _Field(values, threshold, False, used, foreground, from_border, anti_aliased)

@@ -145,6 +145,9 @@ class ExtractionResult(Sequence):
     foreground_from_border : bool
         True when that side was chosen from the picture (most of the image
         border is background), not given.
+    anti_aliased : bool
+        A mask drawn anti-aliased: not binary, but at least 90 % of the pixels
+        at the picture's smallest or largest value (only edge pixels between).
     min_width : float
         Pixels: parts and gaps at most this wide were removed before tracing
         (see :mod:`abff_vtk.extraction.simplify`).
@@ -183,6 +186,7 @@ class ExtractionResult(Sequence):
     slice: tuple[str, int] | None = None
     foreground: str = "above"
     foreground_from_border: bool = False
+    anti_aliased: bool = False
     min_width: float = 0.0
     notes: tuple[str, ...] = ()
     field: Any = dataclasses.field(default=None, repr=False, compare=False)
@@ -209,5 +213,6 @@ class ExtractionResult(Sequence):
             "level": float(self.level),
             "foreground": f"{self.foreground} level",
             "binary_mask": bool(self.binary),
+            "anti_aliased_mask": bool(self.anti_aliased),
             "min_width_px": float(self.min_width),
         }

@@ -5,9 +5,9 @@ with the picture's defaults: the grid size is searched (``size="auto"``) from
 17 x 17 up to :func:`~abff_vtk.fitting.sizing.pixel_max_size` of the contour,
 until the RMS distance is within half the *fidelity tolerance*
 ``tolerance_px`` (pixels; default :data:`DEFAULT_TOLERANCE_PX`) and the
-largest distance within it (:data:`BINARY_TARGETS`; on grey pictures, whose
-sub-pixel outlines are worth following closer, a tenth and 0.4 of it:
-:data:`GREY_TARGETS`).  The
+largest distance within it (:data:`TARGETS`; on a mask drawn anti-aliased,
+whose sub-pixel outline is worth following closer, a tenth and 0.4 of it:
+:data:`ANTI_ALIASED_TARGETS`).  The
 extraction has already removed parts and gaps up to ``2 * tolerance_px``
 pixels wide (its ``min_width``, see :mod:`abff_vtk.extraction.simplify`).
 
@@ -37,8 +37,8 @@ from .result import FitResult
 __all__ = [
     "DEFAULT_TOLERANCE_PX",
     "WIDTH_STEPS",
-    "BINARY_TARGETS",
-    "GREY_TARGETS",
+    "TARGETS",
+    "ANTI_ALIASED_TARGETS",
     "PictureFit",
     "check_tolerance_px",
     "picture_keywords",
@@ -49,13 +49,13 @@ __all__ = [
 #: twice as wide are simplified away, and the size search aims at an RMS of half of it.
 DEFAULT_TOLERANCE_PX = 0.5
 
-#: The size search's targets on a binary mask's contour, as fractions of ``tolerance_px``:
-#: RMS distance and largest distance.
-BINARY_TARGETS = (0.5, 1.0)
+#: The size search's targets on a picture's contour, as fractions of ``tolerance_px``: RMS
+#: distance and largest distance (a mask's staircase, a photograph's pixel noise).
+TARGETS = (0.5, 1.0)
 
-#: The same on a grey picture's contour, whose sub-pixel outline is worth following closer
-#: (``0.05`` and ``0.2`` px at the default tolerance).
-GREY_TARGETS = (0.1, 0.4)
+#: The same on a mask drawn anti-aliased, whose sub-pixel outline is worth following
+#: closer (``0.05`` and ``0.2`` px at the default tolerance).
+ANTI_ALIASED_TARGETS = (0.1, 0.4)
 
 #: Pixels added to the extraction's ``min_width``, in turn, for a contour whose fit
 #: keeps an additional branch.
@@ -109,7 +109,7 @@ def picture_keywords(
     max_size: int | None = None,
     min_size: int | None = None,
     tolerance_px: float = DEFAULT_TOLERANCE_PX,
-    binary: bool = True,
+    anti_aliased: bool = False,
 ) -> dict:
     """The size keywords of :func:`~abff_vtk.fitting.options.fit_arguments` for contours of a picture.
 
@@ -125,14 +125,14 @@ def picture_keywords(
     >>> t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     >>> picture_keywords([np.c_[200 * np.cos(t), 50 * np.sin(t)]])
     {'size': 'auto', 'tolerance': 0.25, 'max_size': 122, 'min_size': 17, 'max_deviation': 0.5}
-    >>> picture_keywords([np.c_[200 * np.cos(t), 50 * np.sin(t)]], binary=False)['max_deviation']
+    >>> picture_keywords([np.c_[200 * np.cos(t), 50 * np.sin(t)]], anti_aliased=True)['max_deviation']
     0.2
     """
     from .sizing import PICTURE_MIN_SIZE, pixel_max_size
 
     tolerance_px = check_tolerance_px(tolerance_px)
     spacing = tuple(float(v) for v in pixel_spacing)
-    rms_fraction, max_fraction = BINARY_TARGETS if binary else GREY_TARGETS
+    rms_fraction, max_fraction = ANTI_ALIASED_TARGETS if anti_aliased else TARGETS
     pixel = float(np.sqrt(abs(spacing[0] * spacing[1])))
     max_deviation = None
     if tolerance is None:
@@ -216,7 +216,8 @@ def fit_picture_contour(
     def fitted(contours) -> FitResult:
         keywords = picture_keywords(
             contours, pixel_spacing=spacing, order=order, size=size, tolerance=tolerance,
-            max_size=max_size, min_size=min_size, tolerance_px=tolerance_px, binary=bool(extraction.binary),
+            max_size=max_size, min_size=min_size, tolerance_px=tolerance_px,
+            anti_aliased=bool(getattr(extraction, 'anti_aliased', False)),
         )  # fmt: skip
         arguments = fit_arguments(metadata=metadata, **keywords, **options)
         return fit(list(contours) if len(contours) > 1 else contours[0], **arguments)

@@ -615,7 +615,7 @@ class FitFilter(_CurveOutputs):
         contours = [np.asarray(c.points, dtype=float) for c in found]
         keywords = picture_keywords(
             contours, pixel_spacing=found.pixel_spacing, order=self._order, size=size,
-            tolerance_px=self._tolerance_px,
+            tolerance_px=self._tolerance_px, anti_aliased=found.anti_aliased,
         )  # fmt: skip
         arguments = fit_arguments(metadata=found.metadata(), **keywords, **options)
         return _in_vtk_frame(fit(contours, **arguments)), contours
