@@ -148,6 +148,7 @@ def check_output_file(
     inputs: Iterable[str | os.PathLike] = (),
     what: str = "output",
     overwrite: bool = True,
+    make_folders: bool = False,
 ) -> str:
     """Check, before any work, that ``path`` can be written without destroying anything.
 
@@ -221,6 +222,9 @@ def check_output_file(
                 f"{what} {name!r} is write-protected; make it writable or choose another name"
             )
     folder = os.path.dirname(os.path.abspath(name))
+    if make_folders:  # the writer makes the missing folders: check where it would make them
+        while not os.path.lexists(folder) and os.path.dirname(folder) != folder:
+            folder = os.path.dirname(folder)
     check_output_folder(folder, what=what, path=name)
     return name
 
@@ -270,6 +274,7 @@ def check_outputs(
     outputs: Iterable[tuple[str, str | os.PathLike | None]],
     *,
     inputs: Iterable[str | os.PathLike] = (),
+    make_folders: bool = False,
 ) -> list[str]:
     """Check every destination of a command at once, before any work.
 
@@ -280,6 +285,9 @@ def check_outputs(
         ``None`` is skipped.
     inputs : iterable of path-like
         The files the command reads.
+    make_folders : bool
+        The writer will make missing folders (the command line does): a missing
+        folder is then checked at its nearest existing ancestor.
 
     Returns
     -------
@@ -297,7 +305,7 @@ def check_outputs(
     for what, path in outputs:
         if path is None:
             continue
-        name = check_output_file(path, inputs=sources, what=what)
+        name = check_output_file(path, inputs=sources, what=what, make_folders=make_folders)
         keys = [os.path.realpath(name)]
         try:  # two names of one existing file (a hard link)
             info = os.stat(name)

@@ -1695,44 +1695,56 @@ case(
 case(
     id="out-missing-folder",
     group=G,
-    title="-o in a missing folder",
+    title="-o in a missing folder (made when the curve is written)",
     setup=CIRCLE_AND_DISC,
     cli=["fit", "in.csv", "-o", "nodir/c.json"],
+    expect="ok",
     quick=True,
+    check=lambda run: None if run.path("nodir/c.json").is_file() else "nodir/c.json missing",
 )
 case(
     id="out-missing-folder-png",
     group=G,
-    title="--png in a missing folder (checked before the fit)",
+    title="--png in a missing folder (made when the picture is written)",
     setup=CIRCLE_AND_DISC,
     cli=["fit", "in.csv", "-o", "c.json", "--png", "nodir/p.png"],
+    expect="ok",
+    check=lambda run: None if run.path("nodir/p.png").is_file() else "nodir/p.png missing",
 )
 case(
     id="out-missing-folder-vtk",
     group=G,
-    title="--vtk in a missing folder",
+    title="--vtk in a missing folder (made)",
     setup=CIRCLE_AND_DISC,
     cli=["fit", "in.csv", "-o", "c.json", "--vtk", "nodir/f.vti"],
+    expect="ok",
+    check=lambda run: None if run.path("nodir/f.vti").is_file() else "nodir/f.vti missing",
 )
 case(
     id="out-missing-folder-vtp",
     group=G,
-    title="--vtp in a missing folder",
+    title="--vtp in a missing folder (made)",
     setup=CIRCLE_AND_DISC,
     cli=["fit", "in.csv", "-o", "c.json", "--vtp", "nodir/c.vtp"],
+    expect="ok",
+    check=lambda run: None if run.path("nodir/c.vtp").is_file() else "nodir/c.vtp missing",
 )
 case(
     id="out-extract-missing-folder",
     group=G,
-    title="extract -o in a missing folder",
+    title="extract -o in a missing folder (made)",
     setup=CIRCLE_AND_DISC,
     cli=["extract", "img.png", "-o", "nodir/p.csv"],
+    expect="ok",
+    check=lambda run: None if run.path("nodir/p.csv").is_file() else "nodir/p.csv missing",
 )
 case(
     id="out-shape-missing-folder",
     group=G,
-    title="shape -o in a missing folder",
+    title="shape -o in a missing folder (made)",
     cli=["shape", "cncv1", "-o", "nodir/c.csv"],
+    expect="ok",
+    check=lambda run: None if run.path("nodir/c.csv").is_file() else "nodir/c.csv missing",
 )
 case(
     id="out-parent-is-file",

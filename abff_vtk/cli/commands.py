@@ -298,13 +298,13 @@ def _cmd_extract(args) -> int:
     from ..io import write_points_csv
 
     what = "points CSV (-o)"
-    check_outputs([(what, args.output)], inputs=[args.input])
+    check_outputs([(what, args.output)], inputs=[args.input], make_folders=True)
     result = contours_from_file(args.input, max_pixels=args.max_pixels, **extraction_options(args))
     if len(result) == 0:
         raise ExtractionError(f"no contour was found in {args.input!r}")
     names = _output_names(args.output, len(result), ".csv")
     if len(names) > 1:  # still before writing anything
-        check_outputs([(what, name) for name in names], inputs=[args.input])
+        check_outputs([(what, name) for name in names], inputs=[args.input], make_folders=True)
     with _Outputs() as outputs:
         for contour, name in zip(result, names, strict=True):
             with outputs.file(name) as temporary:
@@ -369,7 +369,7 @@ def _cmd_shape(args) -> int:
             print(f"{name}: {load_shape(name).description}")
         return 0
     out = args.output or f"{args.name}.csv"
-    check_outputs([("points CSV (-o)", out)])
+    check_outputs([("points CSV (-o)", out)], make_folders=True)
     points = load_shape(args.name).points
     with _Outputs() as outputs:
         with outputs.file(out) as temporary:

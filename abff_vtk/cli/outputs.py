@@ -12,7 +12,7 @@ import contextlib
 import os
 from collections.abc import Iterator, Sequence
 
-from ..errors import AbffError, InputError
+from ..errors import AbffError, InputError, OutputFileError
 from ..files import atomic_path, check_outputs
 
 
@@ -38,6 +38,14 @@ class _Outputs:
 
     @contextlib.contextmanager
     def file(self, name: str) -> Iterator[str]:
+        folder = os.path.dirname(os.path.abspath(name))
+        if not os.path.isdir(folder):  # checked before any work: made now, at the first write
+            try:
+                os.makedirs(folder, exist_ok=True)
+            except OSError as exc:
+                raise OutputFileError(
+                    f"cannot make the folder {folder!r} for {name!r}: {exc.strerror or exc}"
+                ) from None
         temporary = self._stack.enter_context(atomic_path(name))
         try:
             yield temporary
@@ -95,7 +103,7 @@ def _check_fit_outputs(args, count: int) -> list[dict[str, tuple[str, str]]]:
         from ..interop.picture import check_picture_name
 
         items.append(("overview picture (--png)", check_picture_name(args.png)))
-    check_outputs(items, inputs=[args.input])
+    check_outputs(items, inputs=[args.input], make_folders=True)
     return per
 
 

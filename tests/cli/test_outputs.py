@@ -196,16 +196,22 @@ def test_a_folder_destination_is_refused(tmp_path, points, capsys):
 
 # ------------------------------------------------------------ folders
 @pytest.mark.parametrize("option", ["-o", "--png", "--vtk", "--vtp"])
-def test_a_missing_folder_is_refused_before_anything_is_written(tmp_path, points, capsys, option):
+def test_a_missing_folder_is_made_when_the_file_is_written(tmp_path, points, capsys, option):
     name = {"-o": "c.json", "--png": "c.png", "--vtk": "c.vti", "--vtp": "c.vtp"}[option]
     argv = ["fit", points, "-o", tmp_path / "c.json", *FAST]
+    target = tmp_path / "made" / "deeper" / name
     if option == "-o":
-        argv[3] = tmp_path / "missing" / name
+        argv[3] = target
     else:
-        argv += [option, tmp_path / "missing" / name]
-    code, _, err = run(capsys, *argv)
-    refused(code, err, "does not exist")
-    assert entries(tmp_path) == ["in.csv"]  # not even the curve JSON
+        argv += [option, target]
+    code, _, _ = run(capsys, *argv)
+    assert code == 0 and target.is_file()
+    # a run refused before any work (a bad option) makes no folder
+    refused_argv = [*argv, "--order", "5"]
+    refused_argv[refused_argv.index(target)] = tmp_path / "never" / name
+    with pytest.raises(SystemExit):
+        main([str(a) for a in refused_argv])
+    assert not (tmp_path / "never").exists()
 
 
 @pytest.mark.parametrize("option", ["-o", "--png"])
@@ -217,9 +223,13 @@ def test_a_file_in_place_of_the_folder_is_refused(tmp_path, points, capsys, opti
     assert entries(tmp_path) == ["in.csv"]
 
 
-def test_extract_into_a_missing_folder(tmp_path, disc, capsys):
-    code, _, err = run(capsys, "extract", disc, "-o", tmp_path / "missing" / "p.csv")
-    refused(code, err, "does not exist")
+def test_extract_into_a_missing_folder_makes_it(tmp_path, disc, capsys):
+    code, _, _ = run(capsys, "extract", disc, "-o", tmp_path / "made" / "p.csv")
+    assert code == 0 and (tmp_path / "made" / "p.csv").is_file()
+    # a file in the way of the folder is still refused, before any work
+    (tmp_path / "in_the_way").write_text("x")
+    code, _, err = run(capsys, "extract", disc, "-o", tmp_path / "in_the_way" / "sub" / "p.csv")
+    refused(code, err, "not a folder")
 
 
 @pytest.mark.skipif(IS_ROOT, reason="root ignores permissions")
