@@ -417,27 +417,10 @@ def tool_ours(picture: Picture, png: Path, work: Path) -> Result:
     return result
 
 
-def _on_curve(curve, polyline: np.ndarray, closed: bool) -> np.ndarray:
-    """Dense points on the curve itself along one zero-set component.
-
-    The certified zero set's polylines are chords between exact zeros on sub-cell
-    edges, several pixels long on a coarse grid; measuring them would measure the
-    chords.  The polyline is resampled every 0.05 px and each sample is moved onto
-    ``f = 0`` by Newton steps along the gradient.
-    """
-    dense = _resample(polyline, 0.05, closed)
-    for _ in range(8):
-        value, gradient = curve.evaluate(dense), curve.gradient(dense)
-        norm2 = np.einsum("ij,ij->i", gradient, gradient)
-        step = np.where(norm2 > 0, value / np.where(norm2 > 0, norm2, 1.0), 0.0)
-        dense = dense - step[:, None] * gradient
-    return dense
-
-
 def _read_fits(stdout: str, work: Path, result: Result) -> None:
     """The zero sets of the curves the CLI wrote, and its notes, into ``result``."""
     from abff_vtk import ImplicitBSpline
-    from abff_vtk.zeroset import zero_set
+    from abff_vtk.zeroset import refine_polyline, zero_set
 
     summaries = json.loads(stdout)
     summaries = summaries if isinstance(summaries, list) else [summaries]
@@ -454,8 +437,10 @@ def _read_fits(stdout: str, work: Path, result: Result) -> None:
             result.notes.append(
                 f"{s['contour']}: zero set has {zeros.count} components, summary {s['branches']}"
             )
+        # on the curve itself, not on the zero set's chords (several pixels long on a
+        # coarse grid): resampled every 0.05 px and moved onto f = 0
         result.pieces += [
-            _on_curve(curve, np.asarray(c, float), closed)
+            refine_polyline(curve, np.asarray(c, float), closed, 0.05)
             for c, closed in zip(zeros.components, zeros.closed, strict=True)
         ]
         result.closed += list(zeros.closed)

@@ -14,6 +14,7 @@ from ..errors import InputError, OutputFileError
 from ..files import _name, atomic_path
 from ..measures import BranchReport, branch_report
 from ..spline import ImplicitBSpline
+from ..zeroset import refine_polyline
 
 __all__ = ["check_picture_name", "draw_fit", "draw_fits", "write_picture"]
 
@@ -159,10 +160,14 @@ def draw_fits(
             for p in pix(points):
                 cv2.circle(picture, (int(p[0]), int(p[1])), dot * 16, _POINTS, -1,
                            cv2.LINE_AA, 4)  # fmt: skip
-    for _, _, branches in fits:
-        for comp, extra in zip(branches.components, branches.is_additional, strict=True):
+    for curve, _, branches in fits:
+        closed = getattr(branches, "closed", None) or (True,) * len(branches.components)
+        for comp, extra, loop in zip(branches.components, branches.is_additional, closed,
+                                     strict=True):  # fmt: skip
             if len(comp) > 1:
-                cv2.polylines(picture, [pix(comp)], True, _EXTRA if extra else _MAIN, 2,
+                # on the curve itself, about every 2 picture pixels, not along the chords
+                dense = refine_polyline(curve, comp, loop, 2.0 / scale)
+                cv2.polylines(picture, [pix(dense)], loop, _EXTRA if extra else _MAIN, 2,
                               cv2.LINE_AA, 4)  # fmt: skip
     if title is not None:
         picture = _with_title(picture, title)

@@ -46,6 +46,7 @@ The package's modules, each used only by those after it:
 from .bernstein import bernstein_maps as bernstein_maps
 from .chains import MERGE_TOLERANCE as MERGE_TOLERANCE
 from .compute import zero_set
+from .refine import refine_polyline
 from .result import ZeroSet
 
-__all__ = ["ZeroSet", "zero_set"]
+__all__ = ["ZeroSet", "zero_set", "refine_polyline"]
