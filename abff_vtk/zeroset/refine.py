@@ -5,8 +5,9 @@ edges by chords; on a coarse grid a chord can be several pixels long and miss
 the curve between its ends.  :func:`refine_polyline` resamples the polyline
 uniformly in arc length and moves each sample onto the curve by Newton steps
 along the gradient, ``p <- p - f(p) grad f(p) / |grad f(p)|^2``; a step longer
-than the spacing, or one that does not reduce ``|f|``, is not taken, so a
-sample never jumps to another branch.
+than the polyline's longest chord (no point of a chord is further than that from
+the curve), or one that does not reduce ``|f|``, is not taken, so a sample never
+jumps to another branch.
 """
 
 from __future__ import annotations
@@ -66,6 +67,8 @@ def refine_polyline(curve, polyline, closed: bool, spacing: float) -> np.ndarray
     polyline = np.asarray(polyline, dtype=float)
     if len(polyline) < 2:
         return polyline.copy()
+    ring = np.vstack([polyline, polyline[:1]]) if closed else polyline
+    reach = float(np.max(np.hypot(*np.diff(ring, axis=0).T)))
     points = _resample(polyline, float(spacing), closed)
     value = curve.evaluate(points)
     for _ in range(STEPS):
@@ -76,7 +79,7 @@ def refine_polyline(curve, polyline, closed: bool, spacing: float) -> np.ndarray
         length = np.hypot(step[:, 0], step[:, 1])
         trial = points - step
         trial_value = curve.evaluate(trial)
-        better = (length <= spacing) & (np.abs(trial_value) < np.abs(value))
+        better = (length <= reach) & (np.abs(trial_value) < np.abs(value))
         if not np.any(better):
             break
         points = np.where(better[:, None], trial, points)

@@ -29,6 +29,10 @@ def test_refined_points_lie_on_the_curve_where_the_chords_do_not():
     gaps = np.hypot(*np.diff(np.vstack([dense, dense[:1]]), axis=0).T)
     assert np.max(gaps) < 3 * spacing
     assert len(dense) > len(loop)
+    # samples much closer together than the chords are far from the curve still reach it
+    sag = np.max(_distance_to_curve(curve, _chord_midpoints(loop)))
+    fine = refine_polyline(curve, loop, True, sag / 10)
+    assert np.max(_distance_to_curve(curve, fine)) < 1e-10
 
 
 def test_open_branches_stay_open_and_near_branches_do_not_jump():
