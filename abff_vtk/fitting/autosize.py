@@ -162,10 +162,14 @@ def fit_auto(
             else f"no grid {limit} lets the distance-field fit represent this shape with the "
             f"expected number of branches{why}; raise max_size"
         )
-        return fit_fixed_size(
-            contours, size=size, sizes_tried=tuple(tried),
-            extra_notes=(*extra_notes, note), start=None if method == "af" else closest, **kwargs,
+        result = fit_fixed_size(
+            contours, size=size, sizes_tried=tuple(tried), extra_notes=extra_notes,
+            start=None if method == "af" else closest, **kwargs,
         )  # fmt: skip
+        branches = result.report.branches
+        if branches is not None and branches.ok:  # the start was off, the fit is not: say both
+            note += "; the fit from it has the expected branches nonetheless"
+        return _with_notes(result, tried, (note,))
     chosen = best or last
     rms = chosen.report.error.rms if chosen.report.error else float("nan")
     worst = chosen.report.error.max if chosen.report.error else float("nan")

@@ -107,3 +107,14 @@ def test_picture_defaults_follow_the_tolerance_and_the_pixel_spacing():
     assert world["tolerance"] == pytest.approx(0.025)
     assert world["max_size"] == default["max_size"]
     assert picture_keywords([contour], max_size=9)["min_size"] == 9
+
+
+def test_a_start_that_is_off_is_said_and_so_is_a_fit_that_is_not():
+    """The size search's note on the start does not read as a failure of the fit."""
+    found = extract_contours(dumbbell(2))
+    fitted = fit_picture_contour(found, 0, max_size=17)
+    report = fitted.result.report
+    (note,) = [n for n in report.notes if "lets the distance-field fit represent" in n]
+    assert "3 component(s) for 1" in note  # the start breaks at the neck on 17 x 17
+    assert report.branches.ok  # the calibration from it does not
+    assert note.endswith("the fit from it has the expected branches nonetheless")
