@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import AbffError, InputError
 from .result import FitResult
 
 __all__ = [
@@ -217,7 +217,7 @@ def fit_picture_contour(
         keywords = picture_keywords(
             contours, pixel_spacing=spacing, order=order, size=size, tolerance=tolerance,
             max_size=max_size, min_size=min_size, tolerance_px=tolerance_px,
-            anti_aliased=bool(getattr(extraction, 'anti_aliased', False)),
+            anti_aliased=bool(getattr(extraction, "anti_aliased", False)),
         )  # fmt: skip
         arguments = fit_arguments(metadata=metadata, **keywords, **options)
         return fit(list(contours) if len(contours) > 1 else contours[0], **arguments)
@@ -244,7 +244,10 @@ def fit_picture_contour(
                 continue
             left = True
             points = tuple(np.asarray(p.points) for p in pieces)
-            result = fitted(list(points))
+            try:
+                result = fitted(list(points))
+            except AbffError:  # this simplification cannot be fitted: the others may be
+                continue
             if _off(result) < _off(best[0]):
                 best = (result, points, width, mode)
             if _ok(result):
