@@ -9,9 +9,8 @@ from typing import Any
 
 from ..errors import AbffError, InputError
 from ..extraction import add_extraction_arguments, extraction_options
-from ..extraction.simplify import MAX_MIN_WIDTH
 from ..fitting import METHODS
-from ..fitting.pictures import DEFAULT_TOLERANCE_PX, check_tolerance_px
+from ..fitting.pictures import DEFAULT_TOLERANCE_PX, tolerance_px_arg
 from .engines import DEFAULT_DASK_TIMEOUT
 from .options import DEFAULT_MAX_PIXELS, DEFAULT_MAX_POINTS
 from .plan import SliceSelection
@@ -50,16 +49,6 @@ def _positive_float(text: str) -> float:
     if not 0 < value < 1e6:
         raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
     return value
-
-
-def _tolerance_px(text: str) -> float:
-    try:
-        return check_tolerance_px(float(text))
-    except (ValueError, InputError):
-        raise argparse.ArgumentTypeError(
-            f"expected a number of pixels greater than 0 and at most {MAX_MIN_WIDTH / 2:g}, "
-            f"got {text!r}"
-        ) from None
 
 
 def _slices_arg(text: str) -> SliceSelection:
@@ -195,7 +184,7 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, fit_arguments: bool 
         )
         fitting.add_argument(
             "--tolerance-px",
-            type=_tolerance_px,
+            type=tolerance_px_arg,
             default=None,
             metavar="PX",
             help=f"pictures: the fidelity tolerance in pixels (default {DEFAULT_TOLERANCE_PX:g}): "

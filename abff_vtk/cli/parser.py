@@ -12,7 +12,7 @@ __all__ = ["build_parser"]
 
 
 def _add_fit_options(parser: argparse.ArgumentParser) -> None:
-    from ..fitting.pictures import DEFAULT_TOLERANCE_PX
+    from ..fitting.pictures import DEFAULT_TOLERANCE_PX, tolerance_px_arg
 
     group = parser.add_argument_group("fitting")
     group.add_argument("--method", choices=("abff", "af", "dff"), default="abff")
@@ -23,7 +23,7 @@ def _add_fit_options(parser: argparse.ArgumentParser) -> None:
         "images and volume slices, 17 for points files)",
     )  # fmt: skip
     group.add_argument(
-        "--tolerance-px", type=_tolerance_px, default=None, metavar="PX",
+        "--tolerance-px", type=tolerance_px_arg, default=None, metavar="PX",
         help=f"pictures: the fidelity tolerance in pixels (default {DEFAULT_TOLERANCE_PX:g}): "
         "parts and gaps up to twice as wide are simplified away (more, for a contour whose "
         "fit would keep an additional branch; its notes say so) and the size search aims at "
@@ -51,18 +51,6 @@ def _add_fit_options(parser: argparse.ArgumentParser) -> None:
         "--strict", action="store_true",
         help=f"exit with status {EXIT_BRANCHES} when a curve has additional branches",
     )  # fmt: skip
-
-
-def _tolerance_px(text: str) -> float:
-    from ..errors import InputError
-    from ..fitting.pictures import check_tolerance_px
-
-    try:
-        return check_tolerance_px(float(text))
-    except (ValueError, InputError):
-        raise argparse.ArgumentTypeError(
-            f"expected a number of pixels greater than 0 and at most 32, got {text!r}"
-        ) from None
 
 
 def _pixel_limit(text: str) -> int:

@@ -49,6 +49,7 @@ __all__ = [
     "open_close",
     "simplify_field",
     "simplify_contour",
+    "contour_region",
 ]
 
 #: Default width in pixels of the thinnest part or gap kept by :func:`extract_contours`
@@ -218,7 +219,35 @@ def _region_field(field: PictureField, loop_pixels: np.ndarray, hole: bool) -> n
     return np.where(region, np.maximum(g, eps), np.minimum(g, -eps))
 
 
-def simplify_contour(result, index: int, width: float, *, mode: str = "open-close") -> tuple:
+def _checked(result, index):
+    """The result's field and contour ``index``, or an :class:`InputError` saying what is wrong."""
+    field = getattr(result, "field", None)
+    if field is None:
+        raise InputError(
+            "this extraction result keeps no picture field: extract the contours with "
+            "extract_contours or contours_from_file"
+        )
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+        raise InputError(f"index must be an integer, got {index!r}")
+    if not 0 <= int(index) < len(result):
+        raise InputError(f"index {index} is out of range for {len(result)} contour(s)")
+    return field, result[int(index)]
+
+
+def contour_region(result, index: int) -> np.ndarray:
+    """The field of one contour's region alone, foreground ``> 0`` (see :func:`simplify_contour`).
+
+    It does not depend on the width, so a caller that simplifies one contour at
+    several widths computes it once and passes it as ``region``.
+    """
+    field, contour = _checked(result, index)
+    pixels = (np.asarray(contour.points) - np.asarray(field.offset)) / np.asarray(field.scale)
+    return _region_field(field, pixels, contour.is_hole)
+
+
+def simplify_contour(
+    result, index: int, width: float, *, mode: str = "open-close", region=None
+) -> tuple:
     """The outer boundaries of one contour's region after removing parts and gaps up to ``width``.
 
     Parameters
@@ -232,6 +261,8 @@ def simplify_contour(result, index: int, width: float, *, mode: str = "open-clos
         Pixels, at least the extraction's own ``min_width``.
     mode : {"open-close", "close-open", "close"}
         See :func:`open_close`.
+    region : numpy.ndarray, optional
+        :func:`contour_region` of the same contour, computed once for several calls.
 
     Returns
     -------
@@ -265,20 +296,10 @@ def simplify_contour(result, index: int, width: float, *, mode: str = "open-clos
     from .contours import extract_contours
     from .results import Contour
 
-    field = getattr(result, "field", None)
-    if field is None:
-        raise InputError(
-            "this extraction result keeps no picture field: extract the contours with "
-            "extract_contours or contours_from_file"
-        )
-    if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
-        raise InputError(f"index must be an integer, got {index!r}")
-    if not 0 <= int(index) < len(result):
-        raise InputError(f"index {index} is out of range for {len(result)} contour(s)")
+    field, contour = _checked(result, index)
     width = check_min_width(width)
-    contour = result[int(index)]
-    pixels = (np.asarray(contour.points) - np.asarray(field.offset)) / np.asarray(field.scale)
-    region = _region_field(field, pixels, contour.is_hole)
+    if region is None:
+        region = contour_region(result, index)
     region = simplify_field(region, 0.0, width, mode=mode)
     try:
         pieces = extract_contours(

@@ -41,6 +41,7 @@ __all__ = [
     "ANTI_ALIASED_TARGETS",
     "PictureFit",
     "check_tolerance_px",
+    "tolerance_px_arg",
     "picture_keywords",
     "fit_picture_contour",
 ]
@@ -77,6 +78,21 @@ def check_tolerance_px(tolerance_px) -> float:
             f"{MAX_MIN_WIDTH / 2:g}, got {tolerance_px!r} (default {DEFAULT_TOLERANCE_PX:g})"
         )
     return float(tolerance_px)
+
+
+def tolerance_px_arg(text: str) -> float:
+    """``--tolerance-px`` of the command lines (``fit``, ``batch``): an argparse type."""
+    import argparse
+
+    from ..extraction.simplify import MAX_MIN_WIDTH
+
+    try:
+        return check_tolerance_px(float(text))
+    except (ValueError, InputError):
+        raise argparse.ArgumentTypeError(
+            f"expected a number of pixels greater than 0 and at most {MAX_MIN_WIDTH / 2:g}, "
+            f"got {text!r}"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -227,7 +243,9 @@ def fit_picture_contour(
     base = float(getattr(extraction, "min_width", 0.0))
     if _ok(first) or getattr(extraction, "field", None) is None:
         return PictureFit(first, (contour,), base)
-    from ..extraction.simplify import MAX_MIN_WIDTH, MODES, simplify_contour
+    from ..extraction.simplify import MAX_MIN_WIDTH, MODES, contour_region, simplify_contour
+
+    region = contour_region(extraction, int(index))  # the same at every width: once
 
     best = (first, (contour,), base, None)
     gone = None
@@ -235,7 +253,7 @@ def fit_picture_contour(
         width = min(base + step, MAX_MIN_WIDTH)
         left = False
         for mode in MODES:
-            pieces = simplify_contour(extraction, int(index), width, mode=mode)
+            pieces = simplify_contour(extraction, int(index), width, mode=mode, region=region)
             if not pieces:
                 gone = (
                     f"nothing of this contour is wider than {width:g} px: it was fitted as "
