@@ -243,21 +243,30 @@ HYBRID_GEO = PAPER_STRATEGY.with_(distance="geometric", damping=1e-4, guard=True
 
 
 class FitCache:
-    """Fits keyed by (shape, method, order, w2, normalize_sums, strategy)."""
+    """Fits keyed by (shape, method, order, w2, normalize_sums, strategy, start).
+
+    ABFF's ``start`` defaults to the package default (``"best"``) for the
+    default strategy and to the paper's distance-field start for the others.
+    """
 
     def __init__(self, shapes):
         self.shapes = {s.name: s for s in shapes}
         self.cache: dict[tuple, Fit] = {}
         self.seconds = 0.0
 
-    def get(self, name, method, order=3, *, w2=None, normalize=False, strategy=None) -> Fit:
+    def get(
+        self, name, method, order=3, *, w2=None, normalize=False, strategy=None, start=None
+    ) -> Fit:
         if method != "af":
             w2, normalize = None, None
         if method != "abff":
-            strategy = None
-        elif strategy is None:
-            strategy = GEOMETRIC_STRATEGY
-        key = (name, method, order, w2, normalize, strategy)
+            strategy = start = None
+        else:
+            if strategy is None:
+                strategy = GEOMETRIC_STRATEGY
+            if start is None:
+                start = "best" if strategy == GEOMETRIC_STRATEGY else "distance"
+        key = (name, method, order, w2, normalize, strategy, start)
         hit = self.cache.get(key)
         if hit is not None:
             return hit
@@ -268,7 +277,9 @@ class FitCache:
             # short strategies record the true G after every round (needed by
             # Table 2, cheap at 6 rounds); our 60-round default does not
             track = strategy.rounds * strategy.cycles <= 12
-            options = abff_vtk.ABFFOptions(strategy=strategy, seed=0, track_error=track)
+            options = abff_vtk.ABFFOptions(
+                strategy=strategy, seed=0, track_error=track, start=start
+            )
         t0 = time.perf_counter()
         result = abff_vtk.fit(
             self.shapes[name].points, method, order=order, size=SIZE, options=options
@@ -550,6 +561,7 @@ def plot_table1(variants, abff, path: Path) -> None:
 # --------------------------------------------------------------------------
 T3_COLUMNS = [(f"AF {fmt_w2(w)}", "af", dict(w2=w)) for w in T3_W2] + [
     ("ABFF default", "abff", dict(strategy=GEOMETRIC_STRATEGY)),
+    ("ABFF default, distance start", "abff", dict(strategy=GEOMETRIC_STRATEGY, start="distance")),
     ("ABFF sweeps", "abff", dict(strategy=SWEEPS_STRATEGY)),
     ("ABFF local", "abff", dict(strategy=LOCAL_STRATEGY)),
     ("ABFF paper", "abff", dict(strategy=PAPER_STRATEGY)),

@@ -42,7 +42,7 @@ def fit_keywords(args: argparse.Namespace, *, picture=None, contours=()) -> dict
 
     keywords = dict(
         method=args.method, order=args.order, strategy=args.strategy, omega1=args.omega1,
-        omega2=args.omega2, seed=args.seed,
+        omega2=args.omega2, seed=args.seed, start=args.start,
     )  # fmt: skip
     if picture and contours:
         keywords.update(_picture_sizes(args, picture, contours))

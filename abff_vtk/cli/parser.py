@@ -44,6 +44,11 @@ def _add_fit_options(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="ABFF strategy: geometric (default), sweeps, fast, local or paper",
     )
+    group.add_argument(
+        "--start", choices=("best", "distance", "algebraic"), default="best",
+        help="what ABFF calibrates: the better of both starts (default), the distance-field "
+        "fit only (the paper), or an algebraic fit with the expected topology",
+    )  # fmt: skip
     group.add_argument("--omega1", type=float, default=1e-4, help="AF normal-term weight")
     group.add_argument("--omega2", type=float, default=1e-6, help="AF thin-plate weight")
     group.add_argument("--seed", type=int, default=0, help="seed of random choices")

@@ -35,6 +35,7 @@ from .fixed import fit_fixed_size
 from .options import ABFFOptions, AFOptions, AutoSize
 from .result import FitResult
 from .sizing import candidate_sizes, distance_start
+from .starts import starts_of
 
 __all__ = [
     "fit_auto",
@@ -85,7 +86,9 @@ def fit_auto(
 ) -> FitResult:
     """``fit(size=AutoSize(...))``: see the module notes.
 
-    Sizes whose distance-field fit has the wrong number of components are
+    Sizes where no calibration start (the distance-field fit, or the
+    algebraic start of :mod:`abff_vtk.fitting.starts` when
+    ``options.start`` allows it) has the right number of components are
     skipped (a thin part can vanish at one size and break up at the next); the
     first fit whose RMS distance meets ``size.tolerance`` is returned, else
     the most precise one with the right topology (or, failing that, the
@@ -134,12 +137,15 @@ def fit_auto(
         # the start closest to the expected topology (the finer on ties), for the fallback
         if closest is None or _off(start, contours) <= _off(closest, contours):
             closest = start
-        if start.zeros.count != len(contours):
+        starts = (start,)
+        if method == "abff":
+            starts = starts_of(options.start, local, start)
+        if all(s.zeros.count != len(contours) for s in (start, *starts)):
             continue
         work += cost
         result = fit_fixed_size(
             contours, size=grid, sizes_tried=tuple(tried), extra_notes=extra_notes,
-            start=None if method == "af" else start, **kwargs,
+            start=None if method == "af" else start, starts=starts, **kwargs,
         )  # fmt: skip
         last = result
         ok = result.report.branches is not None and result.report.branches.ok

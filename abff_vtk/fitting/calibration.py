@@ -38,7 +38,7 @@ from ._kernels.sweep_round import SWEEP, sweep_round
 from .layout import GridLayout
 from .strategy import Strategy
 
-__all__ = ["RoundReport", "CalibrationResult", "calibrate"]
+__all__ = ["RoundReport", "CalibrationResult", "calibrate", "distance_error", "gradient_scale"]
 
 _NO_LIMIT = np.iinfo(np.int64).max
 #: Coefficient sets frozen at most per round before the round is undone.
@@ -94,6 +94,38 @@ def _errors(jet: bundles.Jet) -> tuple[float, float]:
     """Mean squared algebraic and first-order geometric residuals (compiled, one pass)."""
     algebraic, first_order = mean_errors(jet, GRADIENT_FLOOR)
     return float(algebraic), float(first_order)
+
+
+def distance_error(coefficients: np.ndarray, layout: GridLayout, points: np.ndarray) -> float:
+    """The projected distance error of ``coefficients``, as calibration judges its rounds.
+
+    The mean squared distance from ``points`` to ``f = 0`` along Newton steps
+    on ``grad f`` (:func:`~abff_vtk.fitting._kernels.evaluation.projected_error`;
+    normalised frame), the measure :attr:`RoundReport.distance_error` gives.
+    """
+    m, n = layout.size
+    table = PointTable(points, layout)
+    coef = np.ascontiguousarray(coefficients, dtype=float).ravel()
+    jet = table.jet(coef, m, n, layout.order)
+    x, y = table.coords.x, table.coords.y
+    return float(projected_error(
+        coef, m, n, layout.order, x, y, jet, jet, 0.0, table.frame, GRADIENT_FLOOR
+    ))  # fmt: skip
+
+
+def gradient_scale(coefficients: np.ndarray, layout: GridLayout, points: np.ndarray) -> float:
+    """The median of ``|grad f|`` at ``points`` (normalised frame).
+
+    Calibration minimises distances along ``f / |grad f|``, which leave the
+    scale of ``f`` free: dividing the coefficients by this scale changes
+    neither the zero set nor any distance, and gives ``|grad f| = 1`` at the
+    median point, so that ``f`` reads as a signed distance there.
+    """
+    m, n = layout.size
+    table = PointTable(points, layout)
+    coef = np.ascontiguousarray(coefficients, dtype=float).ravel()
+    _, gx, gy = table.jet(coef, m, n, layout.order)
+    return float(np.median(np.hypot(gx, gy)))
 
 
 def _best_of(rounds, snapshots, start_error, start):

@@ -7,6 +7,7 @@ larger side 1) and the curve is mapped back to the input's units at the end.
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -16,11 +17,12 @@ from ..points import Frame
 from ..spline import ImplicitBSpline
 from ..zeroset import ZeroSet
 from .af import fit_algebraic
-from .calibration import RoundReport, calibrate
+from .calibration import RoundReport, calibrate, distance_error, gradient_scale
 from .layout import GridLayout
 from .options import DEFAULT_MAX_SIZE, ABFFOptions, AFOptions
 from .result import FitReport, FitResult
-from .sizing import DistanceStart, distance_start, layout_zeros, representable_size
+from .sizing import CalibrationStart, distance_start, layout_zeros, representable_size
+from .starts import starts_of
 
 __all__ = ["fit_fixed_size"]
 
@@ -130,6 +132,66 @@ def _last_good(best, snapshots, start, layout, keeps) -> tuple[np.ndarray, int]:
     return (start if lo < 0 else snapshots[lo]), len(snapshots) - 1 - lo
 
 
+class _Calibrated(NamedTuple):
+    """The calibration of one start, topology checked."""
+
+    coefficients: np.ndarray
+    rounds: tuple[RoundReport, ...]
+    stop_reason: str
+    rolled_back: int
+    start: str
+    #: (has a component count other than the contours', projected distance error)
+    rank: tuple[bool, float]
+
+
+def _calibrated(
+    start: CalibrationStart,
+    layout: GridLayout,
+    points: np.ndarray,
+    options: ABFFOptions,
+    frame: Frame,
+    zeros: _ZeroSets,
+    expected: int,
+) -> _Calibrated:
+    """Calibrate from ``start`` without adding a branch to it (normalised frame).
+
+    The topology to keep is the start's: at most its certified component
+    count (and at least the contours').  A calibration whose last rounds
+    cannot be certified is rolled back to the latest round that can.
+    """
+    order = layout.order
+    zeros.remember(start.coefficients, start.zeros)
+    target = max(start.zeros.count, expected)
+    track = None
+    if options.track_error:
+
+        def track(c):
+            curve = ImplicitBSpline(order, layout.knots_x, layout.knots_y, c)
+            return geometric_error(curve, points).G * frame.scale**2
+
+    def certify(c):
+        return _keeps(zeros(c), target, start.zeros.certified)
+
+    def locate(good, bad):
+        return _spurious_coefficients(good, bad, layout, target, zeros)
+
+    cal = calibrate(
+        start.coefficients, layout, points, options.strategy, seed=options.seed, track=track,
+        certify=certify, locate=locate,
+    )  # fmt: skip
+    stop_reason = cal.stop_reason
+    if cal.certified:
+        coef, rolled_back = cal.coefficients, 0
+    else:
+        coef, rolled_back = _last_good(
+            cal.coefficients, cal.snapshots, start.coefficients, layout, certify
+        )
+    if rolled_back:
+        stop_reason = "topology"
+    rank = (zeros(coef).count != expected, distance_error(coef, layout, points))
+    return _Calibrated(coef, cal.rounds, stop_reason, rolled_back, start.name, rank)
+
+
 def fit_fixed_size(
     contours,
     *,
@@ -142,14 +204,16 @@ def fit_fixed_size(
     metadata,
     sizes_tried=(),
     extra_notes=(),
-    start: DistanceStart | None = None,
+    start: CalibrationStart | None = None,
+    starts: tuple[CalibrationStart, ...] | None = None,
 ) -> FitResult:
     """A fit at the grid ``size`` of checked contours, with checked options (see :func:`fit`).
 
     ``options`` is the method's option object (:class:`ABFFOptions`,
     :class:`AFOptions`, ``None`` for DFF).  ``start``, the distance-field fit
     at this size when the caller has it already (the size search), is used
-    instead of being computed again.
+    instead of being computed again; so are ``starts``, the starts ABFF
+    calibrates (:func:`~abff_vtk.fitting.starts.starts_of` of ``start``).
     """
     timings: dict[str, float] = {}
     frame = Frame.of(contours)
@@ -162,6 +226,7 @@ def fit_fixed_size(
     rolled_back = 0
     strat = None
     final_zeros: ZeroSet | None = None  # of the returned coefficients, normalised frame
+    started_from = None
     t0 = time.perf_counter()
     if method == "af":
         layout = GridLayout.around(local, order=order, size=size, margin=margin)
@@ -195,43 +260,25 @@ def fit_fixed_size(
             )
         if method == "abff":
             strat = options.strategy
-            track = None
-            if options.track_error:
-
-                def track(c):
-                    return (
-                        geometric_error(
-                            ImplicitBSpline(order, layout.knots_x, layout.knots_y, c), allpts
-                        ).G
-                        * frame.scale**2
-                    )
-
             t1 = time.perf_counter()
-            target = max(initial, len(contours))
-
-            def certify(c):
-                return _keeps(zeros(c), target, start_zeros.certified)
-
-            def locate(good, bad):
-                return _spurious_coefficients(good, bad, layout, target, zeros)
-
-            cal = calibrate(
-                coef, layout, allpts, strat, seed=options.seed, track=track, certify=certify,
-                locate=locate,
-            )  # fmt: skip
-            timings["calibration"] = time.perf_counter() - t1
-            rounds, stop_reason = cal.rounds, cal.stop_reason
-            t1 = time.perf_counter()
-            if cal.certified:
-                coef, rolled_back = cal.coefficients, 0
-            else:
-                coef, rolled_back = _last_good(
-                    cal.coefficients, cal.snapshots, coef, layout, certify
-                )
+            if starts is None:
+                starts = starts_of(options.start, local, start)
+            timings.update(dict(s for c in starts if c is not start for s in c.seconds))
+            outcomes = [
+                _calibrated(c, layout, allpts, options, frame, zeros, len(contours)) for c in starts
+            ]
+            chosen = min(outcomes, key=lambda o: o.rank)
+            coef, rounds, stop_reason = chosen.coefficients, chosen.rounds, chosen.stop_reason
+            # the scale calibration leaves free: |grad f| = 1 at the median point
+            scale = gradient_scale(coef, layout, allpts)
+            if np.isfinite(scale) and scale > 0.0:
+                known = zeros(coef)
+                coef = coef / scale
+                zeros.remember(coef, known)  # the same zero set
+            rolled_back, started_from = chosen.rolled_back, chosen.start
             if rolled_back:
-                stop_reason = "topology"
                 notes.append(f"{rolled_back} calibration round(s) rolled back to keep the topology")
-            timings["topology_check"] = time.perf_counter() - t1
+            timings["calibration"] = time.perf_counter() - t1
         if measure:
             final_zeros = zeros(coef)  # known already (the start, or the last checks)
     if not np.all(np.isfinite(coef)):
@@ -263,5 +310,6 @@ def fit_fixed_size(
         stop_reason=stop_reason, error=error, branches=branches, initial_branches=initial,
         max_abs_coefficient=float(np.max(np.abs(coef))), timings=timings,
         sizes_tried=tuple(sizes_tried), notes=tuple(notes), rolled_back_rounds=rolled_back,
+        start=started_from,
     )  # fmt: skip
     return FitResult(curve, report)

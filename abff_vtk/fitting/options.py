@@ -77,6 +77,15 @@ def _check_strategy(strategy) -> Strategy:
     return get_strategy(strategy)
 
 
+def _check_start(start) -> str:
+    from .starts import START_CHOICES
+
+    if not isinstance(start, str) or start not in START_CHOICES:
+        choices = ", ".join(repr(c) for c in START_CHOICES)
+        raise InputError(f"start must be one of {choices}, got {start!r}")
+    return start
+
+
 def _check_seed(seed) -> int:
     return check_integer(seed, "seed", minimum=0, maximum=2**64 - 1)
 
@@ -145,19 +154,27 @@ class ABFFOptions:
     track_error : bool
         Record the true geometric error after every calibration round in the
         report's ``rounds`` (slow).
+    start : {"best", "distance", "algebraic"}
+        What calibration starts from (:mod:`abff_vtk.fitting.starts`):
+        ``"distance"``, the distance-field fit (the paper); ``"algebraic"``,
+        the first algebraic fit with the expected certified topology (the
+        distance field if there is none); ``"best"`` (the default), both, and
+        the result closer to the points is kept.  The distance-field start can
+        cut off a sharp tip that the sign rule then keeps out of the curve;
+        the algebraic start reaches it.  ``"best"`` costs a second calibration.
 
     Raises
     ------
     InputError
-        An unknown strategy, a seed that is not a non-negative integer, a flag
-        that is not ``True`` or ``False``.
+        An unknown strategy or start, a seed that is not a non-negative
+        integer, a flag that is not ``True`` or ``False``.
 
     Examples
     --------
     >>> from abff_vtk import ABFFOptions
     >>> options = ABFFOptions(strategy="paper", seed=3)
     >>> options
-    ABFFOptions(strategy='paper', seed=3, track_error=False)
+    ABFFOptions(strategy='paper', seed=3, track_error=False, start='best')
     >>> options.strategy.selection[:2]
     ('4IOLR', '4IIOO')
     >>> ABFFOptions() == ABFFOptions(strategy="geometric")
@@ -166,22 +183,31 @@ class ABFFOptions:
     Traceback (most recent call last):
     ...
     abff_vtk.errors.InputError: seed must be at least 0, got -1
+    >>> ABFFOptions(start="dff")
+    Traceback (most recent call last):
+    ...
+    abff_vtk.errors.InputError: start must be one of 'best', 'distance', 'algebraic', got 'dff'
     """
 
     strategy: Strategy | str = "geometric"
     seed: int = 0
     track_error: bool = False
+    start: str = "best"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "strategy", _check_strategy(self.strategy))
         object.__setattr__(self, "seed", _check_seed(self.seed))
         object.__setattr__(self, "track_error", check_flag(self.track_error, "track_error"))
+        object.__setattr__(self, "start", _check_start(self.start))
 
     def __repr__(self) -> str:
         strategy = self.strategy
         named = STRATEGIES.get(strategy.name)
         shown = repr(strategy.name) if named == strategy else repr(strategy)
-        return f"ABFFOptions(strategy={shown}, seed={self.seed}, track_error={self.track_error})"
+        return (
+            f"ABFFOptions(strategy={shown}, seed={self.seed}, track_error={self.track_error}, "
+            f"start={self.start!r})"
+        )
 
 
 @dataclass(frozen=True)
@@ -491,6 +517,7 @@ def fit_arguments(
     measure=True,
     check_outline=True,
     metadata=None,
+    start="best",
 ) -> dict:
     """Keyword arguments of :func:`abff_vtk.fit` from the options given as separate values.
 
@@ -500,9 +527,9 @@ def fit_arguments(
     those the method does not use (so ``--omega1 -1`` is refused with method
     ``abff`` too), in the order ``method``, ``order``, ``size``, ``strategy``,
     ``omega1``, ``omega2``, ``margin``, ``seed``, ``tolerance``,
-    ``max_size``, ``min_size``, ``max_deviation``, the flags and ``metadata``; then the method's option object
-    is built (:class:`ABFFOptions` from ``strategy``, ``seed`` and
-    ``track_error``; :class:`AFOptions` from ``omega1``, ``omega2`` and
+    ``max_size``, ``min_size``, ``max_deviation``, the flags, ``metadata`` and
+    ``start``; then the method's option object is built (:class:`ABFFOptions`
+    from ``strategy``, ``seed``, ``track_error`` and ``start``; :class:`AFOptions` from ``omega1``, ``omega2`` and
     ``normalize_sums``), ``size="auto"`` becomes ``AutoSize(tolerance,
     max_size, min_size, max_deviation)`` (an :class:`AutoSize` given as ``size`` is kept as it is),
     and the whole is checked by :func:`check_fit_options`.
@@ -522,7 +549,7 @@ def fit_arguments(
     >>> from abff_vtk.fitting.options import fit_arguments
     >>> arguments = fit_arguments(method="abff", size="auto", strategy="fast", max_size=33)
     >>> arguments["options"], arguments["size"]
-    (ABFFOptions(strategy='fast', seed=0, track_error=False), AutoSize(tolerance=None, max_size=33, min_size=None, max_deviation=None))
+    (ABFFOptions(strategy='fast', seed=0, track_error=False, start='best'), AutoSize(tolerance=None, max_size=33, min_size=None, max_deviation=None))
     >>> fit_arguments(method="dff", omega1=-1.0)
     Traceback (most recent call last):
     ...
@@ -551,8 +578,11 @@ def fit_arguments(
             ("measure", measure), ("check_outline", check_outline),
         )
     }  # fmt: skip
+    start = _check_start(start)
     if method == "abff":
-        options = ABFFOptions(strategy=strategy, seed=seed, track_error=flags["track_error"])
+        options = ABFFOptions(
+            strategy=strategy, seed=seed, track_error=flags["track_error"], start=start
+        )
     elif method == "af":
         options = AFOptions(omega1=omega1, omega2=omega2, normalize_sums=flags["normalize_sums"])
     else:

@@ -45,6 +45,12 @@ class FitReport:
         ``(m, n)`` sizes tried by ``size="auto"``.
     notes : tuple of str
         Warnings for the user, e.g. a grid too coarse for the shape.
+    rolled_back_rounds : int
+        Calibration rounds undone at the end to keep the topology (ABFF only).
+    start : str or None
+        What the calibration started from, e.g. ``"distance-field fit"`` or
+        ``"algebraic fit (w2 = 1e-06)"`` (ABFF only, see
+        :mod:`abff_vtk.fitting.starts`).
     """
 
     method: str
@@ -61,6 +67,7 @@ class FitReport:
     sizes_tried: tuple = ()
     notes: tuple[str, ...] = ()
     rolled_back_rounds: int = 0
+    start: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "timings", MappingProxyType(dict(self.timings)))

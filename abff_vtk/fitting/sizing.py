@@ -32,7 +32,7 @@ __all__ = [
     "size_for_spacing",
     "representable_size",
     "candidate_sizes",
-    "DistanceStart",
+    "CalibrationStart",
     "distance_start",
     "start_components",
     "layout_zeros",
@@ -185,21 +185,25 @@ def layout_zeros(coef: np.ndarray, layout: GridLayout) -> ZeroSet:
 
 
 @dataclass(frozen=True)
-class DistanceStart:
-    """The distance-field fit (the ABFF start) at one size, and its zero set (normalised frame).
+class CalibrationStart:
+    """Coefficients calibration starts from at one size, and their zero set (normalised frame).
 
-    Computed once per size: the size search counts its components, and the
-    fit at that size starts from it.  ``seconds`` holds the time of the
-    ``"dff"`` fit and of its ``"initial_branches"`` (the zero set).
+    The distance-field fit (the paper's ABFF start) is computed once per
+    size: the size search counts its components, and the fit at that size
+    starts from it.  ``seconds`` holds the time of the ``"dff"`` fit and of
+    its ``"initial_branches"`` (the zero set).  The other start, an algebraic
+    fit, is :func:`abff_vtk.fitting.starts.algebraic_start`.
     """
 
     layout: GridLayout
     coefficients: np.ndarray
     zeros: ZeroSet
     seconds: tuple[tuple[str, float], ...] = ()
+    #: what the coefficients are, for the report (:mod:`abff_vtk.fitting.starts`)
+    name: str = "distance-field fit"
 
 
-def distance_start(local, order, size, margin) -> DistanceStart:
+def distance_start(local, order, size, margin) -> CalibrationStart:
     """The distance-field fit of the normalised contours ``local`` at ``size``, with its zero set."""
     t0 = time.perf_counter()
     layout = GridLayout.around(local, order=order, size=size, margin=margin)
@@ -208,7 +212,7 @@ def distance_start(local, order, size, margin) -> DistanceStart:
     t1 = time.perf_counter()
     zeros = layout_zeros(coef, layout)
     t2 = time.perf_counter()
-    return DistanceStart(layout, coef, zeros, (("dff", t1 - t0), ("initial_branches", t2 - t1)))
+    return CalibrationStart(layout, coef, zeros, (("dff", t1 - t0), ("initial_branches", t2 - t1)))
 
 
 def start_components(local, order, size, margin) -> int:
@@ -243,7 +247,7 @@ def representable_size(
 ) -> tuple[tuple[int, int] | None, list[tuple[int, int]]]:
     """Smallest candidate size whose distance-field fit has the expected topology.
 
-    ``known`` maps sizes to their :class:`DistanceStart` when some are already
+    ``known`` maps sizes to their :class:`CalibrationStart` when some are already
     computed (they are not computed again).  Returns that size (``None`` if
     none up to ``max_size``) and the sizes tried.
     """

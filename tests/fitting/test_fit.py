@@ -375,7 +375,8 @@ def test_a_search_that_finds_no_size_fits_the_closest_one_from_its_start():
     # two thin rings close together: 17 x 17 and the sizes after it cannot hold them apart
     t = np.linspace(0, 2 * np.pi, 300, endpoint=False)
     rings = [np.c_[np.cos(t), np.sin(t)], np.c_[0.97 * np.cos(t), 0.97 * np.sin(-t)]]
-    result = fit(rings, size=AutoSize(max_size=25))
+    # (from the distance field alone: an algebraic start holds them apart at 17 x 17)
+    result = fit(rings, size=AutoSize(max_size=25), options=ABFFOptions(start="distance"))
     report = result.report
     assert any("whose start came closest" in note for note in report.notes)
     frame = Frame.of(rings)

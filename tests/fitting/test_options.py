@@ -181,7 +181,7 @@ def test_option_objects_are_frozen_and_normalise_their_values():
             frozen.seed = 1  # type: ignore[misc]
     custom = abff_vtk.GEOMETRIC_STRATEGY.with_(cycles=2, name="mine")
     assert "cycles=2" in repr(ABFFOptions(custom))
-    assert repr(ABFFOptions()) == "ABFFOptions(strategy='geometric', seed=0, track_error=False)"
+    assert repr(ABFFOptions()) == "ABFFOptions(strategy='geometric', seed=0, track_error=False, start='best')"
 
 
 def test_the_options_of_a_method_must_be_its_own(cncv1):

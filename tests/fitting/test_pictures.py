@@ -73,7 +73,9 @@ def test_a_neck_that_is_cut_leaves_parts_that_are_all_expected():
     image[30:32, 20:180] = 255  # two-pixel bars between six discs
     found = extract_contours(image)
     assert len(found) == 1
-    fitted = fit_picture_contour(found, 0, max_size=25)
+    # from the distance field alone the uncut outline has additional branches at this
+    # size (from the algebraic start it has none, but lies up to pixels off the bars)
+    fitted = fit_picture_contour(found, 0, max_size=25, start="distance")
     branches = fitted.result.report.branches
     assert branches.ok and branches.expected == len(fitted.points) == 6
 
@@ -112,7 +114,7 @@ def test_picture_defaults_follow_the_tolerance_and_the_pixel_spacing():
 def test_a_start_that_is_off_is_said_and_so_is_a_fit_that_is_not():
     """The size search's note on the start does not read as a failure of the fit."""
     found = extract_contours(dumbbell(2))
-    fitted = fit_picture_contour(found, 0, max_size=17)
+    fitted = fit_picture_contour(found, 0, max_size=17, start="distance")
     report = fitted.result.report
     (note,) = [n for n in report.notes if "lets the distance-field fit represent" in n]
     assert "3 component(s) for 1" in note  # the start breaks at the neck on 17 x 17

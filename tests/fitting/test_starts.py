@@ -1,0 +1,88 @@
+"""Where calibration starts: the distance field, an algebraic fit, or the better of both."""
+
+import numpy as np
+import pytest
+
+from abff_vtk import ABFFOptions, AFOptions, fit
+from abff_vtk.errors import InputError
+from abff_vtk.fitting.layout import GridLayout
+from abff_vtk.fitting.sizing import distance_start
+from abff_vtk.fitting.starts import algebraic_start, starts_of
+from abff_vtk.shapes import _polygon, load_shape
+
+#: a crown whose outermost spike has its tip at the top right corner of its bounding box
+CORNER_CROWN = _polygon(
+    [
+        (0.1, 0.2), (0.8, 0.2), (0.8, 0.6), (0.9, 0.9), (0.7, 0.62), (0.6, 0.8),
+        (0.5, 0.62), (0.4, 0.8), (0.3, 0.62), (0.2, 0.8), (0.1, 0.62),
+    ],
+    260,
+)  # fmt: skip
+
+
+def _g(points, start, order=3):
+    result = fit(points, order=order, size=17, options=ABFFOptions(start=start))
+    assert result.report.branches.additional == 0 and result.report.branches.certified
+    return result
+
+
+def test_the_corner_tip_is_reached_from_the_algebraic_start():
+    # the distance field cuts the tip at the box corner and the sign rule holds the
+    # curve out of it: the distance start alone loses to AF; the default does not
+    af = fit(CORNER_CROWN, "af", size=17, options=AFOptions(omega2=1e-6)).report.error
+    distance = _g(CORNER_CROWN, "distance")
+    best = _g(CORNER_CROWN, "best")
+    assert distance.report.error.G > af.G
+    assert best.report.error.G < 0.5 * af.G
+    assert best.report.error.max < 0.5 * distance.report.error.max
+    assert best.report.start.startswith("algebraic fit")
+    assert distance.report.start == "distance-field fit"
+
+
+@pytest.mark.parametrize("name", ["triangle", "fork", "vase", "crown2"])
+@pytest.mark.parametrize("order", [3, 4])
+def test_best_is_the_closer_of_both_starts(name, order):
+    points = load_shape(name).points
+    best = _g(points, "best", order).report
+    one = [_g(points, s, order).report for s in ("distance", "algebraic")]
+    # ranked by the projected distance error, a close stand-in for G
+    assert best.error.G <= 1.05 * min(r.error.G for r in one)
+    assert best.start in {r.start for r in one}
+
+
+def test_starts_of_each_choice():
+    points = load_shape("vase").points
+    local = [points - 0.5]
+    distance = distance_start(local, 3, (17, 17), 0.1)
+    assert starts_of("distance", local, distance) == (distance,)
+    both = starts_of("best", local, distance)
+    assert both[0] is distance and both[1].name.startswith("algebraic fit")
+    (algebraic,) = starts_of("algebraic", local, distance)
+    assert algebraic.zeros.count == 1 and algebraic.zeros.certified
+    assert algebraic.layout == distance.layout
+
+
+def test_no_algebraic_start_on_grids_too_large_for_af():
+    t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    circle = [0.4 * np.c_[np.cos(t), np.sin(t)]]
+    layout = GridLayout.around(circle, order=3, size=(257, 257), margin=0.1)
+    assert algebraic_start(circle, layout, expected=1) is None
+
+
+def test_an_algebraic_start_keeps_the_expected_topology_or_is_none():
+    # two nested contours (a ring): the start must have both components, certified
+    t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    ring = [0.4 * np.c_[np.cos(t), np.sin(t)], 0.2 * np.c_[np.cos(-t), np.sin(-t)]]
+    layout = GridLayout.around(ring, order=3, size=(17, 17), margin=0.1)
+    start = algebraic_start(ring, layout, expected=2)
+    assert start is not None and start.zeros.count == 2 and start.zeros.certified
+    assert not start.coefficients.flags.writeable
+    result = fit(ring, size=17)
+    assert result.report.branches.count == 2 and result.report.branches.additional == 0
+
+
+def test_a_bad_start_is_refused():
+    with pytest.raises(InputError, match="start must be one of 'best', 'distance', 'algebraic'"):
+        ABFFOptions(start="af")
+    with pytest.raises(InputError, match="start must be one of"):
+        ABFFOptions(start=None)
