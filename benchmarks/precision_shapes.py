@@ -97,7 +97,7 @@ class Outcome:
     failure: str | None = None
     gradient: np.ndarray | None = None  # | |grad f| - 1 | at the points
     relative: dict[float, np.ndarray] = field(default_factory=dict)  # band -> |f - d| / |d|
-    summary: dict[str, dict[str, float]] = field(default_factory=dict)  # band -> summary
+    summary: dict[str, dict] = field(default_factory=dict)  # medians, p90s, maxima
 
 
 def benchmark_shapes(seed: int, per_kind: int, quick: bool) -> list[BenchShape]:
@@ -134,7 +134,10 @@ def run_one(method: Callable, points: np.ndarray, order: int) -> Outcome:
         quality = field_quality(result.curve, points, band)
         outcome.gradient = np.asarray(quality.gradient_deviation)
         outcome.relative[band] = np.asarray(quality.relative_error)
-        outcome.summary[f"{band:g}"] = quality.summary()
+    outcome.summary = {
+        "gradient": _stats(outcome.gradient),
+        "relative": {f"{band:g}": _stats(outcome.relative[band]) for band in BANDS},
+    }
     return outcome
 
 
@@ -358,8 +361,9 @@ def commit() -> str:
 
 
 def _json_safe(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
+    """``value`` with NaN as null and floats to 6 significant digits."""
+    if isinstance(value, float):
+        return float(f"{value:.6g}") if math.isfinite(value) else None
     if isinstance(value, dict):
         return {str(k): _json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):

@@ -59,6 +59,6 @@ def test_quick_run_writes_the_tables_and_reports_a_failed_fit(bench, tmp_path, c
     assert set(per_shape) == set(bench.METHODS)
     assert per_shape["DFF"]["circle"]["G"] is None and per_shape["DFF"]["circle"]["failure"]
     default = per_shape["ABFF default"]["corner_spike00"]
-    assert default["G"] > 0 and default["field"]["0.05"]["gradient_median"] >= 0
+    assert default["G"] > 0 and default["field"]["relative"]["0.05"]["median"] >= 0
     assert data["orders"]["4"]["summary"]["DFF"]["failed"] == ["circle"]
     assert "K=4 [3/3]" in capsys.readouterr().err
