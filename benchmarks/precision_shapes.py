@@ -66,8 +66,10 @@ BANDS = (0.05, 0.02)
 #: to compare another setting; REFERENCE is the one every ratio is taken to.
 METHODS: dict[str, Callable[[np.ndarray, int], FitResult]] = {
     "ABFF default": lambda pts, order: fit(pts, order=order, size=SIZE),
+    # before issue 15: the distance-field start alone (its coefficients were not yet
+    # scaled to |grad f| = 1 at the median point, which changes no G)
     "ABFF previous default": lambda pts, order: fit(
-        pts, order=order, size=SIZE, options=ABFFOptions(strategy="geometric")
+        pts, order=order, size=SIZE, options=ABFFOptions(strategy="geometric", start="distance")
     ),
     "AF (w2 = 1e-6)": lambda pts, order: fit(
         pts, "af", order=order, size=SIZE, options=AFOptions(omega2=1e-6)
