@@ -46,23 +46,31 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pyvista as pv
-from vtkmodules.vtkCommonCore import vtkStringArray
+from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
+from vtkmodules.vtkCommonCore import vtkCommand, vtkPoints, vtkStringArray, vtkUnsignedCharArray
 from vtkmodules.vtkCommonDataModel import (
+    VTK_LAGRANGE_QUADRILATERAL,
     vtkBox,
+    vtkCellArray,
+    vtkImageData,
     vtkImplicitBoolean,
     vtkImplicitDataSet,
     vtkImplicitSum,
     vtkLagrangeQuadrilateral,
     vtkPlane,
+    vtkUnstructuredGrid,
 )
 from vtkmodules.vtkCommonTransforms import vtkTransform
 
 from ..basis import collocation_matrix
 from ..errors import AbffError, CurveFormatError, InputError
 from ..spline import ImplicitBSpline
+
+if TYPE_CHECKING:  # PyVista is imported only by the functions that return its objects
+    import pyvista as pv
 
 __all__ = [
     "DEFAULT_RESOLUTION",
@@ -169,13 +177,70 @@ def _check_int(value, name: str, minimum: int) -> int:
     return int(value)
 
 
+class _ErrorMessages:
+    """Collects the messages of a VTK object's ``ErrorEvent`` (VTK calls it with the text)."""
+
+    CallDataType = "string0"  # tells VTK's Python wrapping to pass the message
+
+    def __init__(self) -> None:
+        self.messages: list[str] = []
+
+    def __call__(self, obj, event, message) -> None:
+        self.messages.append(str(message).strip())
+
+
 def _run(algorithm) -> None:
-    """``Update()`` a VTK algorithm, turning VTK errors into :class:`AbffError`."""
-    with pv.VtkErrorCatcher(raise_errors=True, send_to_logging=False):
-        try:
-            algorithm.Update()
-        except pv.VTKExecutionError as exc:  # pragma: no cover - VTK internal failure
-            raise AbffError(f"{algorithm.GetClassName()} failed: {exc}") from exc
+    """``Update()`` a VTK algorithm, turning its VTK errors into :class:`AbffError`.
+
+    Pure VTK (no PyVista), so that the pipeline algorithms work in any VTK,
+    ParaView's own included: the algorithm's and its executive's
+    ``ErrorEvent`` are observed while it runs.
+    """
+    errors = _ErrorMessages()
+    watched = [algorithm, algorithm.GetExecutive()]
+    tags = [obj.AddObserver(vtkCommand.ErrorEvent, errors) for obj in watched]
+    try:
+        algorithm.Update()
+    finally:
+        for obj, tag in zip(watched, tags, strict=True):
+            obj.RemoveObserver(tag)
+    if errors.messages:
+        raise AbffError(f"{algorithm.GetClassName()} failed: {'; '.join(errors.messages)}")
+
+
+def _pyvista():
+    """PyVista, imported on first use (the VTK algorithms and ParaView's plugin never need it)."""
+    import pyvista
+
+    return pyvista
+
+
+def _vtk_array(values, name: str):
+    """A named VTK data array holding a copy of ``values`` (1-D, or ``(N, components)``)."""
+    array = numpy_to_vtk(np.ascontiguousarray(values), deep=True)
+    array.SetName(name)
+    return array
+
+
+def _vtk_points(xy: np.ndarray) -> vtkPoints:
+    """``vtkPoints`` (double) at ``(x, y, 0)``."""
+    xyz = np.zeros((len(xy), 3))
+    xyz[:, :2] = xy
+    points = vtkPoints()
+    points.SetDataTypeToDouble()
+    points.SetData(_vtk_array(xyz, "Points"))
+    return points
+
+
+def _vtk_cells(sizes, connectivity) -> vtkCellArray:
+    """A ``vtkCellArray`` of cells with ``sizes`` points each, ``connectivity`` one after another."""
+    offsets = np.r_[0, np.cumsum(np.asarray(sizes, dtype=np.int64))].astype(np.int64)
+    cells = vtkCellArray()
+    cells.SetData(
+        numpy_to_vtkIdTypeArray(offsets, deep=True),
+        numpy_to_vtkIdTypeArray(np.ascontiguousarray(connectivity, dtype=np.int64), deep=True),
+    )
+    return cells
 
 
 def _curve_json(curve: ImplicitBSpline) -> str:
@@ -243,24 +308,30 @@ def to_image_data(curve, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Fals
     ny, nx = _resolution(resolution)
     image = _sampled_image(curve, nx, ny, gradient=gradient)
     _attach_curve(image, curve)
-    return image
+    return _pyvista().wrap(image)
 
 
-def _sampled_image(curve: ImplicitBSpline, nx: int, ny: int, *, gradient: bool) -> pv.ImageData:
-    """:func:`to_image_data` without the curve's JSON (checked arguments, ``nx`` columns)."""
+def _sampled_image(curve: ImplicitBSpline, nx: int, ny: int, *, gradient: bool) -> vtkImageData:
+    """:func:`to_image_data` without the curve's JSON, as a plain ``vtkImageData``.
+
+    Checked arguments, ``nx`` columns; VTK only (the pipeline algorithms use it).
+    """
     xs, ys, (sx, sy) = _sample_axes(curve, nx, ny)
-    image = pv.ImageData(dimensions=(nx, ny, 1), spacing=(sx, sy, 1.0), origin=(xs[0], ys[0], 0.0))
+    image = vtkImageData()
+    image.SetDimensions(nx, ny, 1)
+    image.SetSpacing(sx, sy, 1.0)
+    image.SetOrigin(xs[0], ys[0], 0.0)
     coef = curve.coefficients
     ax = collocation_matrix(xs, curve.knots_x, curve.order)
     ay = collocation_matrix(ys, curve.knots_y, curve.order)
-    image.point_data["f"] = np.asarray(ay @ (ax @ coef.T).T).ravel()
+    point_data = image.GetPointData()
+    point_data.SetScalars(_vtk_array(np.asarray(ay @ (ax @ coef.T).T).ravel(), "f"))
     if gradient:
         dx = collocation_matrix(xs, curve.knots_x, curve.order, 1)
         dy = collocation_matrix(ys, curve.knots_y, curve.order, 1)
         gx = np.asarray(ay @ (dx @ coef.T).T).ravel()
         gy = np.asarray(dy @ (ax @ coef.T).T).ravel()
-        image.point_data["grad"] = np.column_stack([gx, gy, np.zeros_like(gx)])
-    image.set_active_scalars("f")
+        point_data.AddArray(_vtk_array(np.column_stack([gx, gy, np.zeros_like(gx)]), "grad"))
     return image
 
 
@@ -299,7 +370,11 @@ def to_lagrange_grid(curve) -> pv.UnstructuredGrid:
     >>> grid.n_cells, grid.n_points     # 4 x 3 knot intervals, cubic cells
     (12, 130)
     """
-    curve = as_curve(curve)
+    return _pyvista().wrap(_lagrange_grid(as_curve(curve)))
+
+
+def _lagrange_grid(curve: ImplicitBSpline) -> vtkUnstructuredGrid:
+    """:func:`to_lagrange_grid` as a plain ``vtkUnstructuredGrid`` (VTK only)."""
     degree = curve.order - 1
     m, n = curve.shape
     cells_x, cells_y = n - curve.order + 1, m - curve.order + 1
@@ -314,12 +389,13 @@ def to_lagrange_grid(curve) -> pv.UnstructuredGrid:
         np.arange(cells_y)[:, None] * degree * xs.size + np.arange(cells_x)[None, :] * degree
     ).ravel()
     connectivity = corner[:, None] + local[None, :]
-    sizes = np.full((corner.size, 1), local.size, dtype=np.int64)
-    cells = np.hstack([sizes, connectivity]).ravel()
-    types = np.full(corner.size, pv.CellType.LAGRANGE_QUADRILATERAL, dtype=np.uint8)
-    grid = pv.UnstructuredGrid(cells, types, points)
-    grid.point_data["f"] = values.ravel()
-    grid.set_active_scalars("f")
+    types = vtkUnsignedCharArray()
+    types.SetNumberOfValues(corner.size)
+    types.Fill(VTK_LAGRANGE_QUADRILATERAL)
+    grid = vtkUnstructuredGrid()
+    grid.SetPoints(_vtk_points(points[:, :2]))
+    grid.SetCells(types, _vtk_cells(np.full(corner.size, local.size), connectivity.ravel()))
+    grid.GetPointData().SetScalars(_vtk_array(values.ravel(), "f"))
     _attach_curve(grid, curve)
     return grid
 
@@ -381,7 +457,7 @@ def to_implicit_function(curve, *, out_value: float | None = None) -> vtkImplici
     projection = vtkTransform()
     projection.Scale(1.0, 1.0, 0.0)
     field = vtkImplicitDataSet()
-    field.SetDataSet(to_lagrange_grid(curve))
+    field.SetDataSet(_lagrange_grid(curve))
     field.SetOutValue(float(out_value))
     field.SetOutGradient(0.0, 0.0, 0.0)
     field.SetTransform(projection)

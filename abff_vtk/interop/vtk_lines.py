@@ -17,8 +17,9 @@ then columns ``nx``) are those of :mod:`abff_vtk.interop.vtk_data`.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import pyvista as pv
 from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData
 from vtkmodules.vtkFiltersCore import vtkFlyingEdges2D, vtkStripper
@@ -31,11 +32,18 @@ from .vtk_data import (
     _as_point_array,
     _attach_curve,
     _check_int,
+    _pyvista,
     _resolution,
     _run,
     _sampled_image,
+    _vtk_array,
+    _vtk_cells,
+    _vtk_points,
     as_curve,
 )
+
+if TYPE_CHECKING:  # PyVista is imported only by the functions that return its objects
+    import pyvista as pv
 
 __all__ = ["zero_set_lines", "sampled_zero_lines", "count_branches_vtk"]
 
@@ -216,15 +224,11 @@ def sampled_zero_lines(
     image = _sampled_image(curve, nx, ny, gradient=False)  # a step: it needs no curve JSON
     lines = _zero_lines(image)
     polylines = _polylines(lines)
-    output = pv.PolyData()
     if not polylines:
-        for name in ("branch_id", "additional", "closed"):
-            output.cell_data[name] = np.zeros(0, dtype=np.int32)
-        _attach_curve(output, curve)
-        return output
+        return _pyvista().wrap(_labelled_lines(curve, np.zeros((0, 2)), [], {}))
 
     xy = vtk_to_numpy(lines.GetPoints().GetData())[:, :2].astype(float)
-    spacing = image.spacing
+    spacing = image.GetSpacing()
     xy = _refine(curve, xy, newton_steps, max_step=max(spacing[0], spacing[1]))
 
     labels = _components(len(xy), polylines)
@@ -253,16 +257,36 @@ def sampled_zero_lines(
     starts = np.cumsum([0] + [len(p) for p in polylines])
     polylines = [compact[a:b] for a, b in zip(starts[:-1], starts[1:], strict=True)]
     xy = xy[used]
-    cells = np.concatenate([np.r_[len(polylines[i]), polylines[i]] for i in order])
-    points3 = np.column_stack([xy, np.zeros(len(xy))])
-    output = pv.PolyData(points3, lines=cells)
-    output.cell_data["branch_id"] = branch[order]
-    output.cell_data["additional"] = (branch[order] >= expected).astype(np.int32)
-    output.cell_data["closed"] = np.array(
-        [int(polylines[i][0] == polylines[i][-1]) for i in order], dtype=np.int32
-    )
-    output.point_data["f"] = curve.evaluate(xy)
-    _attach_curve(output, curve)
+    labels = {
+        "branch_id": branch[order],
+        "additional": branch[order] >= expected,
+        "closed": [polylines[i][0] == polylines[i][-1] for i in order],
+    }
+    output = _labelled_lines(curve, xy, [polylines[i] for i in order], labels)
+    return _pyvista().wrap(output)
+
+
+def _labelled_lines(curve, xy, polylines, labels, text=None, f=None) -> vtkPolyData:
+    """Polylines through the points ``xy`` (``z = 0``) with int32 cell data ``labels``.
+
+    ``labels`` maps ``"branch_id"``, ``"additional"`` and ``"closed"`` to one
+    value per polyline (all three are empty arrays when there is none); the
+    point data ``"f"`` is the curve at the points (``f``, when known) and the
+    field data its JSON (``text``, when known).  VTK only: the pipeline
+    algorithms use it.
+    """
+    output = vtkPolyData()
+    output.SetPoints(_vtk_points(xy))
+    if polylines:
+        output.SetLines(_vtk_cells([len(p) for p in polylines], np.concatenate(polylines)))
+    for name in ("branch_id", "additional", "closed"):
+        values = np.asarray(labels.get(name, ()), dtype=np.int32).reshape(-1)
+        output.GetCellData().AddArray(_vtk_array(values, name))
+    output.GetCellData().SetActiveScalars("branch_id")
+    if len(xy):
+        values = curve.evaluate(xy) if f is None else f
+        output.GetPointData().SetScalars(_vtk_array(values, "f"))
+    _attach_curve(output, curve, text)
     return output
 
 
@@ -364,17 +388,16 @@ def zero_set_lines(curve, *, branches=None, points=None, expected: int = 1) -> p
         branches = branch_report(curve, expected=expected, points=data)
     else:
         branches = _check_branches(branches)
-    return _branch_polylines(curve, branches)
+    return _pyvista().wrap(_branch_polylines(curve, branches))
 
 
-def _branch_polylines(curve: ImplicitBSpline, branches: BranchReport, text=None) -> pv.PolyData:
-    """:func:`zero_set_lines` of a checked report; ``text``: the curve's JSON, if known."""
-    output = pv.PolyData()
+def _branch_polylines(curve: ImplicitBSpline, branches: BranchReport, text=None) -> vtkPolyData:
+    """:func:`zero_set_lines` of a checked report, as a plain ``vtkPolyData`` (VTK only).
+
+    ``text``: the curve's JSON, if known.
+    """
     if not branches.components:
-        for name in ("branch_id", "additional", "closed"):
-            output.cell_data[name] = np.zeros(0, dtype=np.int32)
-        _attach_curve(output, curve, text)
-        return output
+        return _labelled_lines(curve, np.zeros((0, 2)), [], {}, text)
 
     order = np.argsort(np.asarray(branches.branch_ids, dtype=np.int64), kind="stable")
     parts, cells, start = [], [], 0
@@ -383,7 +406,7 @@ def _branch_polylines(curve: ImplicitBSpline, branches: BranchReport, text=None)
         ids = np.arange(start, start + len(xy))
         if branches.closed[i] or len(xy) == 1:  # a single point: a degenerate segment
             ids = np.r_[ids, start]
-        cells.append(np.r_[len(ids), ids])
+        cells.append(ids)
         parts.append(xy)
         start += len(xy)
     xy = np.concatenate(parts)
@@ -395,13 +418,12 @@ def _branch_polylines(curve: ImplicitBSpline, branches: BranchReport, text=None)
             "branches does not lie on this curve's zero set (max |f| at its vertices "
             f"{float(np.max(np.abs(f))):.3g}); pass the BranchReport of this curve"
         )
-    output = pv.PolyData(np.column_stack([xy, np.zeros(len(xy))]), lines=np.concatenate(cells))
-    output.cell_data["branch_id"] = np.asarray(branches.branch_ids, dtype=np.int32)[order]
-    output.cell_data["additional"] = np.asarray(branches.is_additional, dtype=np.int32)[order]
-    output.cell_data["closed"] = np.asarray(branches.closed, dtype=np.int32)[order]
-    output.point_data["f"] = f
-    _attach_curve(output, curve, text)
-    return output
+    labels = {
+        "branch_id": np.asarray(branches.branch_ids)[order],
+        "additional": np.asarray(branches.is_additional)[order],
+        "closed": np.asarray(branches.closed)[order],
+    }
+    return _labelled_lines(curve, xy, cells, labels, text, f)
 
 
 def count_branches_vtk(curve, *, resolution=DEFAULT_RESOLUTION) -> int:
@@ -434,7 +456,8 @@ def count_branches_vtk(curve, *, resolution=DEFAULT_RESOLUTION) -> int:
     """
     curve = as_curve(curve)
     ny, nx = _resolution(resolution)
-    image = _sampled_image(curve, nx, ny, gradient=False)  # (to_image_data without the JSON)
+    pv = _pyvista()
+    image = pv.wrap(_sampled_image(curve, nx, ny, gradient=False))  # to_image_data, no JSON
     with pv.VtkErrorCatcher(raise_errors=True, send_to_logging=False):
         lines = image.contour([0.0], scalars="f", method="contour")
         if lines.n_points == 0:

@@ -115,7 +115,7 @@ def test_a_resolution_is_rows_then_columns_everywhere(wavy, monkeypatch):
     monkeypatch.setattr(vtk_lines, "_sampled_image", spy_sample)
     sampled_zero_lines(wavy, resolution=(rows, columns))
     count_branches_vtk(wavy, resolution=(rows, columns))
-    assert [image.dimensions for image in sampled] == [(columns, rows, 1)] * 2
+    assert [image.GetDimensions() for image in sampled] == [(columns, rows, 1)] * 2
     images = []
     real_image = plots.to_image_data
 
