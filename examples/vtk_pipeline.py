@@ -172,12 +172,11 @@ def main(argv=None) -> int:
     fit_filter.Update()  # the curve's domain is needed to place the clip mesh
     if fit_filter.last_error:
         raise SystemExit(f"fit failed: {fit_filter.last_error}")
-    window, text, clip = build_scene(fit_filter, fit_filter.GetCurve().domain)
+    window, text, _ = build_scene(fit_filter, fit_filter.GetCurve().domain)
 
     for method in ("abff", "af"):
         fit_filter.SetMethod(method)  # Modified() only if it changes
-        fit_filter.Update()
-        clip.SetClipFunction(fit_filter.GetImplicitFunction())  # follow the new curve
+        fit_filter.Update()  # the clip's function (the same object) follows the new curve
         lines = fit_filter.GetOutputDataObject(1)
         additional = lines.GetCellData().GetArray("additional")
         n_extra = int(sum(additional.GetValue(i) for i in range(additional.GetNumberOfTuples())))

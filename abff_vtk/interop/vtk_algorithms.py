@@ -61,10 +61,10 @@ from .vtk_data import (
     _attach_curve,
     _check_int,
     _curve_json,
+    _FunctionHolder,
     _resolution,
     _sampled_image,
     as_curve,
-    to_implicit_function,
 )
 from .vtk_lines import _branch_polylines, _check_branches
 
@@ -129,6 +129,7 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
         self._resolution = _resolution(DEFAULT_RESOLUTION)
         self._expected = 1
         self._curve: ImplicitBSpline | None = None
+        self._function = _FunctionHolder()  # GetImplicitFunction(): one object, always
         # the last curve's JSON text and labelled polylines, and what they were made from
         self._made: tuple | None = None
         #: Message of the last failure, ``None`` after a successful run.
@@ -184,10 +185,26 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
         return self._curve
 
     def GetImplicitFunction(self):  # noqa: N802
-        """The last curve as a ``vtkImplicitFunction`` (see ``to_implicit_function``)."""
-        if self._curve is None:
-            raise AbffError("the algorithm has not produced a curve yet; call Update() first")
-        return to_implicit_function(self._curve)
+        """The curve as a ``vtkImplicitFunction``: the same object on every call, following each new curve.
+
+        Give it to a ``vtkCutter``, ``vtkClipPolyData``, ``vtkExtractGeometry``
+        ... once, even before the first ``Update()``: after every execution
+        that makes a new curve (an input or a parameter changed) it is that
+        curve's field, exactly :func:`~abff_vtk.interop.to_implicit_function`'s
+        values and gradients, and its ``GetMTime()`` has moved, so those
+        filters execute again on their next ``Update()``.  It is not an input
+        of theirs, so update this algorithm first (or build the pipeline so
+        that it is upstream).  Before the first curve it is
+        :data:`~abff_vtk.interop.vtk_data.NOT_FITTED_VALUE` (1.0, outside)
+        everywhere; after a failed execution it keeps the last curve, like
+        :meth:`GetCurve`.
+
+        Returns
+        -------
+        vtkmodules.vtkCommonDataModel.vtkImplicitSum
+            A sum of one term with weight 1 (the term is swapped, the sum stays).
+        """
+        return self._function.function
 
     # -- helpers ---------------------------------------------------------------
     def _report_error(self, message: str) -> None:
@@ -225,6 +242,7 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
         vtkImageData.GetData(outInfo, 0).ShallowCopy(image)
         vtkPolyData.GetData(outInfo, 1).ShallowCopy(lines)
         self._curve = curve
+        self._function.follow(curve)
 
     def _label_points(self):
         """Points that decide the main branches when there is no report (``None``: the longest)."""
@@ -629,7 +647,7 @@ class FitFilter(_CurveOutputs):
                 f"FitFilter needs vtkPolyData or vtkImageData input, got {type(data).__name__}"
             )
         key = (
-            id(data),
+            data.__this__,  # the C++ object (a Python wrapper's id() changes when it is collected)
             data.GetMTime(),
             self._method,
             self._order,

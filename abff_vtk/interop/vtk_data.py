@@ -487,6 +487,54 @@ def to_implicit_function(curve, *, out_value: float | None = None) -> vtkImplici
     return function
 
 
+#: What the implicit function of a pipeline algorithm is before its first curve.
+NOT_FITTED_VALUE = 1.0
+
+
+def _constant_function(value: float) -> vtkPlane:
+    """An implicit function equal to ``value`` everywhere, with gradient 0 (VTK only).
+
+    A plane ``z = -value`` seen through the projection onto ``z = 0``: every
+    point is at height ``value`` above it.
+    """
+    projection = vtkTransform()
+    projection.Scale(1.0, 1.0, 0.0)
+    plane = vtkPlane()
+    plane.SetNormal(0.0, 0.0, 1.0)
+    plane.SetOrigin(0.0, 0.0, -float(value))
+    plane.SetTransform(projection)
+    return plane
+
+
+class _FunctionHolder:
+    """One ``vtkImplicitSum`` whose single term is swapped for each new curve.
+
+    VTK filters keep the function object they were given: a ``vtkCutter``
+    or ``vtkClipPolyData`` made with :attr:`function` before a fit follows
+    every later curve, because the sum's ``GetMTime`` includes its terms and
+    swapping the term calls ``Modified()``.  The sum has weight 1 and no
+    normalisation, so its values and gradients are those of
+    :func:`to_implicit_function` exactly; before the first curve it is
+    :data:`NOT_FITTED_VALUE` everywhere (outside: no zero to cut, nothing inside).
+    """
+
+    def __init__(self) -> None:
+        self.function = vtkImplicitSum()
+        self.function.SetNormalizeByWeight(False)
+        self.curve: ImplicitBSpline | None = None
+        self._term = _constant_function(NOT_FITTED_VALUE)
+        self.function.AddFunction(self._term, 1.0)
+
+    def follow(self, curve: ImplicitBSpline) -> None:
+        """Make the function that of ``curve`` (nothing changes, MTime included, for the same curve)."""
+        if curve is self.curve:
+            return
+        term = to_implicit_function(curve)
+        self.function.RemoveAllFunctions()
+        self.function.AddFunction(term, 1.0)
+        self.curve, self._term = curve, term  # the Python side keeps its parts alive too
+
+
 # ------------------------------------------------------------ field data
 def curve_from_field_data(dataset) -> ImplicitBSpline:
     """Recover the curve stored in a dataset's ``"abff_curve"`` field data.

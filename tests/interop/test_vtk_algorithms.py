@@ -175,6 +175,58 @@ def test_implicit_function_of_filter_cuts_a_plane(circle_fit):
     assert np.max(np.abs(np.hypot(cut.points[:, 0], cut.points[:, 1]) - 1.0)) < 1e-3
 
 
+def test_one_implicit_function_follows_two_refits():
+    """A clip and a cut built before the first Update follow each new fit (real fits)."""
+    from vtkmodules.vtkFiltersCore import vtkClipPolyData
+
+    fit_filter = FitFilter()
+    fit_filter.SetMethod("dff")  # the fastest real fit; the function is the same for every method
+    fit_filter.SetSize(9)
+    function = fit_filter.GetImplicitFunction()
+    assert fit_filter.GetImplicitFunction() is function
+    plane = pv.Plane(i_size=6, j_size=6, i_resolution=120, j_resolution=120)
+    clip = vtkClipPolyData()  # keeps f < 0: the inside of the curve
+    clip.SetInputData(plane)
+    clip.SetClipFunction(function)
+    clip.InsideOutOn()
+    cutter = vtkCutter()
+    cutter.SetInputData(plane)
+    cutter.SetCutFunction(function)
+    clip.Update()
+    cutter.Update()
+    assert clip.GetOutput().GetNumberOfCells() == 0  # nothing is inside before a fit
+    assert cutter.GetOutput().GetNumberOfPoints() == 0
+
+    def radii():
+        clip.Update()
+        cutter.Update()
+        cut = vtk_to_numpy(cutter.GetOutput().GetPoints().GetData())
+        inside = vtk_to_numpy(clip.GetOutput().GetPoints().GetData())
+        return np.hypot(cut[:, 0], cut[:, 1]), np.hypot(inside[:, 0], inside[:, 1]).max()
+
+    stamps = [function.GetMTime()]
+    for radius, change in ((1.0, None), (2.0, "input"), (2.0, "size")):
+        if change != "size":
+            fit_filter.SetInputData(circle_polydata(radius=radius, centre=(0.0, 0.0), count=80))
+        else:
+            fit_filter.SetSize(11)
+        assert fit_filter.Update()
+        assert fit_filter.GetImplicitFunction() is function
+        stamps.append(function.GetMTime())
+        cut, farthest = radii()
+        assert np.max(np.abs(cut - radius)) < 0.02 * radius  # the cut is the new circle
+        assert radius - 0.1 < farthest < radius + 0.1  # the clip keeps its inside
+        curve = fit_filter.GetCurve()  # exactly the curve's values, through the one object
+        xy = np.array([[0.3 * radius, 0.1], [radius, 0.0]])
+        values = [function.FunctionValue(x, y, 0.0) for x, y in xy]
+        assert np.allclose(values, curve.evaluate(xy), rtol=0, atol=1e-12)
+    assert stamps == sorted(set(stamps))  # each refit moved the MTime
+    fit_filter.SetResolution(33)  # a re-sampling only: the same curve, the same MTime
+    fit_filter.Update()
+    assert function.GetMTime() == stamps[-1]
+    assert fit_filter.fit_count == 3  # (the input's wrapper was collected: no refit for that)
+
+
 def test_image_input_in_world_coordinates():
     # an anti-aliased disc of radius 3 world units about (10, 20), spacing 0.25
     image = pv.ImageData(dimensions=(60, 50, 1), spacing=(0.25, 0.25, 1), origin=(3.0, 14.0, 0))
@@ -288,8 +340,9 @@ def test_errors_are_reported_through_vtk(circle_fit, tmp_path):
     assert not nothing.Update()
     assert any("neither a file name nor a curve" in m for m in errors.messages)
 
-    with pytest.raises(abff_vtk.AbffError, match="Update"):
-        FitFilter().GetImplicitFunction()
+    before = FitFilter().GetImplicitFunction()  # usable before any curve: outside everywhere
+    assert before.FunctionValue(0.3, -2.0, 5.0) == 1.0
+    assert tuple(before.FunctionGradient(0.3, -2.0, 5.0)) == (0.0, 0.0, 0.0)
 
 
 def test_fit_failure_goes_through_vtk(monkeypatch):
