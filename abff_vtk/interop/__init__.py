@@ -9,6 +9,9 @@
     (:func:`sampled_zero_lines`, :func:`count_branches_vtk`).
 ``vtk_files``
     ``.vti`` and ``.vtp`` files for ParaView, written atomically.
+``vtk_contours``
+    The closed contours of a ``vtkPolyData`` (:func:`contours_from_polydata`):
+    polylines, line soup and broken strips chained into loops.
 ``vtk_algorithms``
     ``VTKPythonAlgorithmBase`` algorithms: :class:`FitFilter`, :class:`CurveSource`.
 ``plots``
@@ -45,7 +48,7 @@ _LAZY = {
     "write_vtp": "vtk_files",
     "FitFilter": "vtk_algorithms",
     "CurveSource": "vtk_algorithms",
-    "contours_from_polydata": "vtk_algorithms",
+    "contours_from_polydata": "vtk_contours",
     "plot_fit": "plots",
     "MAIN_COLOR": "plots",
     "ADDITIONAL_COLOR": "plots",

@@ -55,6 +55,7 @@ from ..fitting.options import AutoSize, _check_seed, fit_arguments, parse_size
 from ..fitting.pictures import DEFAULT_TOLERANCE_PX, check_tolerance_px
 from ..measures import branch_report
 from ..spline import ImplicitBSpline
+from .vtk_contours import contours_from_polydata
 from .vtk_data import (
     DEFAULT_RESOLUTION,
     _as_point_array,
@@ -71,43 +72,6 @@ from .vtk_lines import _branch_polylines, _check_branches
 __all__ = ["FitFilter", "CurveSource", "contours_from_polydata"]
 
 _SDDP = vtkStreamingDemandDrivenPipeline
-
-
-def contours_from_polydata(polydata: vtkPolyData) -> list[np.ndarray]:
-    """Ordered ``(N, 2)`` contours of a ``vtkPolyData``.
-
-    Every line or polyline cell is one contour (a closing repeat of the first
-    point is dropped); without lines, all points in their stored order are one
-    contour.  The ``z`` coordinate is ignored.
-
-    Raises
-    ------
-    InputError
-        The data set has no points.
-
-    Examples
-    --------
-    >>> import pyvista as pv
-    >>> from abff_vtk.interop import contours_from_polydata
-    >>> ring = pv.Circle(radius=1.0, resolution=12)     # one closed polygon, no lines
-    >>> [c.shape for c in contours_from_polydata(ring)]
-    [(12, 2)]
-    """
-    if polydata is None or polydata.GetNumberOfPoints() == 0:
-        raise InputError("the input vtkPolyData has no points")
-    xy = vtk_to_numpy(polydata.GetPoints().GetData())[:, :2].astype(float)
-    lines = polydata.GetLines()
-    if lines is None or lines.GetNumberOfCells() == 0:
-        return [xy]
-    offsets = vtk_to_numpy(lines.GetOffsetsArray()).astype(np.int64)
-    ids = vtk_to_numpy(lines.GetConnectivityArray()).astype(np.int64)
-    out = []
-    for a, b in zip(offsets[:-1], offsets[1:], strict=True):
-        cell = ids[a:b]
-        if len(cell) > 1 and cell[0] == cell[-1]:
-            cell = cell[:-1]
-        out.append(xy[cell])
-    return out
 
 
 def _fit_function():

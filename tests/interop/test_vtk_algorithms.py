@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 import pyvista as pv
 from vtkmodules.util.numpy_support import vtk_to_numpy
-from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData, vtkUnstructuredGrid
-from vtkmodules.vtkFiltersCore import vtkContourFilter, vtkCutter
+from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPlane, vtkPolyData, vtkUnstructuredGrid
+from vtkmodules.vtkFiltersCore import vtkContourFilter, vtkCutter, vtkStripper
 
 import abff_vtk
 from abff_vtk import ImplicitBSpline, InputError, zero_set
@@ -100,6 +100,105 @@ def test_contours_from_polydata():
     assert np.array_equal(only, [[0, 0], [1, 0], [1, 1], [0, 1]])
     with pytest.raises(InputError, match="no points"):
         contours_from_polydata(vtkPolyData())
+
+
+def disc_image(radius=1.2, centre=(0.1, -0.05), n=120, spacing=0.025) -> pv.ImageData:
+    """The distance from a centre sampled on an image: its iso-line ``radius`` is a circle."""
+    image = pv.ImageData(
+        dimensions=(n, n, 1), spacing=(spacing, spacing, 1), origin=(-1.5, -1.5, 0)
+    )
+    image["distance"] = np.hypot(image.points[:, 0] - centre[0], image.points[:, 1] - centre[1])
+    return image
+
+
+def on_circle(contour, radius=1.2, centre=(0.1, -0.05), tol=2e-3) -> bool:
+    return bool(np.max(np.abs(np.hypot(*(contour - centre).T) - radius)) < tol)
+
+
+@pytest.mark.parametrize("stripper", [False, True])
+def test_contour_filter_output_is_chained_into_closed_loops(stripper):
+    iso = vtkContourFilter()
+    iso.SetInputData(disc_image())
+    iso.SetValue(0, 1.2)
+    last = iso
+    if stripper:
+        last = vtkStripper()
+        last.SetInputConnection(iso.GetOutputPort())
+        last.SetMaximumLength(40)  # strips broken into pieces, as a long outline is
+    last.Update()
+    lines = last.GetOutput()
+    assert lines.GetLines().GetMaxCellSize() == (41 if stripper else 2)
+    (contour,) = contours_from_polydata(lines)
+    assert len(contour) == lines.GetNumberOfPoints()  # every point once, none repeated
+    assert on_circle(contour)
+    steps = np.hypot(*np.diff(np.r_[contour, contour[:1]], axis=0).T)
+    assert steps.max() < 0.05  # in order along the circle: neighbours are one cell apart
+
+
+def test_cutter_output_and_duplicate_points_are_one_loop_each():
+    sphere = pv.Sphere(radius=2.0, theta_resolution=60, phi_resolution=60)
+    plane = vtkPlane()
+    plane.SetOrigin(0.0, 0.0, 0.5)
+    plane.SetNormal(0.0, 0.0, 1.0)
+    cutter = vtkCutter()
+    cutter.SetInputData(sphere)
+    cutter.SetCutFunction(plane)
+    cutter.Update()
+    cut = pv.wrap(cutter.GetOutput())
+    (loop,) = contours_from_polydata(cut)  # z = 0.5 is ignored
+    assert np.allclose(np.hypot(*loop.T), np.sqrt(4.0 - 0.25), atol=0.02)
+    # every segment with its own two points (a filter that does not merge points)
+    soup = pv.PolyData(
+        np.concatenate([cut.points[c] for c in cut.lines.reshape(-1, 3)[:, 1:]]),
+        lines=np.c_[np.full(cut.n_cells, 2), np.arange(2 * cut.n_cells).reshape(-1, 2)].ravel(),
+    )
+    assert cut.lines.reshape(-1, 3)[:, 0].max() == 2 and soup.n_points == 2 * cut.n_points
+    (again,) = contours_from_polydata(soup.merge(soup, merge_points=False))  # and twice over
+    assert len(again) == len(loop) and np.allclose(
+        np.hypot(*again.T), np.hypot(*loop.T).mean(), atol=0.02
+    )
+    two = cut.merge(cut.translate((10.0, 0.0, 0.0)), merge_points=False)
+    assert [len(c) for c in contours_from_polydata(two)] == [len(loop)] * 2
+
+
+def test_open_chains_and_branching_lines_are_refused_saying_where():
+    cut_by_border = disc_image(radius=1.2, centre=(1.0, 0.0))  # the circle runs off the image
+    iso = vtkContourFilter()
+    iso.SetInputData(cut_by_border)
+    iso.SetValue(0, 1.2)
+    iso.Update()
+    with pytest.raises(InputError, match="open chain .* border of an image"):
+        contours_from_polydata(iso.GetOutput())
+    fit_filter = FitFilter()
+    errors = Errors(fit_filter)
+    fit_filter.SetInputConnection(iso.GetOutputPort())
+    assert not fit_filter.Update()  # through VTK's ErrorEvent, nothing raised
+    assert any("open chain" in m for m in errors.messages)
+    star = pv.PolyData(
+        np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]]),
+        lines=[2, 0, 1, 2, 0, 2, 2, 0, 3, 2, 1, 2, 2, 3, 4, 2, 4, 1],
+    )
+    with pytest.raises(InputError, match=r"branch: 3 segments meet at \(0, 0\)"):
+        contours_from_polydata(star)
+    with pytest.raises(InputError, match="only 2 distinct points"):
+        contours_from_polydata(pv.PolyData(np.eye(3), lines=[2, 0, 1]))
+    with pytest.raises(InputError, match="no segment between two distinct points"):
+        contours_from_polydata(pv.PolyData(np.zeros((2, 3)), lines=[2, 0, 1]))
+
+
+def test_real_fit_of_contour_filter_line_soup():
+    iso = vtkContourFilter()
+    iso.SetInputData(disc_image())
+    iso.SetValue(0, 1.2)
+    fit_filter = FitFilter()
+    fit_filter.SetInputConnection(iso.GetOutputPort())
+    fit_filter.SetMethod("dff")
+    fit_filter.SetSize(9)
+    assert fit_filter.Update(), fit_filter.last_error
+    lines = fit_filter.GetOutputDataObject(1)
+    assert lines.GetNumberOfCells() == 1
+    xy = vtk_to_numpy(lines.GetPoints().GetData())[:, :2]
+    assert on_circle(xy, tol=0.01)
 
 
 # ------------------------------------------------------------- mechanics
