@@ -51,7 +51,7 @@ from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData, vtkPolyDa
 from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandDrivenPipeline
 
 from ..errors import AbffError, InputError
-from ..fitting.options import AutoSize, _check_seed, fit_arguments, parse_size
+from ..fitting.options import DEFAULT_MAX_SIZE, AutoSize, _check_seed, fit_arguments, parse_size
 from ..fitting.pictures import DEFAULT_TOLERANCE_PX, check_tolerance_px
 from ..measures import branch_report
 from ..spline import ImplicitBSpline
@@ -72,6 +72,9 @@ from .vtk_lines import _branch_polylines, _check_branches
 __all__ = ["FitFilter", "CurveSource", "contours_from_polydata"]
 
 _SDDP = vtkStreamingDemandDrivenPipeline
+
+#: Component names of :meth:`FitFilter.SetChannel` (colour, and luminance + alpha).
+_CHANNELS = ("gray", "grey", "red", "green", "blue", "alpha", "r", "g", "b", "a", "luminance", "l")
 
 
 def _fit_function():
@@ -232,14 +235,18 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
 class FitFilter(_CurveOutputs):
     """Fit an algebraic B-spline curve to the contours of the input, in a VTK pipeline.
 
-    Input port 0: ``vtkPolyData`` (contours as polylines, or ordered points)
-    or ``vtkImageData`` (contours extracted at :meth:`SetLevel`).  Output port
+    Input port 0: ``vtkPolyData`` (contours as closed polylines, 2-point line
+    soup as ``vtkContourFilter`` or ``vtkCutter`` give it, or ordered points:
+    see :func:`~abff_vtk.interop.contours_from_polydata`) or ``vtkImageData``
+    (contours extracted at :meth:`SetLevel`).  Output port
     0: the fitted field as ``vtkImageData``; output port 1: the fitted curve as
     ``vtkPolyData`` (see the module docstring).
 
-    Parameters are those of :func:`abff_vtk.fit` (``SetMethod``, ``SetOrder``,
-    ``SetSize``; ``SetStrategy`` and ``SetSeed`` for the
-    :class:`~abff_vtk.fitting.options.ABFFOptions` of method ``"abff"``),
+    Parameters are those of :func:`abff_vtk.fit` and of ``abff-vtk fit``
+    (``SetMethod``, ``SetOrder``, ``SetSize``, with ``SetMaxSize`` and
+    ``SetTolerance`` for ``SetSize("auto")``; ``SetStrategy`` and ``SetSeed``
+    for the :class:`~abff_vtk.fitting.options.ABFFOptions` of method
+    ``"abff"``, ``SetOmega1`` and ``SetOmega2`` for method ``"af"``),
     checked by the same validator as :func:`abff_vtk.fit`
     (:func:`abff_vtk.fitting.options.check_fit_options`)
     together with the filter's other fit options, so a combination that
@@ -253,9 +260,14 @@ class FitFilter(_CurveOutputs):
     contours are fitted (``SetContours``: the largest object with its holes,
     or all objects with their holes; all of them with one curve), the
     smallest area kept (``SetMinArea``), whether holes are kept
-    (``SetHoles``), and the width of the thin parts and gaps removed before
+    (``SetHoles``), the width of the thin parts and gaps removed before
     tracing (``SetMinWidth``, in pixels; by default twice the fidelity
-    tolerance ``SetTolerancePx``).
+    tolerance ``SetTolerancePx``), the component of colour scalars
+    (``SetChannel``), the label of a label image (``SetLabel``), the
+    smoothing of a binary mask's staircase (``SetMaskSmoothing``) and the
+    resampling of the contours (``SetNumPoints`` or ``SetPointSpacing``).
+    Each setter says its command-line option; ``None`` is the default of
+    those that have no value of their own.
 
     Sizes. An image's contours are fitted as the command line fits a
     picture's (:mod:`abff_vtk.fitting.pictures`): without ``SetSize`` the
@@ -269,9 +281,11 @@ class FitFilter(_CurveOutputs):
     fitted together as traced, with the picture's size search.  An explicit
     ``SetSize`` wins over the search, for images too (a single contour is
     still simplified further when its fit needs it); ``SetSize(None)`` goes
-    back to the defaults.  ``vtkPolyData`` input is fitted on ``GetSize()``,
-    17 x 17 unless set; ``SetTolerancePx`` and the extraction options do not
-    apply to it.
+    back to the defaults; ``SetSize("auto")`` is the search with
+    ``SetMaxSize`` and ``SetTolerance`` (for images, the picture's search
+    with those limits).  ``vtkPolyData`` input is fitted on ``GetSize()``,
+    17 x 17 unless set, or searched with ``SetSize("auto")``;
+    ``SetTolerancePx`` and the extraction options do not apply to it.
 
     Port 1 holds the branches of the fit's report (``GetResult().report.branches``):
     ``"branch_id"`` is its ``branch_ids``, ``"additional"`` its
@@ -285,6 +299,10 @@ class FitFilter(_CurveOutputs):
     >>> fit_filter.SetOrder(3)
     >>> fit_filter.GetMethod(), fit_filter.GetOrder(), fit_filter.GetSize()
     ('dff', 3, (17, 17))
+    >>> fit_filter.SetSize("auto")     # search the grid, up to 33 x 33
+    >>> fit_filter.SetMaxSize(33)
+    >>> fit_filter.GetSize(), fit_filter.GetMaxSize(), fit_filter.GetTolerance()
+    ('auto', 33, None)
     >>> fit_filter.GetNumberOfInputPorts(), fit_filter.GetNumberOfOutputPorts()
     (1, 2)
     """
@@ -293,9 +311,13 @@ class FitFilter(_CurveOutputs):
         super().__init__(n_inputs=1)
         self._method = "abff"
         self._order = 3
-        self._size = (17, 17)
+        self._size: Any = (17, 17)  # (m, n), "auto" or an AutoSize
         self._strategy: Any = None
         self._seed = 0
+        self._omega1 = 1e-4
+        self._omega2 = 1e-6
+        self._tolerance: float | None = None
+        self._max_size: int | None = None
         self._size_set = False  # SetSize called: its grid for image input too
         self._level: float | None = None
         self._contour_mode = "largest"
@@ -303,6 +325,11 @@ class FitFilter(_CurveOutputs):
         self._min_area: float | None = None
         self._holes = True
         self._min_width: float | None = None
+        self._channel: int | str | None = None
+        self._label: int | None = None
+        self._mask_smoothing = 20
+        self._num_points: int | None = None
+        self._point_spacing: float | None = None
         self._tolerance_px = DEFAULT_TOLERANCE_PX
         self._cache_key: tuple | None = None
         self._result: Any = None
@@ -341,6 +368,10 @@ class FitFilter(_CurveOutputs):
             size=self._size,
             strategy=self._strategy,
             seed=self._seed,
+            omega1=self._omega1,
+            omega2=self._omega2,
+            tolerance=self._tolerance,
+            max_size=DEFAULT_MAX_SIZE if self._max_size is None else self._max_size,
         )
 
     def _fit_arguments(self) -> dict[str, Any]:
@@ -362,7 +393,7 @@ class FitFilter(_CurveOutputs):
         InputError
         """
         options = self._fit_options()
-        options[name] = value
+        options[name] = DEFAULT_MAX_SIZE if (name, value) == ("max_size", None) else value
         try:
             return fit_arguments(**options)
         except InputError as exc:
@@ -391,16 +422,24 @@ class FitFilter(_CurveOutputs):
         return self._order
 
     def SetSize(self, rows, columns=None) -> None:  # noqa: N802
-        """Coefficient grid size, as passed to ``fit(size=...)``: ``N``, ``(m, n)``, ``"MxN"``.
+        """Coefficient grid size, as passed to ``fit(size=...)``: ``N``, ``(m, n)``, ``"MxN"``, ``"auto"``.
 
         Each side must be at least ``2K - 1`` for the order ``K`` (5 for order
         3, 7 for order 4), within the limits :func:`abff_vtk.fit` sets for the
-        method.  ``"auto"`` is not supported by the filter (image input
-        searches the size by default).
+        method.  A size set here is used for every input, images included
+        (instead of their size search).
 
-        A size set here is used for every input, images included (instead of
-        their size search).  ``SetSize(None)`` goes back to the defaults: the
-        picture's size search for image input, 17 x 17 for ``vtkPolyData``.
+        ``"auto"`` searches the size (:class:`~abff_vtk.fitting.options.AutoSize`)
+        up to :meth:`SetMaxSize`, until the RMS distance is :meth:`SetTolerance`:
+        for image input that is the picture's search (by default up to
+        :func:`~abff_vtk.fitting.sizing.pixel_max_size` and half of
+        :meth:`SetTolerancePx` pixels, as without ``SetSize``), for
+        ``vtkPolyData`` the fit's (by default up to 65 and 1e-3 of the
+        points' extent).  An :class:`~abff_vtk.fitting.options.AutoSize`
+        object is used as it is, for both.
+
+        ``SetSize(None)`` goes back to the defaults: the picture's size search
+        for image input, 17 x 17 for ``vtkPolyData``.
         """
         if rows is None and columns is None:
             if self._size_set or self._size != (17, 17):
@@ -408,25 +447,74 @@ class FitFilter(_CurveOutputs):
                 self._size, self._size_set = (17, 17), False
                 self.Modified()
             return
-        size = parse_size(rows if columns is None else (rows, columns))
-        if isinstance(size, AutoSize):
-            raise InputError(
-                "FitFilter does not support size 'auto'; give the grid as N or (m, n) integers "
-                "(image input searches the size unless SetSize is called; SetSize(None) goes "
-                "back to that)"
-            )
-        size = self._check_change("size", size)["size"]
+        if isinstance(rows, str) and columns is None and rows.strip().lower() == "auto":
+            size: Any = "auto"
+            self._check_change("size", size)
+        else:
+            size = parse_size(rows if columns is None else (rows, columns))
+            if not isinstance(size, AutoSize):
+                size = self._check_change("size", size)["size"]
+            else:
+                self._check_change("size", size)
         if size != self._size or not self._size_set:
             self._size, self._size_set = size, True
             self.Modified()
 
-    def GetSize(self) -> tuple[int, int]:  # noqa: N802
-        """The grid of ``vtkPolyData`` input (17 x 17 unless set), and of image input after ``SetSize``.
+    def GetSize(self):  # noqa: N802
+        """The grid: ``(m, n)`` (17 x 17 unless set), ``"auto"`` or the ``AutoSize`` given.
 
-        Without ``SetSize`` image input searches the size: the grid it chose
-        is ``GetResult().report.size``.
+        Without ``SetSize`` image input searches the size; the grid a fit
+        chose is ``GetResult().report.size``.
         """
         return self._size
+
+    def SetMaxSize(self, max_size: int | None) -> None:  # noqa: N802
+        """With size ``"auto"``: the largest ``m`` or ``n`` tried (``--max-size``).
+
+        An integer from ``2K - 1`` (for the order ``K``) to 1025; ``None``
+        (default): for image input :func:`~abff_vtk.fitting.sizing.pixel_max_size`
+        of the contours (one knot interval per 4 pixels of their extent, at
+        least 17), for ``vtkPolyData`` 65.  No effect on a fixed size.
+        """
+        if max_size is not None:
+            self._check_change("max_size", max_size)
+            max_size = int(max_size)
+        self._set("_max_size", max_size)
+
+    def GetMaxSize(self) -> int | None:  # noqa: N802
+        return self._max_size
+
+    def SetTolerance(self, tolerance: float | None) -> None:  # noqa: N802
+        """With size ``"auto"``: the target RMS distance, in input (world) units (``--tolerance``).
+
+        A finite number greater than 0; ``None`` (default): half of
+        :meth:`SetTolerancePx` pixels for image input (and a largest distance
+        of one tolerance), 1e-3 of the points' extent for ``vtkPolyData``.
+        No effect on a fixed size.
+        """
+        if tolerance is not None:
+            self._check_change("tolerance", tolerance)
+            tolerance = float(tolerance)
+        self._set("_tolerance", tolerance)
+
+    def GetTolerance(self) -> float | None:  # noqa: N802
+        return self._tolerance
+
+    def SetOmega1(self, omega1: float) -> None:  # noqa: N802
+        """Method ``"af"``: the weight of the normal term (default 1e-4; ``--omega1``)."""
+        self._check_change("omega1", omega1)
+        self._set("_omega1", float(omega1))
+
+    def GetOmega1(self) -> float:  # noqa: N802
+        return self._omega1
+
+    def SetOmega2(self, omega2: float) -> None:  # noqa: N802
+        """Method ``"af"``: the weight of the thin-plate term (default 1e-6; ``--omega2``)."""
+        self._check_change("omega2", omega2)
+        self._set("_omega2", float(omega2))
+
+    def GetOmega2(self) -> float:  # noqa: N802
+        return self._omega2
 
     def SetStrategy(self, strategy) -> None:  # noqa: N802
         """ABFF's calibration strategy (object or name), ``ABFFOptions(strategy=...)``; ``None``: default.
@@ -443,7 +531,7 @@ class FitFilter(_CurveOutputs):
         return self._strategy
 
     def SetSeed(self, seed: int) -> None:  # noqa: N802
-        """Seed of the random selection methods, a non-negative integer."""
+        """Seed of the random selection methods, a non-negative integer (``--seed``)."""
         self._check_change("seed", seed)
         self._set("_seed", _check_seed(seed))
 
@@ -522,6 +610,113 @@ class FitFilter(_CurveOutputs):
     def GetHoles(self) -> bool:  # noqa: N802
         return self._holes
 
+    def SetChannel(self, channel: int | str | None) -> None:  # noqa: N802
+        """For multi-component image scalars (colour): the component the contours are traced in.
+
+        ``"gray"`` (the luma of red, green and blue; alpha ignored), ``"red"``,
+        ``"green"``, ``"blue"``, ``"alpha"`` (or ``r``, ``g``, ``b``, ``a``;
+        ``"luminance"`` and ``"alpha"`` for two components), or an index
+        into the scalars' components in VTK's order (red, green, blue, alpha);
+        ``None`` (default): gray (``--channel``, whose indices count in
+        OpenCV's blue, green, red order instead).  Single-component scalars
+        take only ``None``, ``"gray"`` or 0.
+        """
+        if channel is not None:
+            if isinstance(channel, str):
+                key = channel.strip().lower()
+                if key not in _CHANNELS and not key.isdigit():
+                    raise InputError(
+                        f"channel must be one of {', '.join(_CHANNELS)}, a component index "
+                        f"(0 = red in VTK's order) or None (gray), got {channel!r}"
+                    )
+                channel = int(key) if key.isdigit() else key
+            elif isinstance(channel, (bool, np.bool_)) or not isinstance(
+                channel, (int, np.integer)
+            ):
+                raise InputError(
+                    f"channel must be a name ({', '.join(_CHANNELS)}), a component index or "
+                    f"None (gray), got {channel!r}"
+                )
+            else:
+                channel = _check_int(channel, "channel (a component index)", 0)
+        self._set("_channel", channel)
+
+    def GetChannel(self) -> int | str | None:  # noqa: N802
+        return self._channel
+
+    def SetLabel(self, label: int | None) -> None:  # noqa: N802
+        """For label images: trace the boundary of the pixels equal to ``label`` (``--label``).
+
+        ``None`` (default): threshold at :meth:`SetLevel` instead.
+        """
+        if label is not None:
+            if isinstance(label, (bool, np.bool_)) or not isinstance(label, (int, np.integer)):
+                raise InputError(f"label must be an integer or None, got {label!r}")
+            label = int(label)
+        self._set("_label", label)
+
+    def GetLabel(self) -> int | None:  # noqa: N802
+        return self._label
+
+    def SetMaskSmoothing(self, passes: int) -> None:  # noqa: N802
+        """For image input: Taubin smoothing passes on a binary mask's staircase (default 20).
+
+        From 0 (none) to :data:`~abff_vtk.extraction.outline.MAX_MASK_SMOOTHING`
+        (``--mask-smoothing``).
+        """
+        from ..extraction.outline import MAX_MASK_SMOOTHING
+
+        passes = _check_int(passes, "mask smoothing (passes)", 0)
+        if passes > MAX_MASK_SMOOTHING:
+            raise InputError(
+                f"mask smoothing must be from 0 to {MAX_MASK_SMOOTHING} passes, got {passes}"
+            )
+        self._set("_mask_smoothing", passes)
+
+    def GetMaskSmoothing(self) -> int:  # noqa: N802
+        return self._mask_smoothing
+
+    def SetNumPoints(self, num_points: int | None) -> None:  # noqa: N802
+        """For image input: resample each contour to this many points, uniform in arc length.
+
+        From 3 to :data:`~abff_vtk.extraction.outline.MAX_NUM_POINTS`
+        (``--num-points``); ``None`` (default): the traced points.  Not
+        together with :meth:`SetPointSpacing`.
+        """
+        if num_points is not None:
+            from ..extraction.outline import _check_num_points
+
+            num_points = _check_num_points(num_points)
+            if self._point_spacing is not None:
+                raise InputError(
+                    "give either a number of points or a point spacing, not both: "
+                    "SetPointSpacing(None) first"
+                )
+        self._set("_num_points", num_points)
+
+    def GetNumPoints(self) -> int | None:  # noqa: N802
+        return self._num_points
+
+    def SetPointSpacing(self, spacing: float | None) -> None:  # noqa: N802
+        """For image input: resample each contour to points this far apart (world units).
+
+        A positive finite number (``--spacing``); ``None`` (default): the
+        traced points.  Not together with :meth:`SetNumPoints`.
+        """
+        if spacing is not None:
+            from ..extraction.outline import _check_spacing
+
+            spacing = _check_spacing(spacing)
+            if self._num_points is not None:
+                raise InputError(
+                    "give either a number of points or a point spacing, not both: "
+                    "SetNumPoints(None) first"
+                )
+        self._set("_point_spacing", spacing)
+
+    def GetPointSpacing(self) -> float | None:  # noqa: N802
+        return self._point_spacing
+
     def SetMinWidth(self, min_width: float | None) -> None:  # noqa: N802
         """For image input: remove parts and gaps at most this many pixels wide before tracing.
 
@@ -572,6 +767,11 @@ class FitFilter(_CurveOutputs):
             min_area=self._min_area,
             holes=self._holes,
             min_width=self.GetEffectiveMinWidth(),
+            channel=self._channel,
+            label=self._label,
+            mask_smoothing=self._mask_smoothing,
+            num_points=self._num_points,
+            spacing=self._point_spacing,
         )
 
     def _fit_polydata(self, data) -> tuple[Any, list[np.ndarray]]:
@@ -587,17 +787,20 @@ class FitFilter(_CurveOutputs):
 
         found = _image_contours(data, **self._extraction_options())
         options = self._fit_options()
-        given = options.pop("size")
-        size = given if self._size_set else None  # None: the picture's size search
+        for name in ("size", "tolerance", "max_size"):
+            options.pop(name)
+        # None: the picture's size search (without SetSize, or with SetSize("auto"))
+        size = self._size if self._size_set and self._size != "auto" else None
+        sizes = dict(size=size, tolerance=self._tolerance, max_size=self._max_size)
         if len(found) == 1:
             fitted = fit_picture_contour(
-                found, 0, tolerance_px=self._tolerance_px, size=size, **options
+                found, 0, tolerance_px=self._tolerance_px, **sizes, **options
             )
             return _in_vtk_frame(fitted.result), list(fitted.points)
         contours = [np.asarray(c.points, dtype=float) for c in found]
         keywords = picture_keywords(
-            contours, pixel_spacing=found.pixel_spacing, order=self._order, size=size,
-            tolerance_px=self._tolerance_px, anti_aliased=found.anti_aliased,
+            contours, pixel_spacing=found.pixel_spacing, order=self._order,
+            tolerance_px=self._tolerance_px, anti_aliased=found.anti_aliased, **sizes,
         )  # fmt: skip
         arguments = fit_arguments(metadata=found.metadata(), **keywords, **options)
         return _in_vtk_frame(fit(contours, **arguments)), contours
@@ -619,6 +822,15 @@ class FitFilter(_CurveOutputs):
             self._size_set,
             repr(self._strategy),
             self._seed,
+            self._omega1,
+            self._omega2,
+            self._tolerance,
+            self._max_size,
+            self._channel,
+            self._label,
+            self._mask_smoothing,
+            self._num_points,
+            self._point_spacing,
             self._level,
             self._contour_mode,
             self._invert,
@@ -677,12 +889,25 @@ def _image_contours(image: vtkImageData, **options):
             f"FitFilter needs a 2-D image (nx, ny, 1); got dimensions {(nx, ny, nz)} - "
             "extract a slice first"
         )
-    if scalars.GetNumberOfComponents() != 1:
+    components = scalars.GetNumberOfComponents()
+    values = vtk_to_numpy(scalars).reshape(ny, nx, components)
+    channel = options.pop("channel", None)
+    if components == 1:
+        values = values[:, :, 0]
+    elif components > 4:
         raise InputError(
-            f"FitFilter needs single-component image scalars, got "
-            f"{scalars.GetNumberOfComponents()} components"
+            f"FitFilter needs image scalars of 1 to 4 components (grey, grey + alpha, RGB, "
+            f"RGBA), got {components}; extract one component first"
         )
-    values = vtk_to_numpy(scalars).reshape(ny, nx)
+    elif isinstance(channel, int):  # an index in VTK's order: that component alone
+        if channel >= components:
+            raise InputError(
+                f"channel {channel} is out of range: the input's scalars have {components} "
+                f"components (0..{components - 1}, in VTK's order: red, green, blue, alpha)"
+            )
+        values, channel = values[:, :, channel], None
+    elif components >= 3:  # the extractor takes OpenCV's order: blue, green, red, alpha
+        values = values[:, :, [2, 1, 0, 3][:components]]
     ox, oy, _ = image.GetOrigin()
     sx, sy, _ = image.GetSpacing()
     return extract_contours(
@@ -690,6 +915,7 @@ def _image_contours(image: vtkImageData, **options):
         pixel_spacing=(sx, sy),
         origin=(ox, oy),
         source="the input vtkImageData",
+        channel=channel,
         **options,
     )
 

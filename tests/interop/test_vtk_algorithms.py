@@ -487,6 +487,23 @@ def test_fit_failure_goes_through_vtk(monkeypatch):
         ("SetInvert", 1),
         ("SetHoles", None),
         ("SetHoles", "no"),
+        ("SetSize", "automatic"),
+        ("SetMaxSize", 4),
+        ("SetMaxSize", 2000),
+        ("SetMaxSize", 20.5),
+        ("SetTolerance", 0),
+        ("SetTolerance", float("nan")),
+        ("SetOmega1", -1.0),
+        ("SetOmega2", float("inf")),
+        ("SetChannel", "purple"),
+        ("SetChannel", -1),
+        ("SetChannel", 1.5),
+        ("SetLabel", 2.5),
+        ("SetLabel", True),
+        ("SetMaskSmoothing", -1),
+        ("SetMaskSmoothing", 501),
+        ("SetNumPoints", 2),
+        ("SetPointSpacing", 0),
     ],
 )
 def test_bad_parameters_raise_in_python(setter, value):
@@ -530,12 +547,100 @@ def test_size_under_2k_minus_1_is_refused_naming_size_and_minimum():
     assert fit_filter.GetSize() == (5, 5)
     fit_filter.SetSize("5x6")  # the text form fit() takes
     assert fit_filter.GetSize() == (5, 6)
-    with pytest.raises(InputError, match="'auto'"):
-        fit_filter.SetSize("auto")
+    fit_filter.SetSize("auto")  # the size search, see test_auto_size_searches_the_grid
+    assert fit_filter.GetSize() == "auto"
     fit_filter.SetSize(7)
     fit_filter.SetOrder(4)
     with pytest.raises(InputError, match=r"size 5x5.*at least 7 x 7"):
         fit_filter.SetSize(5, 5)
+
+
+def test_auto_size_searches_the_grid():
+    """``SetSize("auto")`` with ``SetMaxSize`` / ``SetTolerance``, for points and images (real fits)."""
+    fit_filter = FitFilter()
+    fit_filter.SetMethod("dff")
+    fit_filter.SetInputData(circle_polydata(radius=1.0, centre=(0.0, 0.0), count=80))
+    fit_filter.SetSize("auto")
+    fit_filter.SetMaxSize(9)
+    fit_filter.SetTolerance(1e-6)  # out of reach: the search stops at the largest grid
+    assert fit_filter.Update(), fit_filter.last_error
+    assert max(fit_filter.GetResult().report.size) == 9
+    fit_filter.SetMaxSize(None)  # back to 65; a tolerance met at once stops it early
+    fit_filter.SetTolerance(0.05)
+    assert fit_filter.Update(), fit_filter.last_error
+    assert max(fit_filter.GetResult().report.size) < 17
+    with pytest.raises(InputError, match="max_size"):
+        fit_filter.SetMaxSize(3)
+    assert fit_filter.GetMaxSize() is None  # nothing stored
+    fit_filter.SetSize(7)  # a fixed size: the search's settings do not apply
+    assert fit_filter.Update()
+    assert fit_filter.GetResult().report.size == (7, 7)
+
+    image = disc_image()  # the picture's search, its largest side set
+    image.set_active_scalars("distance")
+    image_filter = FitFilter()
+    image_filter.SetInputData(image)
+    image_filter.SetMethod("dff")
+    image_filter.SetLevel(1.2)
+    image_filter.SetSize("auto")
+    image_filter.SetMaxSize(11)
+    assert image_filter.Update(), image_filter.last_error
+    assert max(image_filter.GetResult().report.size) <= 11
+
+
+def test_colour_images_are_traced_in_the_channel_asked_for():
+    """RGB scalars in VTK's order; names and indices; label images; resampling (real fits)."""
+    image = pv.ImageData(dimensions=(80, 60, 1), spacing=(0.1, 0.1, 1), origin=(0.0, 0.0, 0))
+    x, y = image.points[:, 0], image.points[:, 1]
+    red = np.hypot(x - 3.0, y - 3.0) < 2.0  # a red disc and a smaller blue one
+    blue = np.hypot(x - 6.0, y - 3.0) < 1.0
+    rgb = np.zeros((image.n_points, 3), dtype=np.uint8)
+    rgb[red, 0] = 255
+    rgb[blue, 2] = 255
+    image["rgb"] = rgb
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(image)
+    fit_filter.SetMethod("dff")
+    fit_filter.SetSize(9)
+
+    def centre_and_radius():
+        assert fit_filter.Update(), fit_filter.last_error
+        xy = np.concatenate(fit_filter._points)
+        centre = xy.mean(axis=0)
+        return centre, np.hypot(*(xy - centre).T).mean()
+
+    for channel, (cx, r) in (
+        ("red", (3.0, 2.0)),
+        (0, (3.0, 2.0)),
+        ("blue", (6.0, 1.0)),
+        (2, (6.0, 1.0)),
+    ):
+        fit_filter.SetChannel(channel)
+        centre, radius = centre_and_radius()
+        assert abs(centre[0] - cx) < 0.05 and abs(radius - r) < 0.1, channel
+    fit_filter.SetChannel(5)
+    errors = Errors(fit_filter)
+    assert not fit_filter.Update()
+    assert any("channel 5 is out of range" in m and "VTK's order" in m for m in errors.messages)
+    fit_filter.SetChannel("green")  # nothing there
+    assert not fit_filter.Update()
+    fit_filter.SetChannel(None)
+    fit_filter.SetNumPoints(50)
+    assert fit_filter.Update(), fit_filter.last_error
+    assert [len(p) for p in fit_filter._points] == [50]
+    with pytest.raises(InputError, match="not both"):
+        fit_filter.SetPointSpacing(0.1)
+
+    labels = pv.ImageData(dimensions=(80, 60, 1), spacing=(0.1, 0.1, 1))
+    labels["label"] = (red * 1 + blue * 2).astype(np.uint8)
+    label_filter = FitFilter()
+    label_filter.SetInputData(labels)
+    label_filter.SetMethod("dff")
+    label_filter.SetSize(9)
+    label_filter.SetLabel(2)
+    assert label_filter.Update(), label_filter.last_error
+    xy = np.concatenate(label_filter._points)
+    assert abs(xy[:, 0].mean() - 6.0) < 0.05
 
 
 def test_order_and_size_are_validated_together():
