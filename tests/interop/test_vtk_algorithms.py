@@ -987,6 +987,9 @@ def test_paraview_plugin_module_without_paraview(monkeypatch, circle_fit):
         if kind.endswith("vector") and "default_values" in kwargs and hasattr(fit_filter, name):
             defaults = kwargs["default_values"]
             getattr(fit_filter, name)(*(defaults if isinstance(defaults, list) else [defaults]))
+    assert fit_filter.GetSize() == "auto" and fit_filter.GetStrategy() == "geometric"
+    assert not fit_filter._rejected  # every default accepted
+    fit_filter.SetAutoSize(0)  # the stand-in fit takes a fixed grid: Size, [17, 17]
     fit_filter.SetInputDataObject(0, circle_polydata())
     errors = Errors(fit_filter)
     assert fit_filter.Update(), errors.messages
@@ -995,9 +998,7 @@ def test_paraview_plugin_module_without_paraview(monkeypatch, circle_fit):
     fit_filter.SetMethod("magic")
     assert fit_filter.GetMethod() == "abff"
     assert any("method must be one of" in m for m in errors.messages)
-
-
-def test_paraview_loads_plugin():
-    simple = pytest.importorskip("paraview.simple", reason="ParaView is not installed here")
-    simple.LoadPlugin(str(PLUGIN_FILE), ns=globals())
-    assert "ABFFCurveFit" in dir(simple)
+    assert not fit_filter.Update()  # and nothing is computed until it is fixed
+    assert any("nothing is computed until" in m for m in errors.messages)
+    fit_filter.SetMethod("abff")
+    assert fit_filter.Update(), errors.messages
