@@ -128,6 +128,16 @@ def test_user_guide_examples_run(page, tmp_path, monkeypatch):
     run_blocks(DOCS / "user" / page, tmp_path, monkeypatch)
 
 
+@pytest.mark.slow
+def test_vtk_users_page_example_runs(tmp_path, monkeypatch):
+    """docs/user/vtk.md: a clip built before the first fit follows two fits (VTK only).
+
+    The ParaView page's example is ``plugins/paraview/check_in_pvpython.py``,
+    run by ``tests/interop/test_paraview.py::test_plugin_in_pvpython``.
+    """
+    run_blocks(DOCS / "user" / "vtk.md", tmp_path, monkeypatch)
+
+
 def test_readme_links_exist():
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     targets = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text)
