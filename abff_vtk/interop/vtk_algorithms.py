@@ -399,10 +399,16 @@ class FitFilter(_CurveOutputs):
         except InputError as exc:
             if name in ("method", "order"):
                 fit_arguments(size=7, **{name: value})  # a bad value alone: its own message
-                if "size" in str(exc):
-                    m, n = self._size
+                if "max_size" in str(exc):
                     raise InputError(
-                        f"{name} {value!r} does not fit the filter's current size {m}x{n}: "
+                        f"{name} {value!r} does not fit the filter's current max size "
+                        f"{self._max_size}: {exc}; set a max size that fits first"
+                    ) from None
+                if "size" in str(exc):
+                    size = self._size
+                    shown = f"{size[0]}x{size[1]}" if isinstance(size, tuple) else repr(size)
+                    raise InputError(
+                        f"{name} {value!r} does not fit the filter's current size {shown}: "
                         f"{exc}; set a size that fits first"
                     ) from None
             raise

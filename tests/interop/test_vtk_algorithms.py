@@ -572,6 +572,10 @@ def test_auto_size_searches_the_grid():
     with pytest.raises(InputError, match="max_size"):
         fit_filter.SetMaxSize(3)
     assert fit_filter.GetMaxSize() is None  # nothing stored
+    fit_filter.SetMaxSize(5)  # 2K - 1 for order 3, not for order 4
+    with pytest.raises(InputError, match="order 4 does not fit the filter's current max size 5"):
+        fit_filter.SetOrder(4)
+    fit_filter.SetMaxSize(None)
     fit_filter.SetSize(7)  # a fixed size: the search's settings do not apply
     assert fit_filter.Update()
     assert fit_filter.GetResult().report.size == (7, 7)
