@@ -51,20 +51,21 @@ from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData, vtkPolyDa
 from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandDrivenPipeline
 
 from ..errors import AbffError, InputError
-from ..fitting.options import AutoSize, _check_seed, fit_arguments, parse_size
+from ..fitting.options import DEFAULT_MAX_SIZE, AutoSize, _check_seed, fit_arguments, parse_size
 from ..fitting.pictures import DEFAULT_TOLERANCE_PX, check_tolerance_px
 from ..measures import branch_report
 from ..spline import ImplicitBSpline
+from .vtk_contours import contours_from_polydata
 from .vtk_data import (
     DEFAULT_RESOLUTION,
     _as_point_array,
     _attach_curve,
     _check_int,
     _curve_json,
+    _FunctionHolder,
     _resolution,
     _sampled_image,
     as_curve,
-    to_implicit_function,
 )
 from .vtk_lines import _branch_polylines, _check_branches
 
@@ -72,42 +73,8 @@ __all__ = ["FitFilter", "CurveSource", "contours_from_polydata"]
 
 _SDDP = vtkStreamingDemandDrivenPipeline
 
-
-def contours_from_polydata(polydata: vtkPolyData) -> list[np.ndarray]:
-    """Ordered ``(N, 2)`` contours of a ``vtkPolyData``.
-
-    Every line or polyline cell is one contour (a closing repeat of the first
-    point is dropped); without lines, all points in their stored order are one
-    contour.  The ``z`` coordinate is ignored.
-
-    Raises
-    ------
-    InputError
-        The data set has no points.
-
-    Examples
-    --------
-    >>> import pyvista as pv
-    >>> from abff_vtk.interop import contours_from_polydata
-    >>> ring = pv.Circle(radius=1.0, resolution=12)     # one closed polygon, no lines
-    >>> [c.shape for c in contours_from_polydata(ring)]
-    [(12, 2)]
-    """
-    if polydata is None or polydata.GetNumberOfPoints() == 0:
-        raise InputError("the input vtkPolyData has no points")
-    xy = vtk_to_numpy(polydata.GetPoints().GetData())[:, :2].astype(float)
-    lines = polydata.GetLines()
-    if lines is None or lines.GetNumberOfCells() == 0:
-        return [xy]
-    offsets = vtk_to_numpy(lines.GetOffsetsArray()).astype(np.int64)
-    ids = vtk_to_numpy(lines.GetConnectivityArray()).astype(np.int64)
-    out = []
-    for a, b in zip(offsets[:-1], offsets[1:], strict=True):
-        cell = ids[a:b]
-        if len(cell) > 1 and cell[0] == cell[-1]:
-            cell = cell[:-1]
-        out.append(xy[cell])
-    return out
+#: Component names of :meth:`FitFilter.SetChannel` (colour, and luminance + alpha).
+_CHANNELS = ("gray", "grey", "red", "green", "blue", "alpha", "r", "g", "b", "a", "luminance", "l")
 
 
 def _fit_function():
@@ -129,6 +96,7 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
         self._resolution = _resolution(DEFAULT_RESOLUTION)
         self._expected = 1
         self._curve: ImplicitBSpline | None = None
+        self._function = _FunctionHolder()  # GetImplicitFunction(): one object, always
         # the last curve's JSON text and labelled polylines, and what they were made from
         self._made: tuple | None = None
         #: Message of the last failure, ``None`` after a successful run.
@@ -184,10 +152,26 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
         return self._curve
 
     def GetImplicitFunction(self):  # noqa: N802
-        """The last curve as a ``vtkImplicitFunction`` (see ``to_implicit_function``)."""
-        if self._curve is None:
-            raise AbffError("the algorithm has not produced a curve yet; call Update() first")
-        return to_implicit_function(self._curve)
+        """The curve as a ``vtkImplicitFunction``: the same object on every call, following each new curve.
+
+        Give it to a ``vtkCutter``, ``vtkClipPolyData``, ``vtkExtractGeometry``
+        ... once, even before the first ``Update()``: after every execution
+        that makes a new curve (an input or a parameter changed) it is that
+        curve's field, exactly :func:`~abff_vtk.interop.to_implicit_function`'s
+        values and gradients, and its ``GetMTime()`` has moved, so those
+        filters execute again on their next ``Update()``.  It is not an input
+        of theirs, so update this algorithm first (or build the pipeline so
+        that it is upstream).  Before the first curve it is
+        :data:`~abff_vtk.interop.vtk_data.NOT_FITTED_VALUE` (1.0, outside)
+        everywhere; after a failed execution it keeps the last curve, like
+        :meth:`GetCurve`.
+
+        Returns
+        -------
+        vtkmodules.vtkCommonDataModel.vtkImplicitSum
+            A sum of one term with weight 1 (the term is swapped, the sum stays).
+        """
+        return self._function.function
 
     # -- helpers ---------------------------------------------------------------
     def _report_error(self, message: str) -> None:
@@ -225,6 +209,7 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
         vtkImageData.GetData(outInfo, 0).ShallowCopy(image)
         vtkPolyData.GetData(outInfo, 1).ShallowCopy(lines)
         self._curve = curve
+        self._function.follow(curve)
 
     def _label_points(self):
         """Points that decide the main branches when there is no report (``None``: the longest)."""
@@ -250,14 +235,18 @@ class _CurveOutputs(VTKPythonAlgorithmBase):
 class FitFilter(_CurveOutputs):
     """Fit an algebraic B-spline curve to the contours of the input, in a VTK pipeline.
 
-    Input port 0: ``vtkPolyData`` (contours as polylines, or ordered points)
-    or ``vtkImageData`` (contours extracted at :meth:`SetLevel`).  Output port
+    Input port 0: ``vtkPolyData`` (contours as closed polylines, 2-point line
+    soup as ``vtkContourFilter`` or ``vtkCutter`` give it, or ordered points:
+    see :func:`~abff_vtk.interop.contours_from_polydata`) or ``vtkImageData``
+    (contours extracted at :meth:`SetLevel`).  Output port
     0: the fitted field as ``vtkImageData``; output port 1: the fitted curve as
     ``vtkPolyData`` (see the module docstring).
 
-    Parameters are those of :func:`abff_vtk.fit` (``SetMethod``, ``SetOrder``,
-    ``SetSize``; ``SetStrategy`` and ``SetSeed`` for the
-    :class:`~abff_vtk.fitting.options.ABFFOptions` of method ``"abff"``),
+    Parameters are those of :func:`abff_vtk.fit` and of ``abff-vtk fit``
+    (``SetMethod``, ``SetOrder``, ``SetSize``, with ``SetMaxSize`` and
+    ``SetTolerance`` for ``SetSize("auto")``; ``SetStrategy`` and ``SetSeed``
+    for the :class:`~abff_vtk.fitting.options.ABFFOptions` of method
+    ``"abff"``, ``SetOmega1`` and ``SetOmega2`` for method ``"af"``),
     checked by the same validator as :func:`abff_vtk.fit`
     (:func:`abff_vtk.fitting.options.check_fit_options`)
     together with the filter's other fit options, so a combination that
@@ -271,9 +260,14 @@ class FitFilter(_CurveOutputs):
     contours are fitted (``SetContours``: the largest object with its holes,
     or all objects with their holes; all of them with one curve), the
     smallest area kept (``SetMinArea``), whether holes are kept
-    (``SetHoles``), and the width of the thin parts and gaps removed before
+    (``SetHoles``), the width of the thin parts and gaps removed before
     tracing (``SetMinWidth``, in pixels; by default twice the fidelity
-    tolerance ``SetTolerancePx``).
+    tolerance ``SetTolerancePx``), the component of colour scalars
+    (``SetChannel``), the label of a label image (``SetLabel``), the
+    smoothing of a binary mask's staircase (``SetMaskSmoothing``) and the
+    resampling of the contours (``SetNumPoints`` or ``SetPointSpacing``).
+    Each setter says its command-line option; ``None`` is the default of
+    those that have no value of their own.
 
     Sizes. An image's contours are fitted as the command line fits a
     picture's (:mod:`abff_vtk.fitting.pictures`): without ``SetSize`` the
@@ -287,9 +281,11 @@ class FitFilter(_CurveOutputs):
     fitted together as traced, with the picture's size search.  An explicit
     ``SetSize`` wins over the search, for images too (a single contour is
     still simplified further when its fit needs it); ``SetSize(None)`` goes
-    back to the defaults.  ``vtkPolyData`` input is fitted on ``GetSize()``,
-    17 x 17 unless set; ``SetTolerancePx`` and the extraction options do not
-    apply to it.
+    back to the defaults; ``SetSize("auto")`` is the search with
+    ``SetMaxSize`` and ``SetTolerance`` (for images, the picture's search
+    with those limits).  ``vtkPolyData`` input is fitted on ``GetSize()``,
+    17 x 17 unless set, or searched with ``SetSize("auto")``;
+    ``SetTolerancePx`` and the extraction options do not apply to it.
 
     Port 1 holds the branches of the fit's report (``GetResult().report.branches``):
     ``"branch_id"`` is its ``branch_ids``, ``"additional"`` its
@@ -303,6 +299,10 @@ class FitFilter(_CurveOutputs):
     >>> fit_filter.SetOrder(3)
     >>> fit_filter.GetMethod(), fit_filter.GetOrder(), fit_filter.GetSize()
     ('dff', 3, (17, 17))
+    >>> fit_filter.SetSize("auto")     # search the grid, up to 33 x 33
+    >>> fit_filter.SetMaxSize(33)
+    >>> fit_filter.GetSize(), fit_filter.GetMaxSize(), fit_filter.GetTolerance()
+    ('auto', 33, None)
     >>> fit_filter.GetNumberOfInputPorts(), fit_filter.GetNumberOfOutputPorts()
     (1, 2)
     """
@@ -311,9 +311,13 @@ class FitFilter(_CurveOutputs):
         super().__init__(n_inputs=1)
         self._method = "abff"
         self._order = 3
-        self._size = (17, 17)
+        self._size: Any = (17, 17)  # (m, n), "auto" or an AutoSize
         self._strategy: Any = None
         self._seed = 0
+        self._omega1 = 1e-4
+        self._omega2 = 1e-6
+        self._tolerance: float | None = None
+        self._max_size: int | None = None
         self._size_set = False  # SetSize called: its grid for image input too
         self._level: float | None = None
         self._contour_mode = "largest"
@@ -321,6 +325,11 @@ class FitFilter(_CurveOutputs):
         self._min_area: float | None = None
         self._holes = True
         self._min_width: float | None = None
+        self._channel: int | str | None = None
+        self._label: int | None = None
+        self._mask_smoothing = 20
+        self._num_points: int | None = None
+        self._point_spacing: float | None = None
         self._tolerance_px = DEFAULT_TOLERANCE_PX
         self._cache_key: tuple | None = None
         self._result: Any = None
@@ -359,6 +368,10 @@ class FitFilter(_CurveOutputs):
             size=self._size,
             strategy=self._strategy,
             seed=self._seed,
+            omega1=self._omega1,
+            omega2=self._omega2,
+            tolerance=self._tolerance,
+            max_size=DEFAULT_MAX_SIZE if self._max_size is None else self._max_size,
         )
 
     def _fit_arguments(self) -> dict[str, Any]:
@@ -380,16 +393,22 @@ class FitFilter(_CurveOutputs):
         InputError
         """
         options = self._fit_options()
-        options[name] = value
+        options[name] = DEFAULT_MAX_SIZE if (name, value) == ("max_size", None) else value
         try:
             return fit_arguments(**options)
         except InputError as exc:
             if name in ("method", "order"):
                 fit_arguments(size=7, **{name: value})  # a bad value alone: its own message
-                if "size" in str(exc):
-                    m, n = self._size
+                if "max_size" in str(exc):
                     raise InputError(
-                        f"{name} {value!r} does not fit the filter's current size {m}x{n}: "
+                        f"{name} {value!r} does not fit the filter's current max size "
+                        f"{self._max_size}: {exc}; set a max size that fits first"
+                    ) from None
+                if "size" in str(exc):
+                    size = self._size
+                    shown = f"{size[0]}x{size[1]}" if isinstance(size, tuple) else repr(size)
+                    raise InputError(
+                        f"{name} {value!r} does not fit the filter's current size {shown}: "
                         f"{exc}; set a size that fits first"
                     ) from None
             raise
@@ -409,16 +428,24 @@ class FitFilter(_CurveOutputs):
         return self._order
 
     def SetSize(self, rows, columns=None) -> None:  # noqa: N802
-        """Coefficient grid size, as passed to ``fit(size=...)``: ``N``, ``(m, n)``, ``"MxN"``.
+        """Coefficient grid size, as passed to ``fit(size=...)``: ``N``, ``(m, n)``, ``"MxN"``, ``"auto"``.
 
         Each side must be at least ``2K - 1`` for the order ``K`` (5 for order
         3, 7 for order 4), within the limits :func:`abff_vtk.fit` sets for the
-        method.  ``"auto"`` is not supported by the filter (image input
-        searches the size by default).
+        method.  A size set here is used for every input, images included
+        (instead of their size search).
 
-        A size set here is used for every input, images included (instead of
-        their size search).  ``SetSize(None)`` goes back to the defaults: the
-        picture's size search for image input, 17 x 17 for ``vtkPolyData``.
+        ``"auto"`` searches the size (:class:`~abff_vtk.fitting.options.AutoSize`)
+        up to :meth:`SetMaxSize`, until the RMS distance is :meth:`SetTolerance`:
+        for image input that is the picture's search (by default up to
+        :func:`~abff_vtk.fitting.sizing.pixel_max_size` and half of
+        :meth:`SetTolerancePx` pixels, as without ``SetSize``), for
+        ``vtkPolyData`` the fit's (by default up to 65 and 1e-3 of the
+        points' extent).  An :class:`~abff_vtk.fitting.options.AutoSize`
+        object is used as it is, for both.
+
+        ``SetSize(None)`` goes back to the defaults: the picture's size search
+        for image input, 17 x 17 for ``vtkPolyData``.
         """
         if rows is None and columns is None:
             if self._size_set or self._size != (17, 17):
@@ -426,25 +453,74 @@ class FitFilter(_CurveOutputs):
                 self._size, self._size_set = (17, 17), False
                 self.Modified()
             return
-        size = parse_size(rows if columns is None else (rows, columns))
-        if isinstance(size, AutoSize):
-            raise InputError(
-                "FitFilter does not support size 'auto'; give the grid as N or (m, n) integers "
-                "(image input searches the size unless SetSize is called; SetSize(None) goes "
-                "back to that)"
-            )
-        size = self._check_change("size", size)["size"]
+        if isinstance(rows, str) and columns is None and rows.strip().lower() == "auto":
+            size: Any = "auto"
+            self._check_change("size", size)
+        else:
+            size = parse_size(rows if columns is None else (rows, columns))
+            if not isinstance(size, AutoSize):
+                size = self._check_change("size", size)["size"]
+            else:
+                self._check_change("size", size)
         if size != self._size or not self._size_set:
             self._size, self._size_set = size, True
             self.Modified()
 
-    def GetSize(self) -> tuple[int, int]:  # noqa: N802
-        """The grid of ``vtkPolyData`` input (17 x 17 unless set), and of image input after ``SetSize``.
+    def GetSize(self):  # noqa: N802
+        """The grid: ``(m, n)`` (17 x 17 unless set), ``"auto"`` or the ``AutoSize`` given.
 
-        Without ``SetSize`` image input searches the size: the grid it chose
-        is ``GetResult().report.size``.
+        Without ``SetSize`` image input searches the size; the grid a fit
+        chose is ``GetResult().report.size``.
         """
         return self._size
+
+    def SetMaxSize(self, max_size: int | None) -> None:  # noqa: N802
+        """With size ``"auto"``: the largest ``m`` or ``n`` tried (``--max-size``).
+
+        An integer from ``2K - 1`` (for the order ``K``) to 1025; ``None``
+        (default): for image input :func:`~abff_vtk.fitting.sizing.pixel_max_size`
+        of the contours (one knot interval per 4 pixels of their extent, at
+        least 17), for ``vtkPolyData`` 65.  No effect on a fixed size.
+        """
+        if max_size is not None:
+            self._check_change("max_size", max_size)
+            max_size = int(max_size)
+        self._set("_max_size", max_size)
+
+    def GetMaxSize(self) -> int | None:  # noqa: N802
+        return self._max_size
+
+    def SetTolerance(self, tolerance: float | None) -> None:  # noqa: N802
+        """With size ``"auto"``: the target RMS distance, in input (world) units (``--tolerance``).
+
+        A finite number greater than 0; ``None`` (default): half of
+        :meth:`SetTolerancePx` pixels for image input (and a largest distance
+        of one tolerance), 1e-3 of the points' extent for ``vtkPolyData``.
+        No effect on a fixed size.
+        """
+        if tolerance is not None:
+            self._check_change("tolerance", tolerance)
+            tolerance = float(tolerance)
+        self._set("_tolerance", tolerance)
+
+    def GetTolerance(self) -> float | None:  # noqa: N802
+        return self._tolerance
+
+    def SetOmega1(self, omega1: float) -> None:  # noqa: N802
+        """Method ``"af"``: the weight of the normal term (default 1e-4; ``--omega1``)."""
+        self._check_change("omega1", omega1)
+        self._set("_omega1", float(omega1))
+
+    def GetOmega1(self) -> float:  # noqa: N802
+        return self._omega1
+
+    def SetOmega2(self, omega2: float) -> None:  # noqa: N802
+        """Method ``"af"``: the weight of the thin-plate term (default 1e-6; ``--omega2``)."""
+        self._check_change("omega2", omega2)
+        self._set("_omega2", float(omega2))
+
+    def GetOmega2(self) -> float:  # noqa: N802
+        return self._omega2
 
     def SetStrategy(self, strategy) -> None:  # noqa: N802
         """ABFF's calibration strategy (object or name), ``ABFFOptions(strategy=...)``; ``None``: default.
@@ -461,7 +537,7 @@ class FitFilter(_CurveOutputs):
         return self._strategy
 
     def SetSeed(self, seed: int) -> None:  # noqa: N802
-        """Seed of the random selection methods, a non-negative integer."""
+        """Seed of the random selection methods, a non-negative integer (``--seed``)."""
         self._check_change("seed", seed)
         self._set("_seed", _check_seed(seed))
 
@@ -540,6 +616,113 @@ class FitFilter(_CurveOutputs):
     def GetHoles(self) -> bool:  # noqa: N802
         return self._holes
 
+    def SetChannel(self, channel: int | str | None) -> None:  # noqa: N802
+        """For multi-component image scalars (colour): the component the contours are traced in.
+
+        ``"gray"`` (the luma of red, green and blue; alpha ignored), ``"red"``,
+        ``"green"``, ``"blue"``, ``"alpha"`` (or ``r``, ``g``, ``b``, ``a``;
+        ``"luminance"`` and ``"alpha"`` for two components), or an index
+        into the scalars' components in VTK's order (red, green, blue, alpha);
+        ``None`` (default): gray (``--channel``, whose indices count in
+        OpenCV's blue, green, red order instead).  Single-component scalars
+        take only ``None``, ``"gray"`` or 0.
+        """
+        if channel is not None:
+            if isinstance(channel, str):
+                key = channel.strip().lower()
+                if key not in _CHANNELS and not key.isdigit():
+                    raise InputError(
+                        f"channel must be one of {', '.join(_CHANNELS)}, a component index "
+                        f"(0 = red in VTK's order) or None (gray), got {channel!r}"
+                    )
+                channel = int(key) if key.isdigit() else key
+            elif isinstance(channel, (bool, np.bool_)) or not isinstance(
+                channel, (int, np.integer)
+            ):
+                raise InputError(
+                    f"channel must be a name ({', '.join(_CHANNELS)}), a component index or "
+                    f"None (gray), got {channel!r}"
+                )
+            else:
+                channel = _check_int(channel, "channel (a component index)", 0)
+        self._set("_channel", channel)
+
+    def GetChannel(self) -> int | str | None:  # noqa: N802
+        return self._channel
+
+    def SetLabel(self, label: int | None) -> None:  # noqa: N802
+        """For label images: trace the boundary of the pixels equal to ``label`` (``--label``).
+
+        ``None`` (default): threshold at :meth:`SetLevel` instead.
+        """
+        if label is not None:
+            if isinstance(label, (bool, np.bool_)) or not isinstance(label, (int, np.integer)):
+                raise InputError(f"label must be an integer or None, got {label!r}")
+            label = int(label)
+        self._set("_label", label)
+
+    def GetLabel(self) -> int | None:  # noqa: N802
+        return self._label
+
+    def SetMaskSmoothing(self, passes: int) -> None:  # noqa: N802
+        """For image input: Taubin smoothing passes on a binary mask's staircase (default 20).
+
+        From 0 (none) to :data:`~abff_vtk.extraction.outline.MAX_MASK_SMOOTHING`
+        (``--mask-smoothing``).
+        """
+        from ..extraction.outline import MAX_MASK_SMOOTHING
+
+        passes = _check_int(passes, "mask smoothing (passes)", 0)
+        if passes > MAX_MASK_SMOOTHING:
+            raise InputError(
+                f"mask smoothing must be from 0 to {MAX_MASK_SMOOTHING} passes, got {passes}"
+            )
+        self._set("_mask_smoothing", passes)
+
+    def GetMaskSmoothing(self) -> int:  # noqa: N802
+        return self._mask_smoothing
+
+    def SetNumPoints(self, num_points: int | None) -> None:  # noqa: N802
+        """For image input: resample each contour to this many points, uniform in arc length.
+
+        From 3 to :data:`~abff_vtk.extraction.outline.MAX_NUM_POINTS`
+        (``--num-points``); ``None`` (default): the traced points.  Not
+        together with :meth:`SetPointSpacing`.
+        """
+        if num_points is not None:
+            from ..extraction.outline import _check_num_points
+
+            num_points = _check_num_points(num_points)
+            if self._point_spacing is not None:
+                raise InputError(
+                    "give either a number of points or a point spacing, not both: "
+                    "SetPointSpacing(None) first"
+                )
+        self._set("_num_points", num_points)
+
+    def GetNumPoints(self) -> int | None:  # noqa: N802
+        return self._num_points
+
+    def SetPointSpacing(self, spacing: float | None) -> None:  # noqa: N802
+        """For image input: resample each contour to points this far apart (world units).
+
+        A positive finite number (``--spacing``); ``None`` (default): the
+        traced points.  Not together with :meth:`SetNumPoints`.
+        """
+        if spacing is not None:
+            from ..extraction.outline import _check_spacing
+
+            spacing = _check_spacing(spacing)
+            if self._num_points is not None:
+                raise InputError(
+                    "give either a number of points or a point spacing, not both: "
+                    "SetNumPoints(None) first"
+                )
+        self._set("_point_spacing", spacing)
+
+    def GetPointSpacing(self) -> float | None:  # noqa: N802
+        return self._point_spacing
+
     def SetMinWidth(self, min_width: float | None) -> None:  # noqa: N802
         """For image input: remove parts and gaps at most this many pixels wide before tracing.
 
@@ -590,6 +773,11 @@ class FitFilter(_CurveOutputs):
             min_area=self._min_area,
             holes=self._holes,
             min_width=self.GetEffectiveMinWidth(),
+            channel=self._channel,
+            label=self._label,
+            mask_smoothing=self._mask_smoothing,
+            num_points=self._num_points,
+            spacing=self._point_spacing,
         )
 
     def _fit_polydata(self, data) -> tuple[Any, list[np.ndarray]]:
@@ -605,17 +793,20 @@ class FitFilter(_CurveOutputs):
 
         found = _image_contours(data, **self._extraction_options())
         options = self._fit_options()
-        given = options.pop("size")
-        size = given if self._size_set else None  # None: the picture's size search
+        for name in ("size", "tolerance", "max_size"):
+            options.pop(name)
+        # None: the picture's size search (without SetSize, or with SetSize("auto"))
+        size = self._size if self._size_set and self._size != "auto" else None
+        sizes = dict(size=size, tolerance=self._tolerance, max_size=self._max_size)
         if len(found) == 1:
             fitted = fit_picture_contour(
-                found, 0, tolerance_px=self._tolerance_px, size=size, **options
+                found, 0, tolerance_px=self._tolerance_px, **sizes, **options
             )
             return _in_vtk_frame(fitted.result), list(fitted.points)
         contours = [np.asarray(c.points, dtype=float) for c in found]
         keywords = picture_keywords(
-            contours, pixel_spacing=found.pixel_spacing, order=self._order, size=size,
-            tolerance_px=self._tolerance_px, anti_aliased=found.anti_aliased,
+            contours, pixel_spacing=found.pixel_spacing, order=self._order,
+            tolerance_px=self._tolerance_px, anti_aliased=found.anti_aliased, **sizes,
         )  # fmt: skip
         arguments = fit_arguments(metadata=found.metadata(), **keywords, **options)
         return _in_vtk_frame(fit(contours, **arguments)), contours
@@ -629,7 +820,7 @@ class FitFilter(_CurveOutputs):
                 f"FitFilter needs vtkPolyData or vtkImageData input, got {type(data).__name__}"
             )
         key = (
-            id(data),
+            data.__this__,  # the C++ object (a Python wrapper's id() changes when it is collected)
             data.GetMTime(),
             self._method,
             self._order,
@@ -637,6 +828,15 @@ class FitFilter(_CurveOutputs):
             self._size_set,
             repr(self._strategy),
             self._seed,
+            self._omega1,
+            self._omega2,
+            self._tolerance,
+            self._max_size,
+            self._channel,
+            self._label,
+            self._mask_smoothing,
+            self._num_points,
+            self._point_spacing,
             self._level,
             self._contour_mode,
             self._invert,
@@ -695,12 +895,25 @@ def _image_contours(image: vtkImageData, **options):
             f"FitFilter needs a 2-D image (nx, ny, 1); got dimensions {(nx, ny, nz)} - "
             "extract a slice first"
         )
-    if scalars.GetNumberOfComponents() != 1:
+    components = scalars.GetNumberOfComponents()
+    values = vtk_to_numpy(scalars).reshape(ny, nx, components)
+    channel = options.pop("channel", None)
+    if components == 1:
+        values = values[:, :, 0]
+    elif components > 4:
         raise InputError(
-            f"FitFilter needs single-component image scalars, got "
-            f"{scalars.GetNumberOfComponents()} components"
+            f"FitFilter needs image scalars of 1 to 4 components (grey, grey + alpha, RGB, "
+            f"RGBA), got {components}; extract one component first"
         )
-    values = vtk_to_numpy(scalars).reshape(ny, nx)
+    elif isinstance(channel, int):  # an index in VTK's order: that component alone
+        if channel >= components:
+            raise InputError(
+                f"channel {channel} is out of range: the input's scalars have {components} "
+                f"components (0..{components - 1}, in VTK's order: red, green, blue, alpha)"
+            )
+        values, channel = values[:, :, channel], None
+    elif components >= 3:  # the extractor takes OpenCV's order: blue, green, red, alpha
+        values = values[:, :, [2, 1, 0, 3][:components]]
     ox, oy, _ = image.GetOrigin()
     sx, sy, _ = image.GetSpacing()
     return extract_contours(
@@ -708,6 +921,7 @@ def _image_contours(image: vtkImageData, **options):
         pixel_spacing=(sx, sy),
         origin=(ox, oy),
         source="the input vtkImageData",
+        channel=channel,
         **options,
     )
 

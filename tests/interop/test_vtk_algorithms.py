@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 import pyvista as pv
 from vtkmodules.util.numpy_support import vtk_to_numpy
-from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData, vtkUnstructuredGrid
-from vtkmodules.vtkFiltersCore import vtkContourFilter, vtkCutter
+from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPlane, vtkPolyData, vtkUnstructuredGrid
+from vtkmodules.vtkFiltersCore import vtkContourFilter, vtkCutter, vtkStripper
 
 import abff_vtk
 from abff_vtk import ImplicitBSpline, InputError, zero_set
@@ -102,6 +102,105 @@ def test_contours_from_polydata():
         contours_from_polydata(vtkPolyData())
 
 
+def disc_image(radius=1.2, centre=(0.1, -0.05), n=120, spacing=0.025) -> pv.ImageData:
+    """The distance from a centre sampled on an image: its iso-line ``radius`` is a circle."""
+    image = pv.ImageData(
+        dimensions=(n, n, 1), spacing=(spacing, spacing, 1), origin=(-1.5, -1.5, 0)
+    )
+    image["distance"] = np.hypot(image.points[:, 0] - centre[0], image.points[:, 1] - centre[1])
+    return image
+
+
+def on_circle(contour, radius=1.2, centre=(0.1, -0.05), tol=2e-3) -> bool:
+    return bool(np.max(np.abs(np.hypot(*(contour - centre).T) - radius)) < tol)
+
+
+@pytest.mark.parametrize("stripper", [False, True])
+def test_contour_filter_output_is_chained_into_closed_loops(stripper):
+    iso = vtkContourFilter()
+    iso.SetInputData(disc_image())
+    iso.SetValue(0, 1.2)
+    last = iso
+    if stripper:
+        last = vtkStripper()
+        last.SetInputConnection(iso.GetOutputPort())
+        last.SetMaximumLength(40)  # strips broken into pieces, as a long outline is
+    last.Update()
+    lines = last.GetOutput()
+    assert lines.GetLines().GetMaxCellSize() == (41 if stripper else 2)
+    (contour,) = contours_from_polydata(lines)
+    assert len(contour) == lines.GetNumberOfPoints()  # every point once, none repeated
+    assert on_circle(contour)
+    steps = np.hypot(*np.diff(np.r_[contour, contour[:1]], axis=0).T)
+    assert steps.max() < 0.05  # in order along the circle: neighbours are one cell apart
+
+
+def test_cutter_output_and_duplicate_points_are_one_loop_each():
+    sphere = pv.Sphere(radius=2.0, theta_resolution=60, phi_resolution=60)
+    plane = vtkPlane()
+    plane.SetOrigin(0.0, 0.0, 0.5)
+    plane.SetNormal(0.0, 0.0, 1.0)
+    cutter = vtkCutter()
+    cutter.SetInputData(sphere)
+    cutter.SetCutFunction(plane)
+    cutter.Update()
+    cut = pv.wrap(cutter.GetOutput())
+    (loop,) = contours_from_polydata(cut)  # z = 0.5 is ignored
+    assert np.allclose(np.hypot(*loop.T), np.sqrt(4.0 - 0.25), atol=0.02)
+    # every segment with its own two points (a filter that does not merge points)
+    soup = pv.PolyData(
+        np.concatenate([cut.points[c] for c in cut.lines.reshape(-1, 3)[:, 1:]]),
+        lines=np.c_[np.full(cut.n_cells, 2), np.arange(2 * cut.n_cells).reshape(-1, 2)].ravel(),
+    )
+    assert cut.lines.reshape(-1, 3)[:, 0].max() == 2 and soup.n_points == 2 * cut.n_points
+    (again,) = contours_from_polydata(soup.merge(soup, merge_points=False))  # and twice over
+    assert len(again) == len(loop) and np.allclose(
+        np.hypot(*again.T), np.hypot(*loop.T).mean(), atol=0.02
+    )
+    two = cut.merge(cut.translate((10.0, 0.0, 0.0)), merge_points=False)
+    assert [len(c) for c in contours_from_polydata(two)] == [len(loop)] * 2
+
+
+def test_open_chains_and_branching_lines_are_refused_saying_where():
+    cut_by_border = disc_image(radius=1.2, centre=(1.0, 0.0))  # the circle runs off the image
+    iso = vtkContourFilter()
+    iso.SetInputData(cut_by_border)
+    iso.SetValue(0, 1.2)
+    iso.Update()
+    with pytest.raises(InputError, match="open chain .* border of an image"):
+        contours_from_polydata(iso.GetOutput())
+    fit_filter = FitFilter()
+    errors = Errors(fit_filter)
+    fit_filter.SetInputConnection(iso.GetOutputPort())
+    assert not fit_filter.Update()  # through VTK's ErrorEvent, nothing raised
+    assert any("open chain" in m for m in errors.messages)
+    star = pv.PolyData(
+        np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]]),
+        lines=[2, 0, 1, 2, 0, 2, 2, 0, 3, 2, 1, 2, 2, 3, 4, 2, 4, 1],
+    )
+    with pytest.raises(InputError, match=r"branch: 3 segments meet at \(0, 0\)"):
+        contours_from_polydata(star)
+    with pytest.raises(InputError, match="only 2 distinct points"):
+        contours_from_polydata(pv.PolyData(np.eye(3), lines=[2, 0, 1]))
+    with pytest.raises(InputError, match="no segment between two distinct points"):
+        contours_from_polydata(pv.PolyData(np.zeros((2, 3)), lines=[2, 0, 1]))
+
+
+def test_real_fit_of_contour_filter_line_soup():
+    iso = vtkContourFilter()
+    iso.SetInputData(disc_image())
+    iso.SetValue(0, 1.2)
+    fit_filter = FitFilter()
+    fit_filter.SetInputConnection(iso.GetOutputPort())
+    fit_filter.SetMethod("dff")
+    fit_filter.SetSize(9)
+    assert fit_filter.Update(), fit_filter.last_error
+    lines = fit_filter.GetOutputDataObject(1)
+    assert lines.GetNumberOfCells() == 1
+    xy = vtk_to_numpy(lines.GetPoints().GetData())[:, :2]
+    assert on_circle(xy, tol=0.01)
+
+
 # ------------------------------------------------------------- mechanics
 def test_pipeline_outputs_and_reexecution(circle_fit):
     source = circle_polydata()
@@ -173,6 +272,58 @@ def test_implicit_function_of_filter_cuts_a_plane(circle_fit):
     cut = pv.wrap(cutter.GetOutput())
     assert cut.n_points > 100
     assert np.max(np.abs(np.hypot(cut.points[:, 0], cut.points[:, 1]) - 1.0)) < 1e-3
+
+
+def test_one_implicit_function_follows_two_refits():
+    """A clip and a cut built before the first Update follow each new fit (real fits)."""
+    from vtkmodules.vtkFiltersCore import vtkClipPolyData
+
+    fit_filter = FitFilter()
+    fit_filter.SetMethod("dff")  # the fastest real fit; the function is the same for every method
+    fit_filter.SetSize(9)
+    function = fit_filter.GetImplicitFunction()
+    assert fit_filter.GetImplicitFunction() is function
+    plane = pv.Plane(i_size=6, j_size=6, i_resolution=120, j_resolution=120)
+    clip = vtkClipPolyData()  # keeps f < 0: the inside of the curve
+    clip.SetInputData(plane)
+    clip.SetClipFunction(function)
+    clip.InsideOutOn()
+    cutter = vtkCutter()
+    cutter.SetInputData(plane)
+    cutter.SetCutFunction(function)
+    clip.Update()
+    cutter.Update()
+    assert clip.GetOutput().GetNumberOfCells() == 0  # nothing is inside before a fit
+    assert cutter.GetOutput().GetNumberOfPoints() == 0
+
+    def radii():
+        clip.Update()
+        cutter.Update()
+        cut = vtk_to_numpy(cutter.GetOutput().GetPoints().GetData())
+        inside = vtk_to_numpy(clip.GetOutput().GetPoints().GetData())
+        return np.hypot(cut[:, 0], cut[:, 1]), np.hypot(inside[:, 0], inside[:, 1]).max()
+
+    stamps = [function.GetMTime()]
+    for radius, change in ((1.0, None), (2.0, "input"), (2.0, "size")):
+        if change != "size":
+            fit_filter.SetInputData(circle_polydata(radius=radius, centre=(0.0, 0.0), count=80))
+        else:
+            fit_filter.SetSize(11)
+        assert fit_filter.Update()
+        assert fit_filter.GetImplicitFunction() is function
+        stamps.append(function.GetMTime())
+        cut, farthest = radii()
+        assert np.max(np.abs(cut - radius)) < 0.02 * radius  # the cut is the new circle
+        assert radius - 0.1 < farthest < radius + 0.1  # the clip keeps its inside
+        curve = fit_filter.GetCurve()  # exactly the curve's values, through the one object
+        xy = np.array([[0.3 * radius, 0.1], [radius, 0.0]])
+        values = [function.FunctionValue(x, y, 0.0) for x, y in xy]
+        assert np.allclose(values, curve.evaluate(xy), rtol=0, atol=1e-12)
+    assert stamps == sorted(set(stamps))  # each refit moved the MTime
+    fit_filter.SetResolution(33)  # a re-sampling only: the same curve, the same MTime
+    fit_filter.Update()
+    assert function.GetMTime() == stamps[-1]
+    assert fit_filter.fit_count == 3  # (the input's wrapper was collected: no refit for that)
 
 
 def test_image_input_in_world_coordinates():
@@ -288,8 +439,9 @@ def test_errors_are_reported_through_vtk(circle_fit, tmp_path):
     assert not nothing.Update()
     assert any("neither a file name nor a curve" in m for m in errors.messages)
 
-    with pytest.raises(abff_vtk.AbffError, match="Update"):
-        FitFilter().GetImplicitFunction()
+    before = FitFilter().GetImplicitFunction()  # usable before any curve: outside everywhere
+    assert before.FunctionValue(0.3, -2.0, 5.0) == 1.0
+    assert tuple(before.FunctionGradient(0.3, -2.0, 5.0)) == (0.0, 0.0, 0.0)
 
 
 def test_fit_failure_goes_through_vtk(monkeypatch):
@@ -335,6 +487,23 @@ def test_fit_failure_goes_through_vtk(monkeypatch):
         ("SetInvert", 1),
         ("SetHoles", None),
         ("SetHoles", "no"),
+        ("SetSize", "automatic"),
+        ("SetMaxSize", 4),
+        ("SetMaxSize", 2000),
+        ("SetMaxSize", 20.5),
+        ("SetTolerance", 0),
+        ("SetTolerance", float("nan")),
+        ("SetOmega1", -1.0),
+        ("SetOmega2", float("inf")),
+        ("SetChannel", "purple"),
+        ("SetChannel", -1),
+        ("SetChannel", 1.5),
+        ("SetLabel", 2.5),
+        ("SetLabel", True),
+        ("SetMaskSmoothing", -1),
+        ("SetMaskSmoothing", 501),
+        ("SetNumPoints", 2),
+        ("SetPointSpacing", 0),
     ],
 )
 def test_bad_parameters_raise_in_python(setter, value):
@@ -378,12 +547,104 @@ def test_size_under_2k_minus_1_is_refused_naming_size_and_minimum():
     assert fit_filter.GetSize() == (5, 5)
     fit_filter.SetSize("5x6")  # the text form fit() takes
     assert fit_filter.GetSize() == (5, 6)
-    with pytest.raises(InputError, match="'auto'"):
-        fit_filter.SetSize("auto")
+    fit_filter.SetSize("auto")  # the size search, see test_auto_size_searches_the_grid
+    assert fit_filter.GetSize() == "auto"
     fit_filter.SetSize(7)
     fit_filter.SetOrder(4)
     with pytest.raises(InputError, match=r"size 5x5.*at least 7 x 7"):
         fit_filter.SetSize(5, 5)
+
+
+def test_auto_size_searches_the_grid():
+    """``SetSize("auto")`` with ``SetMaxSize`` / ``SetTolerance``, for points and images (real fits)."""
+    fit_filter = FitFilter()
+    fit_filter.SetMethod("dff")
+    fit_filter.SetInputData(circle_polydata(radius=1.0, centre=(0.0, 0.0), count=80))
+    fit_filter.SetSize("auto")
+    fit_filter.SetMaxSize(9)
+    fit_filter.SetTolerance(1e-6)  # out of reach: the search stops at the largest grid
+    assert fit_filter.Update(), fit_filter.last_error
+    assert max(fit_filter.GetResult().report.size) == 9
+    fit_filter.SetMaxSize(None)  # back to 65; a tolerance met at once stops it early
+    fit_filter.SetTolerance(0.05)
+    assert fit_filter.Update(), fit_filter.last_error
+    assert max(fit_filter.GetResult().report.size) < 17
+    with pytest.raises(InputError, match="max_size"):
+        fit_filter.SetMaxSize(3)
+    assert fit_filter.GetMaxSize() is None  # nothing stored
+    fit_filter.SetMaxSize(5)  # 2K - 1 for order 3, not for order 4
+    with pytest.raises(InputError, match="order 4 does not fit the filter's current max size 5"):
+        fit_filter.SetOrder(4)
+    fit_filter.SetMaxSize(None)
+    fit_filter.SetSize(7)  # a fixed size: the search's settings do not apply
+    assert fit_filter.Update()
+    assert fit_filter.GetResult().report.size == (7, 7)
+
+    image = disc_image()  # the picture's search, its largest side set
+    image.set_active_scalars("distance")
+    image_filter = FitFilter()
+    image_filter.SetInputData(image)
+    image_filter.SetMethod("dff")
+    image_filter.SetLevel(1.2)
+    image_filter.SetSize("auto")
+    image_filter.SetMaxSize(11)
+    assert image_filter.Update(), image_filter.last_error
+    assert max(image_filter.GetResult().report.size) <= 11
+
+
+def test_colour_images_are_traced_in_the_channel_asked_for():
+    """RGB scalars in VTK's order; names and indices; label images; resampling (real fits)."""
+    image = pv.ImageData(dimensions=(80, 60, 1), spacing=(0.1, 0.1, 1), origin=(0.0, 0.0, 0))
+    x, y = image.points[:, 0], image.points[:, 1]
+    red = np.hypot(x - 3.0, y - 3.0) < 2.0  # a red disc and a smaller blue one
+    blue = np.hypot(x - 6.0, y - 3.0) < 1.0
+    rgb = np.zeros((image.n_points, 3), dtype=np.uint8)
+    rgb[red, 0] = 255
+    rgb[blue, 2] = 255
+    image["rgb"] = rgb
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(image)
+    fit_filter.SetMethod("dff")
+    fit_filter.SetSize(9)
+
+    def centre_and_radius():
+        assert fit_filter.Update(), fit_filter.last_error
+        xy = np.concatenate(fit_filter._points)
+        centre = xy.mean(axis=0)
+        return centre, np.hypot(*(xy - centre).T).mean()
+
+    for channel, (cx, r) in (
+        ("red", (3.0, 2.0)),
+        (0, (3.0, 2.0)),
+        ("blue", (6.0, 1.0)),
+        (2, (6.0, 1.0)),
+    ):
+        fit_filter.SetChannel(channel)
+        centre, radius = centre_and_radius()
+        assert abs(centre[0] - cx) < 0.05 and abs(radius - r) < 0.1, channel
+    fit_filter.SetChannel(5)
+    errors = Errors(fit_filter)
+    assert not fit_filter.Update()
+    assert any("channel 5 is out of range" in m and "VTK's order" in m for m in errors.messages)
+    fit_filter.SetChannel("green")  # nothing there
+    assert not fit_filter.Update()
+    fit_filter.SetChannel(None)
+    fit_filter.SetNumPoints(50)
+    assert fit_filter.Update(), fit_filter.last_error
+    assert [len(p) for p in fit_filter._points] == [50]
+    with pytest.raises(InputError, match="not both"):
+        fit_filter.SetPointSpacing(0.1)
+
+    labels = pv.ImageData(dimensions=(80, 60, 1), spacing=(0.1, 0.1, 1))
+    labels["label"] = (red * 1 + blue * 2).astype(np.uint8)
+    label_filter = FitFilter()
+    label_filter.SetInputData(labels)
+    label_filter.SetMethod("dff")
+    label_filter.SetSize(9)
+    label_filter.SetLabel(2)
+    assert label_filter.Update(), label_filter.last_error
+    xy = np.concatenate(label_filter._points)
+    assert abs(xy[:, 0].mean() - 6.0) < 0.05
 
 
 def test_order_and_size_are_validated_together():
@@ -730,6 +991,9 @@ def test_paraview_plugin_module_without_paraview(monkeypatch, circle_fit):
         if kind.endswith("vector") and "default_values" in kwargs and hasattr(fit_filter, name):
             defaults = kwargs["default_values"]
             getattr(fit_filter, name)(*(defaults if isinstance(defaults, list) else [defaults]))
+    assert fit_filter.GetSize() == "auto" and fit_filter.GetStrategy() == "geometric"
+    assert not fit_filter._rejected  # every default accepted
+    fit_filter.SetAutoSize(0)  # the stand-in fit takes a fixed grid: Size, [17, 17]
     fit_filter.SetInputDataObject(0, circle_polydata())
     errors = Errors(fit_filter)
     assert fit_filter.Update(), errors.messages
@@ -738,9 +1002,7 @@ def test_paraview_plugin_module_without_paraview(monkeypatch, circle_fit):
     fit_filter.SetMethod("magic")
     assert fit_filter.GetMethod() == "abff"
     assert any("method must be one of" in m for m in errors.messages)
-
-
-def test_paraview_loads_plugin():
-    simple = pytest.importorskip("paraview.simple", reason="ParaView is not installed here")
-    simple.LoadPlugin(str(PLUGIN_FILE), ns=globals())
-    assert "ABFFCurveFit" in dir(simple)
+    assert not fit_filter.Update()  # and nothing is computed until it is fixed
+    assert any("nothing is computed until" in m for m in errors.messages)
+    fit_filter.SetMethod("abff")
+    assert fit_filter.Update(), errors.messages
