@@ -7,6 +7,13 @@ Several contours (an outline with holes, several objects) are a list of them.
 What :func:`as_contours` accepts, and refuses with an :class:`InputError` that
 says what to change:
 
+* ``(x, y)`` pairs, or ``(x, y, z)`` triples whose ``z`` is constant (the
+  points of a PyVista mesh in a plane ``z = c``, such as ``pv.Circle().points``):
+  to :data:`PLANAR_TOLERANCE` of the points' x-y extent, plus the rounding of
+  ``z`` in the input's precision.  The ``z`` column is dropped, with a note, and
+  :func:`abff_vtk.fit` keeps the plane's ``z`` in the curve's metadata
+  (``"z"``), where the VTK and PyVista outputs put the curve back.  Triples whose
+  ``z`` varies more are refused: they are not planar;
 * real numbers only (Python or NumPy integers and floats); booleans, complex
   numbers, text and object arrays are refused, never converted.  A NumPy
   *masked array* is honoured: its masked points are dropped (the outline joins
@@ -52,6 +59,7 @@ __all__ = [
     "MAX_COORDINATE",
     "MIN_EXTENT",
     "MIN_RELATIVE_EXTENT",
+    "PLANAR_TOLERANCE",
     "MAX_POINTS_FILE_BYTES",
 ]
 
@@ -65,6 +73,15 @@ MIN_EXTENT = 1e-130
 #: 1e-10 a coordinate carries 2e-6 of the extent of rounding; a unit circle at an
 #: offset of 1e15 (ratio 2e-15, rounding 0.2 of its size) is refused.
 MIN_RELATIVE_EXTENT = 1e-10
+#: How much the ``z`` of ``(x, y, z)`` points may vary, as a fraction of their x-y extent
+#: (the larger side of the bounding box), for them to count as lying in a plane
+#: ``z = constant``; the rounding of ``z`` in the input's precision (4 ulps of its
+#: magnitude) is allowed on top.  1e-6 is 16 float32 ulps of the extent: points that a
+#: float32 transform (PyVista's usual point type) moved around the origin stay within it;
+#: and it is far below what a fit resolves (its default accuracy target is 1e-3 of the
+#: extent), so the outline fitted, the projection onto the x-y plane, is the input's to
+#: 1e-12 of its size.  Anything that varies more is a curve in 3-D, refused.
+PLANAR_TOLERANCE = 1e-6
 #: Largest points file read by :func:`load_points` (bytes).
 MAX_POINTS_FILE_BYTES = 256 << 20
 
@@ -108,11 +125,35 @@ def _distinct_up_to_three(pts: np.ndarray) -> int:
     return 3 if np.any(other & np.any(pts != second, axis=1)) else 2
 
 
-def _clean_contour(raw, index: int, notes: list[str]) -> np.ndarray:
+_EPS = float(np.finfo(float).eps)
+
+
+def _ulp(raw) -> float:
+    """The relative rounding of the input's numbers: float32 (or float16) arrays round coarser."""
+    dtype = getattr(raw, "dtype", None)
+    if dtype is not None and np.dtype(dtype).kind == "f" and np.dtype(dtype).itemsize < 8:
+        return float(np.finfo(dtype).eps)
+    return _EPS
+
+
+@dataclass(frozen=True)
+class _Heights:
+    """The ``z`` column of one contour of ``(x, y, z)`` points (after the cleaning)."""
+
+    low: float
+    high: float
+    largest: float
+    ulp: float
+
+
+def _clean_contour(raw, index: int, notes: list[str]) -> tuple[np.ndarray, _Heights | None]:
+    """A contour's ``(N, 2)`` points, and its ``z`` range when it was given ``(x, y, z)``."""
     what = f"contour {index}"
     pts, mask = _real_array(raw, what)
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise InputError(f"{what}: points must have shape (N, 2), got {pts.shape}")
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3):
+        raise InputError(
+            f"{what}: points must have shape (N, 2), or (N, 3) with a constant z, got {pts.shape}"
+        )
     if mask is not None and mask.any():
         masked = np.any(mask, axis=1)
         pts = pts[~masked]
@@ -120,6 +161,12 @@ def _clean_contour(raw, index: int, notes: list[str]) -> np.ndarray:
     if not np.all(np.isfinite(pts)):
         bad = int(np.sum(~np.all(np.isfinite(pts), axis=1)))
         raise InputError(f"{what}: {bad} point(s) are NaN or infinite; remove them first")
+    heights = None
+    if pts.shape[1] == 3:
+        z = pts[:, 2]
+        if len(z):
+            heights = _Heights(float(z.min()), float(z.max()), float(np.max(np.abs(z))), _ulp(raw))
+        pts = np.ascontiguousarray(pts[:, :2])
     if len(pts) > 1:
         keep = np.ones(len(pts), dtype=bool)
         keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
@@ -148,10 +195,57 @@ def _clean_contour(raw, index: int, notes: list[str]) -> np.ndarray:
         )
     sv = np.linalg.svd((pts - centre) / extent, compute_uv=False)
     if sv[1] <= 1e-9 * sv[0]:
+        if heights is not None and heights.high > heights.low:
+            raise InputError(
+                f"{what}: the points are not planar in z: their x-y projection is a line, so "
+                "the curve lies in a plane that is not z = constant; abff-vtk fits curves in "
+                "the x-y plane: rotate the points into a plane z = constant first"
+            )
         raise InputError(
             f"{what}: all points are collinear, so they bound no area; a closed outline is needed"
         )
-    return pts
+    return pts, heights
+
+
+def _plane_z(contours: list[np.ndarray], heights: list[_Heights | None], notes: list[str]):
+    """The ``z`` of the plane of ``(x, y, z)`` contours (None for ``(x, y)`` ones), with a note.
+
+    Raises
+    ------
+    InputError
+        Some contours are triples and others pairs, or ``z`` varies by more
+        than :data:`PLANAR_TOLERANCE` of the x-y extent (plus rounding).
+    """
+    given = [h is not None for h in heights]
+    if not any(given):
+        return None
+    if not all(given):
+        pairs, triples = given.index(False), given.index(True)
+        raise InputError(
+            f"contour {triples} has (x, y, z) points and contour {pairs} (x, y) points: "
+            "give every contour the same columns"
+        )
+    low = min(h.low for h in heights)
+    high = max(h.high for h in heights)
+    largest = max(h.largest for h in heights)
+    ulp = max(h.ulp for h in heights)
+    extent = Frame.of(contours).scale
+    allowed = PLANAR_TOLERANCE * extent + 4.0 * ulp * largest
+    if high - low > allowed:
+        raise InputError(
+            f"the points are not planar: z varies by {high - low:.3g} (from {low:.6g} to "
+            f"{high:.6g}), more than the {allowed:.2g} allowed for a plane z = constant "
+            f"({PLANAR_TOLERANCE:g} of their x-y extent {extent:.3g}); abff-vtk fits curves in "
+            "the x-y plane: pass (N, 2) points (for a projection onto it: points[:, :2]), or "
+            "rotate the points into a plane z = constant first"
+        )
+    z = 0.5 * low + 0.5 * high
+    spread = "" if high == low else f" (z varies by {high - low:.2g}, within {allowed:.2g})"
+    notes.append(
+        f"(x, y, z) points in the plane z = {z:.6g}{spread}: z was dropped and the curve "
+        'fitted in the x-y plane; the curve\'s metadata keeps the plane as "z"'
+    )
+    return z
 
 
 def _check_traced_outline(local: np.ndarray, index: int) -> None:
@@ -178,16 +272,26 @@ def _contours_with_notes(
     points, *, check_outline: bool = True
 ) -> tuple[list[np.ndarray], list[str]]:
     """:func:`as_contours`, plus notes on what was done to the input (masked points dropped)."""
+    contours, notes, _ = _planar_contours(points, check_outline=check_outline)
+    return contours, notes
+
+
+def _planar_contours(
+    points, *, check_outline: bool = True
+) -> tuple[list[np.ndarray], list[str], float | None]:
+    """:func:`_contours_with_notes`, plus the plane's ``z`` of ``(x, y, z)`` input (else None)."""
     notes: list[str] = []
     items = _split_contours(points)
-    contours = [_clean_contour(c, i, notes) for i, c in enumerate(items)]
+    cleaned = [_clean_contour(c, i, notes) for i, c in enumerate(items)]
+    contours = [c for c, _ in cleaned]
+    z = _plane_z(contours, [h for _, h in cleaned], notes)
     frame = Frame.of(contours)
     if check_outline:
         local = [frame.to_normalised(c) for c in contours]
         for i, c in enumerate(local):
             _check_traced_outline(c, i)
         _check_simple(contours, local, frame.to_input)
-    return contours, notes
+    return contours, notes, z
 
 
 def as_contours(points, *, check_outline: bool = True) -> list[np.ndarray]:
@@ -200,7 +304,8 @@ def as_contours(points, *, check_outline: bool = True) -> list[np.ndarray]:
     ----------
     points : array_like or sequence of array_like
         An ``(N, 2)`` array, or a list of them (several closed outlines), of
-        real numbers (see the module notes for the accepted range).
+        real numbers (see the module notes for the accepted range); or
+        ``(N, 3)`` arrays whose ``z`` is constant (dropped).
     check_outline : bool
         Refuse point lists that do not look ordered along an outline, and
         contours that cross or touch themselves or each other.
@@ -213,7 +318,8 @@ def as_contours(points, *, check_outline: bool = True) -> list[np.ndarray]:
     ------
     InputError
         Fewer than 3 distinct points, NaN/inf, collinear points, wrong shape or
-        type, coordinates out of range, or (with ``check_outline``) an unordered
+        type, coordinates out of range, ``(x, y, z)`` points that are not
+        planar (``z`` not constant), or (with ``check_outline``) an unordered
         cloud, a self-crossing contour or contours that cross, touch or coincide.
 
     Examples
@@ -222,6 +328,12 @@ def as_contours(points, *, check_outline: bool = True) -> list[np.ndarray]:
     >>> t = np.linspace(0, 2 * np.pi, 50, endpoint=False)
     >>> [c.shape for c in as_contours(np.c_[np.cos(t), np.sin(t)])]
     [(50, 2)]
+    >>> [c.shape for c in as_contours(np.c_[np.cos(t), np.sin(t), np.full(50, 0.5)])]
+    [(50, 2)]
+    >>> as_contours(np.c_[np.cos(t), np.sin(t), np.cos(t)])
+    Traceback (most recent call last):
+    ...
+    abff_vtk.errors.InputError: the points are not planar: z varies by 2 (from -1 to 1), more than the 2e-06 allowed for a plane z = constant (1e-06 of their x-y extent 2); abff-vtk fits curves in the x-y plane: pass (N, 2) points (for a projection onto it: points[:, :2]), or rotate the points into a plane z = constant first
     """
     return _contours_with_notes(points, check_outline=check_outline)[0]
 
@@ -238,13 +350,14 @@ def _split_contours(points) -> list:
 
 
 def _is_number_pair(item) -> bool:
+    """A point, ``(x, y)`` or ``(x, y, z)``, rather than a contour."""
     if np.ma.isMaskedArray(item):
-        return np.shape(item) == (2,)
+        return np.shape(item) in ((2,), (3,))
     try:
         array = np.asarray(item)
     except (TypeError, ValueError):
         return False
-    return array.shape == (2,) and array.dtype.kind in "iufcbUSO"
+    return array.shape in ((2,), (3,)) and array.dtype.kind in "iufcbUSO"
 
 
 # ----------------------------------------------------------------- geometry

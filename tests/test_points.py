@@ -47,7 +47,7 @@ BAD_POINTS = {
     "collinear zig-zag": ([[0, 0], [2, 2], [1, 1], [3, 3], [0.5, 0.5]], "collinear"),
     "NaN": ([[0, 0], [1, 0], [np.nan, 1], [0, 1]], "nan"),
     "inf": ([[0, 0], [1, 0], [1, np.inf], [0, 1]], "nan or infinite"),
-    "three columns": (np.zeros((10, 3)), "shape"),
+    "four columns": (np.zeros((10, 4)), "shape"),  # three: (x, y, z), see test_planar_points
     "one-dimensional": (np.arange(10.0), "shape"),
     "text": ([["a", "b"], ["c", "d"], ["e", "f"]], "number"),
     "empty": ([], "(n, 2)"),
@@ -243,3 +243,54 @@ def test_a_directory_is_not_a_points_file(tmp_path):
     folder.mkdir()
     with pytest.raises(PointsFileError):
         load_points(folder)
+
+
+# ------------------------------------------------- (x, y, z) points in a plane
+def test_planar_points_are_fitted_in_their_plane(make_circle):
+    import pyvista as pv
+
+    from abff_vtk import fit
+
+    circle = pv.Circle(radius=0.3, resolution=80).translate((0.5, 0.5, 0.0))
+    result = fit(circle.points, size=9)  # (N, 3), z = 0: a PyVista mesh's points
+    assert result.curve.metadata["z"] == 0.0
+    assert result.report.branches.count == 1 and result.report.error.rms < 1e-3
+    assert any("z was dropped" in note for note in result.report.notes)
+    lifted = fit(np.c_[make_circle(80), np.full(80, -2.25)], size=9)
+    assert lifted.curve.metadata["z"] == -2.25
+    as_list = as_contours([tuple(p) + (4.0,) for p in make_circle(20)])  # a list of triples
+    assert [c.shape for c in as_list] == [(20, 2)]
+
+
+def test_float32_rounding_of_a_plane_is_accepted(make_circle):
+    import pyvista as pv
+
+    from abff_vtk import fit
+
+    mesh = pv.PolyData(np.c_[make_circle(80), np.full(80, 7.0)].astype(np.float32))
+    turned = mesh.rotate_x(37).rotate_y(20).rotate_y(-20).rotate_x(-37)  # float32 round trip
+    z = np.asarray(turned.points)[:, 2]
+    assert turned.points.dtype == np.float32 and 0 < np.ptp(z) < 1e-5
+    assert fit(turned.points, size=9).curve.metadata["z"] == pytest.approx(7.0, abs=1e-5)
+
+
+@pytest.mark.parametrize("tilt", [30.0, 90.0])
+def test_points_that_are_not_planar_are_refused(tilt, make_circle):
+    import pyvista as pv
+
+    mesh = pv.PolyData(np.c_[make_circle(80), np.zeros(80)]).rotate_x(tilt, point=(0.5, 0.5, 0))
+    with pytest.raises(InputError, match="not planar") as info:
+        as_contours(mesh.points)
+    assert "z = constant" in str(info.value)  # and what to do about it
+    wobble = np.c_[make_circle(80), 1e-4 * np.sin(np.arange(80))]  # 1e-4 of the extent
+    with pytest.raises(InputError, match="not planar.*points\\[:, :2\\]"):
+        as_contours(wobble)
+
+
+def test_mixed_columns_and_a_contradicting_z_are_refused(make_circle):
+    from abff_vtk import fit
+
+    with pytest.raises(InputError, match="same columns"):
+        as_contours([make_circle(40), np.c_[make_circle(20, radius=0.1), np.zeros(20)]])
+    with pytest.raises(InputError, match='metadata "z"'):
+        fit(np.c_[make_circle(40), np.zeros(40)], size=9, metadata={"z": 1.0})

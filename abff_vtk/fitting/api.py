@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from ..points import _contours_with_notes
+from ..errors import InputError
+from ..points import PLANAR_TOLERANCE, _planar_contours
 from .fixed import fit_fixed_size
 from .options import (
     DEFAULT_MARGIN,
@@ -49,6 +50,11 @@ def fit(
     points : array_like or list of array_like
         ``(N, 2)`` points ordered along a closed outline, or a list of such
         contours to be fitted by one curve (an outline with holes); any units.
+        ``(N, 3)`` points in a plane ``z = constant`` (a PyVista mesh's
+        ``points``) are fitted in the x-y plane, with a note; the curve's
+        metadata keeps the plane as ``"z"`` (where its VTK and PyVista outputs
+        are put) and points whose ``z`` is not constant are refused (see
+        :data:`abff_vtk.points.PLANAR_TOLERANCE`).
         Real numbers only (see :func:`abff_vtk.points.as_contours`: complex,
         text or object arrays are refused; the masked points of a masked array
         are dropped, with a note).  Each contour must be a simple closed
@@ -118,6 +124,9 @@ def fit(
     >>> auto = fit(ellipse, size=AutoSize(tolerance=1e-3))
     >>> auto.report.error.rms <= 1e-3
     True
+    >>> flat = fit(np.c_[ellipse, np.full(len(ellipse), 2.5)], size=13)   # (N, 3), z constant
+    >>> flat.curve.metadata["z"]
+    2.5
     >>> fit(ellipse, "dff", options=ABFFOptions())
     Traceback (most recent call last):
     ...
@@ -127,10 +136,29 @@ def fit(
         method=method, order=order, size=size, options=options, margin=margin, measure=measure,
         check_outline=check_outline, metadata=metadata,
     )  # fmt: skip
-    contours, notes = _contours_with_notes(points, check_outline=checked.pop("check_outline"))
+    contours, notes, z = _planar_contours(points, check_outline=checked.pop("check_outline"))
+    if z is not None:
+        checked["metadata"] = _with_plane(checked["metadata"], z, contours)
     size = checked.pop("size")
     if isinstance(size, AutoSize):
         from .autosize import fit_auto
 
         return fit_auto(contours, size=size, extra_notes=tuple(notes), **checked)
     return fit_fixed_size(contours, size=size, extra_notes=tuple(notes), **checked)
+
+
+def _with_plane(metadata: dict | None, z: float, contours) -> dict:
+    """``metadata`` with the plane ``"z"`` of ``(x, y, z)`` points; a different ``"z"`` in it is refused."""
+    metadata = dict(metadata or {})
+    given = metadata.get("z")
+    if given is not None:
+        from ..points import Frame
+
+        allowed = PLANAR_TOLERANCE * Frame.of(contours).scale
+        if isinstance(given, bool) or not isinstance(given, (int, float)) or abs(given - z) > allowed:
+            raise InputError(
+                f'metadata "z" is {given!r}, but the points lie in the plane z = {z:.6g}; '
+                'leave "z" out of the metadata (the fit records the points\' plane)'
+            )
+    metadata["z"] = float(z)
+    return metadata
