@@ -155,7 +155,11 @@ def _with_plane(metadata: dict | None, z: float, contours) -> dict:
         from ..points import Frame
 
         allowed = PLANAR_TOLERANCE * Frame.of(contours).scale
-        if isinstance(given, bool) or not isinstance(given, (int, float)) or abs(given - z) > allowed:
+        if (
+            isinstance(given, bool)
+            or not isinstance(given, (int, float))
+            or abs(given - z) > allowed
+        ):
             raise InputError(
                 f'metadata "z" is {given!r}, but the points lie in the plane z = {z:.6g}; '
                 'leave "z" out of the metadata (the fit records the points\' plane)'
