@@ -48,6 +48,14 @@ class GeometricError:
     footpoints: np.ndarray
     unconverged: int
 
+    def __repr__(self) -> str:
+        from ._display import number
+
+        return (
+            f"GeometricError(G={number(self.G)}, rms={number(self.rms)}, max={number(self.max)}, "
+            f"points={len(self.distances)}, unconverged={self.unconverged})"
+        )
+
 
 @dataclass(frozen=True)
 class BranchReport:
@@ -107,6 +115,12 @@ class BranchReport:
     def ok(self) -> bool:
         """True when there is no additional branch and no expected one is missing."""
         return self.count == self.expected
+
+    def __repr__(self) -> str:
+        return (
+            f"BranchReport(count={self.count}, expected={self.expected}, "
+            f"additional={self.additional}, certified={self.certified}, level={self.level})"
+        )
 
 
 def _newton_footpoints(

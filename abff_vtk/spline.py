@@ -638,6 +638,24 @@ class ImplicitBSpline:
         d = ", ".join(f"{v:.6g}" for v in self.domain)
         return f"ImplicitBSpline(order={self.order}, shape=({m}, {n}), domain=({d}))"
 
+    def _repr_html_(self) -> str:
+        """A table of the curve: order, grid, domain, knot spacing, metadata (shown by Jupyter)."""
+        from ._display import table
+
+        m, n = self.shape
+        hx, hy = self.spacing
+        rows = [
+            ("order", f"{self.order} ({'quadratic' if self.order == 3 else 'cubic'})"),
+            ("grid (m x n)", f"{m} x {n} coefficients"),
+            ("domain (x0, x1, y0, y1)", ", ".join(f"{v:.6g}" for v in self.domain)),
+            ("knot spacing (x, y)", f"{hx:.4g}, {hy:.4g}"),
+            ("largest |c|", f"{float(np.max(np.abs(self.coefficients))):.3g}"),
+        ]
+        for key, value in self.metadata.items():
+            text = json.dumps(value)
+            rows.append((f"metadata {key}", text if len(text) <= 80 else text[:77] + "..."))
+        return table("ImplicitBSpline", rows)
+
 
 def _abscissae(values, name: str, fill: float) -> tuple[np.ndarray, np.ndarray]:
     """1-D real abscissae (a scalar is one); non-finite ones replaced by ``fill`` and flagged."""

@@ -82,10 +82,82 @@ class FitReport:
     def has_additional_branches(self) -> bool:
         return bool(self.branches is not None and self.branches.additional > 0)
 
+    @property
+    def seconds(self) -> float:
+        """Seconds the fit took: the total of :attr:`timings` (the stages of the fit returned;
+        the earlier tries of a size search are not in them)."""
+        from .._display import seconds
+
+        return seconds(self.timings)
+
+    def _summary(self) -> str:
+        """``method=..., order=..., size=..., G=..., rms=..., branches=...``: the repr's fields."""
+        from .._display import number
+
+        m, n = self.size
+        parts = [f"method={self.method!r}", f"order={self.order}", f"size=({m}, {n})"]
+        if self.error is not None:
+            parts += [f"G={number(self.error.G)}", f"rms={number(self.error.rms)}"]
+        b = self.branches
+        if b is not None:
+            parts += [
+                f"branches={b.count}",
+                f"additional={b.additional}",
+                f"certified={b.certified}",
+            ]
+        return ", ".join(parts)
+
+    def __repr__(self) -> str:
+        rounds = f", rounds={len(self.rounds)}" if self.rounds else ""
+        notes = f", notes={len(self.notes)}" if self.notes else ""
+        return f"FitReport({self._summary()}{rounds}{notes}, seconds={self.seconds:.3g})"
+
+    def _html_rows(self) -> list[tuple[str, str]]:
+        from .._display import branch_text, number
+
+        m, n = self.size
+        rows = [("method", self.method), ("order", self.order), ("grid (m x n)", f"{m} x {n}")]
+        if self.strategy is not None:
+            rows.append(("strategy", self.strategy.name or "custom"))
+        e = self.error
+        rows += [
+            ("G (mean squared distance)", number(None if e is None else e.G)),
+            ("RMS distance", number(None if e is None else e.rms)),
+            ("largest distance", number(None if e is None else e.max)),
+            ("branches", branch_text(self.branches)),
+            ("certified", "n/a" if self.branches is None else self.branches.certified),
+        ]
+        if self.rounds:
+            rows.append(("calibration rounds", f"{len(self.rounds)} ({self.stop_reason})"))
+        if len(self.sizes_tried) > 1:
+            rows.append(("sizes tried", ", ".join(f"{a}x{b}" for a, b in self.sizes_tried)))
+        rows.append(("time", f"{self.seconds:.3g} s"))
+        rows += [("note", note) for note in self.notes]
+        return rows
+
+    def _repr_html_(self) -> str:
+        from .._display import table
+
+        return table("FitReport", self._html_rows())
+
 
 @dataclass(frozen=True)
 class FitResult:
-    """A fitted curve (in the input's coordinates) and its :class:`FitReport`."""
+    """A fitted curve (in the input's coordinates) and its :class:`FitReport`.
+
+    Its ``repr`` is one line (method, grid, G, RMS, branches, time); in a
+    notebook it shows as a table with a small picture of the curve.
+
+    Examples
+    --------
+    >>> import abff_vtk
+    >>> result = abff_vtk.fit(abff_vtk.load_shape("cncv1").points, size=13,
+    ...                       options=abff_vtk.ABFFOptions(strategy="fast"))
+    >>> repr(result)  # doctest: +ELLIPSIS
+    "FitResult(method='abff', order=3, size=(13, 13), G=..., rms=..., branches=1, additional=0, certified=True, seconds=...)"
+    >>> "RMS distance" in result._repr_html_()
+    True
+    """
 
     curve: ImplicitBSpline
     report: FitReport
@@ -93,3 +165,28 @@ class FitResult:
     def __iter__(self):  # allows ``curve, report = fit(...)``
         yield self.curve
         yield self.report
+
+    def __repr__(self) -> str:
+        return f"FitResult({self.report._summary()}, seconds={self.report.seconds:.3g})"
+
+    def _repr_html_(self) -> str:
+        """A table of the fit (grid, G, RMS, branches, certified, time) and a small picture."""
+        from .._display import table
+
+        rows = self.report._html_rows()
+        rows.insert(3, ("domain", ", ".join(f"{v:.4g}" for v in self.curve.domain)))
+        return table("FitResult", rows, picture=self._thumbnail())
+
+    def _thumbnail(self, size: int = 160) -> str | None:
+        """The curve drawn by OpenCV as a PNG data URI (the branches of the report: no zero set
+        to compute), or None without a branch report."""
+        branches = self.report.branches
+        if branches is None or not branches.components:
+            return None
+        from .._display import png_data_uri
+        from ..interop.picture import curve_y_down, draw_fit
+
+        picture = draw_fit(
+            self.curve, branches=branches, size=size, y_down=curve_y_down(self.curve)
+        )
+        return png_data_uri(picture)

@@ -52,6 +52,7 @@ _LAZY = {
     "POINT_COLOR": "plots",
     "FIELD_CMAP": "plots",
     "draw_fit": "picture",
+    "curve_y_down": "picture",
     "draw_fits": "picture",
     "write_picture": "picture",
     "check_picture_name": "picture",

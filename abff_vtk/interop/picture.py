@@ -16,7 +16,7 @@ from ..measures import BranchReport, branch_report
 from ..spline import ImplicitBSpline
 from ..zeroset import refine_polyline
 
-__all__ = ["check_picture_name", "draw_fit", "draw_fits", "write_picture"]
+__all__ = ["check_picture_name", "curve_y_down", "draw_fit", "draw_fits", "write_picture"]
 
 _MAIN = (191, 95, 31)  # BGR
 _EXTRA = (28, 26, 228)
@@ -24,6 +24,26 @@ _POINTS = (96, 96, 96)
 
 #: Height in pixels of the band that holds the title and the legend (drawn with ``title``).
 TITLE_HEIGHT = 44
+
+
+def curve_y_down(curve: ImplicitBSpline) -> bool:
+    """Whether the curve's y grows downwards: its metadata ``"y_axis"`` says ``"down ..."``.
+
+    Contours traced in a picture (and points files read with ``--y-down``) are
+    in image coordinates, whose rows run down; every picture of such a curve is
+    drawn so, the image's way up.
+
+    Examples
+    --------
+    >>> from abff_vtk import ImplicitBSpline
+    >>> from abff_vtk.interop import curve_y_down
+    >>> c = ImplicitBSpline.from_function(lambda x, y: x - 0.5, order=3, size=(5, 5))
+    >>> curve_y_down(c), curve_y_down(ImplicitBSpline(
+    ...     c.order, c.knots_x, c.knots_y, c.coefficients, {"y_axis": "down (image rows)"}))
+    (False, True)
+    """
+    axis = curve.metadata.get("y_axis") if isinstance(curve, ImplicitBSpline) else None
+    return isinstance(axis, str) and axis.strip().lower().startswith("down")
 
 
 def draw_fit(
