@@ -14,7 +14,7 @@ import os
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +31,9 @@ from .validation import (
     check_integer,
     check_real,
 )
+
+if TYPE_CHECKING:  # VTK and PyVista load on first use only
+    import pyvista
 
 __all__ = [
     "ImplicitBSpline",
@@ -637,6 +640,84 @@ class ImplicitBSpline:
         m, n = self.shape
         d = ", ".join(f"{v:.6g}" for v in self.domain)
         return f"ImplicitBSpline(order={self.order}, shape=({m}, {n}), domain=({d}))"
+
+    # ------------------------------------------------------- VTK and PyVista
+    def to_polydata(
+        self, resolution=None, *, branches=None, points=None, expected: int = 1
+    ) -> pyvista.PolyData:
+        """The zero set ``f = 0`` as PyVista polylines, one cell per branch.
+
+        :func:`abff_vtk.interop.zero_set_lines` (the certified zero set; loads
+        VTK and PyVista on first use): cell data ``"branch_id"``,
+        ``"additional"`` and ``"closed"``, point data ``"f"``, the curve's JSON
+        in the field data ``"abff_curve"``.  The polylines lie in the plane
+        ``z`` of the curve's metadata (0 unless it was fitted to points of
+        another plane).
+
+        Parameters
+        ----------
+        resolution : int or (int, int), optional
+            ``None``: the certified vertices as they are; otherwise samples
+            ``(rows, columns)`` = ``(ny, nx)`` of a grid over the domain, and
+            every branch is resampled one grid spacing apart onto the curve.
+        branches, points, expected :
+            Which branches are main ones, as
+            :func:`~abff_vtk.interop.zero_set_lines` takes them (for a fit:
+            ``branches=result.report.branches``).
+
+        Returns
+        -------
+        pyvista.PolyData
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from abff_vtk import ImplicitBSpline
+        >>> circle = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
+        ...                                        size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
+        >>> lines = circle.to_polydata(resolution=256)
+        >>> lines.n_cells, bool(np.allclose(np.hypot(*lines.points[:, :2].T), 0.5))
+        (1, True)
+        """
+        from .interop.vtk_lines import zero_set_lines
+
+        return zero_set_lines(
+            self, branches=branches, points=points, expected=expected, resolution=resolution
+        )
+
+    def plot(self, points=None, **kwargs):
+        """Show the curve with PyVista, as ``mesh.plot()`` does.
+
+        A :class:`pyvista.Plotter` (``off_screen=None``: PyVista's own setting)
+        with :func:`abff_vtk.interop.plot_fit` drawn into it, then shown:
+        a window, a notebook view, or, off screen, only the ``screenshot``.
+
+        Parameters
+        ----------
+        points : array_like, optional
+            Data points to draw with the curve.
+        **kwargs
+            ``off_screen``, ``window_size``, ``screenshot`` (a ``.png`` path),
+            ``return_img`` and ``jupyter_backend`` go to the plotter and its
+            ``show``; the others (``show_field``, ``background``, ``title``,
+            ``y_down``, ...) to :func:`~abff_vtk.interop.plot_fit`.
+
+        Returns
+        -------
+        What :meth:`pyvista.Plotter.show` returns (the picture with
+        ``return_img=True``).
+
+        Examples
+        --------
+        >>> from abff_vtk import ImplicitBSpline
+        >>> circle = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
+        ...                                        size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
+        >>> circle.plot(off_screen=True, window_size=(96, 64), return_img=True).shape
+        (64, 96, 3)
+        """
+        from .interop.plots import _show_fit
+
+        return _show_fit(self, points, **kwargs)
 
     def _repr_html_(self) -> str:
         """A table of the curve: order, grid, domain, knot spacing, metadata (shown by Jupyter)."""

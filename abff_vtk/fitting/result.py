@@ -5,11 +5,15 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 from ..measures import BranchReport, GeometricError
 from ..spline import ImplicitBSpline
 from .calibration import RoundReport
 from .strategy import Strategy
+
+if TYPE_CHECKING:  # VTK and PyVista load on first use only
+    import pyvista
 
 __all__ = ["FitReport", "FitResult"]
 
@@ -168,6 +172,20 @@ class FitResult:
 
     def __repr__(self) -> str:
         return f"FitResult({self.report._summary()}, seconds={self.report.seconds:.3g})"
+
+    def to_polydata(self, resolution=None) -> pyvista.PolyData:
+        """The curve's zero set as PyVista polylines, labelled by this fit's branch report.
+
+        :meth:`ImplicitBSpline.to_polydata` with ``branches=report.branches``.
+        """
+        return self.curve.to_polydata(resolution, branches=self.report.branches)
+
+    def plot(self, points=None, **kwargs):
+        """Show the fit with PyVista, as ``mesh.plot()`` does (see :meth:`ImplicitBSpline.plot`):
+        its branches labelled by the report, its numbers in the title."""
+        from ..interop.plots import _show_fit
+
+        return _show_fit(self, points, **kwargs)
 
     def _repr_html_(self) -> str:
         """A table of the fit (grid, G, RMS, branches, certified, time) and a small picture."""

@@ -34,6 +34,7 @@ _LAZY = {
     "DEFAULT_RESOLUTION": "vtk_data",
     "MAX_RESOLUTION": "vtk_data",
     "as_curve": "vtk_data",
+    "curve_z": "vtk_data",
     "to_image_data": "vtk_data",
     "to_lagrange_grid": "vtk_data",
     "to_implicit_function": "vtk_data",

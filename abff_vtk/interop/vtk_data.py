@@ -2,7 +2,9 @@
 
 Coordinate convention: the curve lives in the ``z = 0`` plane of VTK's world
 coordinates, with VTK's ``x``/``y`` equal to the curve's ``x``/``y`` (no flip,
-no pixel units).  Image data are stored x fastest, so the array
+no pixel units); a curve fitted to ``(x, y, z)`` points of a plane
+``z = constant`` keeps that ``z`` in its metadata (:func:`curve_z`), and its
+field image and polylines lie in that plane.  Image data are stored x fastest, so the array
 ``curve.evaluate_grid(xs, ys)`` (``[row = y, column = x]``) ravelled in C order
 is exactly VTK's point order.
 
@@ -68,6 +70,7 @@ __all__ = [
     "DEFAULT_RESOLUTION",
     "MAX_RESOLUTION",
     "as_curve",
+    "curve_z",
     "to_image_data",
     "to_lagrange_grid",
     "to_implicit_function",
@@ -121,6 +124,28 @@ def as_curve(curve) -> ImplicitBSpline:
         f"expected an ImplicitBSpline (or its dict, or a curve JSON path), "
         f"got {type(curve).__name__}"
     )
+
+
+def curve_z(curve: ImplicitBSpline) -> float:
+    """The plane ``z`` a curve's VTK and PyVista outputs lie in: its metadata ``"z"``, else 0.
+
+    :func:`abff_vtk.fit` records ``"z"`` when it was given ``(x, y, z)`` points
+    in a plane ``z = constant`` (a PyVista mesh's points), so the polylines and
+    the field image go back where the points were.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import abff_vtk
+    >>> from abff_vtk.interop import curve_z
+    >>> t = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+    >>> curve_z(abff_vtk.fit(np.c_[np.cos(t), np.sin(t), np.full(60, 3.0)], size=9).curve)
+    3.0
+    """
+    z = curve.metadata.get("z") if isinstance(curve, ImplicitBSpline) else None
+    if isinstance(z, bool) or not isinstance(z, (int, float)) or not np.isfinite(z):
+        return 0.0
+    return float(z)
 
 
 def _resolution(resolution) -> tuple[int, int]:
@@ -223,7 +248,8 @@ def to_image_data(curve, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Fals
     -------
     pyvista.ImageData
         Dimensions ``(nx, ny, 1)`` (VTK's order, x first), origin
-        ``(xmin, ymin, 0)``, point data ``"f"`` (active scalars) and
+        ``(xmin, ymin, z)`` (``z``: :func:`curve_z`, 0 unless the curve was
+        fitted to points in another plane), point data ``"f"`` (active scalars) and
         optionally ``"grad"``; the field data ``"abff_curve"`` holds the
         curve's JSON.
 
@@ -249,7 +275,8 @@ def to_image_data(curve, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Fals
 def _sampled_image(curve: ImplicitBSpline, nx: int, ny: int, *, gradient: bool) -> pv.ImageData:
     """:func:`to_image_data` without the curve's JSON (checked arguments, ``nx`` columns)."""
     xs, ys, (sx, sy) = _sample_axes(curve, nx, ny)
-    image = pv.ImageData(dimensions=(nx, ny, 1), spacing=(sx, sy, 1.0), origin=(xs[0], ys[0], 0.0))
+    origin = (xs[0], ys[0], curve_z(curve))
+    image = pv.ImageData(dimensions=(nx, ny, 1), spacing=(sx, sy, 1.0), origin=origin)
     coef = curve.coefficients
     ax = collocation_matrix(xs, curve.knots_x, curve.order)
     ay = collocation_matrix(ys, curve.knots_y, curve.order)

@@ -35,6 +35,7 @@ from .vtk_data import (
     _run,
     _sampled_image,
     as_curve,
+    curve_z,
 )
 
 __all__ = ["zero_set_lines", "sampled_zero_lines", "count_branches_vtk"]
@@ -297,7 +298,9 @@ def _check_branches(branches) -> BranchReport:
     return branches
 
 
-def zero_set_lines(curve, *, branches=None, points=None, expected: int = 1) -> pv.PolyData:
+def zero_set_lines(
+    curve, *, branches=None, points=None, expected: int = 1, resolution=None
+) -> pv.PolyData:
     """The certified zero set ``f = 0`` as labelled polylines, one cell per branch.
 
     The branches are those of :func:`abff_vtk.zeroset.zero_set` with the labels
@@ -324,11 +327,19 @@ def zero_set_lines(curve, *, branches=None, points=None, expected: int = 1) -> p
         Without ``branches``: the number of main branches (1 for a single
         outline); every other branch is *additional*.  Ignored when
         ``branches`` is given (the report has its own ``expected``).
+    resolution : int or (int, int), optional
+        ``None`` (the default): the vertices of the certified zero set, as
+        they are.  Otherwise samples ``(rows, columns)`` = ``(ny, nx)`` of a
+        grid over the domain (an int: the same on both axes): each branch is
+        resampled with vertices one grid spacing apart (the smaller of the
+        two), each moved onto the curve, for a smoother polyline.
 
     Returns
     -------
     pyvista.PolyData
-        One polyline per branch in the ``z = 0`` plane, ordered by rank; a
+        One polyline per branch in the plane ``z`` of
+        :func:`~abff_vtk.interop.curve_z` (0 unless the curve was fitted to
+        points of another plane), ordered by rank; a
         closed polyline repeats its first point id at the end.  Cell data:
         ``"branch_id"`` (the report's ``branch_ids``: ``0 .. expected - 1`` for
         main branches, then additional ones by decreasing support and length),
@@ -356,19 +367,29 @@ def zero_set_lines(curve, *, branches=None, points=None, expected: int = 1) -> p
     >>> radius = np.hypot(lines.points[:, 0], lines.points[:, 1])
     >>> bool(np.allclose(radius, 0.5, atol=1e-12))
     True
+    >>> zero_set_lines(curve, resolution=200).n_points > 3 * lines.n_points   # denser
+    True
     """
     curve = as_curve(curve)
+    spacing = None
+    if resolution is not None:
+        ny, nx = _resolution(resolution)
+        xmin, xmax, ymin, ymax = curve.domain
+        spacing = min((xmax - xmin) / (nx - 1), (ymax - ymin) / (ny - 1))
     if branches is None:
         expected = _check_int(expected, "expected", 0)
         data = None if points is None else _as_point_array(points)
         branches = branch_report(curve, expected=expected, points=data)
     else:
         branches = _check_branches(branches)
-    return _branch_polylines(curve, branches)
+    return _branch_polylines(curve, branches, spacing=spacing)
 
 
-def _branch_polylines(curve: ImplicitBSpline, branches: BranchReport, text=None) -> pv.PolyData:
-    """:func:`zero_set_lines` of a checked report; ``text``: the curve's JSON, if known."""
+def _branch_polylines(
+    curve: ImplicitBSpline, branches: BranchReport, text=None, *, spacing: float | None = None
+) -> pv.PolyData:
+    """:func:`zero_set_lines` of a checked report; ``text``: the curve's JSON, if known;
+    ``spacing``: resample the branches onto the curve that far apart (None: as they are)."""
     output = pv.PolyData()
     if not branches.components:
         for name in ("branch_id", "additional", "closed"):
@@ -380,6 +401,10 @@ def _branch_polylines(curve: ImplicitBSpline, branches: BranchReport, text=None)
     parts, cells, start = [], [], 0
     for i in order:
         xy = np.asarray(branches.components[i], dtype=float)
+        if spacing is not None and len(xy) > 1:
+            from ..zeroset import refine_polyline
+
+            xy = refine_polyline(curve, xy, bool(branches.closed[i]), spacing)
         ids = np.arange(start, start + len(xy))
         if branches.closed[i] or len(xy) == 1:  # a single point: a degenerate segment
             ids = np.r_[ids, start]
@@ -395,7 +420,8 @@ def _branch_polylines(curve: ImplicitBSpline, branches: BranchReport, text=None)
             "branches does not lie on this curve's zero set (max |f| at its vertices "
             f"{float(np.max(np.abs(f))):.3g}); pass the BranchReport of this curve"
         )
-    output = pv.PolyData(np.column_stack([xy, np.zeros(len(xy))]), lines=np.concatenate(cells))
+    z = np.full(len(xy), curve_z(curve))
+    output = pv.PolyData(np.column_stack([xy, z]), lines=np.concatenate(cells))
     output.cell_data["branch_id"] = np.asarray(branches.branch_ids, dtype=np.int32)[order]
     output.cell_data["additional"] = np.asarray(branches.is_additional, dtype=np.int32)[order]
     output.cell_data["closed"] = np.asarray(branches.closed, dtype=np.int32)[order]
