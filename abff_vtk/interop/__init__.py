@@ -12,9 +12,17 @@
 ``vtk_algorithms``
     ``VTKPythonAlgorithmBase`` algorithms: :class:`FitFilter`, :class:`CurveSource`.
 ``plots``
-    Off-screen PyVista pictures of a fit (:func:`plot_fit`).
+    PyVista pictures of a fit, off-screen or into a plotter's subplot (:func:`plot_fit`).
+``accessor``
+    The ``abff`` namespace of PyVista data sets: ``mesh.abff.fit()`` on
+    ``PolyData`` (:class:`PolyDataAccessor`), ``image.abff.fit(level=...)``
+    on ``ImageData`` (:class:`ImageDataAccessor`).
+``reader``
+    ``pyvista.read("curve.json")``: curve files as polylines (:func:`read_curve`).
 ``picture``
     A quick OpenCV PNG of a fit (:func:`draw_fit`), no rendering needed.
+``svg``
+    The zero set as an SVG drawing for drawing tools (:func:`write_svg`), no rendering needed.
 
 Words: a *contour* is a list of points along an outline (what a fit takes,
 what :func:`contours_from_polydata` returns); a curve's zero set is made of
@@ -48,6 +56,10 @@ _LAZY = {
     "CurveSource": "vtk_algorithms",
     "contours_from_polydata": "vtk_algorithms",
     "plot_fit": "plots",
+    "IMAGE_CMAP": "plots",
+    "PolyDataAccessor": "accessor",
+    "ImageDataAccessor": "accessor",
+    "read_curve": "reader",
     "MAIN_COLOR": "plots",
     "ADDITIONAL_COLOR": "plots",
     "POINT_COLOR": "plots",
