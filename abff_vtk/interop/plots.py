@@ -408,7 +408,7 @@ def _draw(
                 scalars=name,
                 cmap=IMAGE_CMAP,
                 lighting=False,
-                scalar_bar_args=_bar_args(f"image: {name}", vertical=True, fmt="%.3g"),
+                scalar_bar_args=_bar_args(f"image: {name}", row=int(show_field), fmt="%.3g"),
             )
     if show_field:
         field = to_image_data(curve, resolution)
@@ -420,7 +420,7 @@ def _draw(
             clim=(-bound, bound),
             lighting=False,
             opacity=0.6 if picture is not None else 1.0,
-            scalar_bar_args=_bar_args("f (< 0 inside)", vertical=False),
+            scalar_bar_args=_bar_args("f (< 0 inside)", row=0),
         )
     extra = np.asarray(lines["additional"]) == 1
     for flag, color, label in ((False, MAIN_COLOR, "fitted curve"),
@@ -451,14 +451,13 @@ def _draw(
             min(bounds[2], data[:, 1].min()),
             max(bounds[3], data[:, 1].max()),
         ]
+    band = 0.12 * (int(show_field) + int(picture is not None and not picture[2]))  # colour bars
     if legend:
         entries = _legend_entries(int(np.sum(~extra)), int(np.sum(extra)), data is not None)
+        height = 0.045 * len(entries) + 0.01
+        band = max(band, height)
         plotter.add_legend(
-            labels=entries,
-            bcolor="white",
-            border=True,
-            loc="lower left",
-            size=(0.3, 0.045 * len(entries) + 0.01),
+            labels=entries, bcolor="white", border=True, loc="lower left", size=(0.3, height)
         )
     if title:
         plotter.add_text(title, position="upper_left", font_size=9, color="black")
@@ -468,6 +467,9 @@ def _draw(
     else:
         plotter.view_xy()
     plotter.enable_parallel_projection()
+    if band:  # room below the fit for the legend and the colour bars (the screen's bottom)
+        grow = (bounds[3] - bounds[2]) * (band + 0.02) / (1.0 - band - 0.02)
+        bounds[3 if y_down else 2] += grow if y_down else -grow
     plotter.reset_camera(bounds=[*bounds, z0, z0])
 
 
@@ -483,19 +485,17 @@ def _legend_entries(main: int, additional: int, points: bool) -> list[list[str]]
     return entries
 
 
-def _bar_args(title: str, *, vertical: bool, fmt: str = "%.2g") -> dict:
-    """A colour bar in black text, horizontal at the lower right or vertical at the right;
-    unique to its subplot (two subplots of one plotter each keep their own)."""
-    where = (
-        {"position_x": 0.86, "position_y": 0.25, "width": 0.08, "height": 0.5}
-        if vertical
-        else {"position_x": 0.55, "position_y": 0.02, "width": 0.4, "height": 0.07}
-    )
+def _bar_args(title: str, *, row: int, fmt: str = "%.2g") -> dict:
+    """A horizontal colour bar in black text at the lower right, ``row`` bars up; unique to its
+    subplot (two subplots of one plotter each keep their own)."""
     return {
         "title": title,
         "color": "black",
-        "vertical": vertical,
+        "vertical": False,
         "fmt": fmt,
         "unique_bar": True,
-        **where,
+        "position_x": 0.55,
+        "position_y": 0.02 + 0.12 * row,
+        "width": 0.4,
+        "height": 0.07,
     }

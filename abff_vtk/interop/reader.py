@@ -20,6 +20,7 @@ accessor too, for a source tree without the entry points.
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Mapping
 
@@ -27,7 +28,7 @@ import numpy as np
 import pyvista as pv
 
 from ..errors import CurveFormatError
-from ..spline import ImplicitBSpline
+from ..spline import FORMAT_NAME, ImplicitBSpline
 from .vtk_data import CURVE_FIELD
 
 __all__ = ["read_curve", "CURVE_EXTENSION"]
@@ -87,13 +88,30 @@ def read_curve(path: str | os.PathLike, *, resolution=None, expected: int = 1) -
     try:
         curve = ImplicitBSpline.load(path)
     except CurveFormatError as exc:
+        why = _not_a_curve(path) or str(exc)
         raise CurveFormatError(
-            f"{exc} (pyvista.read reads .json files as abff-vtk curves; abff-vtk registered "
+            f"{why} (pyvista.read reads .json files as abff-vtk curves: abff-vtk registered "
             "that reader)"
         ) from exc
     lines = curve.to_polydata(resolution, expected=expected)
     _metadata_fields(lines, curve.metadata)
     return lines
+
+
+def _not_a_curve(path) -> str | None:
+    """Why a readable JSON file is no curve at all (another format), or None."""
+    name = os.fsdecode(os.fspath(path))
+    try:
+        with open(name, encoding="utf-8") as stream:
+            data = json.load(stream)
+    except (OSError, ValueError, RecursionError):
+        return None  # unreadable or not JSON: the curve reader's message says so
+    if isinstance(data, Mapping) and data.get("format") == FORMAT_NAME:
+        return None  # a curve, but a malformed one: the curve reader's message says where
+    got = f'its "format" is {data.get("format")!r}' if isinstance(data, Mapping) else (
+        f"it holds a JSON {type(data).__name__}"
+    )  # fmt: skip
+    return f'{name!r} is not an abff-vtk curve file ({got}, not "{FORMAT_NAME}")'
 
 
 def _metadata_fields(dataset, metadata: Mapping) -> None:
