@@ -287,9 +287,12 @@ def test_plot_over_a_background_image(fork):
     image["grey"] = np.where(np.hypot(*(image.points[:, :2] - 0.5).T) < 0.3, 200.0, 40.0)
     result = image.abff.fit(level=120.0, size=13)
     picture = plot_fit(result, background=image, window_size=(300, 300), legend=False, title="")
-    assert _mask(picture, MAIN_COLOR).sum() > 200
-    # inside the ring the picture's light grey, outside its dark grey (from the colour map)
-    assert picture[150, 150].min() > 150 and picture[150, 40].max() < 100
+    rows, cols = np.nonzero(_mask(picture, MAIN_COLOR))
+    assert rows.size > 200
+    # the ring lies on the disc's edge: inside it the picture's light end of the colour map,
+    # just outside its dark end
+    r, c, radius = int(rows.mean()), int(cols.mean()), 0.5 * float(np.ptp(cols))
+    assert picture[r, c].min() > 200 and picture[r, int(c + 1.25 * radius)].max() < 60
     grey = np.full((100, 120), 40, np.uint8)
     grey[30:70, 40:80] = 220
     array = plot_fit(result, background=grey, pixel_spacing=(0.01, 0.01), window_size=(300, 300))
