@@ -233,6 +233,13 @@ def _cmd_fit(args) -> int:
                     with outputs.file(files["vtp"][1]) as temporary:
                         write_vtp(result.curve, temporary, branches=result.report.branches,
                                   points=points, expected=len(fitted))  # fmt: skip
+            if "svg" in files:
+                from ..interop.svg import write_svg
+
+                with outputs.file(files["svg"][1]) as temporary:
+                    write_svg(result.curve, temporary, branches=result.report.branches,
+                              y_down=y_down,
+                              title=_picture_title(args.input, label, result.report, picture))  # fmt: skip
             s = _summary(label, len(points), result.report)
             s["output"] = files["curve"][1]
             s["outputs"] = [name for _, name in files.values()]

@@ -71,6 +71,7 @@ _FIT_OUTPUTS = (
     ("png", "picture (--png)", "png"),
     ("vtk", "field (--vtk)", "vtk"),
     ("vtp", "curve polylines (--vtp)", "vtp"),
+    ("svg", "curve drawing (--svg)", "svg"),
 )
 
 
@@ -93,7 +94,7 @@ def _check_fit_outputs(args, count: int) -> list[dict[str, tuple[str, str]]]:
             from ..interop.picture import check_picture_name
 
             check_picture_name(args.png)
-        for option, suffix in (("vtk", ".vti"), ("vtp", ".vtp")):
+        for option, suffix in (("vtk", ".vti"), ("vtp", ".vtp"), ("svg", ".svg")):
             name = getattr(args, option)
             if name is not None and not name.lower().endswith(suffix):
                 raise InputError(f"--{option} {name!r}: the file name must end in {suffix}")

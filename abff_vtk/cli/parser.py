@@ -102,6 +102,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", default=None, help="also draw the fit to this PNG")
     p.add_argument("--vtk", default=None, help="also write the sampled field as .vti")
     p.add_argument("--vtp", default=None, help="also write the curve as .vtp polylines")
+    p.add_argument(
+        "--svg", default=None,
+        help="also write the curve as an SVG drawing (.svg) for drawing tools, the picture's "
+        "way up (over the picture, for an image input)",
+    )  # fmt: skip
     add_extraction_arguments(p)
     _add_pixel_limit(p)
     p.set_defaults(run=_cmd_fit)

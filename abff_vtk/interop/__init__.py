@@ -69,6 +69,8 @@ _LAZY = {
     "draw_fits": "picture",
     "write_picture": "picture",
     "check_picture_name": "picture",
+    "svg_text": "svg",
+    "write_svg": "svg",
 }
 __all__ = list(_LAZY)
 
