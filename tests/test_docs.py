@@ -135,3 +135,10 @@ def test_readme_links_exist():
     assert relative
     missing = [t for t in relative if not (ROOT / t).exists()]
     assert not missing, f"README.md links to missing files: {missing}"
+
+
+def test_pyvista_page_examples_run(tmp_path, monkeypatch):
+    """docs/user/pyvista.md, headless: every block, and the pictures it says it writes."""
+    run_blocks(DOCS / "user" / "pyvista.md", tmp_path, monkeypatch)
+    for name in ("blob.json", "fork_and_blob.png", "fork.png"):
+        assert (tmp_path / name).stat().st_size > 0, name

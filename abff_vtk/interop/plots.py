@@ -403,12 +403,17 @@ def _draw(
         if rgb:
             plotter.add_mesh(image, scalars=name, rgb=True, lighting=False)
         else:
+            values = np.asarray(image.point_data[name], dtype=float)
+            span = float(np.nanmax(values) - np.nanmin(values)) if values.size else 0.0
+            decimals = min(6, max(0, 1 - int(np.floor(np.log10(span))))) if span > 0 else 2
             plotter.add_mesh(
                 image,
                 scalars=name,
                 cmap=IMAGE_CMAP,
                 lighting=False,
-                scalar_bar_args=_bar_args(f"image: {name}", row=int(show_field), fmt="%.3g"),
+                scalar_bar_args=_bar_args(
+                    f"image: {name}", row=int(show_field), fmt=f"%.{decimals}f"
+                ),
             )
     if show_field:
         field = to_image_data(curve, resolution)
