@@ -27,7 +27,8 @@ def run(script: str, tmp_path: Path) -> str:
         capture_output=True,
         text=True,
         timeout=120,
-        env={**os.environ, "DISPLAY": ""},  # headless, whatever the caller has
+        # headless, whatever the caller has; this tree's abff_vtk (sys.path[0] is examples/)
+        env={**os.environ, "DISPLAY": "", "PYTHONPATH": str(EXAMPLES.parent)},
     )
     assert result.returncode == 0, result.stderr[-2000:]
     return result.stdout
