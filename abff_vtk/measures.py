@@ -10,6 +10,7 @@ refined by Newton's method on the exact conditions ``f(q) = 0`` and
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +19,9 @@ from .errors import InputError
 from .spline import ImplicitBSpline, _as_points
 from .validation import check_integer
 from .zeroset import ZeroSet, zero_set
+
+if TYPE_CHECKING:
+    from ._types import PointsLike
 
 __all__ = ["GeometricError", "BranchReport", "geometric_error", "branch_report", "footpoints"]
 
@@ -250,7 +254,7 @@ def footpoints(
 
 
 def geometric_error(
-    curve: ImplicitBSpline, points, *, zeros: ZeroSet | None = None
+    curve: ImplicitBSpline, points: PointsLike, *, zeros: ZeroSet | None = None
 ) -> GeometricError:
     """Geometric error of a curve against points: eq. (4) with true footpoints.
 
@@ -300,7 +304,7 @@ def branch_report(
     curve: ImplicitBSpline,
     *,
     expected: int = 1,
-    points=None,
+    points: PointsLike | None = None,
     zeros: ZeroSet | None = None,
 ) -> BranchReport:
     """Count the branches of a curve and say which are additional.

@@ -43,12 +43,16 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import InputError, PointsFileError
 from .simplicity import _check_simple
 from .validation import _real_array
+
+if TYPE_CHECKING:
+    from ._types import PointsLike
 
 __all__ = [
     "as_contours",
@@ -294,7 +298,7 @@ def _planar_contours(
     return contours, notes, z
 
 
-def as_contours(points, *, check_outline: bool = True) -> list[np.ndarray]:
+def as_contours(points: PointsLike, *, check_outline: bool = True) -> list[np.ndarray]:
     """Validate one contour or a list of contours; return a list of clean arrays.
 
     Consecutive duplicate points and a repeated closing point are dropped, and

@@ -8,7 +8,7 @@ paper's numbers, only comparable in kind.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -326,6 +326,6 @@ def shape_points(*, name: str) -> np.ndarray:
     return load_shape(name).points
 
 
-def shape_suite(names=None) -> list[Shape]:
+def shape_suite(names: Iterable[str] | None = None) -> list[Shape]:
     """The paper's 16 shapes (default), or the named ones."""
     return [load_shape(n) for n in (names or PAPER_SHAPES)]

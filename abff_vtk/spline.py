@@ -34,6 +34,10 @@ from .validation import (
 
 if TYPE_CHECKING:  # VTK and PyVista load on first use only
     import pyvista
+    from numpy.typing import ArrayLike
+
+    from ._types import PointsLike, ResolutionLike
+    from .measures import BranchReport
 
 __all__ = [
     "ImplicitBSpline",
@@ -317,7 +321,7 @@ class ImplicitBSpline:
             result[bad] = np.nan
         return result
 
-    def __call__(self, points) -> np.ndarray:
+    def __call__(self, points: ArrayLike) -> np.ndarray:
         """Evaluate ``f`` at ``(N, 2)`` points; see :meth:`evaluate`."""
         return self.evaluate(points)
 
@@ -341,7 +345,7 @@ class ImplicitBSpline:
             object.__setattr__(self, "_outside_value", cached)
         return cached
 
-    def evaluate(self, points) -> np.ndarray:
+    def evaluate(self, points: ArrayLike) -> np.ndarray:
         """Values ``f(x, y)`` at ``(N, 2)`` points.
 
         Inside the domain (:attr:`domain`, edges included) the spline's value.
@@ -387,7 +391,7 @@ class ImplicitBSpline:
         values[~np.all(np.isfinite(pts), axis=1)] = np.nan
         return values
 
-    def gradient(self, points) -> np.ndarray:
+    def gradient(self, points: ArrayLike) -> np.ndarray:
         """``(N, 2)`` array of ``(df/dx, df/dy)``."""
 
         def combine(c, bx, by):
@@ -397,7 +401,7 @@ class ImplicitBSpline:
 
         return self._apply(points, 1, combine)
 
-    def hessian(self, points) -> np.ndarray:
+    def hessian(self, points: ArrayLike) -> np.ndarray:
         """``(N, 2, 2)`` array of second derivatives ``[[fxx, fxy], [fxy, fyy]]``."""
 
         def combine(c, bx, by):
@@ -408,7 +412,7 @@ class ImplicitBSpline:
 
         return self._apply(points, 2, combine)
 
-    def jet(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def jet(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Value, gradient and Hessian at once (one basis evaluation)."""
 
         def combine(c, bx, by):
@@ -421,7 +425,7 @@ class ImplicitBSpline:
         hess = np.stack([np.stack([j[:, 3], j[:, 4]], -1), np.stack([j[:, 4], j[:, 5]], -1)], -2)
         return j[:, 0], j[:, 1:3], hess
 
-    def evaluate_grid(self, xs, ys) -> np.ndarray:
+    def evaluate_grid(self, xs: ArrayLike, ys: ArrayLike) -> np.ndarray:
         """Values on the tensor grid ``xs`` x ``ys``: array ``[len(ys), len(xs)]``.
 
         Uses the separable form ``A_y C A_x^T`` (no per-point loop); a NaN or
@@ -643,7 +647,12 @@ class ImplicitBSpline:
 
     # ------------------------------------------------------- VTK and PyVista
     def to_polydata(
-        self, resolution=None, *, branches=None, points=None, expected: int = 1
+        self,
+        resolution: ResolutionLike | None = None,
+        *,
+        branches: BranchReport | None = None,
+        points: PointsLike | None = None,
+        expected: int = 1,
     ) -> pyvista.PolyData:
         """The zero set ``f = 0`` as PyVista polylines, one cell per branch.
 
@@ -679,13 +688,13 @@ class ImplicitBSpline:
         >>> lines.n_cells, bool(np.allclose(np.hypot(*lines.points[:, :2].T), 0.5))
         (1, True)
         """
-        from .interop.vtk_lines import zero_set_lines
+        from .interop.vtk_lines import _zero_set_polylines
 
-        return zero_set_lines(
+        return _zero_set_polylines(
             self, branches=branches, points=points, expected=expected, resolution=resolution
         )
 
-    def plot(self, points=None, **kwargs):
+    def plot(self, points: PointsLike | None = None, **kwargs: Any) -> Any:
         """Show the curve with PyVista, as ``mesh.plot()`` does.
 
         A :class:`pyvista.Plotter` (``off_screen=None``: PyVista's own setting)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from ..errors import InputError
 from ..points import PLANAR_TOLERANCE, _planar_contours
 from .fixed import fit_fixed_size
@@ -16,6 +18,9 @@ from .options import (
     parse_size,
 )
 from .result import FitReport, FitResult
+
+if TYPE_CHECKING:
+    from .._types import PointsLike, SizeLike
 
 __all__ = [
     "fit",
@@ -32,11 +37,11 @@ __all__ = [
 
 
 def fit(
-    points,
+    points: PointsLike,
     method: str = "abff",
     *,
     order: int = 3,
-    size=(17, 17),
+    size: SizeLike = (17, 17),
     options: ABFFOptions | AFOptions | None = None,
     margin: float = DEFAULT_MARGIN,
     measure: bool = True,

@@ -28,11 +28,16 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import AbffError, InputError
 from .result import FitResult
+
+if TYPE_CHECKING:
+    from .._types import SizeLike
+    from ..extraction import ExtractionResult
 
 __all__ = [
     "DEFAULT_TOLERANCE_PX",
@@ -164,15 +169,15 @@ def picture_keywords(
 
 
 def fit_picture_contour(
-    extraction,
+    extraction: ExtractionResult,
     index: int,
     *,
     tolerance_px: float = DEFAULT_TOLERANCE_PX,
-    size=None,
+    size: SizeLike | None = None,
     tolerance: float | None = None,
     max_size: int | None = None,
     min_size: int | None = None,
-    **options,
+    **options: Any,
 ) -> PictureFit:
     """Fit one contour of an extraction result, simplifying it until no branch is additional.
 

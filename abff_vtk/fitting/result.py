@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from types import MappingProxyType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..measures import BranchReport, GeometricError
 from ..spline import ImplicitBSpline
@@ -14,6 +14,8 @@ from .strategy import Strategy
 
 if TYPE_CHECKING:  # VTK and PyVista load on first use only
     import pyvista
+
+    from .._types import PointsLike, ResolutionLike
 
 __all__ = ["FitReport", "FitResult"]
 
@@ -173,14 +175,14 @@ class FitResult:
     def __repr__(self) -> str:
         return f"FitResult({self.report._summary()}, seconds={self.report.seconds:.3g})"
 
-    def to_polydata(self, resolution=None) -> pyvista.PolyData:
+    def to_polydata(self, resolution: ResolutionLike | None = None) -> pyvista.PolyData:
         """The curve's zero set as PyVista polylines, labelled by this fit's branch report.
 
         :meth:`ImplicitBSpline.to_polydata` with ``branches=report.branches``.
         """
         return self.curve.to_polydata(resolution, branches=self.report.branches)
 
-    def plot(self, points=None, **kwargs):
+    def plot(self, points: PointsLike | None = None, **kwargs: Any) -> Any:
         """Show the fit with PyVista, as ``mesh.plot()`` does (see :meth:`ImplicitBSpline.plot`):
         its branches labelled by the report, its numbers in the title."""
         from ..interop.plots import _show_fit

@@ -35,7 +35,7 @@ is not planar is refused with an :class:`~abff_vtk.errors.InputError`.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyvista as pv
@@ -47,6 +47,10 @@ from ..fitting.result import FitResult
 from ..spline import ImplicitBSpline
 from .vtk_data import curve_from_field_data
 from .vtk_lines import _join_polylines
+
+if TYPE_CHECKING:
+    from .._types import SizeLike
+    from ..extraction import ExtractionResult
 
 __all__ = ["PolyDataAccessor", "ImageDataAccessor", "ACCESSOR_NAME"]
 
@@ -111,7 +115,7 @@ class PolyDataAccessor(_CurveReader):
         method: str = "abff",
         *,
         order: int = 3,
-        size=(17, 17),
+        size: SizeLike = (17, 17),
         options: ABFFOptions | AFOptions | None = None,
         margin: float = DEFAULT_MARGIN,
         measure: bool = True,
@@ -180,7 +184,7 @@ class ImageDataAccessor(_CurveReader):
         holes: bool = True,
         min_width: float | None = None,
         tolerance_px: float = DEFAULT_TOLERANCE_PX,
-    ):
+    ) -> ExtractionResult:
         """The contours :meth:`fit` fits: an :class:`~abff_vtk.extraction.ExtractionResult`.
 
         Parameters are those of :meth:`fit`'s extraction.
@@ -201,7 +205,7 @@ class ImageDataAccessor(_CurveReader):
         scalars: str | None = None,
         method: str = "abff",
         order: int = 3,
-        size=None,
+        size: SizeLike | None = None,
         options: ABFFOptions | AFOptions | None = None,
         invert: bool | None = None,
         contours: str = "largest",

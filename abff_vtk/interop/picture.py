@@ -7,6 +7,8 @@ For interactive or publication pictures use :func:`abff_vtk.interop.plot_fit`
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +17,9 @@ from ..files import _name, atomic_path
 from ..measures import BranchReport, branch_report
 from ..spline import ImplicitBSpline
 from ..zeroset import refine_polyline
+
+if TYPE_CHECKING:
+    from .._types import PairLike, PointsLike
 
 __all__ = ["check_picture_name", "curve_y_down", "draw_fit", "draw_fits", "write_picture"]
 
@@ -48,15 +53,15 @@ def curve_y_down(curve: ImplicitBSpline) -> bool:
 
 def draw_fit(
     curve: ImplicitBSpline,
-    points=None,
+    points: PointsLike | None = None,
     *,
     filename: str | os.PathLike | None = None,
     size: int = 800,
     branches: BranchReport | None = None,
     y_down: bool = False,
     background: np.ndarray | None = None,
-    pixel_spacing=(1.0, 1.0),
-    origin=(0.0, 0.0),
+    pixel_spacing: PairLike = (1.0, 1.0),
+    origin: PairLike = (0.0, 0.0),
     title: str | None = None,
 ) -> np.ndarray:
     """Draw the curve's branches (additional ones in red) and the points.
@@ -109,14 +114,14 @@ def draw_fit(
 
 
 def draw_fits(
-    fits,
+    fits: Sequence[tuple[ImplicitBSpline, PointsLike | None, BranchReport | None]],
     *,
     filename: str | os.PathLike | None = None,
     size: int = 800,
     y_down: bool = False,
     background: np.ndarray | None = None,
-    pixel_spacing=(1.0, 1.0),
-    origin=(0.0, 0.0),
+    pixel_spacing: PairLike = (1.0, 1.0),
+    origin: PairLike = (0.0, 0.0),
     title: str | None = None,
 ) -> np.ndarray:
     """Draw several fitted curves in one picture: an overview of a picture's contours.

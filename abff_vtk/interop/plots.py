@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyvista as pv
@@ -42,6 +43,12 @@ from .vtk_data import (
     to_image_data,
 )
 from .vtk_lines import _check_branches, zero_set_lines
+
+if TYPE_CHECKING:
+    from .._types import CurveLike, PairLike, PointsLike, ResolutionLike
+    from ..fitting.result import FitResult
+    from ..measures import BranchReport
+    from ..spline import ImplicitBSpline
 
 __all__ = ["plot_fit", "MAIN_COLOR", "ADDITIONAL_COLOR", "POINT_COLOR", "FIELD_CMAP", "IMAGE_CMAP"]
 
@@ -163,19 +170,19 @@ def _check_filename(filename) -> Path:
 
 
 def plot_fit(
-    curve,
-    points=None,
+    curve: FitResult | CurveLike,
+    points: PointsLike | None = None,
     *,
-    branches=None,
+    branches: BranchReport | None = None,
     expected: int = 1,
-    resolution=DEFAULT_RESOLUTION,
+    resolution: ResolutionLike = DEFAULT_RESOLUTION,
     filename: str | os.PathLike | None = None,
     show_field: bool = False,
-    background=None,
-    pixel_spacing=(1.0, 1.0),
-    origin=(0.0, 0.0),
+    background: pv.ImageData | np.ndarray | None = None,
+    pixel_spacing: PairLike = (1.0, 1.0),
+    origin: PairLike = (0.0, 0.0),
     plotter: pv.Plotter | None = None,
-    window_size=None,
+    window_size: tuple[int, int] | None = None,
     line_width: float = 3.0,
     point_size: float = 6.0,
     title: str | None = None,
@@ -343,16 +350,16 @@ def plot_fit(
 
 
 def _show_fit(
-    fitted,
-    points=None,
+    fitted: FitResult | ImplicitBSpline,
+    points: PointsLike | None = None,
     *,
     off_screen: bool | None = None,
-    window_size=None,
-    screenshot=None,
+    window_size: tuple[int, int] | None = None,
+    screenshot: str | os.PathLike | None = None,
     return_img: bool = False,
     jupyter_backend: str | None = None,
-    **kwargs,
-):
+    **kwargs: Any,
+) -> Any:
     """``curve.plot()`` and ``result.plot()``: :func:`plot_fit` into a new plotter, then shown.
 
     As ``mesh.plot()`` does: a :class:`pyvista.Plotter` made with

@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyvista as pv
@@ -31,13 +32,18 @@ from ..errors import CurveFormatError
 from ..spline import FORMAT_NAME, ImplicitBSpline
 from .vtk_data import CURVE_FIELD
 
+if TYPE_CHECKING:
+    from .._types import ResolutionLike
+
 __all__ = ["read_curve", "CURVE_EXTENSION"]
 
 #: The file extension the reader is registered for.
 CURVE_EXTENSION = ".json"
 
 
-def read_curve(path: str | os.PathLike, *, resolution=None, expected: int = 1) -> pv.PolyData:
+def read_curve(
+    path: str | os.PathLike, *, resolution: ResolutionLike | None = None, expected: int = 1
+) -> pv.PolyData:
     """Read a curve ``.json`` file as the polylines of its zero set (what ``pyvista.read`` does).
 
     Parameters

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
@@ -35,6 +36,9 @@ from ..measures import BranchReport, branch_report
 from ..spline import ImplicitBSpline
 from ..zeroset import refine_polyline
 from .picture import curve_y_down
+
+if TYPE_CHECKING:
+    from .._types import PointsLike
 
 __all__ = ["svg_text", "write_svg"]
 
@@ -62,7 +66,7 @@ def svg_text(
     curve: ImplicitBSpline,
     *,
     branches: BranchReport | None = None,
-    points=None,
+    points: PointsLike | None = None,
     expected: int = 1,
     y_down: bool | None = None,
     title: str | None = None,
@@ -176,7 +180,7 @@ def write_svg(
     path: str | os.PathLike,
     *,
     branches: BranchReport | None = None,
-    points=None,
+    points: PointsLike | None = None,
     expected: int = 1,
     y_down: bool | None = None,
     title: str | None = None,

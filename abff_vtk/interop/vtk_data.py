@@ -48,12 +48,14 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyvista as pv
 from vtkmodules.vtkCommonCore import vtkStringArray
 from vtkmodules.vtkCommonDataModel import (
     vtkBox,
+    vtkDataObject,
     vtkImplicitBoolean,
     vtkImplicitDataSet,
     vtkImplicitSum,
@@ -65,6 +67,9 @@ from vtkmodules.vtkCommonTransforms import vtkTransform
 from ..basis import collocation_matrix
 from ..errors import AbffError, CurveFormatError, InputError
 from ..spline import ImplicitBSpline
+
+if TYPE_CHECKING:
+    from .._types import CurveLike, ResolutionLike
 
 __all__ = [
     "DEFAULT_RESOLUTION",
@@ -86,7 +91,7 @@ CURVE_FIELD = "abff_curve"
 
 
 # ----------------------------------------------------------------- validation
-def as_curve(curve) -> ImplicitBSpline:
+def as_curve(curve: CurveLike) -> ImplicitBSpline:
     """Accept a curve, a curve dictionary or the path of a curve JSON file.
 
     Parameters
@@ -229,7 +234,9 @@ def _sample_axes(curve: ImplicitBSpline, nx: int, ny: int):
     return xmin + sx * np.arange(nx), ymin + sy * np.arange(ny), (sx, sy)
 
 
-def to_image_data(curve, resolution=DEFAULT_RESOLUTION, *, gradient: bool = False) -> pv.ImageData:
+def to_image_data(
+    curve: CurveLike, resolution: ResolutionLike = DEFAULT_RESOLUTION, *, gradient: bool = False
+) -> pv.ImageData:
     """Sample ``f`` exactly on a regular grid spanning the curve's domain.
 
     Parameters
@@ -301,7 +308,7 @@ def _lagrange_local_ids(degree: int, row: int) -> np.ndarray:
     return ids
 
 
-def to_lagrange_grid(curve) -> pv.UnstructuredGrid:
+def to_lagrange_grid(curve: CurveLike) -> pv.UnstructuredGrid:
     """The spline as an exact mesh of Lagrange quadrilaterals, one per knot interval.
 
     Each cell has degree ``order - 1`` and its equispaced nodes carry the exact
@@ -351,7 +358,7 @@ def to_lagrange_grid(curve) -> pv.UnstructuredGrid:
     return grid
 
 
-def to_implicit_function(curve, *, out_value: float | None = None) -> vtkImplicitSum:
+def to_implicit_function(curve: CurveLike, *, out_value: float | None = None) -> vtkImplicitSum:
     """The curve's field ``f(x, y)`` as a ``vtkImplicitFunction``.
 
     Construction: ``vtkImplicitDataSet`` over :func:`to_lagrange_grid` (exact
@@ -439,7 +446,7 @@ def to_implicit_function(curve, *, out_value: float | None = None) -> vtkImplici
 
 
 # ------------------------------------------------------------ field data
-def curve_from_field_data(dataset) -> ImplicitBSpline:
+def curve_from_field_data(dataset: vtkDataObject) -> ImplicitBSpline:
     """Recover the curve stored in a dataset's ``"abff_curve"`` field data.
 
     Raises

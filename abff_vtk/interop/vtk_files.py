@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pyvista as pv
 from vtkmodules.vtkIOXML import vtkXMLImageDataWriter, vtkXMLPolyDataWriter
@@ -15,6 +16,10 @@ from vtkmodules.vtkIOXML import vtkXMLImageDataWriter, vtkXMLPolyDataWriter
 from ..errors import InputError
 from .vtk_data import DEFAULT_RESOLUTION, to_image_data
 from .vtk_lines import zero_set_lines
+
+if TYPE_CHECKING:
+    from .._types import CurveLike, PointsLike, ResolutionLike
+    from ..measures import BranchReport
 
 __all__ = ["write_vti", "write_vtp"]
 
@@ -85,7 +90,13 @@ def _write(writer, dataset, out: Path) -> Path:
     return out
 
 
-def write_vti(curve, path, resolution=DEFAULT_RESOLUTION, *, gradient: bool = True) -> Path:
+def write_vti(
+    curve: CurveLike,
+    path: str | os.PathLike,
+    resolution: ResolutionLike = DEFAULT_RESOLUTION,
+    *,
+    gradient: bool = True,
+) -> Path:
     """Write the sampled field as a VTK XML image (``.vti``), readable by ParaView.
 
     Parameters
@@ -119,7 +130,14 @@ def write_vti(curve, path, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Tr
     return _write(vtkXMLImageDataWriter(), to_image_data(curve, resolution, gradient=gradient), out)
 
 
-def write_vtp(curve, path, *, branches=None, points=None, expected: int = 1) -> Path:
+def write_vtp(
+    curve: CurveLike,
+    path: str | os.PathLike,
+    *,
+    branches: BranchReport | None = None,
+    points: PointsLike | None = None,
+    expected: int = 1,
+) -> Path:
     """Write the curve's certified branches (:func:`~abff_vtk.interop.zero_set_lines`) as VTK XML polylines (``.vtp``).
 
     Parameters

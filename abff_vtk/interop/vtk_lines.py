@@ -17,6 +17,8 @@ then columns ``nx``) are those of :mod:`abff_vtk.interop.vtk_data`.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pyvista as pv
 from vtkmodules.util.numpy_support import vtk_to_numpy
@@ -37,6 +39,9 @@ from .vtk_data import (
     as_curve,
     curve_z,
 )
+
+if TYPE_CHECKING:
+    from .._types import CurveLike, PointsLike, ResolutionLike
 
 __all__ = ["zero_set_lines", "sampled_zero_lines", "count_branches_vtk"]
 
@@ -147,10 +152,10 @@ def _components(n_points: int, polylines: list[np.ndarray]) -> np.ndarray:
 
 
 def sampled_zero_lines(
-    curve,
+    curve: CurveLike,
     *,
-    resolution=DEFAULT_RESOLUTION,
-    points=None,
+    resolution: ResolutionLike = DEFAULT_RESOLUTION,
+    points: PointsLike | None = None,
     expected: int = 1,
     newton_steps: int = 4,
 ) -> pv.PolyData:
@@ -299,7 +304,11 @@ def _check_branches(branches) -> BranchReport:
 
 
 def zero_set_lines(
-    curve, *, branches=None, points=None, expected: int = 1, resolution=None
+    curve: CurveLike,
+    *,
+    branches: BranchReport | None = None,
+    points: PointsLike | None = None,
+    expected: int = 1,
 ) -> pv.PolyData:
     """The certified zero set ``f = 0`` as labelled polylines, one cell per branch.
 
@@ -327,12 +336,6 @@ def zero_set_lines(
         Without ``branches``: the number of main branches (1 for a single
         outline); every other branch is *additional*.  Ignored when
         ``branches`` is given (the report has its own ``expected``).
-    resolution : int or (int, int), optional
-        ``None`` (the default): the vertices of the certified zero set, as
-        they are.  Otherwise samples ``(rows, columns)`` = ``(ny, nx)`` of a
-        grid over the domain (an int: the same on both axes): each branch is
-        resampled with vertices one grid spacing apart (the smaller of the
-        two), each moved onto the curve, for a smoother polyline.
 
     Returns
     -------
@@ -367,9 +370,22 @@ def zero_set_lines(
     >>> radius = np.hypot(lines.points[:, 0], lines.points[:, 1])
     >>> bool(np.allclose(radius, 0.5, atol=1e-12))
     True
-    >>> zero_set_lines(curve, resolution=200).n_points > 3 * lines.n_points   # denser
-    True
     """
+    return _zero_set_polylines(curve, branches=branches, points=points, expected=expected)
+
+
+def _zero_set_polylines(
+    curve: CurveLike,
+    *,
+    branches: BranchReport | None = None,
+    points: PointsLike | None = None,
+    expected: int = 1,
+    resolution: ResolutionLike | None = None,
+) -> pv.PolyData:
+    """:func:`zero_set_lines`, or with ``resolution`` (samples ``(ny, nx)`` of a grid over the
+    domain) each branch resampled one grid spacing apart onto the curve
+    (:meth:`abff_vtk.ImplicitBSpline.to_polydata`); the vertices are then zeros of ``f``
+    to rounding, no longer on the certified subdivision's edges."""
     curve = as_curve(curve)
     spacing = None
     if resolution is not None:
@@ -430,7 +446,7 @@ def _branch_polylines(
     return output
 
 
-def count_branches_vtk(curve, *, resolution=DEFAULT_RESOLUTION) -> int:
+def count_branches_vtk(curve: CurveLike, *, resolution: ResolutionLike = DEFAULT_RESOLUTION) -> int:
     """Number of connected branches of ``f = 0`` in the domain, counted by PyVista.
 
     ``to_image_data(curve).contour([0])`` (``vtkContourFilter``; PyVista's

@@ -12,7 +12,14 @@ jumps to another branch.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..spline import ImplicitBSpline
 
 __all__ = ["refine_polyline"]
 
@@ -31,7 +38,9 @@ def _resample(polyline: np.ndarray, spacing: float, closed: bool) -> np.ndarray:
     return np.column_stack([np.interp(t, arc, ring[:, 0]), np.interp(t, arc, ring[:, 1])])
 
 
-def refine_polyline(curve, polyline, closed: bool, spacing: float) -> np.ndarray:
+def refine_polyline(
+    curve: ImplicitBSpline, polyline: ArrayLike, closed: bool, spacing: float
+) -> np.ndarray:
     """Points about ``spacing`` apart along ``polyline``, each moved onto the curve.
 
     Parameters

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import InputError
 from ..validation import check_real
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -55,7 +59,7 @@ class ZeroSet:
             return np.zeros((0, 2)), np.zeros((0, 2))
         return np.concatenate(starts), np.concatenate(ends)
 
-    def mapped(self, scale: float, offset) -> ZeroSet:
+    def mapped(self, scale: float, offset: ArrayLike) -> ZeroSet:
         """The same zero set in another frame: every vertex ``p`` becomes ``p * scale + offset``.
 
         Parameters
