@@ -10,6 +10,7 @@ refined by Newton's method on the exact conditions ``f(q) = 0`` and
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +19,9 @@ from .errors import InputError
 from .spline import ImplicitBSpline, _as_points
 from .validation import check_integer
 from .zeroset import ZeroSet, zero_set
+
+if TYPE_CHECKING:
+    from ._types import PointsLike
 
 __all__ = ["GeometricError", "BranchReport", "geometric_error", "branch_report", "footpoints"]
 
@@ -47,6 +51,14 @@ class GeometricError:
     distances: np.ndarray
     footpoints: np.ndarray
     unconverged: int
+
+    def __repr__(self) -> str:
+        from ._display import number
+
+        return (
+            f"GeometricError(G={number(self.G)}, rms={number(self.rms)}, max={number(self.max)}, "
+            f"points={len(self.distances)}, unconverged={self.unconverged})"
+        )
 
 
 @dataclass(frozen=True)
@@ -107,6 +119,12 @@ class BranchReport:
     def ok(self) -> bool:
         """True when there is no additional branch and no expected one is missing."""
         return self.count == self.expected
+
+    def __repr__(self) -> str:
+        return (
+            f"BranchReport(count={self.count}, expected={self.expected}, "
+            f"additional={self.additional}, certified={self.certified}, level={self.level})"
+        )
 
 
 def _newton_footpoints(
@@ -236,7 +254,7 @@ def footpoints(
 
 
 def geometric_error(
-    curve: ImplicitBSpline, points, *, zeros: ZeroSet | None = None
+    curve: ImplicitBSpline, points: PointsLike, *, zeros: ZeroSet | None = None
 ) -> GeometricError:
     """Geometric error of a curve against points: eq. (4) with true footpoints.
 
@@ -286,7 +304,7 @@ def branch_report(
     curve: ImplicitBSpline,
     *,
     expected: int = 1,
-    points=None,
+    points: PointsLike | None = None,
     zeros: ZeroSet | None = None,
 ) -> BranchReport:
     """Count the branches of a curve and say which are additional.

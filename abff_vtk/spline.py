@@ -14,7 +14,7 @@ import os
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +31,13 @@ from .validation import (
     check_integer,
     check_real,
 )
+
+if TYPE_CHECKING:  # VTK and PyVista load on first use only
+    import pyvista
+    from numpy.typing import ArrayLike
+
+    from ._types import PointsLike, ResolutionLike
+    from .measures import BranchReport
 
 __all__ = [
     "ImplicitBSpline",
@@ -314,7 +321,7 @@ class ImplicitBSpline:
             result[bad] = np.nan
         return result
 
-    def __call__(self, points) -> np.ndarray:
+    def __call__(self, points: ArrayLike) -> np.ndarray:
         """Evaluate ``f`` at ``(N, 2)`` points; see :meth:`evaluate`."""
         return self.evaluate(points)
 
@@ -338,7 +345,7 @@ class ImplicitBSpline:
             object.__setattr__(self, "_outside_value", cached)
         return cached
 
-    def evaluate(self, points) -> np.ndarray:
+    def evaluate(self, points: ArrayLike) -> np.ndarray:
         """Values ``f(x, y)`` at ``(N, 2)`` points.
 
         Inside the domain (:attr:`domain`, edges included) the spline's value.
@@ -384,7 +391,7 @@ class ImplicitBSpline:
         values[~np.all(np.isfinite(pts), axis=1)] = np.nan
         return values
 
-    def gradient(self, points) -> np.ndarray:
+    def gradient(self, points: ArrayLike) -> np.ndarray:
         """``(N, 2)`` array of ``(df/dx, df/dy)``."""
 
         def combine(c, bx, by):
@@ -394,7 +401,7 @@ class ImplicitBSpline:
 
         return self._apply(points, 1, combine)
 
-    def hessian(self, points) -> np.ndarray:
+    def hessian(self, points: ArrayLike) -> np.ndarray:
         """``(N, 2, 2)`` array of second derivatives ``[[fxx, fxy], [fxy, fyy]]``."""
 
         def combine(c, bx, by):
@@ -405,7 +412,7 @@ class ImplicitBSpline:
 
         return self._apply(points, 2, combine)
 
-    def jet(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def jet(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Value, gradient and Hessian at once (one basis evaluation)."""
 
         def combine(c, bx, by):
@@ -418,7 +425,7 @@ class ImplicitBSpline:
         hess = np.stack([np.stack([j[:, 3], j[:, 4]], -1), np.stack([j[:, 4], j[:, 5]], -1)], -2)
         return j[:, 0], j[:, 1:3], hess
 
-    def evaluate_grid(self, xs, ys) -> np.ndarray:
+    def evaluate_grid(self, xs: ArrayLike, ys: ArrayLike) -> np.ndarray:
         """Values on the tensor grid ``xs`` x ``ys``: array ``[len(ys), len(xs)]``.
 
         Uses the separable form ``A_y C A_x^T`` (no per-point loop); a NaN or
@@ -637,6 +644,107 @@ class ImplicitBSpline:
         m, n = self.shape
         d = ", ".join(f"{v:.6g}" for v in self.domain)
         return f"ImplicitBSpline(order={self.order}, shape=({m}, {n}), domain=({d}))"
+
+    # ------------------------------------------------------- VTK and PyVista
+    def to_polydata(
+        self,
+        resolution: ResolutionLike | None = None,
+        *,
+        branches: BranchReport | None = None,
+        points: PointsLike | None = None,
+        expected: int = 1,
+    ) -> pyvista.PolyData:
+        """The zero set ``f = 0`` as PyVista polylines, one cell per branch.
+
+        :func:`abff_vtk.interop.zero_set_lines` (the certified zero set; loads
+        VTK and PyVista on first use): cell data ``"branch_id"``,
+        ``"additional"`` and ``"closed"``, point data ``"f"``, the curve's JSON
+        in the field data ``"abff_curve"``.  The polylines lie in the plane
+        ``z`` of the curve's metadata (0 unless it was fitted to points of
+        another plane).
+
+        Parameters
+        ----------
+        resolution : int or (int, int), optional
+            ``None``: the certified vertices as they are; otherwise samples
+            ``(rows, columns)`` = ``(ny, nx)`` of a grid over the domain, and
+            every branch is resampled one grid spacing apart onto the curve.
+        branches, points, expected :
+            Which branches are main ones, as
+            :func:`~abff_vtk.interop.zero_set_lines` takes them (for a fit:
+            ``branches=result.report.branches``).
+
+        Returns
+        -------
+        pyvista.PolyData
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from abff_vtk import ImplicitBSpline
+        >>> circle = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
+        ...                                        size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
+        >>> lines = circle.to_polydata(resolution=256)
+        >>> lines.n_cells, bool(np.allclose(np.hypot(*lines.points[:, :2].T), 0.5))
+        (1, True)
+        """
+        from .interop.vtk_lines import _zero_set_polylines
+
+        return _zero_set_polylines(
+            self, branches=branches, points=points, expected=expected, resolution=resolution
+        )
+
+    def plot(self, points: PointsLike | None = None, **kwargs: Any) -> Any:
+        """Show the curve with PyVista, as ``mesh.plot()`` does.
+
+        A :class:`pyvista.Plotter` (``off_screen=None``: PyVista's own setting)
+        with :func:`abff_vtk.interop.plot_fit` drawn into it, then shown:
+        a window, a notebook view, or, off screen, only the ``screenshot``.
+
+        Parameters
+        ----------
+        points : array_like, optional
+            Data points to draw with the curve.
+        **kwargs
+            ``off_screen``, ``window_size``, ``screenshot`` (a ``.png`` path),
+            ``return_img`` and ``jupyter_backend`` go to the plotter and its
+            ``show``; the others (``show_field``, ``background``, ``title``,
+            ``y_down``, ...) to :func:`~abff_vtk.interop.plot_fit`.
+
+        Returns
+        -------
+        What :meth:`pyvista.Plotter.show` returns (the picture with
+        ``return_img=True``).
+
+        Examples
+        --------
+        >>> from abff_vtk import ImplicitBSpline
+        >>> circle = ImplicitBSpline.from_function(lambda x, y: x**2 + y**2 - 0.25, order=3,
+        ...                                        size=(7, 7), domain=(-1.0, 1.0, -1.0, 1.0))
+        >>> circle.plot(off_screen=True, window_size=(96, 64), return_img=True).shape
+        (64, 96, 3)
+        """
+        from .interop.plots import _show_fit
+
+        return _show_fit(self, points, **kwargs)
+
+    def _repr_html_(self) -> str:
+        """A table of the curve: order, grid, domain, knot spacing, metadata (shown by Jupyter)."""
+        from ._display import table
+
+        m, n = self.shape
+        hx, hy = self.spacing
+        rows = [
+            ("order", f"{self.order} ({'quadratic' if self.order == 3 else 'cubic'})"),
+            ("grid (m x n)", f"{m} x {n} coefficients"),
+            ("domain (x0, x1, y0, y1)", ", ".join(f"{v:.6g}" for v in self.domain)),
+            ("knot spacing (x, y)", f"{hx:.4g}, {hy:.4g}"),
+            ("largest |c|", f"{float(np.max(np.abs(self.coefficients))):.3g}"),
+        ]
+        for key, value in self.metadata.items():
+            text = json.dumps(value)
+            rows.append((f"metadata {key}", text if len(text) <= 80 else text[:77] + "..."))
+        return table("ImplicitBSpline", rows)
 
 
 def _abscissae(values, name: str, fill: float) -> tuple[np.ndarray, np.ndarray]:

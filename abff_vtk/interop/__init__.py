@@ -15,9 +15,17 @@
 ``vtk_algorithms``
     ``VTKPythonAlgorithmBase`` algorithms: :class:`FitFilter`, :class:`CurveSource`.
 ``plots``
-    Off-screen PyVista pictures of a fit (:func:`plot_fit`).
+    PyVista pictures of a fit, off-screen or into a plotter's subplot (:func:`plot_fit`).
+``accessor``
+    The ``abff`` namespace of PyVista data sets: ``mesh.abff.fit()`` on
+    ``PolyData`` (:class:`PolyDataAccessor`), ``image.abff.fit(level=...)``
+    on ``ImageData`` (:class:`ImageDataAccessor`).
+``reader``
+    ``pyvista.read("curve.json")``: curve files as polylines (:func:`read_curve`).
 ``picture``
     A quick OpenCV PNG of a fit (:func:`draw_fit`), no rendering needed.
+``svg``
+    The zero set as an SVG drawing for drawing tools (:func:`write_svg`), no rendering needed.
 
 Words: a *contour* is a list of points along an outline (what a fit takes,
 what :func:`contours_from_polydata` returns); a curve's zero set is made of
@@ -37,6 +45,7 @@ _LAZY = {
     "DEFAULT_RESOLUTION": "vtk_data",
     "MAX_RESOLUTION": "vtk_data",
     "as_curve": "vtk_data",
+    "curve_z": "vtk_data",
     "to_image_data": "vtk_data",
     "to_lagrange_grid": "vtk_data",
     "to_implicit_function": "vtk_data",
@@ -50,14 +59,21 @@ _LAZY = {
     "CurveSource": "vtk_algorithms",
     "contours_from_polydata": "vtk_contours",
     "plot_fit": "plots",
+    "IMAGE_CMAP": "plots",
+    "PolyDataAccessor": "accessor",
+    "ImageDataAccessor": "accessor",
+    "read_curve": "reader",
     "MAIN_COLOR": "plots",
     "ADDITIONAL_COLOR": "plots",
     "POINT_COLOR": "plots",
     "FIELD_CMAP": "plots",
     "draw_fit": "picture",
+    "curve_y_down": "picture",
     "draw_fits": "picture",
     "write_picture": "picture",
     "check_picture_name": "picture",
+    "svg_text": "svg",
+    "write_svg": "svg",
 }
 __all__ = list(_LAZY)
 

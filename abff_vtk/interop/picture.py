@@ -7,6 +7,8 @@ For interactive or publication pictures use :func:`abff_vtk.interop.plot_fit`
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,7 +18,10 @@ from ..measures import BranchReport, branch_report
 from ..spline import ImplicitBSpline
 from ..zeroset import refine_polyline
 
-__all__ = ["check_picture_name", "draw_fit", "draw_fits", "write_picture"]
+if TYPE_CHECKING:
+    from .._types import PairLike, PointsLike
+
+__all__ = ["check_picture_name", "curve_y_down", "draw_fit", "draw_fits", "write_picture"]
 
 _MAIN = (191, 95, 31)  # BGR
 _EXTRA = (28, 26, 228)
@@ -26,17 +31,37 @@ _POINTS = (96, 96, 96)
 TITLE_HEIGHT = 44
 
 
+def curve_y_down(curve: ImplicitBSpline) -> bool:
+    """Whether the curve's y grows downwards: its metadata ``"y_axis"`` says ``"down ..."``.
+
+    Contours traced in a picture (and points files read with ``--y-down``) are
+    in image coordinates, whose rows run down; every picture of such a curve is
+    drawn so, the image's way up.
+
+    Examples
+    --------
+    >>> from abff_vtk import ImplicitBSpline
+    >>> from abff_vtk.interop import curve_y_down
+    >>> c = ImplicitBSpline.from_function(lambda x, y: x - 0.5, order=3, size=(5, 5))
+    >>> curve_y_down(c), curve_y_down(ImplicitBSpline(
+    ...     c.order, c.knots_x, c.knots_y, c.coefficients, {"y_axis": "down (image rows)"}))
+    (False, True)
+    """
+    axis = curve.metadata.get("y_axis") if isinstance(curve, ImplicitBSpline) else None
+    return isinstance(axis, str) and axis.strip().lower().startswith("down")
+
+
 def draw_fit(
     curve: ImplicitBSpline,
-    points=None,
+    points: PointsLike | None = None,
     *,
     filename: str | os.PathLike | None = None,
     size: int = 800,
     branches: BranchReport | None = None,
     y_down: bool = False,
     background: np.ndarray | None = None,
-    pixel_spacing=(1.0, 1.0),
-    origin=(0.0, 0.0),
+    pixel_spacing: PairLike = (1.0, 1.0),
+    origin: PairLike = (0.0, 0.0),
     title: str | None = None,
 ) -> np.ndarray:
     """Draw the curve's branches (additional ones in red) and the points.
@@ -89,14 +114,14 @@ def draw_fit(
 
 
 def draw_fits(
-    fits,
+    fits: Sequence[tuple[ImplicitBSpline, PointsLike | None, BranchReport | None]],
     *,
     filename: str | os.PathLike | None = None,
     size: int = 800,
     y_down: bool = False,
     background: np.ndarray | None = None,
-    pixel_spacing=(1.0, 1.0),
-    origin=(0.0, 0.0),
+    pixel_spacing: PairLike = (1.0, 1.0),
+    origin: PairLike = (0.0, 0.0),
     title: str | None = None,
 ) -> np.ndarray:
     """Draw several fitted curves in one picture: an overview of a picture's contours.

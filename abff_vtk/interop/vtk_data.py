@@ -2,7 +2,9 @@
 
 Coordinate convention: the curve lives in the ``z = 0`` plane of VTK's world
 coordinates, with VTK's ``x``/``y`` equal to the curve's ``x``/``y`` (no flip,
-no pixel units).  Image data are stored x fastest, so the array
+no pixel units); a curve fitted to ``(x, y, z)`` points of a plane
+``z = constant`` keeps that ``z`` in its metadata (:func:`curve_z`), and its
+field image and polylines lie in that plane.  Image data are stored x fastest, so the array
 ``curve.evaluate_grid(xs, ys)`` (``[row = y, column = x]``) ravelled in C order
 is exactly VTK's point order.
 
@@ -55,6 +57,7 @@ from vtkmodules.vtkCommonDataModel import (
     VTK_LAGRANGE_QUADRILATERAL,
     vtkBox,
     vtkCellArray,
+    vtkDataObject,
     vtkImageData,
     vtkImplicitBoolean,
     vtkImplicitDataSet,
@@ -72,10 +75,13 @@ from ..spline import ImplicitBSpline
 if TYPE_CHECKING:  # PyVista is imported only by the functions that return its objects
     import pyvista as pv
 
+    from .._types import CurveLike, ResolutionLike
+
 __all__ = [
     "DEFAULT_RESOLUTION",
     "MAX_RESOLUTION",
     "as_curve",
+    "curve_z",
     "to_image_data",
     "to_lagrange_grid",
     "to_implicit_function",
@@ -91,7 +97,7 @@ CURVE_FIELD = "abff_curve"
 
 
 # ----------------------------------------------------------------- validation
-def as_curve(curve) -> ImplicitBSpline:
+def as_curve(curve: CurveLike) -> ImplicitBSpline:
     """Accept a curve, a curve dictionary or the path of a curve JSON file.
 
     Parameters
@@ -129,6 +135,28 @@ def as_curve(curve) -> ImplicitBSpline:
         f"expected an ImplicitBSpline (or its dict, or a curve JSON path), "
         f"got {type(curve).__name__}"
     )
+
+
+def curve_z(curve: ImplicitBSpline) -> float:
+    """The plane ``z`` a curve's VTK and PyVista outputs lie in: its metadata ``"z"``, else 0.
+
+    :func:`abff_vtk.fit` records ``"z"`` when it was given ``(x, y, z)`` points
+    in a plane ``z = constant`` (a PyVista mesh's points), so the polylines and
+    the field image go back where the points were.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import abff_vtk
+    >>> from abff_vtk.interop import curve_z
+    >>> t = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+    >>> curve_z(abff_vtk.fit(np.c_[np.cos(t), np.sin(t), np.full(60, 3.0)], size=9).curve)
+    3.0
+    """
+    z = curve.metadata.get("z") if isinstance(curve, ImplicitBSpline) else None
+    if isinstance(z, bool) or not isinstance(z, (int, float)) or not np.isfinite(z):
+        return 0.0
+    return float(z)
 
 
 def _resolution(resolution) -> tuple[int, int]:
@@ -222,9 +250,9 @@ def _vtk_array(values, name: str):
     return array
 
 
-def _vtk_points(xy: np.ndarray) -> vtkPoints:
-    """``vtkPoints`` (double) at ``(x, y, 0)``."""
-    xyz = np.zeros((len(xy), 3))
+def _vtk_points(xy: np.ndarray, z: float = 0.0) -> vtkPoints:
+    """``vtkPoints`` (double) at ``(x, y, z)``."""
+    xyz = np.full((len(xy), 3), float(z))
     xyz[:, :2] = xy
     points = vtkPoints()
     points.SetDataTypeToDouble()
@@ -269,7 +297,9 @@ def _sample_axes(curve: ImplicitBSpline, nx: int, ny: int):
     return xmin + sx * np.arange(nx), ymin + sy * np.arange(ny), (sx, sy)
 
 
-def to_image_data(curve, resolution=DEFAULT_RESOLUTION, *, gradient: bool = False) -> pv.ImageData:
+def to_image_data(
+    curve: CurveLike, resolution: ResolutionLike = DEFAULT_RESOLUTION, *, gradient: bool = False
+) -> pv.ImageData:
     """Sample ``f`` exactly on a regular grid spanning the curve's domain.
 
     Parameters
@@ -288,7 +318,8 @@ def to_image_data(curve, resolution=DEFAULT_RESOLUTION, *, gradient: bool = Fals
     -------
     pyvista.ImageData
         Dimensions ``(nx, ny, 1)`` (VTK's order, x first), origin
-        ``(xmin, ymin, 0)``, point data ``"f"`` (active scalars) and
+        ``(xmin, ymin, z)`` (``z``: :func:`curve_z`, 0 unless the curve was
+        fitted to points in another plane), point data ``"f"`` (active scalars) and
         optionally ``"grad"``; the field data ``"abff_curve"`` holds the
         curve's JSON.
 
@@ -320,7 +351,7 @@ def _sampled_image(curve: ImplicitBSpline, nx: int, ny: int, *, gradient: bool) 
     image = vtkImageData()
     image.SetDimensions(nx, ny, 1)
     image.SetSpacing(sx, sy, 1.0)
-    image.SetOrigin(xs[0], ys[0], 0.0)
+    image.SetOrigin(xs[0], ys[0], curve_z(curve))
     coef = curve.coefficients
     ax = collocation_matrix(xs, curve.knots_x, curve.order)
     ay = collocation_matrix(ys, curve.knots_y, curve.order)
@@ -345,7 +376,7 @@ def _lagrange_local_ids(degree: int, row: int) -> np.ndarray:
     return ids
 
 
-def to_lagrange_grid(curve) -> pv.UnstructuredGrid:
+def to_lagrange_grid(curve: CurveLike) -> pv.UnstructuredGrid:
     """The spline as an exact mesh of Lagrange quadrilaterals, one per knot interval.
 
     Each cell has degree ``order - 1`` and its equispaced nodes carry the exact
@@ -400,7 +431,7 @@ def _lagrange_grid(curve: ImplicitBSpline) -> vtkUnstructuredGrid:
     return grid
 
 
-def to_implicit_function(curve, *, out_value: float | None = None) -> vtkImplicitSum:
+def to_implicit_function(curve: CurveLike, *, out_value: float | None = None) -> vtkImplicitSum:
     """The curve's field ``f(x, y)`` as a ``vtkImplicitFunction``.
 
     Construction: ``vtkImplicitDataSet`` over :func:`to_lagrange_grid` (exact
@@ -536,7 +567,7 @@ class _FunctionHolder:
 
 
 # ------------------------------------------------------------ field data
-def curve_from_field_data(dataset) -> ImplicitBSpline:
+def curve_from_field_data(dataset: vtkDataObject) -> ImplicitBSpline:
     """Recover the curve stored in a dataset's ``"abff_curve"`` field data.
 
     Raises

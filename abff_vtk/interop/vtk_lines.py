@@ -40,10 +40,13 @@ from .vtk_data import (
     _vtk_cells,
     _vtk_points,
     as_curve,
+    curve_z,
 )
 
 if TYPE_CHECKING:  # PyVista is imported only by the functions that return its objects
     import pyvista as pv
+
+    from .._types import CurveLike, PointsLike, ResolutionLike
 
 __all__ = ["zero_set_lines", "sampled_zero_lines", "count_branches_vtk"]
 
@@ -154,10 +157,10 @@ def _components(n_points: int, polylines: list[np.ndarray]) -> np.ndarray:
 
 
 def sampled_zero_lines(
-    curve,
+    curve: CurveLike,
     *,
-    resolution=DEFAULT_RESOLUTION,
-    points=None,
+    resolution: ResolutionLike = DEFAULT_RESOLUTION,
+    points: PointsLike | None = None,
     expected: int = 1,
     newton_steps: int = 4,
 ) -> pv.PolyData:
@@ -267,7 +270,7 @@ def sampled_zero_lines(
 
 
 def _labelled_lines(curve, xy, polylines, labels, text=None, f=None) -> vtkPolyData:
-    """Polylines through the points ``xy`` (``z = 0``) with int32 cell data ``labels``.
+    """Polylines through the points ``xy`` (at :func:`curve_z`) with int32 cell data ``labels``.
 
     ``labels`` maps ``"branch_id"``, ``"additional"`` and ``"closed"`` to one
     value per polyline (all three are empty arrays when there is none); the
@@ -276,7 +279,7 @@ def _labelled_lines(curve, xy, polylines, labels, text=None, f=None) -> vtkPolyD
     algorithms use it.
     """
     output = vtkPolyData()
-    output.SetPoints(_vtk_points(xy))
+    output.SetPoints(_vtk_points(xy, curve_z(curve)))
     if polylines:
         output.SetLines(_vtk_cells([len(p) for p in polylines], np.concatenate(polylines)))
     for name in ("branch_id", "additional", "closed"):
@@ -321,7 +324,13 @@ def _check_branches(branches) -> BranchReport:
     return branches
 
 
-def zero_set_lines(curve, *, branches=None, points=None, expected: int = 1) -> pv.PolyData:
+def zero_set_lines(
+    curve: CurveLike,
+    *,
+    branches: BranchReport | None = None,
+    points: PointsLike | None = None,
+    expected: int = 1,
+) -> pv.PolyData:
     """The certified zero set ``f = 0`` as labelled polylines, one cell per branch.
 
     The branches are those of :func:`abff_vtk.zeroset.zero_set` with the labels
@@ -352,7 +361,9 @@ def zero_set_lines(curve, *, branches=None, points=None, expected: int = 1) -> p
     Returns
     -------
     pyvista.PolyData
-        One polyline per branch in the ``z = 0`` plane, ordered by rank; a
+        One polyline per branch in the plane ``z`` of
+        :func:`~abff_vtk.interop.curve_z` (0 unless the curve was fitted to
+        points of another plane), ordered by rank; a
         closed polyline repeats its first point id at the end.  Cell data:
         ``"branch_id"`` (the report's ``branch_ids``: ``0 .. expected - 1`` for
         main branches, then additional ones by decreasing support and length),
@@ -381,20 +392,43 @@ def zero_set_lines(curve, *, branches=None, points=None, expected: int = 1) -> p
     >>> bool(np.allclose(radius, 0.5, atol=1e-12))
     True
     """
+    return _zero_set_polylines(curve, branches=branches, points=points, expected=expected)
+
+
+def _zero_set_polylines(
+    curve: CurveLike,
+    *,
+    branches: BranchReport | None = None,
+    points: PointsLike | None = None,
+    expected: int = 1,
+    resolution: ResolutionLike | None = None,
+) -> pv.PolyData:
+    """:func:`zero_set_lines`, or with ``resolution`` (samples ``(ny, nx)`` of a grid over the
+    domain) each branch resampled one grid spacing apart onto the curve
+    (:meth:`abff_vtk.ImplicitBSpline.to_polydata`); the vertices are then zeros of ``f``
+    to rounding, no longer on the certified subdivision's edges."""
     curve = as_curve(curve)
+    spacing = None
+    if resolution is not None:
+        ny, nx = _resolution(resolution)
+        xmin, xmax, ymin, ymax = curve.domain
+        spacing = min((xmax - xmin) / (nx - 1), (ymax - ymin) / (ny - 1))
     if branches is None:
         expected = _check_int(expected, "expected", 0)
         data = None if points is None else _as_point_array(points)
         branches = branch_report(curve, expected=expected, points=data)
     else:
         branches = _check_branches(branches)
-    return _pyvista().wrap(_branch_polylines(curve, branches))
+    return _pyvista().wrap(_branch_polylines(curve, branches, spacing=spacing))
 
 
-def _branch_polylines(curve: ImplicitBSpline, branches: BranchReport, text=None) -> vtkPolyData:
+def _branch_polylines(
+    curve: ImplicitBSpline, branches: BranchReport, text=None, *, spacing: float | None = None
+) -> vtkPolyData:
     """:func:`zero_set_lines` of a checked report, as a plain ``vtkPolyData`` (VTK only).
 
-    ``text``: the curve's JSON, if known.
+    ``text``: the curve's JSON, if known; ``spacing``: resample the branches
+    onto the curve that far apart (``None``: as they are).
     """
     if not branches.components:
         return _labelled_lines(curve, np.zeros((0, 2)), [], {}, text)
@@ -403,6 +437,10 @@ def _branch_polylines(curve: ImplicitBSpline, branches: BranchReport, text=None)
     parts, cells, start = [], [], 0
     for i in order:
         xy = np.asarray(branches.components[i], dtype=float)
+        if spacing is not None and len(xy) > 1:
+            from ..zeroset import refine_polyline
+
+            xy = refine_polyline(curve, xy, bool(branches.closed[i]), spacing)
         ids = np.arange(start, start + len(xy))
         if branches.closed[i] or len(xy) == 1:  # a single point: a degenerate segment
             ids = np.r_[ids, start]
@@ -426,7 +464,7 @@ def _branch_polylines(curve: ImplicitBSpline, branches: BranchReport, text=None)
     return _labelled_lines(curve, xy, cells, labels, text, f)
 
 
-def count_branches_vtk(curve, *, resolution=DEFAULT_RESOLUTION) -> int:
+def count_branches_vtk(curve: CurveLike, *, resolution: ResolutionLike = DEFAULT_RESOLUTION) -> int:
     """Number of connected branches of ``f = 0`` in the domain, counted by PyVista.
 
     ``to_image_data(curve).contour([0])`` (``vtkContourFilter``; PyVista's
