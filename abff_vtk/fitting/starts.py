@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .af import MAX_AF_COEFFICIENTS, fit_algebraic
+from .af import fit_algebraic
 from .layout import GridLayout
 from .sizing import CalibrationStart, layout_zeros
 
@@ -30,6 +30,7 @@ __all__ = [
     "START_CHOICES",
     "ALGEBRAIC_START_TENSIONS",
     "ALGEBRAIC_START_NORMAL_WEIGHT",
+    "MAX_ALGEBRAIC_START_COEFFICIENTS",
     "algebraic_start",
     "starts_of",
 ]
@@ -45,6 +46,13 @@ ALGEBRAIC_START_TENSIONS = (1e-6, 1e-5, 1e-4, 1e-3)
 #: The normal-constraint weight ``w1`` of the algebraic start (AF's default).
 ALGEBRAIC_START_NORMAL_WEIGHT = 1e-4
 
+#: Largest grid (``m * n``) with an algebraic start: 65 x 65, the size search's cap for
+#: point files.  On finer grids the distance-field start already follows the outline
+#: within a fraction of a knot interval, and the second start costs more than it gives:
+#: with no cap, ``benchmarks/real_images.py`` took 406 s instead of 151 s (coffee, whose
+#: largest contour is fitted at 144 x 182: 106 s instead of 21 s).
+MAX_ALGEBRAIC_START_COEFFICIENTS = 65 * 65
+
 
 def algebraic_start(
     local: Sequence[np.ndarray], layout: GridLayout, *, expected: int
@@ -53,8 +61,7 @@ def algebraic_start(
 
     ``local`` are the contours in the normalised frame.  The AF's weights go
     up :data:`ALGEBRAIC_START_TENSIONS`; grids larger than
-    :data:`~abff_vtk.fitting.af.MAX_AF_COEFFICIENTS` have no algebraic start
-    (its sparse solve fills in).  The result's ``seconds`` hold the time of
+    :data:`MAX_ALGEBRAIC_START_COEFFICIENTS` have no algebraic start.  The result's ``seconds`` hold the time of
     the AF solves and of their zero sets, as ``"algebraic_start"``.
 
     Examples
@@ -69,7 +76,7 @@ def algebraic_start(
     ('algebraic fit (w2 = 1e-06)', 1)
     """
     m, n = layout.size
-    if m * n > MAX_AF_COEFFICIENTS:
+    if m * n > MAX_ALGEBRAIC_START_COEFFICIENTS:
         return None
     t0 = time.perf_counter()
     for tension in ALGEBRAIC_START_TENSIONS:

@@ -62,11 +62,13 @@ def test_starts_of_each_choice():
     assert algebraic.layout == distance.layout
 
 
-def test_no_algebraic_start_on_grids_too_large_for_af():
+def test_no_algebraic_start_on_fine_grids():
     t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
     circle = [0.4 * np.c_[np.cos(t), np.sin(t)]]
-    layout = GridLayout.around(circle, order=3, size=(257, 257), margin=0.1)
+    layout = GridLayout.around(circle, order=3, size=(65, 66), margin=0.1)
     assert algebraic_start(circle, layout, expected=1) is None
+    layout = GridLayout.around(circle, order=3, size=(65, 65), margin=0.1)
+    assert algebraic_start(circle, layout, expected=1) is not None
 
 
 def test_an_algebraic_start_keeps_the_expected_topology_or_is_none():
