@@ -142,6 +142,41 @@ def _same_file(a: os.stat_result, b: os.stat_result) -> bool:
     return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
 
 
+def output_path(path, *, suffix: str, noun: str, argument: str = "path") -> pathlib.Path:
+    """``path`` as a :class:`~pathlib.Path` ending in ``suffix``, checked for writing.
+
+    ``noun`` names the file in messages (``"picture"``, ``"drawing"``);
+    ``argument`` the parameter that gave ``path``.  Then
+    :func:`check_output_file` (``what`` is ``"noun (suffix)"``).
+
+    Raises
+    ------
+    InputError
+        ``path`` is not path-like, or does not end in ``suffix`` (any case).
+    OutputFileError
+        As :func:`check_output_file`.
+
+    Examples
+    --------
+    >>> output_path("fit.PNG", suffix=".png", noun="picture").name
+    'fit.PNG'
+    >>> output_path("fit.jpg", suffix=".png", noun="picture")
+    Traceback (most recent call last):
+    ...
+    abff_vtk.errors.InputError: 'fit.jpg': the picture's file name must end in .png
+    """
+    from .errors import InputError
+
+    try:
+        out = pathlib.Path(os.fspath(path))
+    except TypeError as exc:
+        raise InputError(f"{argument} must be a file path, got {type(path).__name__}") from exc
+    if out.suffix.lower() != suffix:
+        raise InputError(f"{os.fspath(path)!r}: the {noun}'s file name must end in {suffix}")
+    check_output_file(out, what=f"{noun} ({suffix})")
+    return out
+
+
 def check_output_file(
     path: str | os.PathLike,
     *,

@@ -31,6 +31,8 @@ PUBLIC_MODULES = (
     "abff_vtk.extraction",
     "abff_vtk.io",
     "abff_vtk.batch",
+    "abff_vtk.field_quality",
+    "abff_vtk.random_shapes",
     "abff_vtk.registry",
     "abff_vtk.errors",
     "abff_vtk.cli",

@@ -50,7 +50,7 @@ ALGEBRAIC_START_NORMAL_WEIGHT = 1e-4
 #: point files.  On finer grids the distance-field start already follows the outline
 #: within a fraction of a knot interval, and the second start costs more than it gives:
 #: with no cap, ``benchmarks/real_images.py`` took 406 s instead of 151 s (coffee, whose
-#: largest contour is fitted at 144 x 182: 106 s instead of 21 s).
+#: largest contour is fitted at 144 x 182: 106 s instead of 21 s); with this cap, 197 s.
 MAX_ALGEBRAIC_START_COEFFICIENTS = 65 * 65
 
 

@@ -30,7 +30,7 @@ import numpy as np
 import pyvista as pv
 
 from ..errors import InputError
-from ..files import check_output_file
+from ..files import output_path
 from ..measures import branch_report
 from .picture import curve_y_down
 from .vtk_data import (
@@ -159,14 +159,7 @@ def _background_image(background, pixel_spacing, origin) -> tuple[pv.ImageData, 
 
 
 def _check_filename(filename) -> Path:
-    try:
-        out = Path(os.fspath(filename))
-    except TypeError as exc:
-        raise InputError(f"filename must be a file path, got {type(filename).__name__}") from exc
-    if out.suffix.lower() != ".png":
-        raise InputError(f"{os.fspath(filename)!r}: the picture file name must end in .png")
-    check_output_file(out, what="picture (.png)")
-    return out
+    return output_path(filename, suffix=".png", noun="picture", argument="filename")
 
 
 def plot_fit(

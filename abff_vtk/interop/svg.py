@@ -24,14 +24,13 @@ from __future__ import annotations
 
 import math
 import os
-from pathlib import Path
 from typing import TYPE_CHECKING
 from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
 from ..errors import InputError
-from ..files import atomic_path, check_output_file
+from ..files import atomic_path, output_path
 from ..measures import BranchReport, branch_report
 from ..spline import ImplicitBSpline
 from ..zeroset import refine_polyline
@@ -207,13 +206,7 @@ def write_svg(
     >>> open(target, encoding="utf-8").read(5)
     '<?xml'
     """
-    try:
-        out = Path(os.fspath(path))
-    except TypeError as exc:
-        raise InputError(f"path must be a file path, got {type(path).__name__}") from exc
-    if out.suffix.lower() != ".svg":
-        raise InputError(f"{os.fspath(path)!r}: the drawing's file name must end in .svg")
-    check_output_file(out, what="drawing (.svg)")
+    out = output_path(path, suffix=".svg", noun="drawing")
     text = svg_text(
         curve, branches=branches, points=points, expected=expected, y_down=y_down, title=title
     )
