@@ -78,7 +78,9 @@ _FIELD_PARAMETERS = tuple(
 
 
 _EXTRACT_PARAMETERS = tuple(
-    p for p in inspect.signature(extract_contours).parameters if p not in ("image", "source")
+    p
+    for p in inspect.signature(extract_contours).parameters
+    if p not in ("image", "source", "side")  # a volume's side is decided per volume
 )
 
 

@@ -85,7 +85,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import AbffError, InputError, OutputFileError
+from ..errors import AbffError, ExtractionError, InputError, OutputFileError
+from ..extraction.field import VolumeSide, volume_side
 from ..files import check_output_folder
 from ..io import Volume, volume_slice
 from ..spline import ImplicitBSpline
@@ -480,6 +481,23 @@ def _execute(
                 kept[k] = replace(row, status="failed", error=_extras_error(row, missing, exc))
         return None
 
+    sides: dict[int, VolumeSide | None] = {}
+
+    def held_side(index: int) -> VolumeSide | None:
+        """The level and side of the caller's volume ``index``, decided once for its slices."""
+        if index not in sides:
+            options = job.extraction_options
+            sides[index] = None
+            if options.get("label") is None:
+                try:
+                    sides[index] = volume_side(
+                        plan.data[index].array, level=options.get("level"),
+                        invert=options.get("invert"),
+                    )  # fmt: skip
+                except ExtractionError:  # a constant volume: each slice says so
+                    pass
+        return sides[index]
+
     def make_task(unit: WorkUnit) -> _Task | None:
         if unit.kind == "error":
             finish(
@@ -497,11 +515,15 @@ def _execute(
                     raise _Stop(stop)
                 return None
             resumed[unit.position] = done
-        payload = None
+        payload = side = None
         if unit.data is not None:
             held = plan.data[unit.data]
-            payload = volume_slice(held, *unit.slice) if isinstance(held, Volume) else held
-        return _Task(unit, payload, frozenset(done))
+            if isinstance(held, Volume):
+                payload = volume_slice(held, *unit.slice)
+                side = held_side(unit.data)
+            else:
+                payload = held
+        return _Task(unit, payload, frozenset(done), side)
 
     def write(row: ItemResult, curve: Mapping[str, Any]):
         """Write one fitted item: ``(row, the error that stops the batch or None)``."""

@@ -16,6 +16,7 @@ everywhere).  Everything here runs in the worker; nothing writes a file.
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import signal
 import sys
@@ -29,6 +30,7 @@ import numpy as np
 
 from ..errors import ExtractionError, InputError
 from ..extraction import extract_contours
+from ..extraction.field import VolumeSide, volume_side
 from ..fitting import fit
 from ..io import VolumeSlice, read_image, too_many_pixels
 from ..points import load_points
@@ -68,6 +70,23 @@ class _Task:
     unit: WorkUnit
     payload: Any = None  # VolumeSlice or ndarray for data held by the caller
     done: frozenset[int] = frozenset()  # contours whose valid output exists (resume)
+    side: VolumeSide | None = None  # of the caller's volume this slice is of, if decided
+
+
+@functools.lru_cache(maxsize=8)
+def _npy_side(path: str, stamp: str | None, level, invert) -> VolumeSide:
+    """The level and side of a ``.npy`` volume, once per file (and options) in a process."""
+    return volume_side(np.load(path, mmap_mode="r", allow_pickle=False), level=level, invert=invert)
+
+
+def _slice_side(task: _Task, options: dict) -> VolumeSide | None:
+    """The side a volume slice takes: decided for its whole volume (``None`` with a label)."""
+    if options.get("label") is not None:
+        return None
+    if task.side is not None:
+        return task.side
+    unit = task.unit
+    return _npy_side(unit.path, unit.stamp, options.get("level"), options.get("invert"))
 
 
 @dataclass(frozen=True)
@@ -133,15 +152,25 @@ def _pictures(task: _Task, job: _Job):
             image.shape[0], image.shape[1], f"slice {axis}:{index} of {unit.source}", job.max_pixels
         )
         try:
+            side = _slice_side(task, options)
+        except ExtractionError:  # a constant volume: each slice says so (and is empty)
+            side = None
+        if side is not None:  # one level and one side for the whole volume
+            options.pop("level", None)
+            options.pop("invert", None)
+        try:
             result = extract_contours(
                 image,
                 pixel_spacing=picture.pixel_spacing,
                 origin=picture.origin,
                 source=f"{unit.source} slice {axis}:{index}",
+                side=side,
                 **options,
             )
         except ExtractionError as exc:
-            if _empty_slice(image, options):
+            decided = options if side is None else {**options, "level": side.level,
+                                                    "invert": side.invert}  # fmt: skip
+            if _empty_slice(image, decided):
                 raise _NoContour(str(exc)) from None
             raise
         result = replace(result, slice=(axis, int(index)))

@@ -38,7 +38,8 @@ def _foreground(result) -> str:
     other = "--no-invert" if dark else "--invert"
     border = "light" if dark else "dark"
     return (
-        f"{side} (the image border is {border}, so taken as background; {other} for the other side)"
+        f"{side} (the {getattr(result, 'border_of', 'image')} border is {border}, so taken as "
+        f"background; {other} for the other side)"
     )
 
 

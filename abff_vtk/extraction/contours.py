@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike
 from ..errors import ExtractionError, InputError
 from ..io.arguments import _fmt
 from .coordinates import _world_map
-from .field import _dark_objects, _prepare_field
+from .field import VolumeSide, _dark_objects, _prepare_field
 from .marching import _marching_squares
 from .outline import (
     MAX_MASK_SMOOTHING,
@@ -160,6 +160,7 @@ def extract_contours(
     mask_smoothing: int = 20,
     min_width: float = DEFAULT_MIN_WIDTH,
     source: str | None = None,
+    side: VolumeSide | None = None,
 ) -> ExtractionResult:
     """Extract closed sub-pixel contours from an image array.
 
@@ -220,6 +221,12 @@ def extract_contours(
         follow without additional branches.  ``0`` traces the field as it is.
     source : str, optional
         Name of the picture, for messages.
+    side : VolumeSide, optional
+        For a slice of a volume: the level and the foreground side decided
+        once for the whole volume (:func:`~abff_vtk.extraction.field.volume_side`),
+        used instead of ``level`` and ``invert`` so that every slice takes the
+        same side (ignored with ``label``).
+        :func:`~abff_vtk.extraction.extract_slice_contours` passes it.
 
     Returns
     -------
@@ -269,7 +276,7 @@ def extract_contours(
         raise InputError(f"{name} is empty (shape {array.shape})")
     scale, offset = _world_map(pixel_spacing, origin, array.shape[:2], name)
     prepared = _prepare_field(
-        array, level=level, channel=channel, label=label, invert=invert, source=name
+        array, level=level, channel=channel, label=label, invert=invert, source=name, side=side
     )
     level_value = prepared.level
     values = simplify_field(prepared.values, level_value, min_width)
@@ -514,6 +521,7 @@ def extract_contours(
         source=name,
         foreground=prepared.foreground,
         foreground_from_border=prepared.from_border,
+        border_of="volume" if side is not None and label is None else "image",
         min_width=min_width,
         field=field,
     )

@@ -129,6 +129,103 @@ def _dark_objects(plane: np.ndarray, level: float) -> bool:
     return bool(np.count_nonzero(border > level) > BORDER_FOREGROUND_FRACTION * border.size)
 
 
+#: Largest number of voxels :func:`volume_side` reads (a regular subsample beyond it).
+VOLUME_SIDE_SAMPLES = 1 << 22
+
+
+@dataclass(frozen=True)
+class VolumeSide:
+    """The level and the foreground side of a whole volume, decided once for all its slices.
+
+    Attributes
+    ----------
+    level : float
+        The iso-level: as given, else half-way for a two-valued (or
+        anti-aliased) volume, else Otsu's threshold of the volume.
+    invert : bool
+        The objects lie below the level.
+    from_border : bool
+        ``invert`` was decided from the volume's six faces (not given).
+    """
+
+    level: float
+    invert: bool
+    from_border: bool
+
+
+def _faces(values: np.ndarray, step: int) -> np.ndarray:
+    """The voxels of a ``[z, y, x]`` array's six faces, every ``step``-th along each face."""
+    s = step
+    return np.concatenate([
+        np.asarray(values[0, ::s, ::s]).ravel(), np.asarray(values[-1, ::s, ::s]).ravel(),
+        np.asarray(values[::s, 0, ::s]).ravel(), np.asarray(values[::s, -1, ::s]).ravel(),
+        np.asarray(values[::s, ::s, 0]).ravel(), np.asarray(values[::s, ::s, -1]).ravel(),
+    ])  # fmt: skip
+
+
+def volume_side(
+    values: np.ndarray, *, level: float | None = None, invert: bool | None = None
+) -> VolumeSide:
+    """Decide the level and the foreground side once for a whole ``[z, y, x]`` volume.
+
+    Deciding them slice by slice lets them change from one slice to the next:
+    an object that touches one slice's border makes that slice's border
+    foreground, so its polarity flips and the background is traced.  Here the
+    level is Otsu's threshold of the volume (half-way for a two-valued or
+    anti-aliased one) and the objects are dark when most of the volume's six
+    faces lie above it, as :func:`~abff_vtk.extraction.extract_contours` decides
+    for a picture from its border.  At most :data:`VOLUME_SIDE_SAMPLES` voxels
+    are read (a regular subsample; a memory-mapped volume is not read whole).
+
+    Raises
+    ------
+    ExtractionError
+        The volume is constant.
+    InputError
+        It holds NaN or infinite values, or is not real.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from abff_vtk.extraction.field import volume_side
+    >>> z, y, x = np.mgrid[0:20, 0:20, 0:20]
+    >>> ball = (np.hypot(np.hypot(x - 10, y - 10), z - 10) < 6).astype(np.uint8)
+    >>> volume_side(ball)
+    VolumeSide(level=0.5, invert=False, from_border=True)
+    >>> volume_side(1 - ball).invert  # a dark ball in a light volume
+    True
+    """
+    if values.ndim != 3 or min(values.shape) < 1:
+        raise InputError(f"a volume must be a non-empty [z, y, x] array, got shape {values.shape}")
+    if values.dtype == bool:
+        values = values.view(np.uint8)
+    if not np.issubdtype(values.dtype, np.number) or np.issubdtype(
+        values.dtype, np.complexfloating
+    ):
+        raise InputError(f"the volume must hold real numbers, got dtype {values.dtype}")
+    step = max(1, math.ceil((values.size / VOLUME_SIDE_SAMPLES) ** (1.0 / 3.0)))
+    sample = np.ascontiguousarray(values[::step, ::step, ::step]).reshape(1, -1)
+    if np.issubdtype(sample.dtype, np.floating) and not np.all(np.isfinite(sample)):
+        raise InputError("the volume contains NaN or infinite values: replace them first")
+    vmin, vmax = float(sample.min()), float(sample.max())
+    if vmin == vmax:
+        raise ExtractionError(
+            f"the volume is constant (every voxel read is {_fmt(vmin)}), so it has no contour"
+        )
+    if level is None:
+        extreme = np.count_nonzero((sample == vmin) | (sample == vmax))
+        two_valued = extreme >= ANTI_ALIASED_FRACTION * sample.size
+        level = 0.5 * (vmin + vmax) if two_valued else _otsu_level(sample)
+    level = float(level)
+    if not math.isfinite(level):
+        raise InputError(f"level must be a finite number, got {level!r}")
+    from_border = invert is None
+    if from_border:
+        faces = _faces(values, step)
+        invert = bool(np.count_nonzero(faces > level) > BORDER_FOREGROUND_FRACTION * faces.size)
+    return VolumeSide(level, bool(invert), from_border)
+
+
 def _prepare_field(
     image: np.ndarray,
     *,
@@ -137,13 +234,18 @@ def _prepare_field(
     label: int | None,
     invert: bool | None,
     source: str,
+    side: VolumeSide | None = None,
 ) -> _Field:
     """The field whose super-level set is the foreground.
 
     ``invert=None`` decides the side from the picture: the foreground is above
     the level unless most of the image border lies above it (dark objects on a
     light background); ``True`` takes the pixels below, ``False`` those above.
+    ``side``, for a slice of a volume (without a label), gives the level and
+    the side decided for the whole volume (:func:`volume_side`) instead.
     """
+    if side is not None and label is None:
+        level, invert = side.level, side.invert
     plane = _select_plane(image, channel, source)
     if plane.dtype == bool:
         plane = plane.astype(np.uint8)
@@ -204,6 +306,8 @@ def _prepare_field(
     from_border = invert is None
     if from_border:  # (a level below every pixel keeps "above", for its message)
         invert = used >= vmin and _dark_objects(plane, used)
+    elif side is not None and label is None:
+        from_border = side.from_border  # decided from the volume's border
     side, change = ("below", "raise") if invert else ("above", "lower")
     if (not invert and used >= vmax) or (invert and used <= vmin):
         raise ExtractionError(

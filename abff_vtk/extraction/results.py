@@ -145,6 +145,9 @@ class ExtractionResult(Sequence):
     foreground_from_border : bool
         True when that side was chosen from the picture (most of the image
         border is background), not given.
+    border_of : {"image", "volume"}
+        Whose border chose the side and the level: the picture's, or, for a
+        volume slice, the whole volume's (decided once for all its slices).
     anti_aliased : bool
         A mask drawn anti-aliased: not binary, but at least 90 % of the pixels
         at the picture's smallest or largest value (only edge pixels between).
@@ -186,6 +189,7 @@ class ExtractionResult(Sequence):
     slice: tuple[str, int] | None = None
     foreground: str = "above"
     foreground_from_border: bool = False
+    border_of: str = "image"
     anti_aliased: bool = False
     min_width: float = 0.0
     notes: tuple[str, ...] = ()

@@ -28,6 +28,7 @@ from ..io.volumes import (
     volume_slice,
 )
 from .contours import extract_contours
+from .field import volume_side
 from .results import ExtractionResult
 
 __all__ = ["extract_slice_contours", "contours_from_file"]
@@ -62,6 +63,14 @@ def extract_slice_contours(
     ExtractionResult
         With ``slice`` set to ``(axis, index)``.
 
+    Notes
+    -----
+    Without a ``label``, the level and the foreground side are decided once
+    for the whole volume (:func:`~abff_vtk.extraction.field.volume_side`:
+    Otsu's threshold of the volume, the objects dark when most of its six faces
+    lie above it), not from the slice: so every slice of a volume takes the
+    same side, also one whose object touches the slice's border.
+
     Examples
     --------
     A ball of radius 3 (signed distance, level 0); its z-slice through the
@@ -87,6 +96,11 @@ def extract_slice_contours(
     source = options.pop("source", None) or f"{vol.source} slice {axis_name}:{int(index)}"
     if world:
         options.update(pixel_spacing=pixel_spacing, origin=origin)
+    if options.get("label") is None and options.get("side") is None:
+        # one level and one side for the whole volume, not one per slice
+        options["side"] = volume_side(
+            vol.array, level=options.pop("level", None), invert=options.pop("invert", None)
+        )
     result = extract_contours(image, source=source, **options)
     return replace(result, slice=(axis_name, int(index)))
 
