@@ -57,6 +57,9 @@ def _summary(label: str, npts: int, report) -> dict:
         "additional": b.additional if b else None,
         "certified": b.certified if b else None,
         "size": list(report.size),
+        "gradient_spread": (
+            None if report.gradient_spread is None else list(report.gradient_spread)
+        ),
         "notes": list(report.notes),
     }
 

@@ -18,17 +18,18 @@ normalised frame (the points' bounding box has size 1).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..basis import gram_matrix, knot_spans, local_basis
+from ..basis import gram_matrix, knot_spans, local_basis, uniform_knots
 from ..points import outward_normals
 from .layout import GridLayout
 
-__all__ = ["fit_algebraic", "point_design"]
+__all__ = ["algebraic_fits", "fit_algebraic", "point_design", "thin_plate_energy"]
 
 
 #: Largest grid (``m * n``) for AF, whose sparse direct solve fills in: measured
@@ -57,12 +58,99 @@ def point_design(points: np.ndarray, layout: GridLayout):
     return mat(by, bx), mat(by, dbx), mat(dby, bx)
 
 
+@lru_cache(maxsize=32)
+def _unit_thin_plate_terms(order: int, m: int, n: int) -> tuple[sp.csr_matrix, ...]:
+    """The three Kronecker terms of the thin-plate energy for unit knot spacing.
+
+    For uniform knots of spacing ``h`` the Gram matrix of the ``d``-th
+    derivatives is ``h^(1 - 2d)`` times its unit-spacing value, so the terms
+    depend on the order and the grid size only (cached: the size search and
+    the algebraic start solve on the same grids again and again).
+    """
+    unit_x = uniform_knots(0.0, float(n - order + 1), n, order)
+    unit_y = uniform_knots(0.0, float(m - order + 1), m, order)
+    gx = [sp.csr_matrix(gram_matrix(unit_x, order, d)) for d in range(3)]
+    gy = [sp.csr_matrix(gram_matrix(unit_y, order, d)) for d in range(3)]
+    terms = (sp.kron(gy[0], gx[2]), sp.kron(gy[1], gx[1]), sp.kron(gy[2], gx[0]))
+    return tuple(t.tocsr() for t in terms)
+
+
 def thin_plate_energy(layout: GridLayout) -> sp.csr_matrix:
-    """The ``mn x mn`` matrix of the thin-plate energy on the domain."""
-    k = layout.order
-    gx = [sp.csr_matrix(gram_matrix(layout.knots_x, k, d)) for d in range(3)]
-    gy = [sp.csr_matrix(gram_matrix(layout.knots_y, k, d)) for d in range(3)]
-    return (sp.kron(gy[0], gx[2]) + 2 * sp.kron(gy[1], gx[1]) + sp.kron(gy[2], gx[0])).tocsr()
+    """The ``mn x mn`` matrix of the thin-plate energy on the domain.
+
+    Examples
+    --------
+    The energy vanishes on linear functions (here ``f = x``, whose B-spline
+    coefficients are the Greville abscissae):
+
+    >>> import numpy as np
+    >>> from abff_vtk.basis import greville_abscissae
+    >>> layout = GridLayout(order=3, size=(6, 7), domain=(0.0, 1.0, 0.0, 1.0))
+    >>> x = np.tile(greville_abscissae(layout.knots_x, 3), 6)
+    >>> bool(abs(x @ thin_plate_energy(layout) @ x) < 1e-9)
+    True
+    """
+    m, n = layout.size
+    hx, hy = layout.spacing
+    yy_xx, xy_xy, xx_yy = _unit_thin_plate_terms(layout.order, m, n)
+    return (hy / hx**3) * yy_xx + (2.0 / (hx * hy)) * xy_xy + (hx / hy**3) * xx_yy
+
+
+def _solve_normal_equations(h: sp.spmatrix, rhs: np.ndarray) -> np.ndarray:
+    """``h c = rhs`` for the symmetric normal matrix ``h`` (SciPy's sparse LU).
+
+    The column ordering is minimum degree on ``h^T + h``, the one for
+    symmetric matrices: in the runs of ``benchmarks/af_solve.py`` it solved
+    the 65 x 65 grid 2.5-4.5 times faster than the default ordering.  LAPACK's
+    banded Cholesky was faster still with one BLAS thread, but its threads
+    made it unpredictable on busy cores (up to 0.5 s for a 17 x 17 grid while
+    two other processes kept both cores busy), so it is not used.
+    """
+    return np.asarray(spla.spsolve(sp.csc_matrix(h), rhs, permc_spec="MMD_AT_PLUS_A"))
+
+
+def algebraic_fits(
+    contours: Sequence[np.ndarray],
+    layout: GridLayout,
+    tensions: Iterable[float],
+    *,
+    omega1: float = 1e-4,
+    normalize_sums: bool = False,
+    holes: Sequence[bool] | None = None,
+) -> Iterator[tuple[float, np.ndarray]]:
+    """AF coefficients for each thin-plate weight ``w2`` in ``tensions``, lazily.
+
+    The point terms are assembled once and only the solve is repeated, so a
+    ladder of weights (the algebraic start) costs little more than one fit.
+    Yields ``(w2, coefficients)`` with ``(m, n)`` coefficients (normalised
+    frame); see :func:`fit_algebraic` for the rest.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+    >>> circle = [0.4 * np.c_[np.cos(t), np.sin(t)]]
+    >>> layout = GridLayout.around(circle, order=3, size=(9, 9), margin=0.1)
+    >>> [(w2, c.shape) for w2, c in algebraic_fits(circle, layout, (1e-6, 1e-3))]
+    [(1e-06, (9, 9)), (0.001, (9, 9))]
+    """
+    if holes is None:
+        holes = _hole_flags(contours)
+    points = np.concatenate(contours)
+    normals = np.concatenate(
+        [outward_normals(c, hole=h) for c, h in zip(contours, holes, strict=True)]
+    )
+    a, dx, dy = point_design(points, layout)
+    scale = 1.0 / len(points) if normalize_sums else 1.0
+    h_points = scale * ((a.T @ a) + omega1 * (dx.T @ dx + dy.T @ dy))
+    rhs = scale * omega1 * (dx.T @ normals[:, 0] + dy.T @ normals[:, 1])
+    energy = None
+    for omega2 in tensions:
+        h = h_points
+        if omega2:
+            energy = thin_plate_energy(layout) if energy is None else energy
+            h = h_points + omega2 * energy
+        yield omega2, _solve_normal_equations(h, rhs).reshape(layout.size)
 
 
 def fit_algebraic(
@@ -85,20 +173,10 @@ def fit_algebraic(
     numpy.ndarray
         ``(m, n)`` coefficients.
     """
-    if holes is None:
-        holes = _hole_flags(contours)
-    points = np.concatenate(contours)
-    normals = np.concatenate(
-        [outward_normals(c, hole=h) for c, h in zip(contours, holes, strict=True)]
+    fits = algebraic_fits(
+        contours, layout, (omega2,), omega1=omega1, normalize_sums=normalize_sums, holes=holes
     )
-    a, dx, dy = point_design(points, layout)
-    scale = 1.0 / len(points) if normalize_sums else 1.0
-    h = scale * ((a.T @ a) + omega1 * (dx.T @ dx + dy.T @ dy))
-    if omega2:
-        h = h + omega2 * thin_plate_energy(layout)
-    rhs = scale * omega1 * (dx.T @ normals[:, 0] + dy.T @ normals[:, 1])
-    coef = spla.spsolve(sp.csc_matrix(h), rhs)
-    return np.asarray(coef).reshape(layout.size)
+    return next(iter(fits))[1]
 
 
 def _hole_flags(contours: Sequence[np.ndarray]) -> list[bool]:

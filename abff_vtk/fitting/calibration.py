@@ -38,7 +38,14 @@ from ._kernels.sweep_round import SWEEP, sweep_round
 from .layout import GridLayout
 from .strategy import Strategy
 
-__all__ = ["RoundReport", "CalibrationResult", "calibrate", "distance_error", "gradient_scale"]
+__all__ = [
+    "Calibration",
+    "CalibrationResult",
+    "RoundReport",
+    "calibrate",
+    "distance_error",
+    "gradient_scale",
+]
 
 _NO_LIMIT = np.iinfo(np.int64).max
 #: Coefficient sets frozen at most per round before the round is undone.
@@ -214,7 +221,7 @@ def calibrate(
     of exact steps that lowers neither error by ``strategy.exact_stop_ratio`` ends the
     calibration (``stop_reason="converged"``).
     """
-    return _Calibration(coefficients, layout, points, strategy, seed, track, certify, locate).run()
+    return Calibration(coefficients, layout, points, strategy, seed, track, certify, locate).run()
 
 
 class _RoundStart(NamedTuple):
@@ -225,10 +232,41 @@ class _RoundStart(NamedTuple):
     resting: np.ndarray
 
 
-class _Calibration:
-    """One run of :func:`calibrate`: its state as attributes, one method per step."""
+class Calibration:
+    """A calibration in progress, advanced cycle by cycle (:func:`calibrate` in one go).
 
-    def __init__(self, coefficients, layout, points, strategy, seed, track, certify, locate):
+    Built with the arguments of :func:`calibrate`; :meth:`advance` runs
+    cycles, :attr:`best_error` is the projected distance error of the best
+    round so far, :meth:`result` the :class:`CalibrationResult` so far.  Fits
+    that calibrate several starts run each a few cycles and finish only the
+    one in the lead (:func:`abff_vtk.fitting.fixed.fit_fixed_size`).  Its state
+    is held as attributes, one method per step.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from abff_vtk.fitting.dff import fit_distance_field
+    >>> from abff_vtk.fitting.layout import GridLayout
+    >>> from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY
+    >>> t = np.linspace(0, 2 * np.pi, 80, endpoint=False)
+    >>> star = (0.4 + 0.1 * np.cos(5 * t))[:, None] * np.c_[np.cos(t), np.sin(t)]
+    >>> layout = GridLayout.around([star], order=3, size=(9, 9), margin=0.1)
+    >>> run = Calibration(fit_distance_field([star], layout), layout, star, GEOMETRIC_STRATEGY)
+    >>> run.advance(1), run.cycles_run
+    (False, 1)
+    >>> first = run.best_error
+    >>> run.advance()
+    True
+    >>> bool(run.best_error <= first)
+    True
+    """
+
+    def __init__(
+        self, coefficients, layout, points, strategy, seed=0, track=None, certify=None,
+        locate=None,
+    ):  # fmt: skip
+        self._cycle = 0
+        self._finished = False
         self.strategy, self.track, self.certify, self.locate = strategy, track, certify, locate
         self.start = coefficients
         self.m, self.n = layout.size
@@ -469,10 +507,30 @@ class _Calibration:
             self.safe_errors = self.cycle_start_errors
         return False
 
-    def run(self) -> CalibrationResult:
-        """The cycles of the strategy until they stop; the result."""
+    @property
+    def finished(self) -> bool:
+        """Whether the strategy's cycles have stopped (or all ran)."""
+        return self._finished
+
+    @property
+    def cycles_run(self) -> int:
+        """How many cycles have run (a replayed cycle counts once)."""
+        return self._cycle
+
+    def advance(self, cycles: int | None = None) -> bool:
+        """Run up to ``cycles`` more cycles (all that remain if ``None``); whether it finished.
+
+        Running a calibration in several calls gives the same result as in
+        one: the state between cycles is kept whole.
+        """
         s, m, n = self.strategy, self.m, self.n
-        for cycle in range(int(s.cycles)):
+        todo = int(s.cycles) if cycles is None else int(cycles)
+        while todo > 0 and not self._finished:
+            cycle = self._cycle
+            self._cycle += 1
+            todo -= 1
+            if self._cycle >= int(s.cycles):
+                self._finished = True
             self.cycle_quiet = True
             cycle_coef, cycle_rounds = self.coef.copy(), len(self.rounds)
             self.all_exact = self.exact_damping > 0.0
@@ -495,12 +553,24 @@ class _Calibration:
                 self.safe_errors = None  # this cycle's errors, set below
             self.careful = False  # the replayed cycle passed round by round: back to cycles
             if self.stop_reason == "topology":
+                self._finished = True
                 break
             if self.converged(cycle):
                 self.stop_reason = "converged"
+                self._finished = True
                 break
+        return self._finished
+
+    def result(self) -> CalibrationResult:
+        """The calibration so far: the best kept round (see :func:`calibrate`)."""
+        m, n = self.m, self.n
         certified = self.passed is not None and np.array_equal(self.passed, self.best_coef)
         return CalibrationResult(
-            self.best_coef.reshape(m, n), tuple(self.rounds), tuple(self.snapshots),
+            self.best_coef.reshape(m, n).copy(), tuple(self.rounds), tuple(self.snapshots),
             self.stop_reason, certified,
         )  # fmt: skip
+
+    def run(self) -> CalibrationResult:
+        """The cycles of the strategy until they stop; the result."""
+        self.advance()
+        return self.result()

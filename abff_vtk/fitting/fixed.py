@@ -7,6 +7,7 @@ larger side 1) and the curve is mapped back to the input's units at the end.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -17,14 +18,19 @@ from ..points import Frame
 from ..spline import ImplicitBSpline
 from ..zeroset import ZeroSet
 from .af import fit_algebraic
-from .calibration import RoundReport, calibrate, distance_error, gradient_scale
+from .calibration import Calibration, RoundReport, distance_error, gradient_scale
 from .layout import GridLayout
 from .options import DEFAULT_MAX_SIZE, ABFFOptions, AFOptions
 from .result import FitReport, FitResult
 from .sizing import CalibrationStart, distance_start, layout_zeros, representable_size
 from .starts import starts_of
 
-__all__ = ["fit_fixed_size"]
+__all__ = ["RACE_CYCLES", "fit_fixed_size", "gradient_spread"]
+
+#: Calibration cycles every start runs before only the one in the lead goes on
+#: (``ABFFOptions(start="best")``): measured on the precision benchmark's 96 shapes
+#: (``benchmarks/start_race.py``).
+RACE_CYCLES = 4
 
 
 def _to_input(
@@ -144,7 +150,15 @@ class _Calibrated(NamedTuple):
     rank: tuple[bool, float]
 
 
-def _calibrated(
+class _Run(NamedTuple):
+    """A calibration of one start under way, with the topology it must keep."""
+
+    start: CalibrationStart
+    calibration: Calibration
+    certify: Callable[[np.ndarray], bool]
+
+
+def _run(
     start: CalibrationStart,
     layout: GridLayout,
     points: np.ndarray,
@@ -152,12 +166,11 @@ def _calibrated(
     frame: Frame,
     zeros: _ZeroSets,
     expected: int,
-) -> _Calibrated:
-    """Calibrate from ``start`` without adding a branch to it (normalised frame).
+) -> _Run:
+    """A calibration from ``start`` that may not add a branch to it (normalised frame).
 
     The topology to keep is the start's: at most its certified component
-    count (and at least the contours').  A calibration whose last rounds
-    cannot be certified is rolled back to the latest round that can.
+    count (and at least the contours').
     """
     order = layout.order
     zeros.remember(start.coefficients, start.zeros)
@@ -175,21 +188,66 @@ def _calibrated(
     def locate(good, bad):
         return _spurious_coefficients(good, bad, layout, target, zeros)
 
-    cal = calibrate(
+    calibration = Calibration(
         start.coefficients, layout, points, options.strategy, seed=options.seed, track=track,
         certify=certify, locate=locate,
     )  # fmt: skip
+    return _Run(start, calibration, certify)
+
+
+def _finished(run: _Run, layout: GridLayout, points: np.ndarray, zeros, expected) -> _Calibrated:
+    """Run ``run`` to its end, topology checked.
+
+    A calibration whose last rounds cannot be certified is rolled back to the
+    latest round that can.
+    """
+    run.calibration.advance()
+    cal = run.calibration.result()
     stop_reason = cal.stop_reason
     if cal.certified:
         coef, rolled_back = cal.coefficients, 0
     else:
         coef, rolled_back = _last_good(
-            cal.coefficients, cal.snapshots, start.coefficients, layout, certify
+            cal.coefficients, cal.snapshots, run.start.coefficients, layout, run.certify
         )
     if rolled_back:
         stop_reason = "topology"
     rank = (zeros(coef).count != expected, distance_error(coef, layout, points))
-    return _Calibrated(coef, cal.rounds, stop_reason, rolled_back, start.name, rank)
+    return _Calibrated(coef, cal.rounds, stop_reason, rolled_back, run.start.name, rank)
+
+
+def _raced(runs: Sequence[_Run], layout, points, zeros, expected) -> _Calibrated:
+    """The best calibration of several starts, finishing only the one in the lead.
+
+    Every start is calibrated for :data:`RACE_CYCLES` cycles; the one whose
+    best round lies closest to the points (projected distance error) is run
+    to its end.  Only if its result has a component count other than the
+    contours' are the others finished too, and the best of all kept.
+    """
+    for run in runs:
+        run.calibration.advance(RACE_CYCLES)
+    ordered = sorted(runs, key=lambda r: r.calibration.best_error)
+    outcomes = [_finished(ordered[0], layout, points, zeros, expected)]
+    if outcomes[0].rank[0]:
+        outcomes += [_finished(r, layout, points, zeros, expected) for r in ordered[1:]]
+    return min(outcomes, key=lambda o: o.rank)
+
+
+def gradient_spread(curve: ImplicitBSpline, points: np.ndarray) -> tuple[float, float, float]:
+    """The 5th percentile, median and 95th percentile of ``|grad f|`` at ``points``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from abff_vtk import fit, load_shape
+    >>> result = fit(load_shape("circle").points, "dff", size=13)
+    >>> lo, mid, hi = result.report.gradient_spread
+    >>> bool(0.9 < lo <= mid <= hi < 1.1)
+    True
+    """
+    norm = np.hypot(*curve.gradient(points).T)
+    lo, mid, hi = np.percentile(norm, [5.0, 50.0, 95.0])
+    return float(lo), float(mid), float(hi)
 
 
 def fit_fixed_size(
@@ -264,10 +322,8 @@ def fit_fixed_size(
             if starts is None:
                 starts = starts_of(options.start, local, start)
             timings.update(dict(s for c in starts if c is not start for s in c.seconds))
-            outcomes = [
-                _calibrated(c, layout, allpts, options, frame, zeros, len(contours)) for c in starts
-            ]
-            chosen = min(outcomes, key=lambda o: o.rank)
+            runs = [_run(c, layout, allpts, options, frame, zeros, len(contours)) for c in starts]
+            chosen = _raced(runs, layout, allpts, zeros, len(contours))
             coef, rounds, stop_reason = chosen.coefficients, chosen.rounds, chosen.stop_reason
             # the scale calibration leaves free: |grad f| = 1 at the median point
             scale = gradient_scale(coef, layout, allpts)
@@ -290,7 +346,7 @@ def fit_fixed_size(
             f"the {method} fit's coefficients overflow in the input's units; rescale the points"
         )
     curve = _to_input(coef, layout, frame, metadata)
-    error = branches = None
+    error = branches = spread = None
     if measure:
         t1 = time.perf_counter()
         if final_zeros is None:
@@ -300,6 +356,7 @@ def fit_fixed_size(
         allin = np.concatenate(contours)
         t1 = time.perf_counter()
         branches, error = _measure(curve, allin, expected=len(contours), zeros=zeros_in)
+        spread = gradient_spread(curve, allin)
         timings["measure"] = time.perf_counter() - t1
         if branches.additional:
             notes.append(f"the curve has {branches.additional} additional branch(es)")
@@ -310,6 +367,6 @@ def fit_fixed_size(
         stop_reason=stop_reason, error=error, branches=branches, initial_branches=initial,
         max_abs_coefficient=float(np.max(np.abs(coef))), timings=timings,
         sizes_tried=tuple(sizes_tried), notes=tuple(notes), rolled_back_rounds=rolled_back,
-        start=started_from,
+        start=started_from, gradient_spread=spread,
     )  # fmt: skip
     return FitResult(curve, report)

@@ -57,6 +57,13 @@ class FitReport:
         What the calibration started from, e.g. ``"distance-field fit"`` or
         ``"algebraic fit (w2 = 1e-06)"`` (ABFF only, see
         :mod:`abff_vtk.fitting.starts`).
+    gradient_spread : tuple of float or None
+        The 5th percentile, median and 95th percentile of ``|grad f|`` at the
+        raw points (when measured).  A signed distance has 1 everywhere: DFF
+        and AF come close; ABFF's calibration moves only the zero set, so its
+        ``f`` is scaled to a median of 1 but spreads, and its values away from
+        the curve are not distances (see the method's documentation; for
+        distances use :func:`abff_vtk.measures.footpoints`).
     """
 
     method: str
@@ -74,6 +81,7 @@ class FitReport:
     notes: tuple[str, ...] = ()
     rolled_back_rounds: int = 0
     start: str | None = None
+    gradient_spread: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "timings", MappingProxyType(dict(self.timings)))
@@ -140,6 +148,9 @@ class FitReport:
             ("branches", branch_text(self.branches)),
             ("certified", "n/a" if self.branches is None else self.branches.certified),
         ]
+        if self.gradient_spread is not None:
+            lo, mid, hi = (number(v) for v in self.gradient_spread)
+            rows.append(("|grad f| at the points (5 %, median, 95 %)", f"{lo}, {mid}, {hi}"))
         if self.rounds:
             rows.append(("calibration rounds", f"{len(self.rounds)} ({self.stop_reason})"))
         if len(self.sizes_tried) > 1:

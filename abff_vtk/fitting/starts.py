@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .af import fit_algebraic
+from .af import algebraic_fits
 from .layout import GridLayout
 from .sizing import CalibrationStart, layout_zeros
 
@@ -79,8 +79,10 @@ def algebraic_start(
     if m * n > MAX_ALGEBRAIC_START_COEFFICIENTS:
         return None
     t0 = time.perf_counter()
-    for tension in ALGEBRAIC_START_TENSIONS:
-        coef = fit_algebraic(local, layout, omega1=ALGEBRAIC_START_NORMAL_WEIGHT, omega2=tension)
+    fits = algebraic_fits(
+        local, layout, ALGEBRAIC_START_TENSIONS, omega1=ALGEBRAIC_START_NORMAL_WEIGHT
+    )
+    for tension, coef in fits:
         if not np.all(np.isfinite(coef)):
             continue
         coef = np.ascontiguousarray(coef)

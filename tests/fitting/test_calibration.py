@@ -7,7 +7,7 @@ import pytest
 
 from abff_vtk import InputError
 from abff_vtk.basis import greville_abscissae
-from abff_vtk.fitting.calibration import calibrate
+from abff_vtk.fitting.calibration import Calibration, calibrate
 from abff_vtk.fitting.dff import fit_distance_field
 from abff_vtk.fitting.layout import GridLayout
 from abff_vtk.fitting.selection import SELECTION_METHODS
@@ -97,6 +97,22 @@ def test_modify_zeroes_and_a_zeroed_coefficient_never_regrows_opposite(strategy,
     assert modified > 0  # coefficients were set to zero ...
     if strategy != "paper strategy":
         assert regrown > 0  # ... and some grew back: always with their starting sign
+
+
+def test_advancing_in_pieces_is_calibrating_in_one_go(starts, geometric_runs):
+    """The race of starts runs a calibration a few cycles, then on: nothing may differ."""
+    for key in [("crown1", 3), ("fork", 4)]:
+        coef, layout, pts = starts[key]
+        run = Calibration(coef, layout, pts, GEOMETRIC_STRATEGY, seed=0)
+        done = [run.advance(1), run.advance(2)]
+        assert run.cycles_run <= 3 and not any(done[:-1])
+        assert run.advance() and run.finished
+        whole, pieces = geometric_runs[key], run.result()
+        assert np.array_equal(whole.coefficients, pieces.coefficients)
+        assert [r.distance_error for r in whole.rounds] == [
+            r.distance_error for r in pieces.rounds
+        ]
+        assert whole.stop_reason == pieces.stop_reason
 
 
 @pytest.fixture(scope="module")

@@ -41,13 +41,30 @@ def test_the_corner_tip_is_reached_from_the_algebraic_start():
 
 @pytest.mark.parametrize("name", ["triangle", "fork", "vase", "crown2"])
 @pytest.mark.parametrize("order", [3, 4])
-def test_best_is_the_closer_of_both_starts(name, order):
+def test_best_finishes_the_leading_start(name, order):
     points = load_shape(name).points
     best = _g(points, "best", order).report
-    one = [_g(points, s, order).report for s in ("distance", "algebraic")]
-    # ranked by the projected distance error, a close stand-in for G
-    assert best.error.G <= 1.05 * min(r.error.G for r in one)
-    assert best.start in {r.start for r in one}
+    one = {r.start: r for r in (_g(points, s, order).report for s in ("distance", "algebraic"))}
+    # the race finishes one start's calibration exactly as that start alone would
+    assert best.start in one
+    assert best.error.G == pytest.approx(one[best.start].error.G, rel=1e-9)
+    assert len(best.rounds) == len(one[best.start].rounds)
+    af = fit(points, "af", order=order, size=17, options=AFOptions(omega2=1e-6)).report.error
+    assert best.error.G <= af.G
+
+
+def test_race_leader_is_the_closer_after_its_cycles():
+    from abff_vtk.fitting.fixed import RACE_CYCLES
+
+    points = load_shape("vase").points
+    runs = {s: _g(points, s, 3).report for s in ("distance", "algebraic")}
+    best = _g(points, "best", 3).report
+
+    def lead(report):
+        head = report.rounds[: 3 * RACE_CYCLES]
+        return min(r.distance_error for r in head if not r.reverted)
+
+    assert best.start == min(runs.values(), key=lead).start
 
 
 def test_starts_of_each_choice():

@@ -1,0 +1,68 @@
+"""How to solve AF's normal equations: SciPy's sparse LU orderings against a banded Cholesky.
+
+AF (:mod:`abff_vtk.fitting.af`) solves one symmetric positive definite system
+``H c = r`` per fit, ``H`` banded in the grid's row-major numbering.  This
+script times, on the fork at K = 3 and three grid sizes, ``spsolve`` with the
+default column ordering (COLAMD), with ``NATURAL`` and with ``MMD_AT_PLUS_A``
+(minimum degree on ``H^T + H``, the one for symmetric matrices), and LAPACK's
+banded Cholesky ``scipy.linalg.solveh_banded``.  Medians of 7 solves, in ms.
+
+The banded Cholesky calls multithreaded BLAS: run the script once as is and
+once with ``OPENBLAS_NUM_THREADS=1``, and once while another process keeps
+the cores busy, to see how much it depends on the threads::
+
+    python benchmarks/af_solve.py
+    OPENBLAS_NUM_THREADS=1 python benchmarks/af_solve.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.linalg import solveh_banded
+
+from abff_vtk.fitting import af
+from abff_vtk.fitting.layout import GridLayout
+from abff_vtk.points import Frame
+from abff_vtk.shapes import shape_points
+
+
+def median_ms(solve, repeats: int = 7) -> float:
+    """Median wall time of ``solve()`` in ms, after one warm-up call."""
+    solve()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        solve()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def main() -> None:
+    points = shape_points(name="fork")
+    local = [Frame.of([points]).to_normalised(points)]
+    print("| grid | COLAMD | NATURAL | MMD_AT_PLUS_A | banded Cholesky |")
+    print("|---|---:|---:|---:|---:|")
+    for size in (17, 33, 65):
+        layout = GridLayout.around(local, order=3, size=(size, size), margin=0.1)
+        a, dx, dy = af.point_design(np.concatenate(local), layout)
+        h = a.T @ a + 1e-4 * (dx.T @ dx + dy.T @ dy) + 1e-6 * af.thin_plate_energy(layout)
+        h = sp.csc_matrix(h)
+        rhs = np.ones(h.shape[0])
+        width = 2 * size + 2
+        upper = sp.triu(h, format="coo")
+        band = np.zeros((width + 1, h.shape[0]))
+        band[width + upper.row - upper.col, upper.col] = upper.data
+        times = [
+            median_ms(lambda h=h, rhs=rhs, spec=spec: spla.spsolve(h, rhs, permc_spec=spec))
+            for spec in ("COLAMD", "NATURAL", "MMD_AT_PLUS_A")
+        ]
+        times.append(median_ms(lambda b=band, r=rhs: solveh_banded(b, r, check_finite=False)))
+        print(f"| {size} x {size} | " + " | ".join(f"{t:.2f}" for t in times) + " |")
+
+
+if __name__ == "__main__":
+    main()
