@@ -137,10 +137,12 @@ def fit_auto(
         # the start closest to the expected topology (the finer on ties), for the fallback
         if closest is None or _off(start, contours) <= _off(closest, contours):
             closest = start
-        starts = (start,)
-        if method == "abff":
+        # the algebraic start only where the distance field's topology is wrong; else the
+        # fit decides whether it needs it (fit_fixed_size, with starts=None)
+        starts = None
+        if method == "abff" and start.zeros.count != len(contours):
             starts = starts_of(options.start, local, start)
-        if all(s.zeros.count != len(contours) for s in (start, *starts)):
+        if all(s.zeros.count != len(contours) for s in (start, *(starts or ()))):
             continue
         work += cost
         result = fit_fixed_size(

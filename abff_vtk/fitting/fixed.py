@@ -216,6 +216,21 @@ def _finished(run: _Run, layout: GridLayout, points: np.ndarray, zeros, expected
     return _Calibrated(coef, cal.rounds, stop_reason, rolled_back, run.start.name, rank)
 
 
+def _unconstrained(run: _Run, expected: int) -> bool:
+    """Whether ``run``'s race cycles kept the expected topology with no constraint binding.
+
+    True when its start has the expected certified component count and no
+    step of its first :data:`RACE_CYCLES` cycles was set to zero by the sign
+    rule or refused by the topology guard.  The algebraic start exists for
+    calibrations the sign rule holds back (a tip the start cut off); a
+    calibration that nothing held back gains little from it.
+    """
+    start = run.start.zeros
+    rounds = run.calibration.rounds
+    held = sum(r.modified + r.discarded for r in rounds)
+    return start.count == expected and start.certified and held == 0 and bool(rounds)
+
+
 def _raced(runs: Sequence[_Run], layout, points, zeros, expected) -> _Calibrated:
     """The best calibration of several starts, finishing only the one in the lead.
 
@@ -225,7 +240,7 @@ def _raced(runs: Sequence[_Run], layout, points, zeros, expected) -> _Calibrated
     contours' are the others finished too, and the best of all kept.
     """
     for run in runs:
-        run.calibration.advance(RACE_CYCLES)
+        run.calibration.advance(max(RACE_CYCLES - run.calibration.cycles_run, 0))
     ordered = sorted(runs, key=lambda r: r.calibration.best_error)
     outcomes = [_finished(ordered[0], layout, points, zeros, expected)]
     if outcomes[0].rank[0]:
@@ -319,11 +334,23 @@ def fit_fixed_size(
         if method == "abff":
             strat = options.strategy
             t1 = time.perf_counter()
-            if starts is None:
-                starts = starts_of(options.start, local, start)
+            expected = len(contours)
+            if starts is None and options.start == "best":
+                # the distance start races first; the algebraic one joins if something held it
+                lead = _run(start, layout, allpts, options, frame, zeros, expected)
+                lead.calibration.advance(RACE_CYCLES)
+                starts = (start,)
+                if not _unconstrained(lead, expected):
+                    starts = starts_of(options.start, local, start)
+                runs = [lead] + [
+                    _run(c, layout, allpts, options, frame, zeros, expected) for c in starts[1:]
+                ]
+            else:
+                if starts is None:
+                    starts = starts_of(options.start, local, start)
+                runs = [_run(c, layout, allpts, options, frame, zeros, expected) for c in starts]
             timings.update(dict(s for c in starts if c is not start for s in c.seconds))
-            runs = [_run(c, layout, allpts, options, frame, zeros, len(contours)) for c in starts]
-            chosen = _raced(runs, layout, allpts, zeros, len(contours))
+            chosen = _raced(runs, layout, allpts, zeros, expected)
             coef, rounds, stop_reason = chosen.coefficients, chosen.rounds, chosen.stop_reason
             # the scale calibration leaves free: |grad f| = 1 at the median point
             scale = gradient_scale(coef, layout, allpts)

@@ -105,3 +105,17 @@ def test_a_bad_start_is_refused():
         ABFFOptions(start="af")
     with pytest.raises(InputError, match="start must be one of"):
         ABFFOptions(start=None)
+
+
+def test_algebraic_start_only_when_something_held_the_distance_start():
+    # a circle: no step of the distance start's race is held back, so no second start
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    circle = np.c_[np.cos(t), np.sin(t)]
+    smooth = fit(circle, size=17).report
+    assert "algebraic_start" not in smooth.timings
+    assert smooth.start == "distance-field fit"
+    assert sum(r.modified + r.discarded for r in smooth.rounds) == 0
+    # the corner crown: the sign rule holds the distance start out of the tip
+    held = fit(CORNER_CROWN, size=17).report
+    assert "algebraic_start" in held.timings
+    assert held.start.startswith("algebraic fit")
