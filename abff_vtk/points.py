@@ -60,6 +60,7 @@ __all__ = [
     "Frame",
     "outward_normals",
     "signed_area",
+    "thinned",
     "MAX_COORDINATE",
     "MIN_EXTENT",
     "MIN_RELATIVE_EXTENT",
@@ -386,6 +387,28 @@ def outward_normals(contour: np.ndarray, *, hole: bool = False) -> np.ndarray:
         normal = -normal
     length = np.linalg.norm(normal, axis=1, keepdims=True)
     return normal / np.where(length > 0, length, 1.0)
+
+
+def thinned(contour: np.ndarray, cell: float) -> np.ndarray:
+    """The first point of ``contour`` in each square cell of side ``cell``, in order.
+
+    Cells are aligned with the origin; a contour that visits a cell twice
+    keeps its first visit only.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0, 2 * np.pi, 10_000, endpoint=False)
+    >>> circle = np.c_[np.cos(t), np.sin(t)]
+    >>> few = thinned(circle, 0.01)
+    >>> 600 < len(few) < 900, bool(np.all(np.isin(few, circle)))
+    (True, True)
+    """
+    cells = np.floor(np.asarray(contour) / cell).astype(np.int64)
+    cells -= cells.min(axis=0)
+    key = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
+    _, first = np.unique(key, return_index=True)
+    return contour[np.sort(first)]
 
 
 @dataclass(frozen=True)

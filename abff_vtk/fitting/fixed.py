@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import FitError
 from ..measures import _measure, geometric_error
-from ..points import Frame
+from ..points import Frame, thinned
 from ..spline import ImplicitBSpline
 from ..zeroset import ZeroSet
 from .af import fit_algebraic
@@ -25,7 +25,26 @@ from .result import FitReport, FitResult
 from .sizing import CalibrationStart, distance_start, layout_zeros, representable_size
 from .starts import starts_of
 
-__all__ = ["RACE_CYCLES", "fit_fixed_size", "gradient_spread"]
+__all__ = [
+    "CALIBRATION_CELLS",
+    "RACE_CYCLES",
+    "THIN_ABOVE",
+    "calibration_points",
+    "fit_fixed_size",
+    "gradient_spread",
+]
+
+#: Above this many points, calibration runs on a thinned set: the first point of each
+#: square cell of a ``1 / CALIBRATION_CELLS`` knot interval (:func:`calibration_points`).
+#: A round's normal equations visit every point, so at 10^5 points calibration cost
+#: 5.1 s on all and 0.26 s on the 3 572 thinned ones, with G at the precision floor
+#: either way (6.3e-17 against 2.5e-17); with noise of 1e-3 of the box, 0.93 s on 17 142
+#: points against 5.8 s, G 0.2 % higher (``benchmarks/thinning_study.py``).  At 10^4
+#: noisy points on 17 x 17 thinning cost 5.5 % of G for 0.06 s: not worth it there.
+THIN_ABOVE = 20_000
+
+#: Cells per knot interval (on each axis) of the thinned calibration points.
+CALIBRATION_CELLS = 16
 
 #: Calibration cycles every start runs before only the one in the lead goes on
 #: (``ABFFOptions(start="best")``): measured on the precision benchmark's 96 shapes
@@ -248,6 +267,34 @@ def _raced(runs: Sequence[_Run], layout, points, zeros, expected) -> _Calibrated
     return min(outcomes, key=lambda o: o.rank)
 
 
+def calibration_points(local: Sequence[np.ndarray], layout: GridLayout) -> list[np.ndarray]:
+    """The contours calibration runs on: ``local`` itself, or thinned above :data:`THIN_ABOVE`.
+
+    Thinned, each contour keeps its first point in every square cell of a
+    ``1 / CALIBRATION_CELLS`` knot interval (:func:`abff_vtk.points.thinned`);
+    a contour that would keep fewer than 16 points is kept whole.  The starts
+    and the calibration see these points; G, the branch report and the
+    field's scale use all of them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0, 2 * np.pi, 100_000, endpoint=False)
+    >>> circle = [0.4 * np.c_[np.cos(t), np.sin(t)]]
+    >>> layout = GridLayout.around(circle, order=3, size=(33, 33), margin=0.1)
+    >>> len(calibration_points(circle, layout)[0]) < 5_000
+    True
+    """
+    if sum(len(c) for c in local) <= THIN_ABOVE:
+        return list(local)
+    cell = min(layout.spacing) / CALIBRATION_CELLS
+    out = []
+    for contour in local:
+        few = thinned(contour, cell)
+        out.append(few if len(few) >= 16 else contour)
+    return out
+
+
 def gradient_spread(curve: ImplicitBSpline, points: np.ndarray) -> tuple[float, float, float]:
     """The 5th percentile, median and 95th percentile of ``|grad f|`` at ``points``.
 
@@ -300,6 +347,7 @@ def fit_fixed_size(
     strat = None
     final_zeros: ZeroSet | None = None  # of the returned coefficients, normalised frame
     started_from = None
+    calibration_count = None
     t0 = time.perf_counter()
     if method == "af":
         layout = GridLayout.around(local, order=order, size=size, margin=margin)
@@ -335,22 +383,24 @@ def fit_fixed_size(
             strat = options.strategy
             t1 = time.perf_counter()
             expected = len(contours)
+            used = calibration_points(local, layout)
+            calibrated = np.concatenate(used)
             if starts is None and options.start == "best":
                 # the distance start races first; the algebraic one joins if something held it
-                lead = _run(start, layout, allpts, options, frame, zeros, expected)
+                lead = _run(start, layout, calibrated, options, frame, zeros, expected)
                 lead.calibration.advance(RACE_CYCLES)
                 starts = (start,)
                 if not _unconstrained(lead, expected):
-                    starts = starts_of(options.start, local, start)
+                    starts = starts_of(options.start, used, start)
                 runs = [lead] + [
-                    _run(c, layout, allpts, options, frame, zeros, expected) for c in starts[1:]
+                    _run(c, layout, calibrated, options, frame, zeros, expected) for c in starts[1:]
                 ]
             else:
                 if starts is None:
-                    starts = starts_of(options.start, local, start)
-                runs = [_run(c, layout, allpts, options, frame, zeros, expected) for c in starts]
+                    starts = starts_of(options.start, used, start)
+                runs = [_run(c, layout, calibrated, options, frame, zeros, expected) for c in starts]
             timings.update(dict(s for c in starts if c is not start for s in c.seconds))
-            chosen = _raced(runs, layout, allpts, zeros, expected)
+            chosen = _raced(runs, layout, calibrated, zeros, expected)
             coef, rounds, stop_reason = chosen.coefficients, chosen.rounds, chosen.stop_reason
             # the scale calibration leaves free: |grad f| = 1 at the median point
             scale = gradient_scale(coef, layout, allpts)
@@ -361,6 +411,7 @@ def fit_fixed_size(
             rolled_back, started_from = chosen.rolled_back, chosen.start
             if rolled_back:
                 notes.append(f"{rolled_back} calibration round(s) rolled back to keep the topology")
+            calibration_count = len(calibrated)
             timings["calibration"] = time.perf_counter() - t1
         if measure:
             final_zeros = zeros(coef)  # known already (the start, or the last checks)
@@ -394,6 +445,6 @@ def fit_fixed_size(
         stop_reason=stop_reason, error=error, branches=branches, initial_branches=initial,
         max_abs_coefficient=float(np.max(np.abs(coef))), timings=timings,
         sizes_tried=tuple(sizes_tried), notes=tuple(notes), rolled_back_rounds=rolled_back,
-        start=started_from, gradient_spread=spread,
+        start=started_from, gradient_spread=spread, calibration_points=calibration_count,
     )  # fmt: skip
     return FitResult(curve, report)

@@ -64,6 +64,11 @@ class FitReport:
         ``f`` is scaled to a median of 1 but spreads, and its values away from
         the curve are not distances (see the method's documentation; for
         distances use :func:`abff_vtk.measures.footpoints`).
+    calibration_points : int or None
+        How many points the calibration used (ABFF only): all of them, or
+        above :data:`~abff_vtk.fitting.fixed.THIN_ABOVE` points a thinned set
+        (:func:`~abff_vtk.fitting.fixed.calibration_points`).  ``error`` and
+        ``branches`` are always measured on all points.
     """
 
     method: str
@@ -82,6 +87,7 @@ class FitReport:
     rolled_back_rounds: int = 0
     start: str | None = None
     gradient_spread: tuple[float, float, float] | None = None
+    calibration_points: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "timings", MappingProxyType(dict(self.timings)))
@@ -151,6 +157,10 @@ class FitReport:
         if self.gradient_spread is not None:
             lo, mid, hi = (number(v) for v in self.gradient_spread)
             rows.append(("|grad f| at the points (5 %, median, 95 %)", f"{lo}, {mid}, {hi}"))
+        if self.calibration_points is not None and self.error is not None:
+            total = len(self.error.distances)
+            if self.calibration_points < total:
+                rows.append(("calibrated on", f"{self.calibration_points} of {total} points"))
         if self.rounds:
             rows.append(("calibration rounds", f"{len(self.rounds)} ({self.stop_reason})"))
         if len(self.sizes_tried) > 1:

@@ -119,3 +119,32 @@ def test_algebraic_start_only_when_something_held_the_distance_start():
     held = fit(CORNER_CROWN, size=17).report
     assert "algebraic_start" in held.timings
     assert held.start.startswith("algebraic fit")
+
+
+def test_many_points_calibrate_on_a_thinned_set_and_measure_on_all():
+    from abff_vtk.fitting.fixed import THIN_ABOVE
+
+    t = np.linspace(0, 2 * np.pi, 3 * THIN_ABOVE, endpoint=False)
+    r = 1 + 0.3 * np.cos(3 * t)
+    points = np.c_[r * np.cos(t), r * np.sin(t)]
+    many = fit(points, size=33).report
+    assert many.calibration_points < len(points) // 4
+    assert len(many.error.distances) == len(points)  # G is of all points
+    assert many.branches.additional == 0 and many.branches.certified
+    # as close as calibrating on a tenth of the points (below the threshold: all of them)
+    tenth = fit(points[::10], size=33).report
+    assert tenth.calibration_points == len(points[::10])
+    assert many.error.rms < 2 * tenth.error.rms + 1e-9
+
+
+def test_thinned_keeps_one_point_per_cell_in_order():
+    from abff_vtk.points import thinned
+
+    rng = np.random.default_rng(3)
+    points = rng.random((5000, 2))
+    few = thinned(points, 0.1)
+    assert len(few) == 100  # every cell of a 10 x 10 grid is visited
+    index = [int(np.flatnonzero((points == p).all(axis=1))[0]) for p in few]
+    assert index == sorted(index)
+    cells = np.floor(few / 0.1).astype(int)
+    assert len({tuple(c) for c in cells}) == len(few)
