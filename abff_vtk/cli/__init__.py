@@ -55,6 +55,42 @@ def _silence_stdout() -> None:
         pass
 
 
+#: The commands that run the compiled kernels in this process.
+_COMPILING_COMMANDS = ("fit", "eval", "demo")
+
+
+def _say_if_compiling() -> None:
+    """Before a run whose kernels are not in numba's cache: say that it compiles them."""
+    from .._compile import compile_notice
+
+    notice = compile_notice()
+    if notice is not None:
+        print(f"abff-vtk: {notice}", file=sys.stderr, flush=True)
+
+
+def _parse_light(argv: Sequence[str] | None):
+    """The parsed arguments of a command that reads no picture, or None.
+
+    The light parser (:func:`build_parser` with ``light=True``) imports no
+    OpenCV, SciPy ndimage or batch engine; whatever it does not take (help, an
+    abbreviated or a picture option, an error, an input that is not a points
+    file) is left to the whole parser, which parses it as always.
+    """
+    from .commands import _is_points_file
+    from .parser import _NotLight
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "-h" in argv or "--help" in argv:
+        return None
+    try:
+        args = build_parser(light=True).parse_args(argv)
+    except _NotLight:
+        return None
+    if args.command in ("fit", "eval") and not _is_points_file(args.input):
+        return None
+    return args
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``abff-vtk`` console script; returns the exit status.
 
@@ -63,14 +99,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     errors give status 2 (argparse exits with it).  Anything else is a bug and
     keeps its traceback.
     """
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = _parse_light(argv)
+    parser = None
+    if args is None:
+        parser = build_parser()
+        args = parser.parse_args(argv)
     try:
+        if args.command in _COMPILING_COMMANDS:
+            _say_if_compiling()
         code = int(args.run(args) or 0)
         sys.stdout.flush()  # a closed pipe fails here, not at exit
         return code
     except _UsageError as exc:
-        parser.error(str(exc))  # exits with status 2
+        (parser or build_parser()).error(str(exc))  # exits with status 2
     except AbffError as exc:
         print(f"abff-vtk: error: {exc}", file=sys.stderr)
         return EXIT_ERROR

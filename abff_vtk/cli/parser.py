@@ -11,6 +11,22 @@ from .status import EXIT_BRANCHES
 __all__ = ["build_parser"]
 
 
+class _NotLight(Exception):
+    """The light parser (``build_parser(light=True)``) cannot take these arguments."""
+
+
+class _LightParser(argparse.ArgumentParser):
+    """An argument parser (and its subcommands' parsers) that takes no abbreviated
+    option and raises :class:`_NotLight` instead of printing an error and exiting."""
+
+    def __init__(self, *args, **keywords):
+        keywords.setdefault("allow_abbrev", False)
+        super().__init__(*args, **keywords)
+
+    def error(self, message):
+        raise _NotLight(message)
+
+
 def _add_fit_options(parser: argparse.ArgumentParser) -> None:
     from ..fitting.pictures import DEFAULT_TOLERANCE_PX, tolerance_px_arg
 
@@ -79,11 +95,24 @@ def _add_pixel_limit(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``abff-vtk`` (exposed for documentation and tests)."""
-    from ..extraction import add_extraction_arguments
+def build_parser(*, light: bool = False) -> argparse.ArgumentParser:
+    """The argument parser of ``abff-vtk`` (exposed for documentation and tests).
 
-    parser = argparse.ArgumentParser(
+    With ``light=True``, the parser of the commands that read no picture: ``fit``
+    and ``eval`` without the contour-extraction options, ``demo`` and ``shape``;
+    no ``extract`` or ``batch``.  It imports neither OpenCV nor SciPy's ndimage
+    nor the batch engines (about 0.4 s), takes no abbreviated option and raises
+    instead of exiting on any error; :func:`abff_vtk.cli.main` tries it first
+    and parses again with the whole parser whatever it refuses, or when the
+    input is not a points file.
+    """
+    if light:
+        add_extraction_arguments, kind = None, _LightParser
+    else:
+        from ..extraction import add_extraction_arguments
+
+        kind = argparse.ArgumentParser
+    parser = kind(
         prog="abff-vtk",
         description="Fit additional-branch-free implicit B-spline curves to closed contours.",
     )
@@ -112,8 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="also write the curve as an SVG drawing (.svg) for drawing tools, the picture's "
         "way up (over the picture, for an image input)",
     )  # fmt: skip
-    add_extraction_arguments(p)
-    _add_pixel_limit(p)
+    if add_extraction_arguments is not None:
+        add_extraction_arguments(p)
+        _add_pixel_limit(p)
     p.set_defaults(run=_cmd_fit)
 
     p = sub.add_parser(
@@ -124,16 +154,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--strict", action="store_true",
                    help=f"exit with status {EXIT_BRANCHES} on additional or missing branches")  # fmt: skip
-    add_extraction_arguments(p)
-    _add_pixel_limit(p)
+    if add_extraction_arguments is not None:
+        add_extraction_arguments(p)
+        _add_pixel_limit(p)
     p.set_defaults(run=_cmd_eval)
 
-    p = sub.add_parser("extract", help="extract contour points from an image or a volume slice")
-    p.add_argument("input", help="image or volume")
-    p.add_argument("-o", "--output", required=True, help="points CSV (x,y) to write")
-    add_extraction_arguments(p)
-    _add_pixel_limit(p)
-    p.set_defaults(run=_cmd_extract)
+    if add_extraction_arguments is not None:
+        p = sub.add_parser(
+            "extract", help="extract contour points from an image or a volume slice"
+        )
+        p.add_argument("input", help="image or volume")
+        p.add_argument("-o", "--output", required=True, help="points CSV (x,y) to write")
+        add_extraction_arguments(p)
+        _add_pixel_limit(p)
+        p.set_defaults(run=_cmd_extract)
 
     p = sub.add_parser("demo", help="fit a built-in shape; write its curve JSON and a picture")
     p.add_argument("-o", "--output", default="abff-demo", help="folder for the outputs")
@@ -146,6 +180,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default=None, help="points CSV (default NAME.csv)")
     p.set_defaults(run=_cmd_shape)
 
+    if light:
+        return parser
     try:
         from ..batch import add_batch_arguments, main_batch
     except ImportError:  # batch extras not installed

@@ -13,7 +13,6 @@ import re
 import struct
 from typing import Any, NamedTuple
 
-import cv2
 import numpy as np
 
 from ..errors import ImageFileError
@@ -454,6 +453,8 @@ def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_PIXELS) ->
     ...     print(str(exc).split("grey16.png' ")[1].split(",")[0])
     is 5 x 4 = 20 pixels (from its header)
     """
+    import cv2  # OpenCV takes about 0.1 s to import: only when a picture is read
+
     limit = _limit(max_pixels, "max_pixels")
     name = _file_name(path, "image file")
     if os.path.isdir(name):
