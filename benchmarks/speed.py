@@ -3,6 +3,7 @@
 Usage::
 
     python benchmarks/speed.py OUTDIR [--quick]
+    python benchmarks/speed.py OUTDIR --only first-run,cli   # that section alone, to stdout
 
 Writes ``OUTDIR/speed.md`` and ``OUTDIR/scaling_points.png``,
 ``OUTDIR/scaling_grid.png``.  Every ratio in the output comes from timings taken
@@ -210,6 +211,68 @@ def first_call_lines() -> list[str]:
     return lines + [""]
 
 
+#: Issue 17's targets: a fresh install's first ``abff-vtk demo``, one CLI fit once compiled.
+FIRST_RUN_TARGET, CLI_FIT_TARGET = 15.0, 0.5
+
+
+def _wall(command, env=None) -> tuple[float, str]:
+    """The wall time of one process (s) and what it printed to stderr."""
+    started = time.perf_counter()
+    done = subprocess.run(command, env=env, check=True, capture_output=True, text=True)
+    return time.perf_counter() - started, done.stderr
+
+
+def startup_lines(repeats: int) -> list[str]:
+    """The first run of ``abff-vtk demo`` (cold and with the installed cache) and one CLI fit."""
+    cli = [sys.executable, "-m", "abff_vtk.cli"]
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    with tempfile.TemporaryDirectory() as tmp:
+        cold, said = _wall([*cli, "demo", "-o", os.path.join(tmp, "cold")],
+                           env=dict(env, NUMBA_CACHE_DIR=os.path.join(tmp, "cache")))  # fmt: skip
+        told = "compiling the fitting kernels" in said
+        signatures = sum(name.endswith(".nbc") for _, _, names in os.walk(os.path.join(tmp, "cache"))
+                         for name in names)  # fmt: skip
+        # the cache beside the modules: the one `pip install .` builds into the wheel
+        _wall([*cli, "demo", "-o", os.path.join(tmp, "fill")], env=env)
+        cached = [_wall([*cli, "demo", "-o", os.path.join(tmp, f"d{i}")], env=env)
+                  for i in range(repeats)]  # fmt: skip
+        t = np.linspace(0, 2 * np.pi, 300, endpoint=False)
+        r = 1 + 0.2 * np.cos(5 * t)
+        points = os.path.join(tmp, "c300.txt")
+        np.savetxt(points, np.c_[r * np.cos(t), r * np.sin(t)])
+        fit_command = [*cli, "fit", points, "-o", os.path.join(tmp, "c300.json")]
+        _wall(fit_command, env=env)
+        fits = [_wall(fit_command, env=env)[0] for _ in range(repeats)]
+        imports = [_wall([sys.executable, "-c", "import abff_vtk.cli"], env=env)[0]
+                   for _ in range(repeats)]  # fmt: skip
+        bare = [_wall([sys.executable, "-c", "pass"], env=env)[0] for _ in range(repeats)]
+    first = statistics.median(w for w, _ in cached)
+    quiet = not any("compiling" in e for _, e in cached)
+    fit_s, import_s = statistics.median(fits), statistics.median(imports) - statistics.median(bare)
+    print(f"first run {first:.2f} s (cold {cold:.1f} s), CLI fit {fit_s:.2f} s", file=sys.stderr)
+    return [
+        "## The first run and one command-line fit",
+        "",
+        "Whole processes, wall time (`python -m abff_vtk.cli`, as the `abff-vtk` script); "
+        f"medians of {repeats} runs.  The kernels are numba-compiled with `cache=True`; "
+        "`pip install .` compiles them into the wheel (`setup.py`), so an installed "
+        "package's first run loads them.  *Cold* is a run with a new, empty "
+        "`NUMBA_CACHE_DIR`: what the first run costs when no cache fits (another "
+        "processor or numba version, an editable install) and about what the install spends.",
+        "",
+        "| figure | seconds | target |",
+        "|---|---:|---:|",
+        f"| first `abff-vtk demo` with the installed cache | {first:.2f} | <= {FIRST_RUN_TARGET:g} |",
+        f"| first `abff-vtk demo`, cold cache ({signatures} compiled signatures"
+        f"{', said so on stderr' if told else ', NOT said on stderr'}) | {cold:.1f} | |",
+        f"| `abff-vtk fit` of a 300-point file, compiled | {fit_s:.2f} | <= {CLI_FIT_TARGET:g} |",
+        f"| of it: `import abff_vtk.cli` | {import_s:.2f} | |",
+        "",
+        f"A warm run prints {'nothing' if quiet else 'the compile notice (a bug)'} about compiling.",
+        "",
+    ]
+
+
 def exponent(xs, ys) -> float:
     xs, ys = np.log(np.asarray(xs, float)), np.log(np.maximum(np.asarray(ys, float), 1e-9))
     return float(np.polyfit(xs, ys, 1)[0])
@@ -219,7 +282,17 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("outdir")
     parser.add_argument("--quick", action="store_true", help="fewer repeats and sizes")
+    parser.add_argument(
+        "--only", default=None, metavar="first-run,cli",
+        help="print only the first-run and command-line section (a few minutes) to stdout; "
+        "speed.md is not written",
+    )  # fmt: skip
     args = parser.parse_args(argv)
+    if args.only is not None:
+        if set(args.only.split(",")) - {"first-run", "cli"}:
+            parser.error("--only takes first-run,cli")
+        print("\n".join(startup_lines(5)))
+        return 0
     os.makedirs(args.outdir, exist_ok=True)
     repeats = 3 if args.quick else 7
     lines = [
@@ -322,6 +395,7 @@ def main(argv=None) -> int:
         lines.append("")
     # ------------------------------------------------------- numba's first call
     lines += first_call_lines()
+    lines += startup_lines(3 if args.quick else 5)
     # ------------------------------------------------------------------ scaling in N
     counts = [100, 1000, 10000] if args.quick else [100, 1000, 10000, 100000]
     grids = [9, 17, 33] if args.quick else [9, 17, 33, 65]
