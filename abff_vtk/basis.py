@@ -192,14 +192,66 @@ def gram_matrix(knots: np.ndarray, order: int, derivative: int) -> np.ndarray:
     return gram
 
 
+#: Widest 1-D collocation matrix :func:`tensor_least_squares` solves by QR (the default
+#: 17 x 17 grid): ``benchmarks/lsq_threads.py`` measured QR faster there (0.2 against
+#: 0.6 ms), and the banded normal equations 10 to 70 times faster from 33 x 33 up,
+#: with another process on the machine.
+QR_MAX_COLUMNS = 17
+
+
+def banded_least_squares(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``x`` minimising ``||a x - b||`` for a full-rank ``a`` whose ``a^T a`` is banded.
+
+    The normal equations ``a^T a x = a^T b`` are formed sparsely and solved by
+    a banded Cholesky factorisation (LAPACK ``pbsv``).  For B-spline
+    collocation matrices (``K`` non-zeros a row) the band has ``K - 1``
+    diagonals each side, so no step calls multithreaded BLAS: QR of the same
+    matrices (``numpy.linalg.qr``) took 26 s of a 77 s picture fit on this
+    project's 2-core machine while another process ran, against
+    milliseconds alone (``benchmarks/lsq_threads.py``).  B-spline collocation on
+    points that cover every basis function's support is well conditioned, so
+    squaring its condition number costs nothing measurable.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.random.default_rng(0).random((9, 4))
+    >>> x = np.arange(4.0)
+    >>> bool(np.allclose(banded_least_squares(a, a @ x), x))
+    True
+    """
+    from scipy.linalg import solveh_banded
+
+    a = np.asarray(a, dtype=float)
+    rows, n = a.shape
+    nonzero = a != 0.0
+    first = nonzero.argmax(axis=1)
+    last = n - 1 - nonzero[:, ::-1].argmax(axis=1)
+    width = int(np.max(last - first, initial=0)) + 1  # non-zeros a row, at most
+    cols = np.minimum(first, n - width)[:, None] + np.arange(width)  # (rows, width)
+    vals = np.take_along_axis(a, cols, axis=1)
+    band = np.zeros((width, n))  # the upper band of a^T a, LAPACK's layout
+    for offset in range(width):
+        for i in range(width - offset):
+            band[width - 1 - offset] += np.bincount(
+                cols[:, i + offset], weights=vals[:, i] * vals[:, i + offset], minlength=n
+            )
+    design = sp.csr_matrix(
+        (vals.ravel(), cols.ravel(), np.arange(0, rows * width + 1, width)), shape=(rows, n)
+    )
+    rhs = design.T @ np.asarray(b, dtype=float)  # sparse times dense: no BLAS
+    return solveh_banded(band, rhs, check_finite=False)
+
+
 def tensor_least_squares(ay: np.ndarray, ax: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Coefficients ``C`` minimising ``||A_y C A_x^T - V||`` for dense full-rank ``A_x``, ``A_y``.
+    """Coefficients ``C`` minimising ``||A_y C A_x^T - V||`` for full-rank ``A_x``, ``A_y``.
 
     The design matrix of a tensor grid is ``A_y (x) A_x``, so the solution is
-    two one-dimensional least-squares solves.  They use a QR factorisation:
-    LAPACK's SVD-based ``lstsq`` is a few times slower on these small matrices,
-    and with multithreaded OpenBLAS on busy cores (two fits in parallel on two
-    cores) it was measured five hundred times slower.
+    two one-dimensional least-squares solves: NumPy's QR up to
+    :data:`QR_MAX_COLUMNS` columns, :func:`banded_least_squares` above.
+    LAPACK's QR and SVD-based ``lstsq`` call multithreaded BLAS, which on busy
+    cores (a fit beside another process on two cores) was measured up to a
+    hundred times slower on the larger grids; on small ones QR is the faster.
 
     Examples
     --------
@@ -211,7 +263,9 @@ def tensor_least_squares(ay: np.ndarray, ax: np.ndarray, values: np.ndarray) -> 
     """
 
     def solve(a, b):
-        q, r = np.linalg.qr(a)
-        return np.linalg.solve(r, q.T @ b)
+        if a.shape[1] <= QR_MAX_COLUMNS:
+            q, r = np.linalg.qr(a)
+            return np.linalg.solve(r, q.T @ b)
+        return banded_least_squares(a, b)
 
     return solve(ay, solve(ax, np.asarray(values, dtype=float).T).T)

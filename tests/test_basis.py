@@ -258,3 +258,23 @@ def test_vectorised_evaluation_of_many_points(rng, reference_eval):
     idx = rng.integers(0, len(pts), 500)
     np.testing.assert_allclose(values[idx], reference_eval(curve, pts[idx]), atol=1e-12)
     assert curve.evaluate(np.zeros((0, 2))).shape == (0,)
+
+
+@pytest.mark.parametrize("order", [3, 4])
+def test_banded_least_squares_agrees_with_lapack_on_wide_collocation(order):
+    from abff_vtk.basis import QR_MAX_COLUMNS, banded_least_squares, tensor_least_squares
+
+    rng = np.random.default_rng(7)
+    n = 3 * QR_MAX_COLUMNS  # wide enough for the banded path
+    knots = uniform_knots(0.0, 1.0, n, order)
+    xs = np.sort(rng.random(4 * n))
+    a = collocation_array(xs, knots, order)
+    b = rng.normal(size=(len(xs), 5))
+    reference = np.linalg.lstsq(a, b, rcond=None)[0]
+    got = banded_least_squares(a, b)
+    assert np.abs(got - reference).max() <= 1e-9 * np.abs(reference).max()
+    # the tensor solve takes the banded path on both axes and still inverts the design
+    ys = np.sort(rng.random(3 * n))
+    ay = collocation_array(ys, knots, order)
+    c = rng.normal(size=(n, n))
+    assert np.allclose(tensor_least_squares(ay, a, ay @ c @ a.T), c, atol=1e-8)
