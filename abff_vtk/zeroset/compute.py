@@ -10,6 +10,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+import scipy.sparse as sp
 from numba import njit
 
 from ..basis import local_basis
@@ -58,7 +59,9 @@ def zero_set(curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7) 
     if ci.size == 0:
         return ZeroSet((), (), True, min_level, 0)
     m, n = curve.shape
-    kv = (_knot_values(n, k) @ (_knot_values(m, k) @ coef).T).T >= 0  # f at knot vertices
+    # f at the knot vertices: sparse products (K non-zeros a row), which call no
+    # multithreaded BLAS (a dense product of 156 x 156 grids stalls on busy cores)
+    kv = (_knot_values(n, k) @ (_knot_values(m, k) @ coef).T).T >= 0
     x0, _, y0, _ = curve.domain
     m0, conv = _constants(k)
     maps = _level_maps(k, min_level, max(min_level, max_level))
@@ -77,8 +80,8 @@ def zero_set(curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7) 
 
 
 @lru_cache(maxsize=32)
-def _knot_values(count: int, order: int) -> np.ndarray:
-    """``A[v, t] = N_t`` at the ``v``-th knot of the domain (uniform knots)."""
+def _knot_values(count: int, order: int) -> sp.csr_matrix:
+    """``A[v, t] = N_t`` at the ``v``-th knot of the domain (uniform knots), sparse."""
     intervals = count - order + 1
     a = np.zeros((intervals + 1, count))
     a[:intervals, :] = 0.0
@@ -87,8 +90,7 @@ def _knot_values(count: int, order: int) -> np.ndarray:
     for v in range(intervals):
         a[v, v : v + order] = first
     a[intervals, intervals - 1 : intervals - 1 + order] = last
-    a.setflags(write=False)
-    return a
+    return sp.csr_matrix(a)
 
 
 # ----------------------------------------------------------------- compiled driver
