@@ -20,6 +20,17 @@ expecting one branch each, until none is additional.  A neck that is
 cut gives two branches, both expected; a part thinner than the width goes.
 The widths used beyond the tolerance are said in the report's notes, so the
 fit never silently follows less of the picture than was asked.
+
+When the fit has no additional branch but stays farther than the largest
+distance asked for (at every size up to the cap), the outline carries
+features a pixel or two wide that no grid up to the cap follows: spurs,
+cracks and bumps of pixel noise in a thresholded photograph.  The contour's
+region is then opened and closed at :data:`FIDELITY_STEPS` pixels more and
+refitted from the size already reached; a simplification that leaves one
+outline within :data:`FIDELITY_AREA` of its area and brings the largest
+distance down is kept, and the note says how wide, and how far the fit is
+from the outline left and was from the outline as traced.  An explicit
+``tolerance`` or grid ``size`` fits the outline as traced.
 """
 
 from __future__ import annotations
@@ -42,6 +53,8 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_TOLERANCE_PX",
     "WIDTH_STEPS",
+    "FIDELITY_STEPS",
+    "FIDELITY_AREA",
     "TARGETS",
     "ANTI_ALIASED_TARGETS",
     "PictureFit",
@@ -66,6 +79,14 @@ ANTI_ALIASED_TARGETS = (0.1, 0.4)
 #: Pixels added to the extraction's ``min_width``, in turn, for a contour whose fit
 #: keeps an additional branch.
 WIDTH_STEPS = (1.0, 2.0, 3.0, 4.0, 6.0)
+
+
+#: Pixels added to the extraction's ``min_width``, in turn, for a contour whose fit has
+#: no additional branch but stays farther than the tolerance from its outline.
+FIDELITY_STEPS = (1.0, 2.0)
+
+#: Largest change of a contour's area, as a fraction, that such a simplification may make.
+FIDELITY_AREA = 0.05
 
 
 def check_tolerance_px(tolerance_px) -> float:
@@ -234,21 +255,38 @@ def fit_picture_contour(
     spacing = tuple(extraction.pixel_spacing)
     order = options.get("order", 3)
 
-    def fitted(contours) -> FitResult:
-        keywords = picture_keywords(
+    anti_aliased = bool(getattr(extraction, "anti_aliased", False))
+
+    def keywords_of(contours, smallest=min_size) -> dict:
+        return picture_keywords(
             contours, pixel_spacing=spacing, order=order, size=size, tolerance=tolerance,
-            max_size=max_size, min_size=min_size, tolerance_px=tolerance_px,
-            anti_aliased=bool(getattr(extraction, "anti_aliased", False)),
+            max_size=max_size, min_size=smallest, tolerance_px=tolerance_px,
+            anti_aliased=anti_aliased,
         )  # fmt: skip
+
+    def fitted(contours, smallest=min_size) -> FitResult:
+        keywords = keywords_of(contours, smallest)
+        if smallest is not None:  # never above the cap of these contours
+            keywords["min_size"] = min(smallest, keywords["max_size"])
         arguments = fit_arguments(metadata=metadata, **keywords, **options)
         return fit(list(contours) if len(contours) > 1 else contours[0], **arguments)
 
     contour = np.asarray(extraction[int(index)].points)
     first = fitted([contour])
     base = float(getattr(extraction, "min_width", 0.0))
-    if _ok(first) or getattr(extraction, "field", None) is None:
+    if getattr(extraction, "field", None) is None:
         return PictureFit(first, (contour,), base)
     from ..extraction.simplify import MAX_MIN_WIDTH, MODES, contour_region, simplify_contour
+
+    if _ok(first):
+        # the largest distance the search aimed at; None when the user set the tolerance
+        target = keywords_of([contour])["max_deviation"]
+        error = first.report.error
+        if target is None or size not in (None, "auto") or error is None or error.max <= target:
+            return PictureFit(first, (contour,), base)
+        return _fidelity_pass(
+            extraction, int(index), first, contour, base, target, tolerance_px, fitted
+        )
 
     region = contour_region(extraction, int(index))  # the same at every width: once
 
@@ -300,6 +338,57 @@ def fit_picture_contour(
         )
     report = dataclasses.replace(result.report, notes=(*result.report.notes, note))
     return PictureFit(FitResult(result.curve, report), points, width)
+
+
+def _fidelity_pass(extraction, index, first, contour, base, target, tolerance_px, fitted):
+    """A fit within ``target`` of the contour simplified a little more, or ``first`` as it is.
+
+    ``first`` has the expected branches but a largest distance over ``target``
+    (at every size the search may try): features a pixel or two wide (spurs,
+    cracks, bumps of pixel noise, the tips of thin wedges) that no grid up to
+    the cap follows.  The contour's region is opened and closed at
+    :data:`FIDELITY_STEPS` pixels more than the extraction did, and refitted
+    from the size ``first`` reached; a simplification that leaves the contour
+    one outline of about its area and brings the largest distance down is
+    kept, with a note that says how wide, and how far its fit is.
+    """
+    from ..extraction.simplify import MAX_MIN_WIDTH, contour_region, simplify_contour
+
+    region = contour_region(extraction, index)
+    area = abs(float(extraction[index].area))
+    best = None  # (result, points, width)
+    for step in FIDELITY_STEPS:
+        width = min(base + step, MAX_MIN_WIDTH)
+        pieces = simplify_contour(extraction, index, width, mode="open-close", region=region)
+        if len(pieces) != 1 or abs(abs(float(pieces[0].area)) - area) > FIDELITY_AREA * area:
+            continue  # the simplification took a part or a hole away, or much of its area
+        points = np.asarray(pieces[0].points)
+        try:
+            result = fitted([points], smallest=min(first.report.size))
+        except AbffError:  # this simplification cannot be fitted: the next may be
+            continue
+        if not _ok(result) or result.report.error is None:
+            continue
+        if result.report.error.max < (best or (first,))[0].report.error.max:
+            best = (result, points, width)
+        if result.report.error.max <= target:
+            break
+    if best is None:
+        return PictureFit(first, (contour,), base)
+    result, points, width = best
+    worst = result.report.error.max
+    outcome = (
+        f"so that the curve is within {target:g} px of the outline left"
+        if worst <= target
+        else f"which brought the largest distance closest to {target:g} px"
+    )
+    note = (
+        f"parts and gaps up to {width:g} px wide were removed from this contour (the tolerance "
+        f"{tolerance_px:g} px allows {2 * tolerance_px:g} px), {outcome}: {worst:.3g} px, "
+        f"against {first.report.error.max:.3g} px as traced"
+    )
+    report = dataclasses.replace(result.report, notes=(*result.report.notes, note))
+    return PictureFit(FitResult(result.curve, report), (points,), width)
 
 
 def _off(result: FitResult) -> float:

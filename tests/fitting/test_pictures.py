@@ -120,3 +120,38 @@ def test_a_start_that_is_off_is_said_and_so_is_a_fit_that_is_not():
     assert "3 component(s) for 1" in note  # the start breaks at the neck on 17 x 17
     assert report.branches.ok  # the calibration from it does not
     assert note.endswith("the fit from it has the expected branches nonetheless")
+
+
+def noisy_disc(seed: int) -> np.ndarray:
+    """A grey disc of radius 30 whose edge carries about a pixel of noise (spurs, dents)."""
+    y, x = np.mgrid[0:90, 0:90]
+    rng = np.random.default_rng(seed)
+    return 30.0 - np.hypot(x - 45, y - 45) + rng.normal(0, 1.0, x.shape)
+
+
+def test_pixel_noise_no_grid_follows_is_simplified_away_and_said():
+    found = extract_contours(noisy_disc(1), level=0.0)
+    traced = fit_picture_contour(found, 0, tolerance=DEFAULT_TOLERANCE_PX / 2)
+    # asked for an RMS tolerance alone, the search keeps the outline as traced ...
+    assert np.array_equal(traced.points[0], found[0].points)
+    assert traced.min_width == found.min_width
+    assert traced.result.report.error.max > DEFAULT_TOLERANCE_PX
+    # ... by default the spurs and dents a pixel or two wide are removed, and the note says so
+    fitted = fit_picture_contour(found, 0)
+    report = fitted.result.report
+    assert report.branches.ok and report.branches.expected == 1 and len(fitted.points) == 1
+    assert fitted.min_width > found.min_width
+    assert report.error.max < traced.result.report.error.max
+    (note,) = [n for n in report.notes if "px wide were removed" in n]
+    assert f"{fitted.min_width:g} px wide" in note and "as traced" in note
+    # the outline left is the disc, not a part of it
+    assert _area(fitted.points[0]) == pytest.approx(_area(found[0].points), rel=0.05)
+
+
+def test_an_outline_within_the_tolerance_is_not_simplified():
+    y, x = np.mgrid[0:90, 0:90]
+    found = extract_contours(30.0 - np.hypot(x - 45.3, y - 44.6), level=0.0)
+    fitted = fit_picture_contour(found, 0)
+    assert fitted.result.report.error.max <= DEFAULT_TOLERANCE_PX
+    assert np.array_equal(fitted.points[0], found[0].points)
+    assert not any("removed" in note for note in fitted.result.report.notes)
