@@ -26,9 +26,9 @@ distance asked for (at every size up to the cap), the outline carries
 features a pixel or two wide that no grid up to the cap follows: spurs,
 cracks and bumps of pixel noise in a thresholded photograph.  The contour's
 region is then opened and closed at :data:`FIDELITY_STEPS` pixels more and
-refitted from the size already reached; a simplification that leaves one
-outline within :data:`FIDELITY_AREA` of its area and brings the largest
-distance down is kept, and the note says how wide, and how far the fit is
+refitted at the size already reached (and the closest of these at the cap);
+a simplification that leaves one outline within :data:`FIDELITY_AREA` of its
+area and brings the largest distance down is kept, and the note says how wide, and how far the fit is
 from the outline left and was from the outline as traced.  An explicit
 ``tolerance`` or grid ``size`` fits the outline as traced.
 """
@@ -264,6 +264,14 @@ def fit_picture_contour(
             anti_aliased=anti_aliased,
         )  # fmt: skip
 
+    def cap_of(contours) -> int:
+        """The search's cap, or finer where the contours' narrowest feature asks for it."""
+        from .sizing import feature_max_size
+
+        if max_size is not None:
+            return max_size
+        return feature_max_size(contours, pixel_spacing=spacing, order=order)
+
     def fitted(contours, smallest=min_size) -> FitResult:
         keywords = keywords_of(contours, smallest)
         if smallest is not None:  # never above the cap of these contours
@@ -284,9 +292,15 @@ def fit_picture_contour(
         error = first.report.error
         if target is None or size not in (None, "auto") or error is None or error.max <= target:
             return PictureFit(first, (contour,), base)
+
+        def fit_at(points, grid) -> FitResult:
+            arguments = fit_arguments(metadata=metadata, size=grid, **options)
+            return fit(points, **arguments)
+
         return _fidelity_pass(
-            extraction, int(index), first, contour, base, target, tolerance_px, fitted
-        )
+            extraction, int(index), first, contour, base, target, tolerance_px, fit_at,
+            lambda points: cap_of([points]),
+        )  # fmt: skip
 
     region = contour_region(extraction, int(index))  # the same at every width: once
 
@@ -340,23 +354,35 @@ def fit_picture_contour(
     return PictureFit(FitResult(result.curve, report), points, width)
 
 
-def _fidelity_pass(extraction, index, first, contour, base, target, tolerance_px, fitted):
+def _fidelity_pass(extraction, index, first, contour, base, target, tolerance_px, fit_at, cap_of):
     """A fit within ``target`` of the contour simplified a little more, or ``first`` as it is.
 
     ``first`` has the expected branches but a largest distance over ``target``
-    (at every size the search may try): features a pixel or two wide (spurs,
+    at every size its search tried: features a pixel or two wide (spurs,
     cracks, bumps of pixel noise, the tips of thin wedges) that no grid up to
     the cap follows.  The contour's region is opened and closed at
-    :data:`FIDELITY_STEPS` pixels more than the extraction did, and refitted
-    from the size ``first`` reached; a simplification that leaves the contour
-    one outline of about its area and brings the largest distance down is
-    kept, with a note that says how wide, and how far its fit is.
+    :data:`FIDELITY_STEPS` pixels more than the extraction did and refitted at
+    the size ``first`` has (``fit_at(points, size)``), then the closest of
+    these at the cap (``cap_of(points)``: the search's, or finer where the
+    outline's narrowest feature asks for it,
+    :func:`~abff_vtk.fitting.sizing.feature_max_size`) when none is within
+    ``target``: a
+    simplification that leaves the contour one outline of about its area and
+    brings the largest distance down is kept, with a note that says how wide,
+    and how far its fit is.
     """
     from ..extraction.simplify import MAX_MIN_WIDTH, contour_region, simplify_contour
 
     region = contour_region(extraction, index)
     area = abs(float(extraction[index].area))
+    m, n = first.report.size
     best = None  # (result, points, width)
+
+    def better(result) -> bool:
+        if not _ok(result) or result.report.error is None:
+            return False
+        return result.report.error.max < (best or (first,))[0].report.error.max
+
     for step in FIDELITY_STEPS:
         width = min(base + step, MAX_MIN_WIDTH)
         pieces = simplify_contour(extraction, index, width, mode="open-close", region=region)
@@ -364,15 +390,24 @@ def _fidelity_pass(extraction, index, first, contour, base, target, tolerance_px
             continue  # the simplification took a part or a hole away, or much of its area
         points = np.asarray(pieces[0].points)
         try:
-            result = fitted([points], smallest=min(first.report.size))
+            result = fit_at(points, (m, n))
         except AbffError:  # this simplification cannot be fitted: the next may be
             continue
-        if not _ok(result) or result.report.error is None:
-            continue
-        if result.report.error.max < (best or (first,))[0].report.error.max:
+        if better(result):
             best = (result, points, width)
-        if result.report.error.max <= target:
+        if best is not None and best[0].report.error.max <= target:
             break
+    if best is not None and best[0].report.error.max > target:
+        # the closest simplification, on the finest grid the search could have tried
+        cap = cap_of(best[1])
+        finer = tuple(max(k, min(cap, math.ceil(k * cap / max(m, n)))) for k in (m, n))
+        if finer != (m, n):
+            try:
+                result = fit_at(best[1], finer)
+            except AbffError:
+                result = None
+            if result is not None and better(result):
+                best = (result, best[1], best[2])
     if best is None:
         return PictureFit(first, (contour,), base)
     result, points, width = best
@@ -384,10 +419,13 @@ def _fidelity_pass(extraction, index, first, contour, base, target, tolerance_px
     )
     note = (
         f"parts and gaps up to {width:g} px wide were removed from this contour (the tolerance "
-        f"{tolerance_px:g} px allows {2 * tolerance_px:g} px), {outcome}: {worst:.3g} px, "
-        f"against {first.report.error.max:.3g} px as traced"
+        f"{tolerance_px:g} px allows {2 * tolerance_px:g} px), {outcome}: {worst:.3g} px at "
+        f"{result.report.size[0]} x {result.report.size[1]}, against "
+        f"{first.report.error.max:.3g} px as traced"
     )
-    report = dataclasses.replace(result.report, notes=(*result.report.notes, note))
+    # the search's notes (about the outline as traced), the fit's own, then this one
+    notes = dict.fromkeys((*first.report.notes, *result.report.notes, note))
+    report = dataclasses.replace(result.report, notes=tuple(notes))
     return PictureFit(FitResult(result.curve, report), (points,), width)
 
 
