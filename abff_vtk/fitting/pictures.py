@@ -264,14 +264,6 @@ def fit_picture_contour(
             anti_aliased=anti_aliased,
         )  # fmt: skip
 
-    def cap_of(contours) -> int:
-        """The search's cap, or finer where the contours' narrowest feature asks for it."""
-        from .sizing import feature_max_size
-
-        if max_size is not None:
-            return max_size
-        return feature_max_size(contours, pixel_spacing=spacing, order=order)
-
     def fitted(contours, smallest=min_size) -> FitResult:
         keywords = keywords_of(contours, smallest)
         if smallest is not None:  # never above the cap of these contours
@@ -299,7 +291,7 @@ def fit_picture_contour(
 
         return _fidelity_pass(
             extraction, int(index), first, contour, base, target, tolerance_px, fit_at,
-            lambda points: cap_of([points]),
+            lambda points: keywords_of([points])["max_size"],
         )  # fmt: skip
 
     region = contour_region(extraction, int(index))  # the same at every width: once
@@ -363,9 +355,7 @@ def _fidelity_pass(extraction, index, first, contour, base, target, tolerance_px
     the cap follows.  The contour's region is opened and closed at
     :data:`FIDELITY_STEPS` pixels more than the extraction did and refitted at
     the size ``first`` has (``fit_at(points, size)``), then the closest of
-    these at the cap (``cap_of(points)``: the search's, or finer where the
-    outline's narrowest feature asks for it,
-    :func:`~abff_vtk.fitting.sizing.feature_max_size`) when none is within
+    these at the search's cap (``cap_of(points)``) when none is within
     ``target``: a
     simplification that leaves the contour one outline of about its area and
     brings the largest distance down is kept, with a note that says how wide,

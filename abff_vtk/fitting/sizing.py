@@ -37,8 +37,6 @@ __all__ = [
     "start_components",
     "layout_zeros",
     "pixel_max_size",
-    "feature_max_size",
-    "FEATURE_PICTURE_SIZE",
     "PICTURE_MIN_SIZE",
     "PICTURE_TOLERANCE",
 ]
@@ -176,54 +174,6 @@ def pixel_max_size(
     fine = int(np.ceil(extent * (1.0 + 2.0 * margin) / FINE_PIXELS_PER_KNOT)) + order - 1
     floor = max(PICTURE_MIN_SIZE, min(fine, SMALL_PICTURE_SIZE))
     return int(min(max(side, floor), MAX_GRID_SIDE))
-
-
-#: The largest grid side :func:`feature_max_size` gives (fits of a few hundred points at
-#: 65 x 65 take about a second).
-FEATURE_PICTURE_SIZE = 65
-
-
-def feature_max_size(
-    contours: Sequence[np.ndarray],
-    *,
-    pixel_spacing: Sequence[float] = (1.0, 1.0),
-    order: int = 3,
-    margin: float = 0.1,
-) -> int:
-    """The grid side that gives a knot interval per narrowest feature of contours in a picture.
-
-    :func:`pixel_max_size` follows the contours' extent, at a knot interval per
-    :data:`PIXELS_PER_KNOT` pixels: an outline whose thin parts or narrow gaps
-    (:func:`feature_width`) are narrower than that needs finer knots to hold
-    them within a pixel.  Returns the side at a knot interval per narrowest
-    feature (at least :data:`FINE_PIXELS_PER_KNOT` pixels), at most
-    :data:`FEATURE_PICTURE_SIZE`, and never below :func:`pixel_max_size`.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
-    >>> disc = np.c_[40 * np.cos(t), 40 * np.sin(t)]
-    >>> feature_max_size([disc]) == pixel_max_size([disc])   # nothing thin: the extent's cap
-    True
-    >>> y = np.r_[np.full(100, -1.0), np.full(100, 1.0)]   # a bar 2 px thick, 100 px long
-    >>> bar = np.c_[np.r_[np.linspace(0, 100, 100), np.linspace(100, 0, 100)], y]
-    >>> feature_max_size([bar]) > pixel_max_size([bar])
-    True
-    """
-    cap = pixel_max_size(contours, pixel_spacing=pixel_spacing, order=order, margin=margin)
-    if cap >= FEATURE_PICTURE_SIZE:
-        return cap
-    sx, sy = (float(v) for v in pixel_spacing)
-    pixels = [np.asarray(c, dtype=float) / (sx, sy) for c in contours]
-    width = feature_width(pixels)
-    if not np.isfinite(width) or width >= PIXELS_PER_KNOT:
-        return cap
-    points = np.concatenate(pixels)
-    extent = float(np.ptp(points, axis=0).max())
-    spacing = max(width, FINE_PIXELS_PER_KNOT)
-    side = int(np.ceil(extent * (1.0 + 2.0 * margin) / spacing)) + order - 1
-    return int(max(cap, min(side, FEATURE_PICTURE_SIZE, MAX_GRID_SIDE)))
 
 
 def layout_zeros(coef: np.ndarray, layout: GridLayout) -> ZeroSet:
