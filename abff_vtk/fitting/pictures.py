@@ -26,8 +26,7 @@ distance asked for (at every size up to the cap), the outline carries
 features a pixel or two wide that no grid up to the cap follows: spurs,
 cracks and bumps of pixel noise in a thresholded photograph.  The contour's
 region is then opened and closed at :data:`FIDELITY_STEPS` pixels more and
-refitted at the size already reached (and the closest of these at the cap);
-a simplification that leaves one outline within :data:`FIDELITY_AREA` of its
+refitted at the size already reached; a simplification that leaves one outline within :data:`FIDELITY_AREA` of its
 area and brings the largest distance down is kept, and the note says how wide, and how far the fit is
 from the outline left and was from the outline as traced.  An explicit
 ``tolerance`` or grid ``size`` fits the outline as traced.
@@ -290,9 +289,8 @@ def fit_picture_contour(
             return fit(points, **arguments)
 
         return _fidelity_pass(
-            extraction, int(index), first, contour, base, target, tolerance_px, fit_at,
-            lambda points: keywords_of([points])["max_size"],
-        )  # fmt: skip
+            extraction, int(index), first, contour, base, target, tolerance_px, fit_at
+        )
 
     region = contour_region(extraction, int(index))  # the same at every width: once
 
@@ -346,7 +344,7 @@ def fit_picture_contour(
     return PictureFit(FitResult(result.curve, report), points, width)
 
 
-def _fidelity_pass(extraction, index, first, contour, base, target, tolerance_px, fit_at, cap_of):
+def _fidelity_pass(extraction, index, first, contour, base, target, tolerance_px, fit_at):
     """A fit within ``target`` of the contour simplified a little more, or ``first`` as it is.
 
     ``first`` has the expected branches but a largest distance over ``target``
@@ -354,12 +352,10 @@ def _fidelity_pass(extraction, index, first, contour, base, target, tolerance_px
     cracks, bumps of pixel noise, the tips of thin wedges) that no grid up to
     the cap follows.  The contour's region is opened and closed at
     :data:`FIDELITY_STEPS` pixels more than the extraction did and refitted at
-    the size ``first`` has (``fit_at(points, size)``), then the closest of
-    these at the search's cap (``cap_of(points)``) when none is within
-    ``target``: a
-    simplification that leaves the contour one outline of about its area and
-    brings the largest distance down is kept, with a note that says how wide,
-    and how far its fit is.
+    the size ``first`` has (``fit_at(points, size)``; finer grids cost more
+    than they gave on real pictures): a simplification that leaves the
+    contour one outline of about its area and brings the largest distance
+    down is kept, with a note that says how wide, and how far its fit is.
     """
     from ..extraction.simplify import MAX_MIN_WIDTH, contour_region, simplify_contour
 
@@ -387,17 +383,6 @@ def _fidelity_pass(extraction, index, first, contour, base, target, tolerance_px
             best = (result, points, width)
         if best is not None and best[0].report.error.max <= target:
             break
-    if best is not None and best[0].report.error.max > target:
-        # the closest simplification, on the finest grid the search could have tried
-        cap = cap_of(best[1])
-        finer = tuple(max(k, min(cap, math.ceil(k * cap / max(m, n)))) for k in (m, n))
-        if finer != (m, n):
-            try:
-                result = fit_at(best[1], finer)
-            except AbffError:
-                result = None
-            if result is not None and better(result):
-                best = (result, best[1], best[2])
     if best is None:
         return PictureFit(first, (contour,), base)
     result, points, width = best
