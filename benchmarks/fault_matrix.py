@@ -2686,6 +2686,10 @@ case(
     setup=files(n__png=lambda p: imwrite(p, salt_pepper(disc_image(), 0.10, 3))),
     cli=["extract", "n.png", "-o", "p.csv"],
 )
+#: A whole photograph is real work (brick: 45 curves, one of 5 470 points searched up to
+#: 156 x 156, about 35 s on a 2-core machine): these cases look for hangs, not speed.
+PHOTO_TIMEOUT = 120.0
+
 for name in ("camera", "coins", "moon", "page", "text", "astronaut", "brick", "grass"):
     case(
         id=f"img-photo-{name}",
@@ -2693,6 +2697,7 @@ for name in ("camera", "coins", "moon", "page", "text", "astronaut", "brick", "g
         title=f"scikit-image {name}",
         expect="any",
         needs=("skimage",),
+        timeout=PHOTO_TIMEOUT,
         setup=files(photo__png=(lambda n: lambda p: imwrite(p, skimage_picture(n)))(name)),
         cli=["fit", "photo.png", "-o", "c.json"],
         check=check_curve_file("c.json"),
