@@ -43,6 +43,9 @@ __all__ = [
 #: noisy points on 17 x 17 thinning cost 5.5 % of G for 0.06 s: not worth it there.
 THIN_ABOVE = 20_000
 
+#: Points :func:`gradient_spread` evaluates at most (evenly spaced along the input).
+SPREAD_POINTS = 4096
+
 #: Cells per knot interval (on each axis) of the thinned calibration points.
 CALIBRATION_CELLS = 16
 
@@ -298,6 +301,9 @@ def calibration_points(local: Sequence[np.ndarray], layout: GridLayout) -> list[
 def gradient_spread(curve: ImplicitBSpline, points: np.ndarray) -> tuple[float, float, float]:
     """The 5th percentile, median and 95th percentile of ``|grad f|`` at ``points``.
 
+    Of every ``len(points) // SPREAD_POINTS``-th point when there are more than
+    :data:`SPREAD_POINTS`.
+
     Examples
     --------
     >>> import numpy as np
@@ -307,7 +313,8 @@ def gradient_spread(curve: ImplicitBSpline, points: np.ndarray) -> tuple[float, 
     >>> bool(0.9 < lo <= mid <= hi < 1.1)
     True
     """
-    norm = np.hypot(*curve.gradient(points).T)
+    step = max(1, len(points) // SPREAD_POINTS)  # percentiles need no more points than this
+    norm = np.hypot(*curve.gradient(points[::step]).T)
     lo, mid, hi = np.percentile(norm, [5.0, 50.0, 95.0])
     return float(lo), float(mid), float(hi)
 
