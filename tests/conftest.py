@@ -196,3 +196,34 @@ def tmpfs(tmp_path):
     for folder in reversed(mounted):
         if subprocess.run(["umount", str(folder)], capture_output=True, timeout=30).returncode:
             subprocess.run(["umount", "-l", str(folder)], capture_output=True, timeout=30)
+
+
+def _self_intersections(p: np.ndarray) -> int:
+    """Pairs of non-adjacent edges of the closed polygon that touch or cross (brute force)."""
+    a, b = p, np.roll(p, -1, axis=0)
+    n = len(p)
+
+    def orient(p0, p1, q):
+        return np.sign((p1[..., 0] - p0[..., 0]) * (q[..., 1] - p0[..., 1])
+                       - (p1[..., 1] - p0[..., 1]) * (q[..., 0] - p0[..., 0]))  # fmt: skip
+
+    A, B = a[:, None, :], b[:, None, :]
+    C, D = a[None, :, :], b[None, :, :]
+    o1, o2 = orient(A, B, C), orient(A, B, D)
+    o3, o4 = orient(C, D, A), orient(C, D, B)
+    crossing = (o1 * o2 <= 0) & (o3 * o4 <= 0)
+    # collinear, non-overlapping edges also give o = 0 everywhere: check the boxes overlap
+    lo1, hi1 = np.minimum(A, B), np.maximum(A, B)
+    lo2, hi2 = np.minimum(C, D), np.maximum(C, D)
+    boxes = np.all((lo1 <= hi2) & (lo2 <= hi1), axis=-1)
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    gap = np.abs(i - j)
+    adjacent = (gap <= 1) | (gap == n - 1)
+    return int(np.sum(crossing & boxes & ~adjacent & (j > i)))
+
+
+@pytest.fixture(scope="session")
+def self_intersections():
+    """Pairs of non-adjacent edges of a closed polygon that touch or cross: an
+    independent brute-force oracle (``abff_vtk.simplicity`` is what it checks)."""
+    return _self_intersections

@@ -28,27 +28,6 @@ def crowns():
     return crown_rotations()
 
 
-def crossing_pairs(p: np.ndarray) -> int:
-    """Pairs of non-adjacent edges of the closed polygon that cross or touch (brute force)."""
-    a, b = p, np.roll(p, -1, axis=0)
-    n = len(p)
-
-    def orient(p0, p1, q):
-        return np.sign((p1[..., 0] - p0[..., 0]) * (q[..., 1] - p0[..., 1])
-                       - (p1[..., 1] - p0[..., 1]) * (q[..., 0] - p0[..., 0]))  # fmt: skip
-
-    A, B = a[:, None, :], b[:, None, :]
-    C, D = a[None, :, :], b[None, :, :]
-    crossing = (orient(A, B, C) * orient(A, B, D) <= 0) & (orient(C, D, A) * orient(C, D, B) <= 0)
-    lo1, hi1 = np.minimum(A, B), np.maximum(A, B)
-    lo2, hi2 = np.minimum(C, D), np.maximum(C, D)
-    boxes = np.all((lo1 <= hi2) & (lo2 <= hi1), axis=-1)
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    gap = np.abs(i - j)
-    adjacent = (gap <= 1) | (gap == n - 1)
-    return int(np.sum(crossing & boxes & ~adjacent & (j > i)))
-
-
 def test_same_seed_same_arrays_and_another_seed_other_arrays(suite):
     again = random_shapes(seed=2027)
     assert list(again) == list(suite)
@@ -92,9 +71,9 @@ def test_points_are_evenly_spaced_by_arc_length(suite):
         assert step.max() < 3.0 * median and step.min() > 0.2 * median, shape.name
 
 
-def test_every_outline_is_simple_wide_enough_and_accepted_by_fit(suite, crowns):
+def test_every_outline_is_simple_wide_enough_and_accepted_by_fit(suite, crowns, self_intersections):
     for shape in list(suite.values()) + list(crowns.values()):
-        assert crossing_pairs(shape.points) == 0, shape.name
+        assert self_intersections(shape.points) == 0, shape.name
         as_contours(shape.points, check_outline=True)
         result = fit(shape.points, "dff", size=9, measure=False)
         assert result.curve.order == 3

@@ -15,30 +15,6 @@ PAPER_NAMES = [
 ]  # fmt: skip
 
 
-def self_intersections(p):
-    """Pairs of non-adjacent edges of the closed polygon that touch or cross (brute force)."""
-    a, b = p, np.roll(p, -1, axis=0)
-    n = len(p)
-
-    def orient(p0, p1, q):
-        return np.sign((p1[..., 0] - p0[..., 0]) * (q[..., 1] - p0[..., 1])
-                       - (p1[..., 1] - p0[..., 1]) * (q[..., 0] - p0[..., 0]))  # fmt: skip
-
-    A, B = a[:, None, :], b[:, None, :]
-    C, D = a[None, :, :], b[None, :, :]
-    o1, o2 = orient(A, B, C), orient(A, B, D)
-    o3, o4 = orient(C, D, A), orient(C, D, B)
-    crossing = (o1 * o2 <= 0) & (o3 * o4 <= 0)
-    # collinear, non-overlapping edges also give o = 0 everywhere: check the boxes overlap
-    lo1, hi1 = np.minimum(A, B), np.maximum(A, B)
-    lo2, hi2 = np.minimum(C, D), np.maximum(C, D)
-    boxes = np.all((lo1 <= hi2) & (lo2 <= hi1), axis=-1)
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    gap = np.abs(i - j)
-    adjacent = (gap <= 1) | (gap == n - 1)
-    return int(np.sum(crossing & boxes & ~adjacent & (j > i)))
-
-
 def test_the_sixteen_paper_shapes_and_extras():
     assert sorted(PAPER_SHAPES) == sorted(PAPER_NAMES)
     assert len(EXTRA_SHAPES) >= 1 and not set(EXTRA_SHAPES) & set(PAPER_SHAPES)
@@ -53,7 +29,7 @@ def test_point_counts_named_in_the_paper():
 
 
 @pytest.mark.parametrize("name", SHAPE_NAMES)
-def test_shape_is_a_clean_counter_clockwise_outline_in_the_unit_square(name):
+def test_shape_is_a_clean_counter_clockwise_outline_in_the_unit_square(name, self_intersections):
     shape = load_shape(name)
     p = shape.points
     assert shape.name == name and shape.description
@@ -72,7 +48,7 @@ def test_shape_is_a_clean_counter_clockwise_outline_in_the_unit_square(name):
     np.testing.assert_array_equal(clean, p)
 
 
-def test_self_intersection_check_works():
+def test_self_intersection_check_works(self_intersections):
     bowtie = np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
     assert self_intersections(bowtie) == 1
     square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])

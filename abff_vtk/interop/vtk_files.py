@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING
 import pyvista as pv
 from vtkmodules.vtkIOXML import vtkXMLImageDataWriter, vtkXMLPolyDataWriter
 
-from ..errors import InputError
 from .vtk_data import DEFAULT_RESOLUTION, to_image_data
 from .vtk_lines import zero_set_lines
 
@@ -25,7 +24,7 @@ __all__ = ["write_vti", "write_vtp"]
 
 
 def _output_path(path, suffix: str) -> Path:
-    """The destination ``path``, checked: it ends in ``suffix`` and can be written safely.
+    """The destination ``path``, checked (:func:`abff_vtk.files.output_path`).
 
     Raises
     ------
@@ -36,16 +35,9 @@ def _output_path(path, suffix: str) -> Path:
         :class:`~abff_vtk.errors.MissingFolderError`, also a ``FileNotFoundError``),
         not a folder, read-only or full.
     """
-    from ..files import check_output_file
+    from ..files import output_path
 
-    try:
-        out = Path(os.fspath(path))
-    except TypeError as exc:
-        raise InputError(f"path must be a file path, got {type(path).__name__}") from exc
-    if out.suffix.lower() != suffix:
-        raise InputError(f"{os.fspath(path)!r}: the file name must end in {suffix}")
-    check_output_file(out, what=f"{suffix} file")
-    return out
+    return output_path(path, suffix=suffix, noun="VTK file")
 
 
 def _write(writer, dataset, out: Path) -> Path:
