@@ -30,6 +30,7 @@ COMPILE_SECONDS = 60
 #: is cached with everything it calls, so these stand for all of them.
 _ENTRY_KERNELS = (
     ("abff_vtk.distance", "_nearest_kernel"),
+    ("abff_vtk._footpoint_kernel", "newton_footpoints"),
     ("abff_vtk.fitting._kernels.sweep_round", "sweep_round"),
     ("abff_vtk.fitting._kernels.topology", "breaks_topology"),
     ("abff_vtk.zeroset.compute", "_trace"),

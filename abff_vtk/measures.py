@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._footpoint_kernel import newton_footpoints
+from .basis import UNIFORM_BASIS
 from .distance import nearest_on_segments
 from .errors import InputError
 from .spline import ImplicitBSpline, _as_points
@@ -130,34 +132,19 @@ class BranchReport:
 def _newton_footpoints(
     curve: ImplicitBSpline, pts: np.ndarray, seed: np.ndarray, iterations: int = 40
 ):
-    q = seed.copy()
-    scale = max(curve.spacing)
-    done = np.zeros(len(pts), dtype=bool)
-    for _ in range(iterations):
-        act = np.flatnonzero(~done)
-        if act.size == 0:
-            break
-        f, g, h = curve.jet(q[act])
-        fx, fy = g[:, 0], g[:, 1]
-        fxx, fxy, fyy = h[:, 0, 0], h[:, 0, 1], h[:, 1, 1]
-        dx = pts[act, 0] - q[act, 0]
-        dy = pts[act, 1] - q[act, 1]
-        f2 = dx * fy - dy * fx
-        j11, j12 = fx, fy
-        j21 = -fy + dx * fxy - dy * fxx
-        j22 = fx + dx * fyy - dy * fxy
-        det = j11 * j22 - j12 * j21
-        ok = np.abs(det) > 1e-300
-        safe = np.where(ok, det, 1.0)
-        sx = np.where(ok, -(j22 * f - j12 * f2) / safe, 0.0)
-        sy = np.where(ok, -(-j21 * f + j11 * f2) / safe, 0.0)
-        step = np.hypot(sx, sy)
-        limit = 0.5 * scale
-        shrink = np.where(step > limit, limit / np.maximum(step, 1e-300), 1.0)
-        q[act, 0] += sx * shrink
-        q[act, 1] += sy * shrink
-        done[act] = step <= 1e-15 * max(1.0, scale) + 4e-16 * np.hypot(q[act, 0], q[act, 1])
-    return q, done
+    """Newton's footpoints from ``seed`` (compiled: :mod:`abff_vtk._footpoint_kernel`).
+
+    Returns the footpoints, whether each converged, and ``|f|`` and ``|grad f|`` there.
+    """
+    out = np.empty((len(pts), 5))
+    newton_footpoints(
+        np.ascontiguousarray(curve.coefficients, dtype=float), curve.order,
+        (float(curve.knots_x[0]), float(curve.knots_y[0])),
+        (float(curve.spacing[0]), float(curve.spacing[1])),
+        UNIFORM_BASIS[curve.order], np.ascontiguousarray(pts, dtype=float),
+        np.ascontiguousarray(seed, dtype=float), iterations, out,
+    )  # fmt: skip
+    return out[:, :2].copy(), out[:, 2] > 0.5, out[:, 3], out[:, 4]
 
 
 def _power_of_two(value: float) -> float:
@@ -206,13 +193,12 @@ def _footpoints_scaled(curve, pts, zeros, chords=None):
     unit, starts, ends, d0, seed, _ = chords or _nearest_chords(curve, pts, zeros)
     local = _scaled(curve, unit)
     pts = pts / unit
-    q, done = _newton_footpoints(local, pts, seed)
+    q, done, fq, gq = _newton_footpoints(local, pts, seed)
     d = np.hypot(pts[:, 0] - q[:, 0], pts[:, 1] - q[:, 1])
     # Newton converges to the footpoint on the seed's branch; accept it only if
     # it is on the curve and not further than the seed chord allows.
     chord = np.max(np.hypot(*(ends - starts).T)) if len(starts) else 0.0
-    fq = np.abs(local.evaluate(q))
-    gq = np.maximum(np.hypot(*local.gradient(q).T), 1e-300)
+    gq = np.maximum(gq, 1e-300)
     # |f| / |grad f| is a distance: at an offset its rounding is a few ulps of |q|
     reach = 1e-9 * max(local.spacing) + 64 * np.finfo(float).eps * np.max(np.abs(q), axis=1)
     good = done & (fq / gq <= reach) & (d <= d0 + chord)

@@ -19,7 +19,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..points import Frame, outward_normals
 from ..spline import MAX_GRID_SIDE, ImplicitBSpline
@@ -55,6 +54,8 @@ WIDTH_FRACTION = 0.2
 
 def _shrinking_balls(points: np.ndarray, normals: np.ndarray, arc: np.ndarray, perimeter: float):
     """Radius of the empty ball tangent at each point on the side of ``-normals``."""
+    from scipy.spatial import cKDTree  # only auto sizing needs it (and it costs 0.08 s to import)
+
     tree = cKDTree(points)
     n = len(points)
     radius = np.full(n, 0.5 * np.ptp(points, axis=0).max())
