@@ -94,12 +94,18 @@ class RandomShape:
         ``(N, 2)`` read-only points, counter-clockwise, in ``[0.1, 0.9]^2``.
     width : float
         :func:`narrowest_width` of the points (fraction of the box's larger side).
+    noise : float
+        RMS of the offsets along the normals that made a ``noisy`` outline, in the
+        box's units (0 for the other kinds).  Its square is the *noise floor* of
+        the geometric error G: the mean squared distance from the points to the
+        smooth outline they were drawn from, which no smooth fit can beat by much.
     """
 
     name: str
     kind: str
     points: np.ndarray
     width: float
+    noise: float = 0.0
 
 
 # ------------------------------------------------------------------ sampling
@@ -403,7 +409,8 @@ def _noisy(rng: np.random.Generator, count: int, index: int) -> np.ndarray:
     tangent = np.roll(smooth, -1, axis=0) - np.roll(smooth, 1, axis=0)
     normal = np.c_[tangent[:, 1], -tangent[:, 0]] / np.hypot(*tangent.T)[:, None]
     sigma = rng.uniform(0.001, 0.005) * side
-    return smooth + normal * rng.normal(0.0, sigma, count)[:, None]
+    offsets = rng.normal(0.0, sigma, count)
+    return smooth + normal * offsets[:, None], float(np.sqrt(np.mean(offsets**2)))
 
 
 _MAKERS = {
@@ -416,17 +423,19 @@ _MAKERS = {
 }
 
 
-def _one_shape(seed: int, kind_number: int, index: int, count: int) -> np.ndarray:
+def _one_shape(seed: int, kind_number: int, index: int, count: int) -> tuple[np.ndarray, float]:
+    """The points of one shape and the RMS of its noise (box units; 0 but for ``noisy``)."""
     kind = KINDS[kind_number]
     rng = np.random.default_rng((seed, kind_number, index))
     for _ in range(_ATTEMPTS):
         raw = _MAKERS[kind](rng, count, index)
         if raw is None:
             continue
+        raw, noise = raw if isinstance(raw, tuple) else (raw, 0.0)
         points = _into_box(raw)
         if _acceptable(points):
             points.setflags(write=False)
-            return points
+            return points, noise * (_HIGH - _LOW) / float(np.max(np.ptp(raw, axis=0)))
     raise RuntimeError(f"no acceptable {kind} shape in {_ATTEMPTS} draws (seed {seed})")
 
 
@@ -477,9 +486,9 @@ def random_shapes(
         if kind not in kinds:
             continue
         for index in range(per_kind):
-            pts = _one_shape(seed, number, index, points)
+            pts, noise = _one_shape(seed, number, index, points)
             name = f"{kind}{index:02d}"
-            out[name] = RandomShape(name, kind, pts, narrowest_width(pts))
+            out[name] = RandomShape(name, kind, pts, narrowest_width(pts), noise)
     return out
 
 

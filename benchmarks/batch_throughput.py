@@ -3,6 +3,7 @@
 Usage::
 
     python benchmarks/batch_throughput.py OUTDIR [--slices 200] [--side 64] [--size 17]
+    python benchmarks/batch_throughput.py /tmp/bt --report docs/benchmarks/batch_throughput.md
 
 A synthetic volume (a three-lobed blob whose radius and twist change along z,
 ``--slices`` slices of ``--side`` x ``--side`` float32 samples) is written to
@@ -18,7 +19,7 @@ runs fits with ``method="dff"`` at 9 x 9 (a few milliseconds per item), where
 the scheduling overhead dominates; each engine runs over half and over all of
 the slices, so that start-up and the marginal per-item overhead separate; the
 Dask run is repeated with one slice per task to show what chunking saves.
-Results go to ``OUTDIR/batch_throughput.md``.
+Results go to ``OUTDIR/batch_throughput.md`` (or ``--report PATH``).
 """
 
 from __future__ import annotations
@@ -154,6 +155,8 @@ def main(argv=None) -> int:
     parser.add_argument("--slices", type=int, default=200, help="z slices (>= 200 for the report)")
     parser.add_argument("--side", type=int, default=64, help="slice side in samples")
     parser.add_argument("--size", default="17", help="coefficient grid of the ABFF runs")
+    parser.add_argument("--report", type=Path, default=None,
+                        help="where the report goes (default OUTDIR/batch_throughput.md)")
     args = parser.parse_args(argv)
 
     import dask
@@ -203,6 +206,9 @@ def main(argv=None) -> int:
     lines = [
         "# Batch throughput",
         "",
+        f"Generated on {time.strftime('%Y-%m-%d')} by `python benchmarks/batch_throughput.py "
+        f"{' '.join(sys.argv[1:] if argv is None else argv)}`.",
+        "",
         f"{args.slices} slices of {args.side} x {args.side} (float32 .npy volume, one contour "
         f"per slice, read by the workers through a memory map); ABFF at {args.size} x "
         f"{args.size} (defaults otherwise).",
@@ -232,7 +238,7 @@ def main(argv=None) -> int:
         "",
         *overhead_table(overhead_rows, args.slices),
     ]
-    report = args.outdir / "batch_throughput.md"
+    report = args.report or args.outdir / "batch_throughput.md"
     report.write_text("\n".join(lines), encoding="utf-8")
     print(f"report: {report}")
     return 0 if identical and identical_cheap else 1

@@ -86,6 +86,8 @@ class BenchShape:
     name: str
     kind: str
     points: np.ndarray
+    #: The noise floor of G (the mean squared noise of a ``noisy`` outline; 0 otherwise).
+    floor: float = 0.0
 
 
 @dataclass
@@ -106,7 +108,7 @@ def benchmark_shapes(seed: int, per_kind: int, quick: bool) -> list[BenchShape]:
     """The random suite, the paper's 16 shapes and the rotated crowns (2 of each kind if quick)."""
     keep = 2 if quick else None
     shapes = [
-        BenchShape(s.name, s.kind, s.points)
+        BenchShape(s.name, s.kind, s.points, s.noise**2)
         for s in random_shapes(seed, min(per_kind, 2) if quick else per_kind).values()
     ]
     shapes += [BenchShape(n, "paper", load_shape(n).points) for n in PAPER_SHAPES[:keep]]
@@ -339,6 +341,35 @@ def findings(order: int, summary, pooled) -> list[str]:
     return out
 
 
+def noise_floor_lines(order: int, results, shapes: list[BenchShape]) -> list[str]:
+    """How the noisy outlines weigh on the arithmetic mean of G / AF.
+
+    On a noisy outline both fits end near the *noise floor* (the mean squared
+    noise along the normals): below it, by what of the noise the grid follows.
+    The two then differ by how much noise each absorbs, not by how closely each
+    follows the outline, and their ratio is near 1.
+    """
+    noisy = [s for s in shapes if s.floor > 0]
+    ratio = ratios(results, DEFAULT, [s.name for s in shapes])
+    ok = [s for s in noisy if s.name in ratio]
+    if not ok:
+        return []
+    own = np.array([results[DEFAULT][s.name].G / s.floor for s in ok])
+    af = np.array([results[REFERENCE][s.name].G / s.floor for s in ok])
+    noisy_ratio = np.array([ratio[s.name] for s in ok])
+    others = [r for name, r in ratio.items() if name not in {s.name for s in ok}]
+    return [
+        f"- K = {order}, the {len(ok)} noisy outlines: G / noise floor (the mean squared "
+        f"noise) is {np.median(own):.3g} for the default (from {own.min():.3g} to "
+        f"{own.max():.3g}) and {np.median(af):.3g} for AF (from {af.min():.3g} to "
+        f"{af.max():.3g}): both fits end near the floor, below it by what of the noise the "
+        f"grid follows, so their ratio is near 1 (median {np.median(noisy_ratio):.3g}). "
+        f"These {len(ok)} ratios alone add {np.sum(noisy_ratio) / len(ratio):.3g} to the "
+        f"arithmetic mean of G / AF over the {len(ratio)} shapes; over the other "
+        f"{len(others)} shapes it is {np.mean(others):.3g}.",
+    ]
+
+
 def machine() -> str:
     model = ""
     try:
@@ -389,8 +420,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     document = {"command": command, "date": str(datetime.date.today()), "machine": machine(),
                 "commit": commit(), "seed": args.seed, "per_kind": args.per_kind,
                 "quick": args.quick, "size": SIZE, "bands": list(BANDS), "reference": REFERENCE,
-                "shapes": [{"name": s.name, "kind": s.kind, "points": len(s.points)}
-                           for s in shapes],
+                "shapes": [{"name": s.name, "kind": s.kind, "points": len(s.points),
+                            "noise_floor": s.floor} for s in shapes],
                 "orders": {}}  # fmt: skip
     sections = []
     for order in ORDERS:
@@ -435,8 +466,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "## Findings",
         "",
     ]
-    for order, _, summary, pooled in sections:
+    for order, results, summary, pooled in sections:
         lines += findings(order, summary, pooled)
+        lines += noise_floor_lines(order, results, shapes)
     lines += ["", "## Summary", ""]
     for order, _, summary, _ in sections:
         lines += summary_lines(order, summary, shapes)

@@ -1,4 +1,4 @@
-"""Speed and scale of ABFF against AF and DFF (issue 5, item 5).
+"""Speed and scale of ABFF against AF, DFF and splprep, with issue 17's targets beside.
 
 Usage::
 
@@ -97,38 +97,68 @@ def peak_memory(func) -> float:
     return peak / 2**20
 
 
-def shape_ratio_lines(repeats: int) -> list[str]:
-    """Default ABFF / AF, time and G, on every shape of the suite and the held-out set."""
+def splprep_seconds(points: np.ndarray, repeats: int) -> float:
+    """``scipy.interpolate.splprep(per=1, s=0)``: the periodic cubic spline through the points.
+
+    ``s=0`` interpolates; splprep's default smoothing (``s = m - sqrt(2 m)`` for
+    unit weights) degenerates on these outlines to one polynomial piece
+    (``ier = -2``), which no user would keep.
+    """
+    from scipy.interpolate import splprep
+
+    closed = np.vstack([points, points[:1]])
+    return median_time(lambda: splprep(closed.T, per=1, s=0), 5 * repeats)
+
+
+def shape_ratio_lines(repeats: int, targets: dict) -> list[str]:
+    """Default ABFF / AF and / splprep, time and G, on the suite's and held-out shapes.
+
+    Puts the median and worst time ratios into ``targets``.
+    """
     from heldout_shapes import heldout_shapes
 
     from abff_vtk import shape_suite
     from abff_vtk.shapes import SHAPE_NAMES
 
     shapes = {s.name: s.points for s in list(shape_suite(SHAPE_NAMES))[:16]}
+    paper = set(shapes)
     shapes.update(heldout_shapes(2026, 8))
-    time_ratios, g_ratios, rounds = [], [], []
-    for points in shapes.values():
+    time_ratios, g_ratios, rounds, spline_ratios = [], [], [], []
+    for name, points in shapes.items():
         ratio, _, _ = paired_ratio(
             lambda p=points: fit(p, measure=False),
             lambda p=points: fit(p, measure=False, method="af"),
             repeats,
         )
         time_ratios.append(ratio)
+        if name in paper:
+            ours = median_time(lambda p=points: fit(p, measure=False), repeats)
+            spline_ratios.append(ours / splprep_seconds(points, repeats))
         ours = fit(points).report
         g_ratios.append(ours.error.G / fit(points, method="af").report.error.G)
         rounds.append(len(ours.rounds))
     q = lambda v, p: float(np.percentile(v, p))  # noqa: E731
     faster = sum(r <= 1 for r in time_ratios)
+    targets["median default / AF, fit only (40 shapes)"] = (q(time_ratios, 50), "<= 1")
+    targets["worst default / AF, fit only (40 shapes)"] = (max(time_ratios), "<= 2.5")
+    targets["median default / splprep(per=1, s=0) (16 paper shapes)"] = (
+        q(spline_ratios, 50), "<= 50",
+    )  # fmt: skip
     return [
         f"## Default ABFF / AF on all {len(shapes)} shapes (16 paper shapes and 24 held-out ones)",
         "",
         f"K = 3, m = n = 17, fit only, {repeats} alternating pairs per shape. ABFF is at "
-        f"least as fast as AF on {faster} of {len(shapes)} shapes.",
+        f"least as fast as AF on {faster} of {len(shapes)} shapes.  *splprep*: the default "
+        "fit's time over `scipy.interpolate.splprep(per=1, s=0)`'s (the periodic cubic spline through the points) on "
+        "the 16 paper shapes.",
         "",
         "| | min | quartile | median | quartile | max |",
         "|---|---:|---:|---:|---:|---:|",
         "| time / AF | "
         + " | ".join(f"{q(time_ratios, p):.2f}" for p in (0, 25, 50, 75, 100))
+        + " |",
+        "| time / splprep | "
+        + " | ".join(f"{q(spline_ratios, p):.0f}" for p in (0, 25, 50, 75, 100))
         + " |",
         "| G / AF | " + " | ".join(f"{q(g_ratios, p):.4f}" for p in (0, 25, 50, 75, 100)) + " |",
         "| rounds | " + " | ".join(f"{q(rounds, p):.0f}" for p in (0, 25, 50, 75, 100)) + " |",
@@ -222,7 +252,7 @@ def _wall(command, env=None) -> tuple[float, str]:
     return time.perf_counter() - started, done.stderr
 
 
-def startup_lines(repeats: int) -> list[str]:
+def startup_lines(repeats: int, targets: dict | None = None) -> list[str]:
     """The first run of ``abff-vtk demo`` (cold and with the installed cache) and one CLI fit."""
     cli = [sys.executable, "-m", "abff_vtk.cli"]
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
@@ -250,6 +280,11 @@ def startup_lines(repeats: int) -> list[str]:
     quiet = not any("compiling" in e for _, e in cached)
     fit_s, import_s = statistics.median(fits), statistics.median(imports) - statistics.median(bare)
     print(f"first run {first:.2f} s (cold {cold:.1f} s), CLI fit {fit_s:.2f} s", file=sys.stderr)
+    if targets is not None:
+        targets["first `abff-vtk demo` of an installed package (s)"] = (
+            first, f"<= {FIRST_RUN_TARGET:g}",
+        )  # fmt: skip
+        targets["one CLI fit of a 300-point file, compiled (s)"] = (fit_s, f"<= {CLI_FIT_TARGET:g}")
     return [
         "## The first run and one command-line fit",
         "",
@@ -362,7 +397,8 @@ def main(argv=None) -> int:
         "",
     ]
     print(f"paired default/AF: fit {fit_ratio:.3f}, end to end {all_ratio:.3f}", file=sys.stderr)
-    lines += shape_ratio_lines(repeats)
+    targets: dict[str, tuple[float, str]] = {}
+    lines += shape_ratio_lines(repeats, targets)
     detail = fit(pts)
     lines += [
         "Stages of the default ABFF fit above (seconds, one run): "
@@ -376,26 +412,52 @@ def main(argv=None) -> int:
         lines += [
             "## The scale target: N = 10^5 points, m = n = 65",
             "",
-            "End to end (`fit(points, size=65)`: DFF, calibration, certified branch count, G "
-            "and the branch report); medians of 3 runs.",
+            "End to end (`fit(points, size=65)`: the fit, its certified branch count, G "
+            "and the branch report); medians of 3 runs. *measure* is the G evaluation and "
+            "the branch report of the result (the report's `timings['measure']`).",
             "",
-            "| strategy | end to end (s) | calibration (s) | G evaluation (s) | rounds | G |",
-            "|---|---:|---:|---:|---:|---:|",
+            "| method | end to end (s) | / AF | calibration (s) | measure (s) | rounds | G |",
+            "|---|---:|---:|---:|---:|---:|---:|",
         ]
-        for name in ("geometric", "sweeps", "fast", "paper"):
-            options = ABFFOptions(strategy=name)
-            total = median_time(lambda o=options: fit(dense, size=65, options=o), 3)
-            result = fit(dense, size=65, options=options)
+        scale_cases = {
+            f"ABFF `{name}`": dict(options=ABFFOptions(strategy=name))
+            for name in ("geometric", "sweeps", "fast", "paper")
+        }
+        scale_cases["AF (w2 = 1e-6)"] = dict(method="af", options=AFOptions(omega2=1e-6))
+        scale_cases["DFF"] = dict(method="dff")
+        totals = round_robin(
+            {label: (lambda kw=kw: fit(dense, size=65, **kw)) for label, kw in scale_cases.items()},
+            3,
+        )
+        af_total = totals["AF (w2 = 1e-6)"]
+        for label, kw in scale_cases.items():
+            result = fit(dense, size=65, **kw)
+            timings = result.report.timings
             lines.append(
-                f"| `{name}` | {total:.3f} | {result.report.timings['calibration']:.3f} "
-                f"| {result.report.timings['measure']:.3f} | {len(result.report.rounds)} "
-                f"| {result.report.error.G * 1e6:.2e} |"
+                f"| {label} | {totals[label]:.3f} | {totals[label] / af_total:.2f} "
+                f"| {timings.get('calibration', 0.0):.3f} | {timings['measure']:.3f} "
+                f"| {len(result.report.rounds)} | {result.report.error.G * 1e6:.2e} |"
             )
-            print(f"N=1e5, 65x65, {name}: {total:.3f} s", file=sys.stderr)
-        lines.append("")
+            print(f"N=1e5, 65x65, {label}: {totals[label]:.3f} s", file=sys.stderr)
+        default = fit(dense, size=65)
+        zeros = zero_set(default.curve)
+        g_eval = median_time(lambda: geometric_error(default.curve, dense, zeros=zeros), 3)
+        targets["N = 10^5 at 65 x 65, default end to end (s)"] = (
+            totals["ABFF `geometric`"], "<= 0.5",
+        )  # fmt: skip
+        targets["N = 10^5 at 65 x 65, default / AF end to end"] = (
+            totals["ABFF `geometric`"] / af_total, "<= 1",
+        )  # fmt: skip
+        targets["G of 10^5 points, `geometric_error` alone (s)"] = (g_eval, "<= 0.2")
+        lines += [
+            "",
+            f"`geometric_error` of the 10^5 points on the default's curve alone (its zero set "
+            f"known): {g_eval:.3f} s.",
+            "",
+        ]
     # ------------------------------------------------------- numba's first call
     lines += first_call_lines()
-    lines += startup_lines(3 if args.quick else 5)
+    lines += startup_lines(3 if args.quick else 5, targets)
     # ------------------------------------------------------------------ scaling in N
     counts = [100, 1000, 10000] if args.quick else [100, 1000, 10000, 100000]
     grids = [9, 17, 33] if args.quick else [9, 17, 33, 65]
@@ -458,6 +520,15 @@ def main(argv=None) -> int:
                     plt.close(fig)
             except ImportError:
                 print("matplotlib not installed: no plots", file=sys.stderr)
+    summary = [
+        "## The targets (issue 17), from this run",
+        "",
+        "| figure | this run | target |",
+        "|---|---:|---|",
+        *(f"| {name} | {value:.3g} | {target} |" for name, (value, target) in targets.items()),
+        "",
+    ]
+    lines[4:4] = summary  # after the title and the run line
     write_markdown(args.outdir, "speed.md", lines)
     return 0
 

@@ -162,3 +162,19 @@ def test_rotated_shape_refuses_bad_input():
         rotated_shape(load_shape("crown1").points, float("nan"))
     with pytest.raises(InputError):
         rotated_shape(np.zeros((5, 3)), 10.0)
+
+
+def test_noise_is_the_rms_offset_of_noisy_outlines_only(suite):
+    # a noisy outline is a smooth star moved along its normals by the noise: its points
+    # zig-zag about their neighbours' mean by about the noise (a smooth one by far less)
+    for shape in suite.values():
+        pts = shape.points
+        wiggle = pts - 0.5 * (np.roll(pts, 1, axis=0) + np.roll(pts, -1, axis=0))
+        rms = float(np.sqrt(np.mean(np.sum(wiggle**2, axis=1))))
+        if shape.kind == "noisy":
+            # 0.1 % to 0.5 % of the box's larger side (0.8), as drawn
+            assert 0.0005 < shape.noise < 0.006
+            # second differences of independent offsets: sqrt(1.5) times their RMS
+            assert 0.6 * shape.noise < rms < 2.0 * shape.noise
+        else:
+            assert shape.noise == 0.0
