@@ -27,7 +27,9 @@ __all__ = ["COMPILE_SECONDS", "compile_notice", "kernels_cached", "warm_up"]
 COMPILE_SECONDS = 60
 
 #: The outermost kernels of a fit, the error measurement and the zero set: each
-#: is cached with everything it calls, so these stand for all of them.
+#: is cached with everything it calls, so these stand for all of them.  (AF's two,
+#: in ``fitting._kernels.algebraic``, are left out: a default fit of points need
+#: not call them, and a cold cache compiles them in a few seconds.)
 _ENTRY_KERNELS = (
     ("abff_vtk.distance", "_nearest_kernel"),
     ("abff_vtk._footpoint_kernel", "newton_footpoints"),

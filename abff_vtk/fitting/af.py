@@ -5,10 +5,16 @@ Minimise::
     sum_k f(P_k)^2 + w1 sum_k |grad f(P_k) - n_k|^2
         + w2 * integral over the domain of (f_xx^2 + 2 f_xy^2 + f_yy^2)
 
-a linear least-squares problem in the coefficients.  The normal equations are
-assembled sparsely: the point terms from sparse collocation matrices (``K^2``
-entries a row), the thin-plate energy as Kronecker products of exact 1-D Gram
-matrices, ``E = G_y^0 (x) G_x^2 + 2 G_y^1 (x) G_x^1 + G_y^2 (x) G_x^0``.
+a linear least-squares problem in the coefficients.  The normal equations couple
+two coefficients only where their supports overlap; they are assembled and
+solved in banded tensor form (:mod:`abff_vtk.fitting._kernels.algebraic`): the
+point terms point by point (``K^2`` basis functions each), the thin-plate energy
+from the Kronecker products of exact 1-D Gram matrices,
+``E = G_y^0 (x) G_x^2 + 2 G_y^1 (x) G_x^1 + G_y^2 (x) G_x^0``, and the system by
+Cholesky in its envelope.  Wider grids (more than :data:`BANDED_MAX_WIDTH`
+coefficients along x) and ``w2 = 0`` (whose matrix may be singular) use the same
+terms as SciPy sparse matrices (:func:`point_design`, :func:`thin_plate_energy`)
+and SciPy's sparse LU.
 
 The paper does not say whether the point sums are divided by ``N``.  Here
 ``normalize_sums=False`` (plain sums, as printed in eq. (5)) is the default;
@@ -27,6 +33,7 @@ import scipy.sparse.linalg as spla
 
 from ..basis import gram_matrix, knot_spans, local_basis, uniform_knots
 from ..points import outward_normals
+from ._kernels.algebraic import banded_solve, point_terms
 from .layout import GridLayout
 
 __all__ = ["algebraic_fits", "fit_algebraic", "point_design", "thin_plate_energy"]
@@ -36,6 +43,12 @@ __all__ = ["algebraic_fits", "fit_algebraic", "point_design", "thin_plate_energy
 #: on this project's machine, 257 x 257 took 1.1 GB and 2 minutes, 363 x 363
 #: 2.7 GB and 4 minutes (ABFF and DFF: 1025 x 1025 in 1.1 and 0.5 GB).
 MAX_AF_COEFFICIENTS = 1 << 16
+
+#: Widest grid (coefficients along x, the inner index) solved in banded tensor form:
+#: its envelope Cholesky costs about ``m n (K n)^2``, SciPy's sparse LU with minimum
+#: degree ordering grows more slowly, and ``benchmarks/af_solve.py`` puts the
+#: crossover near n = 50 (17 x 17: 0.27 ms against 1.4; 65 x 65: 79 against 40).
+BANDED_MAX_WIDTH = 48
 
 
 def point_design(points: np.ndarray, layout: GridLayout):
@@ -96,6 +109,61 @@ def thin_plate_energy(layout: GridLayout) -> sp.csr_matrix:
     return (hy / hx**3) * yy_xx + (2.0 / (hx * hy)) * xy_xy + (hx / hy**3) * xx_yy
 
 
+@lru_cache(maxsize=32)
+def _unit_thin_plate_bands(order: int, m: int, n: int) -> tuple[np.ndarray, ...]:
+    """The three terms of :func:`_unit_thin_plate_terms` in banded tensor form.
+
+    Each is ``(m n, (2K-1)^2)``: entry ``[s n + t, (a + K - 1)(2K - 1) + b + K - 1]``
+    couples coefficient ``(s, t)`` with ``(s + a, t + b)``.  Read-only (cached).
+    """
+    w = 2 * order - 1
+    unit_x = uniform_knots(0.0, float(n - order + 1), n, order)
+    unit_y = uniform_knots(0.0, float(m - order + 1), m, order)
+
+    def bands(gram: np.ndarray) -> np.ndarray:
+        size = gram.shape[0]
+        out = np.zeros((size, w))
+        for col, offset in enumerate(range(-order + 1, order)):
+            rows = np.arange(max(0, -offset), min(size, size - offset))
+            out[rows, col] = gram[rows, rows + offset]
+        return out
+
+    gx = [bands(gram_matrix(unit_x, order, d)) for d in range(3)]
+    gy = [bands(gram_matrix(unit_y, order, d)) for d in range(3)]
+    terms = []
+    for dy, dx in ((0, 2), (1, 1), (2, 0)):
+        term = np.einsum("sa,tb->stab", gy[dy], gx[dx]).reshape(m * n, w * w)
+        term.setflags(write=False)
+        terms.append(term)
+    return tuple(terms)
+
+
+def _thin_plate_band(layout: GridLayout) -> np.ndarray:
+    """:func:`thin_plate_energy` in banded tensor form (``(m n, (2K-1)^2)``)."""
+    m, n = layout.size
+    hx, hy = layout.spacing
+    yy_xx, xy_xy, xx_yy = _unit_thin_plate_bands(layout.order, m, n)
+    return (hy / hx**3) * yy_xx + (2.0 / (hx * hy)) * xy_xy + (hx / hy**3) * xx_yy
+
+
+def _point_band(points: np.ndarray, normals: np.ndarray, layout: GridLayout, omega1: float):
+    """The point terms of the normal equations in banded tensor form, and their right side."""
+    m, n = layout.size
+    k = layout.order
+    hx, hy = layout.spacing
+    fx0, tx = knot_spans(points[:, 0], layout.knots_x[0], hx, n, k)
+    fy0, ty = knot_spans(points[:, 1], layout.knots_y[0], hy, m, k)
+    w = 2 * k - 1
+    normal = np.zeros((m * n, w * w))
+    rhs = np.zeros(m * n)
+    point_terms(
+        fy0.astype(np.int64), fx0.astype(np.int64), local_basis(ty, k), local_basis(tx, k),
+        local_basis(ty, k, 1) / hy, local_basis(tx, k, 1) / hx, n, k, float(omega1),
+        np.ascontiguousarray(normals, dtype=float), normal, rhs,
+    )  # fmt: skip
+    return normal, rhs
+
+
 def _solve_normal_equations(h: sp.spmatrix, rhs: np.ndarray) -> np.ndarray:
     """``h c = rhs`` for the symmetric normal matrix ``h`` (SciPy's sparse LU).
 
@@ -140,17 +208,34 @@ def algebraic_fits(
     normals = np.concatenate(
         [outward_normals(c, hole=h) for c, h in zip(contours, holes, strict=True)]
     )
-    a, dx, dy = point_design(points, layout)
     scale = 1.0 / len(points) if normalize_sums else 1.0
-    h_points = scale * ((a.T @ a) + omega1 * (dx.T @ dx + dy.T @ dy))
-    rhs = scale * omega1 * (dx.T @ normals[:, 0] + dy.T @ normals[:, 1])
-    energy = None
+    m, n = layout.size
+    banded = n <= BANDED_MAX_WIDTH
+    if banded:
+        normal, rhs = _point_band(points, normals, layout, omega1)
+        normal *= scale
+        rhs *= scale
+    else:
+        a, dx, dy = point_design(points, layout)
+        normal = scale * ((a.T @ a) + omega1 * (dx.T @ dx + dy.T @ dy))
+        rhs = scale * omega1 * (dx.T @ normals[:, 0] + dy.T @ normals[:, 1])
+    energy = sparse = None
     for omega2 in tensions:
-        h = h_points
-        if omega2:
-            energy = thin_plate_energy(layout) if energy is None else energy
-            h = h_points + omega2 * energy
-        yield omega2, _solve_normal_equations(h, rhs).reshape(layout.size)
+        if banded and omega2 > 0:
+            energy = _thin_plate_band(layout) if energy is None else energy
+            coef = banded_solve(normal + omega2 * energy, rhs, m, n, layout.order)
+        elif banded:  # no energy: coefficients the points do not reach make it singular
+            if sparse is None:
+                a, dx, dy = point_design(points, layout)
+                sparse = scale * ((a.T @ a) + omega1 * (dx.T @ dx + dy.T @ dy))
+            coef = _solve_normal_equations(sparse, rhs)
+        else:
+            h = normal
+            if omega2:
+                energy = thin_plate_energy(layout) if energy is None else energy
+                h = normal + omega2 * energy
+            coef = _solve_normal_equations(h, rhs)
+        yield omega2, coef.reshape(layout.size)
 
 
 def fit_algebraic(

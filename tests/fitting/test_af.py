@@ -70,7 +70,7 @@ def blob(count, centre=(0.0, 0.0), scale=1.0, clockwise=False):
     return np.c_[centre[0] + scale * r * np.cos(t), centre[1] + scale * 0.8 * r * np.sin(t)]
 
 
-@pytest.mark.parametrize("order,size", [(3, (6, 7)), (4, (7, 8))])
+@pytest.mark.parametrize("order,size", [(3, (6, 7)), (4, (7, 8)), (4, (10, 13))])
 @pytest.mark.parametrize("normalize", [False, True])
 @pytest.mark.parametrize("omega2", [1e-7, 1e-3])
 def test_af_equals_dense_normal_equations(order, size, normalize, omega2, scipy_basis):
@@ -160,3 +160,20 @@ def test_smaller_smoothing_fits_closer(make_circle):
         for w in (1e-2, 1e-4, 1e-6)
     ]
     assert errors[0] > errors[1] > errors[2]
+
+
+@pytest.mark.parametrize("order", [3, 4])
+def test_banded_and_sparse_solves_agree(order, monkeypatch):
+    # the banded tensor form (narrow grids) and SciPy's sparse LU (wide ones) solve
+    # the same normal equations
+    from abff_vtk.fitting import af
+
+    contours = [blob(150), blob(60, scale=0.4, clockwise=True)]
+    layout = GridLayout.around(contours, order=order, size=(11, 19), margin=0.1)
+    tensions = (1e-6, 1e-3)
+    banded = [c for _, c in af.algebraic_fits(contours, layout, tensions, omega1=1e-3)]
+    monkeypatch.setattr(af, "BANDED_MAX_WIDTH", 0)
+    sparse = [c for _, c in af.algebraic_fits(contours, layout, tensions, omega1=1e-3)]
+    for b, s in zip(banded, sparse, strict=True):
+        np.testing.assert_allclose(b, s, rtol=0, atol=1e-9 * np.max(np.abs(s)))
+    assert np.max(np.abs(banded[0] - banded[1])) > 1e-3 * np.max(np.abs(banded[0]))

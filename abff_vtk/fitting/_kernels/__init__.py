@@ -16,6 +16,8 @@ One concept per module, each importing only the ones above it:
     One point round (local steps, point by point).
 ``sweep_round``
     One sweep round (one model of all points, Gauss–Seidel or exact steps).
+``algebraic``
+    AF's normal equations in banded tensor form and their envelope Cholesky solve.
 ``inputs``
     What the rounds are given, built from a layout and a strategy (NumPy).
 
