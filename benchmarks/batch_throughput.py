@@ -96,7 +96,7 @@ def overhead_table(rows, slices: int) -> list[str]:
     per-item scheduling overhead, its intercept (over the workers) the start-up.
     """
     lines = [
-        "### Scheduling overhead (cheap DFF 9 x 9 fits, a few ms each)",
+        "## Scheduling overhead (cheap DFF 9 x 9 fits, a few ms each)",
         "",
         "| engine | units/task (half, all) | wall s (half) | wall s (all) | fits/s (all) "
         "| start-up s | marginal overhead ms/item |",
@@ -133,7 +133,7 @@ def load_average() -> str:
 def markdown(rows, title) -> list[str]:
     base = rows[0]["fits_per_s"]
     lines = [
-        f"### {title}",
+        f"## {title}",
         "",
         "| run | engine | units/task | items | failed | wall s | fits/s | ratio to pool x1 "
         "| worker busy ms/item | CPU share of busy | overhead ms/item |",
