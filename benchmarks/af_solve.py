@@ -21,12 +21,11 @@ the cores busy, to see how much it depends on the threads::
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.linalg import solveh_banded
+from timing import median_seconds
 
 from abff_vtk.fitting import af
 from abff_vtk.fitting._kernels.algebraic import banded_solve
@@ -37,13 +36,7 @@ from abff_vtk.shapes import shape_points
 
 def median_ms(solve, repeats: int = 7) -> float:
     """Median wall time of ``solve()`` in ms, after one warm-up call."""
-    solve()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        solve()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+    return 1e3 * median_seconds(solve, repeats)
 
 
 def main() -> None:

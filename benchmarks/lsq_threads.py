@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-import time
 
 import numpy as np
+from timing import median_seconds
 
 from abff_vtk.basis import banded_least_squares, collocation_array
 from abff_vtk.distance import signed_distance_grid
@@ -41,12 +41,7 @@ def _spin(stop) -> None:
 
 
 def median_ms(func, repeats: int = 5) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        func()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+    return 1e3 * median_seconds(func, repeats, warm_up=False)
 
 
 def rows() -> list[tuple[int, float, float, float]]:

@@ -25,6 +25,7 @@ import tracemalloc
 
 import numpy as np
 from markdown_report import write_markdown
+from timing import median_seconds as median_time
 
 from abff_vtk import (
     PAPER_STRATEGY,
@@ -43,16 +44,6 @@ from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, LOCAL_STRATEGY, SWEEPS
 from abff_vtk.points import Frame
 from abff_vtk.shapes import _closed_param
 from abff_vtk.spline import ImplicitBSpline
-
-
-def median_time(func, repeats: int) -> float:
-    func()  # warm-up (and numba compilation)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        func()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def round_robin(funcs: dict, repeats: int) -> dict[str, float]:
