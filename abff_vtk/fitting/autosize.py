@@ -119,7 +119,8 @@ def fit_auto(
     if method == "af" and max_size > af_side:
         max_size = af_side
         stopped = f"at {af_side} x {af_side}, the AF limit of {MAX_AF_COEFFICIENTS:,} coefficients"
-    for local, grid in candidate_sizes(contours, order, margin, max_size, size.min_size):
+    sizes = candidate_sizes(contours, order, margin, max_size, size.min_size, size.cell_aspect)
+    for local, grid in sizes:
         cost = grid[0] * grid[1]
         if len(tried) >= MAX_TRIES:
             stopped = f"after {MAX_TRIES} sizes"

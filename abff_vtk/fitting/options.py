@@ -285,19 +285,25 @@ class AutoSize:
         units (a finite number greater than 0); by default only the RMS distance
         is asked for.  The command line asks for it on pictures (see
         :mod:`abff_vtk.fitting.pictures`).
+    cell_aspect : float
+        Shape of the knot cells the search tries: the y interval over the x
+        interval (a finite number greater than 0; default 1, square cells).
+        Pictures with non-square pixels use the pixel's height over its width,
+        so that the cells are square in pixels and both axes get as many knots
+        per pixel.
 
     Raises
     ------
     InputError
-        A tolerance that is not a positive finite number, a ``max_size`` or
-        ``min_size`` that is not an integer from 5 to 1025, a ``min_size``
-        above ``max_size``.
+        A tolerance or ``cell_aspect`` that is not a positive finite number, a
+        ``max_size`` or ``min_size`` that is not an integer from 5 to 1025, a
+        ``min_size`` above ``max_size``.
 
     Examples
     --------
     >>> from abff_vtk import AutoSize
     >>> AutoSize(max_size=33)
-    AutoSize(tolerance=None, max_size=33, min_size=None, max_deviation=None)
+    AutoSize(tolerance=None, max_size=33, min_size=None, max_deviation=None, cell_aspect=1.0)
     >>> AutoSize(max_size=3.5)
     Traceback (most recent call last):
     ...
@@ -308,9 +314,15 @@ class AutoSize:
     max_size: int = DEFAULT_MAX_SIZE
     min_size: int | None = None
     max_deviation: float | None = None
+    cell_aspect: float = 1.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tolerance", _check_tolerance(self.tolerance))
+        aspect = check_real(
+            self.cell_aspect, "cell_aspect", minimum=0.0, exclusive_minimum=True,
+            hint="; it is the knot cells' height over their width (1: square)",
+        )  # fmt: skip
+        object.__setattr__(self, "cell_aspect", aspect)
         object.__setattr__(self, "max_deviation", _check_max_deviation(self.max_deviation))
         object.__setattr__(self, "max_size", _check_max_size(self.max_size))
         if self.min_size is not None:
@@ -346,7 +358,7 @@ def parse_size(size) -> tuple[int, int] | AutoSize:
     --------
     >>> from abff_vtk.fitting.options import parse_size
     >>> parse_size(" 9X13 "), parse_size(11), parse_size("auto")
-    ((9, 13), (11, 11), AutoSize(tolerance=None, max_size=65, min_size=None, max_deviation=None))
+    ((9, 13), (11, 11), AutoSize(tolerance=None, max_size=65, min_size=None, max_deviation=None, cell_aspect=1.0))
     """
     if isinstance(size, AutoSize):
         return size
@@ -513,6 +525,7 @@ def fit_arguments(
     max_size=DEFAULT_MAX_SIZE,
     min_size=None,
     max_deviation=None,
+    cell_aspect=1.0,
     track_error=False,
     measure=True,
     check_outline=True,
@@ -549,7 +562,7 @@ def fit_arguments(
     >>> from abff_vtk.fitting.options import fit_arguments
     >>> arguments = fit_arguments(method="abff", size="auto", strategy="fast", max_size=33)
     >>> arguments["options"], arguments["size"]
-    (ABFFOptions(strategy='fast', seed=0, track_error=False, start='best'), AutoSize(tolerance=None, max_size=33, min_size=None, max_deviation=None))
+    (ABFFOptions(strategy='fast', seed=0, track_error=False, start='best'), AutoSize(tolerance=None, max_size=33, min_size=None, max_deviation=None, cell_aspect=1.0))
     >>> fit_arguments(method="dff", omega1=-1.0)
     Traceback (most recent call last):
     ...
@@ -567,7 +580,7 @@ def fit_arguments(
     tolerance = _check_tolerance(tolerance)
     auto = AutoSize(
         tolerance=tolerance, max_size=_check_max_size(max_size, least=2 * order - 1),
-        min_size=min_size, max_deviation=max_deviation,
+        min_size=min_size, max_deviation=max_deviation, cell_aspect=cell_aspect,
     )  # fmt: skip
     if isinstance(size, AutoSize) and not isinstance(given, AutoSize):
         size = auto  # "auto": the search's settings are tolerance and max_size

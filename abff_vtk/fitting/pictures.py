@@ -157,7 +157,9 @@ def picture_keywords(
     ``size`` defaults to ``"auto"``; ``tolerance`` (contour units) to half of
     ``tolerance_px`` pixels; ``max_size`` to
     :func:`~abff_vtk.fitting.sizing.pixel_max_size` of ``contours``; the
-    smallest size tried is 17 (or ``max_size`` when smaller).
+    smallest size tried is 17 (or ``max_size`` when smaller).  The knot cells
+    are square in pixels (``cell_aspect``: the pixel's height over its width),
+    so that non-square pixels get as many knots per pixel along both axes.
 
     Examples
     --------
@@ -165,7 +167,7 @@ def picture_keywords(
     >>> from abff_vtk.fitting.pictures import picture_keywords
     >>> t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     >>> picture_keywords([np.c_[200 * np.cos(t), 50 * np.sin(t)]])
-    {'size': 'auto', 'tolerance': 0.25, 'max_size': 122, 'min_size': 17, 'max_deviation': 0.5}
+    {'size': 'auto', 'tolerance': 0.25, 'max_size': 122, 'min_size': 17, 'max_deviation': 0.5, 'cell_aspect': 1.0}
     >>> picture_keywords([np.c_[200 * np.cos(t), 50 * np.sin(t)]], anti_aliased=True)['max_deviation']
     0.2
     """
@@ -184,7 +186,7 @@ def picture_keywords(
     return dict(
         size="auto" if size is None else size, tolerance=tolerance, max_size=max_size,
         min_size=min(PICTURE_MIN_SIZE, max_size) if min_size is None else min_size,
-        max_deviation=max_deviation,
+        max_deviation=max_deviation, cell_aspect=abs(spacing[1] / spacing[0]),
     )  # fmt: skip
 
 

@@ -109,11 +109,27 @@ def feature_width(contours: Sequence[np.ndarray]) -> float:
     return float(np.quantile(widths, WIDTH_FRACTION * len(pts) / widths.size))
 
 
-def size_for_spacing(layout_domain, spacing: float, order: int) -> tuple[int, int]:
-    """``(m, n)`` giving knot spacing at most ``spacing`` over the domain."""
+def size_for_spacing(
+    layout_domain, spacing: float, order: int, cell_aspect: float = 1.0
+) -> tuple[int, int]:
+    """``(m, n)`` giving knot intervals of at most ``spacing`` over the domain.
+
+    With ``cell_aspect`` ``a`` (the ratio of the y interval to the x one; for a
+    picture, the pixel's height over its width, so that the cells are square in
+    pixels) the intervals are at most ``spacing / sqrt(a)`` along x and
+    ``spacing * sqrt(a)`` along y.
+
+    Examples
+    --------
+    >>> size_for_spacing((0.0, 10.0, 0.0, 10.0), 1.0, 3)
+    (12, 12)
+    >>> size_for_spacing((0.0, 10.0, 0.0, 10.0), 1.0, 3, cell_aspect=4.0)
+    (7, 22)
+    """
     x0, x1, y0, y1 = layout_domain
-    n = int(np.ceil((x1 - x0) / spacing)) + order - 1
-    m = int(np.ceil((y1 - y0) / spacing)) + order - 1
+    root = float(np.sqrt(cell_aspect))
+    n = int(np.ceil((x1 - x0) * root / spacing)) + order - 1
+    m = int(np.ceil((y1 - y0) / (spacing * root))) + order - 1
     return (max(m, 2 * order - 1), max(n, 2 * order - 1))
 
 
@@ -221,10 +237,11 @@ def start_components(local, order, size, margin) -> int:
     return distance_start(local, order, size, margin).zeros.count
 
 
-def candidate_sizes(contours, order, margin, max_size, min_size=None):
+def candidate_sizes(contours, order, margin, max_size, min_size=None, cell_aspect=1.0):
     """Candidate sizes: from the feature width (at least 8 intervals), growing by GROWTH.
 
-    Each side is at least ``min_size`` (when given) and at most ``max_size``.
+    Each side is at least ``min_size`` (when given) and at most ``max_size``; the
+    knot cells have the shape ``cell_aspect`` asks for (:func:`size_for_spacing`).
     """
     frame = Frame.of(contours)
     local = [frame.to_normalised(c) for c in contours]
@@ -232,7 +249,7 @@ def candidate_sizes(contours, order, margin, max_size, min_size=None):
     extent = max(probe.domain[1] - probe.domain[0], probe.domain[3] - probe.domain[2])
     width = feature_width(local)
     spacing = min(max(width / INTERVALS_PER_FEATURE, extent / 60.0), extent / 8.0)
-    size = size_for_spacing(probe.domain, spacing, order)
+    size = size_for_spacing(probe.domain, spacing, order, cell_aspect)
     if min_size is not None:
         size = (max(size[0], min_size), max(size[1], min_size))
     while True:

@@ -817,3 +817,22 @@ def test_point_arrays_for_evaluation():
     masked = as_point_array(np.ma.masked_array([[1.0, 2.0]], mask=[[True, False]]), finite=False)
     assert np.isnan(masked[0, 0]) and masked[0, 1] == 2.0
     raises_naming(InputError, ["points", "masked"], as_point_array, np.ma.masked_all((1, 2)))
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), "4", True])
+def test_auto_size_refuses_a_cell_aspect_that_is_not_positive(bad):
+    with pytest.raises(InputError, match="cell_aspect"):
+        AutoSize(cell_aspect=bad)
+
+
+def test_auto_size_cell_aspect_shapes_the_grids_it_tries():
+    from abff_vtk.fitting.sizing import candidate_sizes
+
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    disc = [np.c_[np.cos(t), np.sin(t)]]
+    square = next(candidate_sizes(disc, 3, 0.1, 200))[1]
+    tall = next(candidate_sizes(disc, 3, 0.1, 200, cell_aspect=4.0))[1]
+    assert square[0] == square[1]
+    # cells twice as tall and half as wide as the square ones: about half the rows, twice the columns
+    assert tall[0] < 0.7 * square[0] and tall[1] > 1.6 * square[1]
+    assert fit_arguments(size="auto", cell_aspect=4.0)["size"].cell_aspect == 4.0

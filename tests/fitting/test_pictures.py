@@ -155,3 +155,23 @@ def test_an_outline_within_the_tolerance_is_not_simplified():
     assert fitted.result.report.error.max <= DEFAULT_TOLERANCE_PX
     assert np.array_equal(fitted.points[0], found[0].points)
     assert not any("removed" in note for note in fitted.result.report.notes)
+
+
+def test_non_square_pixels_get_knot_cells_square_in_pixels():
+    # a comb of 8-px teeth on pixels 0.5 wide and 2 tall: the size search must give x as
+    # many knots per pixel as y (with cells square in world units it gave x a quarter)
+    y, x = np.mgrid[0:200, 0:300]
+    mask = (np.abs(x - 150) < 130) & (np.abs(y - 40) < 20)
+    for tooth in range(30, 280, 20):
+        mask |= (np.abs(x - tooth) < 4) & (y >= 40) & (y < 180)
+    image = mask.astype(np.uint8) * 255
+    square = fit_picture_contour(extract_contours(image), 0).result
+    spacing = (0.5, 2.0)
+    found = extract_contours(image, pixel_spacing=spacing)
+    assert picture_keywords([found[0].points], pixel_spacing=spacing)["cell_aspect"] == 4.0
+    tall = fit_picture_contour(found, 0).result
+    hx, hy = tall.curve.spacing
+    assert 3.0 < hy / hx < 5.0  # the pixel's aspect, up to rounding of the sizes
+    assert tall.report.branches.ok and square.report.branches.ok
+    # no farther from its outline than on square pixels (world units = pixels there)
+    assert tall.report.error.rms < square.report.error.rms
