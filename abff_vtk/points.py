@@ -481,7 +481,8 @@ def load_points(path: str | os.PathLike, *, max_bytes: int = MAX_POINTS_FILE_BYT
             raise PointsFileError(f"{name!r} holds {array.dtype} data; expected numbers")
     else:
         try:
-            with open(name, encoding="utf-8") as fh:
+            # utf-8-sig: a byte-order mark (Excel's "CSV UTF-8") is not part of the header
+            with open(name, encoding="utf-8-sig") as fh:
                 text = fh.read()
         except (OSError, UnicodeDecodeError) as exc:
             raise PointsFileError(f"cannot read points file {name!r}: {exc}") from exc
@@ -489,8 +490,9 @@ def load_points(path: str | os.PathLike, *, max_bytes: int = MAX_POINTS_FILE_BYT
     with np.errstate(over="ignore"):
         array = np.asarray(array, dtype=float)
     if array.ndim != 2 or array.shape[1] != 2:
+        volumes = " (a volume is a 3-D [z, y, x] .npy)" if array.ndim > 3 else ""
         raise PointsFileError(
-            f"{name!r} must hold an (N, 2) array of x, y, got shape {array.shape}"
+            f"{name!r} must hold an (N, 2) array of x, y, got shape {array.shape}{volumes}"
         )
     if not np.all(np.isfinite(array)):
         raise PointsFileError(f"{name!r} contains NaN or infinite coordinates")

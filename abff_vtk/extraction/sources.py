@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike
 from ..errors import ImageFileError, InputError
 from ..files import check_input_file
 from ..io.arguments import _file_name, _limit
-from ..io.classify import input_kind
+from ..io.classify import archive_error, has_input_suffix, input_kind, unsupported_error
 from ..io.images import MAX_PIXELS, read_image, too_many_pixels
 from ..io.volume_types import _check_volume_header
 from ..io.volumes import (
@@ -196,6 +196,8 @@ def contours_from_file(
         volume = read_volume(name, max_voxels=voxel_limit)
         _check_slice_pixels(name, volume.shape, axis, pixel_limit, "")
         return extract_slice_contours(volume, axis, index, **options)
+    if name.lower().endswith(".npz"):
+        raise archive_error(name, ImageFileError)
     if slice is not None:
         raise InputError(
             f"{name!r} is read as a 2-D image, so --slice does not apply: drop it, or use a "
@@ -206,6 +208,8 @@ def contours_from_file(
             f"{name!r} is a single DICOM file: pass the folder that holds the series, with "
             "--slice AXIS:INDEX"
         )
+    if not has_input_suffix(name):
+        raise unsupported_error(name, ImageFileError)
     image = read_image(name, max_pixels=pixel_limit)
     return extract_contours(image, source=repr(name), **options)
 

@@ -76,8 +76,17 @@ def npy_shape(path: str | os.PathLike[str]) -> tuple[int, ...]:
     return tuple(int(v) for v in array.shape)
 
 
-def _unsupported(name: str) -> InputError:
-    return InputError(
+def archive_error(name: str, error: type[Exception] = InputError) -> Exception:
+    """The refusal of an ``.npz`` archive (NumPy's several-array format): which file to save."""
+    return error(
+        f"{name!r} is an .npz archive of arrays: save the one you mean as .npy, an (N, 2) "
+        "points array or a 3-D [z, y, x] volume"
+    )
+
+
+def unsupported_error(name: str, error: type[Exception] = InputError) -> Exception:
+    """The refusal of a name with no supported suffix, listing those accepted."""
+    return error(
         f"{name!r} is not a supported input: use images ({', '.join(IMAGE_SUFFIXES)}), "
         f"point files ({', '.join(POINT_SUFFIXES)}), volumes (.npy holding [z, y, x], "
         f"{', '.join(VOLUME_SUFFIXES)}, a DICOM folder) or folders"
@@ -141,4 +150,6 @@ def input_kind(path: str | os.PathLike[str]) -> str:
         return "volume" if len(npy_shape(name)) == 3 else "points"
     if lower.endswith(POINT_SUFFIXES):
         return "points"
-    raise _unsupported(name)
+    if lower.endswith(".npz"):
+        raise archive_error(name)
+    raise unsupported_error(name)

@@ -190,3 +190,41 @@ def test_contours_from_npy_without_slice_or_holding_points(tmp_path):
     np.save(tmp_path / "ring.npy", ring())
     with pytest.raises(ImageFileError, match="read as points"):
         contours_from_file(tmp_path / "ring.npy")
+
+
+def test_an_npz_archive_is_refused_by_every_front_door(tmp_path):
+    from abff_vtk.errors import AbffError
+    from abff_vtk.io.classify import input_kind
+
+    path = tmp_path / "pair.npz"
+    np.savez(path, a=np.zeros((4, 8, 8)))
+    for call in (lambda: input_kind(path), lambda: contours_from_file(path),
+                 lambda: contours_from_file(path, slice="z:1")):  # fmt: skip
+        with pytest.raises(AbffError, match=r"\.npz archive.*save the one you mean as \.npy"):
+            call()
+
+
+def test_a_4d_npy_is_refused_naming_what_points_and_volumes_hold(tmp_path):
+    from abff_vtk.errors import AbffError
+
+    np.save(tmp_path / "v4.npy", np.zeros((2, 3, 4, 5)))
+    with pytest.raises(AbffError, match=r"\(N, 2\).*3-D \[z, y, x\]"):
+        load_points(tmp_path / "v4.npy")
+
+
+def test_a_csv_with_a_byte_order_mark_reads_its_header(tmp_path):
+    path = tmp_path / "excel.csv"
+    path.write_bytes("\ufeffx,y\n0,0\n1,0\n0,1\n".encode())
+    np.testing.assert_array_equal(load_points(path), [[0, 0], [1, 0], [0, 1]])
+
+
+def test_a_picture_under_an_unknown_suffix_is_refused_listing_the_accepted_ones(tmp_path):
+    from abff_vtk.errors import AbffError
+
+    path = tmp_path / "disc.foo"
+    image = np.zeros((40, 40), np.uint8)
+    cv2.circle(image, (20, 20), 12, 255, -1)
+    assert cv2.imwrite(str(tmp_path / "disc.png"), image)
+    os.replace(tmp_path / "disc.png", path)  # OpenCV could read it: the name decides
+    with pytest.raises(AbffError, match=r"disc\.foo.*not a supported input.*\.png"):
+        contours_from_file(path)
