@@ -179,6 +179,10 @@ def _cmd_fit(args) -> int:
     from ..fitting.options import fit_arguments
 
     _check_fit_outputs(args, 1)
+    try:  # a malformed option is a usage error (status 2), said before the input is read
+        fit_arguments(**fit_keywords(args))
+    except InputError as exc:
+        raise _UsageError(str(exc)) from None
     contours, metadata, extraction = _load_input(args.input, args)
     groups = [contours] if (args.one_curve or len(contours) == 1) else [[c] for c in contours]
     # the number of curves is known now: check their numbered names, still before fitting

@@ -163,12 +163,16 @@ def test_degenerate_points_file(tmp_path, capsys):
     assert code == 1 and "collinear" in err
 
 
-def test_bad_size_option(shape_csv, tmp_path, capsys):
-    code, _, err = run(capsys, "fit", shape_csv, "-o", tmp_path / "c.json", "--size", "abc")
-    assert code == 1 and "size" in err
-    code, _, err = run(capsys, "fit", shape_csv, "-o", tmp_path / "c.json", "--order", "4",
-                       "--size", "3")  # fmt: skip
-    assert code == 1 and "too small" in err
+def test_bad_size_option_is_a_usage_error_before_the_input_is_read(tmp_path, capsys):
+    # exit status 2, as for --order 5, and said before the input is read: the input here
+    # does not even exist, so an exit after reading it would say so instead
+    missing = tmp_path / "not_read.png"
+    for argv, words in ((["--size", "abc"], "size"), (["--order", "4", "--size", "3"], "too small"),
+                        (["--strategy", "bogus"], "strategy"), (["--seed", "-1"], "seed")):  # fmt: skip
+        with pytest.raises(SystemExit) as info:
+            main(["fit", str(missing), "-o", str(tmp_path / "c.json"), *argv])
+        err = capsys.readouterr().err
+        assert info.value.code == 2 and words in err and "does not exist" not in err
 
 
 def test_argparse_rejects_order_5(shape_csv, tmp_path, capsys):
