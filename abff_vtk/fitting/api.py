@@ -141,6 +141,16 @@ def fit(
         method=method, order=order, size=size, options=options, margin=margin, measure=measure,
         check_outline=check_outline, metadata=metadata,
     )  # fmt: skip
+    return _fit_checked(points, checked)
+
+
+def _fit_checked(points, checked: dict, sizes_tried: tuple = ()) -> FitResult:
+    """:func:`fit` with its options checked (:func:`check_fit_options`' dict).
+
+    ``sizes_tried``: the sizes a search already tried, for a fixed size that it
+    chose (a fit at it then says nothing more about the size: the search did).
+    """
+    checked = dict(checked)
     contours, notes, z = _planar_contours(points, check_outline=checked.pop("check_outline"))
     if z is not None:
         checked["metadata"] = _with_plane(checked["metadata"], z, contours)
@@ -149,7 +159,9 @@ def fit(
         from .autosize import fit_auto
 
         return fit_auto(contours, size=size, extra_notes=tuple(notes), **checked)
-    return fit_fixed_size(contours, size=size, extra_notes=tuple(notes), **checked)
+    return fit_fixed_size(
+        contours, size=size, extra_notes=tuple(notes), sizes_tried=sizes_tried, **checked
+    )
 
 
 def _with_plane(metadata: dict | None, z: float, contours) -> dict:

@@ -287,8 +287,11 @@ def fit_picture_contour(
             return PictureFit(first, (contour,), base)
 
         def fit_at(points, grid) -> FitResult:
+            # at the size the search chose: its sizes are the report's, and its notes say the rest
+            from .api import _fit_checked
+
             arguments = fit_arguments(metadata=metadata, size=grid, **options)
-            return fit(points, **arguments)
+            return _fit_checked(points, arguments, first.report.sizes_tried)
 
         return _fidelity_pass(
             extraction, int(index), first, contour, base, target, tolerance_px, fit_at

@@ -144,6 +144,9 @@ def test_pixel_noise_no_grid_follows_is_simplified_away_and_said():
     assert report.error.max < traced.result.report.error.max
     (note,) = [n for n in report.notes if "px wide were removed" in n]
     assert f"{fitted.min_width:g} px wide" in note and "as traced" in note
+    # the refit is at the size the search chose: the search's sizes, no fixed-size advice
+    assert len(report.sizes_tried) > 1
+    assert not any("too coarse" in n or "size='auto'" in n for n in report.notes)
     # the outline left is the disc, not a part of it
     assert _area(fitted.points[0]) == pytest.approx(_area(found[0].points), rel=0.05)
 
