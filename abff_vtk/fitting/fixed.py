@@ -298,6 +298,41 @@ def calibration_points(local: Sequence[np.ndarray], layout: GridLayout) -> list[
     return out
 
 
+def _start_topology_note(contours, order: int, margin: float, size, start) -> str:
+    """What a fixed size's note says when its distance-field start has the wrong topology.
+
+    Below :data:`DEFAULT_MAX_SIZE` it names the smallest size whose start has the
+    expected components (or says none up to the limit has); at or above it, a
+    search of sizes up to the limit would say nothing about this grid, so the note
+    only states the count.
+    """
+    count, expected = start.zeros.count, len(contours)
+    found = (
+        f"its distance-field fit already has {count} zero-set component(s) where "
+        f"{expected} expected"
+    )
+    limit = DEFAULT_MAX_SIZE
+    if max(size) >= limit:
+        return (
+            f"at {size[0]} x {size[1]} the distance-field fit has {count} zero-set "
+            f"component(s) where {expected} expected "
+            "(size='auto' searches the sizes whose start has the expected topology)"
+        )
+    better, _ = representable_size(
+        contours, order=order, margin=margin, max_size=limit, known={size: start}
+    )
+    if better is None:
+        return (
+            f"the {size[0]} x {size[1]} grid is too coarse for this shape: {found}; "
+            f"no size up to {limit} does (or use size='auto')"
+        )
+    judged = "too coarse for" if better[0] * better[1] > size[0] * size[1] else "not suited to"
+    return (
+        f"the {size[0]} x {size[1]} grid is {judged} this shape: {found}; size "
+        f"{better[0]}x{better[1]} would represent it (or use size='auto')"
+    )
+
+
 def gradient_spread(curve: ImplicitBSpline, points: np.ndarray) -> tuple[float, float, float]:
     """The 5th percentile, median and 95th percentile of ``|grad f|`` at ``points``.
 
@@ -372,20 +407,7 @@ def fit_fixed_size(
         zeros.remember(coef, start_zeros)
         initial = start_zeros.count
         if initial != len(contours) and not sizes_tried:
-            limit = DEFAULT_MAX_SIZE
-            better, _ = representable_size(
-                contours, order=order, margin=margin, max_size=limit, known={size: start}
-            )
-            hint = (
-                f"size {better[0]}x{better[1]} would represent it"
-                if better
-                else f"no size up to {limit} does"
-            )
-            notes.append(
-                f"the {size[0]} x {size[1]} grid is too coarse for this shape: its distance-field "
-                f"fit already has {initial} zero-set component(s) where {len(contours)} "
-                f"expected; {hint} (or use size='auto')"
-            )
+            notes.append(_start_topology_note(contours, order, margin, size, start))
         if method == "abff":
             strat = options.strategy
             t1 = time.perf_counter()

@@ -419,6 +419,22 @@ def test_a_too_coarse_grid_names_the_size_that_would_do(monkeypatch):
     assert "would represent it" in note
     assert sizes.count((5, 5)) == 1  # the fit's own start serves the search too
     # the limit of that search is the one in force, and the note says which
+    monkeypatch.setattr(fixed, "DEFAULT_MAX_SIZE", 6)
+    vers1 = load_shape("vers1").points
+    (note,) = [n for n in fit(vers1, "dff", size=5).report.notes if "too coarse" in n]
+    assert "no size up to 6 does" in note
+
+
+def test_a_grid_beyond_the_search_limit_is_not_called_too_coarse(monkeypatch):
+    # a search of the sizes up to the limit cannot speak for a grid at or above it:
+    # the note states the start's count and runs no search
+    from abff_vtk.fitting import fixed
+
+    pts = load_shape("crown1").points
     monkeypatch.setattr(fixed, "DEFAULT_MAX_SIZE", 5)
-    (note,) = [n for n in fit(pts, "dff", size=5).report.notes if "too coarse" in n]
-    assert "no size up to 5 does" in note
+    sizes = count_distance_fits(monkeypatch)
+    notes = fit(pts, "dff", size=5).report.notes
+    (note,) = [n for n in notes if "distance-field fit has" in n]
+    assert "at 5 x 5" in note and "where 1 expected" in note
+    assert not any("too coarse" in n or "no size up to" in n for n in notes)
+    assert sizes == [(5, 5)]
