@@ -211,7 +211,7 @@ def contours_from_file(
     if not has_input_suffix(name):
         raise unsupported_error(name, ImageFileError)
     image = read_image(name, max_pixels=pixel_limit)
-    return extract_contours(image, source=repr(name), **options)
+    return extract_contours(image, source=name, **options)
 
 
 def _check_slice_pixels(

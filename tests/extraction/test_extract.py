@@ -111,7 +111,7 @@ def test_eight_bit_png_levels_half_way_when_anti_aliased_else_otsu(tmp_path, dis
     assert result.level == 127.5
     error = radial_error(result[0].points, DISC["cx"], DISC["cy"], DISC["r"])
     assert rms(error) <= 0.06 and abs(np.mean(error)) < 0.02  # no bias from the level
-    assert result.source.endswith("disc.png'")
+    assert result.source == str(path)  # the path itself, no quotes
     # a grey picture (shading everywhere): Otsu's threshold
     rng = np.random.default_rng(5)
     shaded = np.clip(disc_image * 200 + 30 + rng.normal(0, 8, disc_image.shape), 0, 255)
