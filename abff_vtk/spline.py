@@ -534,7 +534,8 @@ class ImplicitBSpline:
         3 or 4 (not ``1.0``, ``true`` or ``"3"``); knots, coefficients and domain
         hold finite numbers only (not text such as ``"1.5"``, not booleans, not
         NaN); the grid is within the limits (checked before anything is
-        allocated); no fields other than those of the format.
+        allocated); no fields other than those of the format; not every coefficient 0
+        (f would be 0 everywhere).
 
         Raises
         ------
@@ -582,6 +583,11 @@ class ImplicitBSpline:
         if np.max(np.abs(domain - expected)) > tolerance:
             raise CurveFormatError(
                 f'"domain" {domain.tolist()} does not match the knots, which give {expected.tolist()}'
+            )
+        if not np.any(coef):
+            raise CurveFormatError(
+                '"coefficients" are all 0, so f is 0 everywhere and has no curve to draw or '
+                "measure (no fit writes this): check the file"
             )
         return curve
 

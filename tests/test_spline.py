@@ -167,6 +167,7 @@ def _mutations():
         "missing domain": (drop("domain"), "domain"),
         "metadata not object": (set_("metadata", [1, 2]), "metadata"),
         "grid too small": (set_("coefficients", [[0.0, 1.0], [2.0, 3.0]]), "coefficients"),
+        "all coefficients 0": (set_("coefficients", [[0.0] * 6] * 5), "all 0"),
     }
 
 
