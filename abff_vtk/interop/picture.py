@@ -237,18 +237,60 @@ def _underlay(picture, background, frame, scale, y_down, pixel_spacing, origin):
     return cv2.addWeighted(placed, 0.45, picture, 0.55, 0.0)
 
 
+def _wrapped(words: list[str], width: int, font: int, size: float) -> list[str]:
+    """``words`` in lines no wider than ``width`` pixels (a longer word has a line of its own)."""
+    import cv2
+
+    lines: list[str] = []
+    for word in words:
+        trial = f"{lines[-1]} {word}" if lines else word
+        if lines and cv2.getTextSize(trial, font, size, 1)[0][0] <= width:
+            lines[-1] = trial
+        else:
+            lines.append(word)
+    return lines
+
+
 def _with_title(picture: np.ndarray, title: str) -> np.ndarray:
-    """``picture`` below a white band holding ``title`` and the legend of the colours."""
+    """``picture`` below a white band holding ``title`` and the legend of the colours.
+
+    The band is :data:`TITLE_HEIGHT` pixels high when the title and the legend
+    fit on a line each; on a narrow picture they wrap, and the band grows (a
+    picture narrower than the title's longest word is widened with white).
+    """
     import cv2
 
     font, size, thick = cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1
-    band = np.full((TITLE_HEIGHT, picture.shape[1], 3), 255, np.uint8)
-    cv2.putText(band, title, (6, 17), font, size, (0, 0, 0), thick, cv2.LINE_AA)
-    x = 6
-    for text, colour in (("branch", _MAIN), ("additional branch", _EXTRA), ("points", _POINTS)):
-        cv2.line(band, (x, 33), (x + 18, 33), colour, 2, cv2.LINE_AA)
-        cv2.putText(band, text, (x + 22, 37), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-        x += 34 + cv2.getTextSize(text, font, 0.4, 1)[0][0]
+    # a picture narrower than its longest word is widened (white at both sides)
+    widest = max(cv2.getTextSize(w, font, size, thick)[0][0] for w in title.split() or [""])
+    widest = max(widest, 22 + cv2.getTextSize("additional branch", font, 0.4, 1)[0][0])
+    if picture.shape[1] < widest + 12:
+        left = (widest + 12 - picture.shape[1]) // 2
+        right = widest + 12 - picture.shape[1] - left
+        picture = cv2.copyMakeBorder(picture, 0, 0, left, right, cv2.BORDER_CONSTANT,
+                                     value=(255, 255, 255))  # fmt: skip
+    width = picture.shape[1]
+    lines = [title]  # as given (its double spaces too) when it fits
+    if cv2.getTextSize(title, font, size, thick)[0][0] > width - 12:
+        lines = _wrapped(title.split(), width - 12, font, size)
+    legend = (("branch", _MAIN), ("additional branch", _EXTRA), ("points", _POINTS))
+    rows, x = [[]], 6
+    for text, colour in legend:
+        step = 34 + cv2.getTextSize(text, font, 0.4, 1)[0][0]
+        if rows[-1] and x + step - 12 > width:
+            rows.append([])
+            x = 6
+        rows[-1].append((x, text, colour))
+        x += step
+    height = max(TITLE_HEIGHT, 20 * len(lines) + 16 * len(rows) + 8)
+    band = np.full((height, width, 3), 255, np.uint8)
+    for i, line in enumerate(lines):
+        cv2.putText(band, line, (6, 17 + 20 * i), font, size, (0, 0, 0), thick, cv2.LINE_AA)
+    for j, row in enumerate(rows):
+        y = 20 * len(lines) + 13 + 16 * j
+        for x, text, colour in row:
+            cv2.line(band, (x, y - 4), (x + 18, y - 4), colour, 2, cv2.LINE_AA)
+            cv2.putText(band, text, (x + 22, y), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
     return np.vstack([band, picture])
 
 

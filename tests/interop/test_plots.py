@@ -152,3 +152,28 @@ def test_draw_fit_puts_the_picture_underneath_the_right_way_up():
     assert np.abs(world.astype(int) - down.astype(int)).mean() < 2.0
     titled = draw_fit(curve, size=161, title="ring.png  grid 9x9")
     assert titled.shape[0] > 121 and titled.shape[1] == 161
+
+
+def test_a_title_wraps_on_a_narrow_picture_instead_of_running_off_it():
+    from abff_vtk.interop import draw_fit
+    from abff_vtk.interop.picture import TITLE_HEIGHT
+
+    curve = ImplicitBSpline.from_function(
+        lambda x, y: (x / 10) ** 2 + (y / 100) ** 2 - 1.0, order=3, size=(9, 9),
+        domain=(-12.0, 12.0, -120.0, 120.0),
+    )  # fmt: skip
+    title = "a-rather-long-file-name.png  contour 12  grid 17x40  G=0.0123  RMS=0.111 px"
+    plain = draw_fit(curve, size=240)
+    titled = draw_fit(curve, size=240, title=title)
+    band = titled[: titled.shape[0] - plain.shape[0]]
+    assert plain.shape[1] < 60 and band.shape[0] > TITLE_HEIGHT  # wrapped: more lines
+    assert titled.shape[1] > plain.shape[1]  # widened to the longest word
+    ink = band.min(axis=2) < 128
+    assert ink.any() and not ink[:, -3:].any()  # nothing drawn up to the right edge
+    ring = ImplicitBSpline.from_function(
+        lambda x, y: x**2 + y**2 - 1.0, order=3, size=(9, 9), domain=(-2, 2, -2, 2)
+    )
+    wide = draw_fit(ring, size=400)
+    titled = draw_fit(ring, size=400, title="ring.png  grid 9x9")
+    assert titled.shape[0] - wide.shape[0] == TITLE_HEIGHT  # one line each: the usual band
+    assert titled.shape[1] == wide.shape[1]
