@@ -782,8 +782,15 @@ class FitFilter(_CurveOutputs):
 
     def _fit_polydata(self, data) -> tuple[Any, list[np.ndarray]]:
         contours = contours_from_polydata(data)
+        # with the points' z, so that the fit checks they are planar and records the plane
+        # (the outputs go back to it); z = 0 everywhere needs no record
+        z = vtk_to_numpy(data.GetPoints().GetData())[:, 2]
+        points = contours
+        if np.any(z != 0.0):
+            flat = _plane_of(z, contours)
+            points = [np.column_stack([c, np.full(len(c), flat)]) for c in contours]
         fit = _fit_function()
-        result = fit(contours if len(contours) > 1 else contours[0], **self._fit_arguments())
+        result = fit(points if len(points) > 1 else points[0], **self._fit_arguments())
         return result, contours
 
     def _fit_image(self, data) -> tuple[Any, list[np.ndarray]]:
@@ -861,6 +868,27 @@ class FitFilter(_CurveOutputs):
 
     def _label_points(self):
         return self._points
+
+
+def _plane_of(z: np.ndarray, contours: list[np.ndarray]) -> float:
+    """The plane ``z = constant`` of a PolyData's points (mid-range), by the rule of
+    :func:`abff_vtk.fit` for ``(x, y, z)`` points (:data:`~abff_vtk.points.PLANAR_TOLERANCE`
+    of the x-y extent, plus the rounding of ``z`` in its precision); other points are refused.
+    """
+    from ..points import PLANAR_TOLERANCE, Frame
+
+    low, high = float(z.min()), float(z.max())
+    largest = max(abs(low), abs(high))
+    allowed = PLANAR_TOLERANCE * Frame.of(contours).scale + 4.0 * float(
+        np.spacing(z.dtype.type(largest))
+    )
+    if high - low > allowed:
+        raise InputError(
+            f"FitFilter fits curves in a plane z = constant, but the input's points have z "
+            f"from {low:.6g} to {high:.6g}: project them onto one plane first (for "
+            "instance vtkCutter with a vtkPlane), or set every z to the same value"
+        )
+    return 0.5 * low + 0.5 * high
 
 
 def _in_vtk_frame(result):

@@ -1006,3 +1006,24 @@ def test_paraview_plugin_module_without_paraview(monkeypatch, circle_fit):
     assert any("nothing is computed until" in m for m in errors.messages)
     fit_filter.SetMethod("abff")
     assert fit_filter.Update(), errors.messages
+
+
+def test_fit_filter_keeps_the_plane_of_its_points():
+    # a contour in the plane z = 3.5 (a slice of a volume): the curve records it, and
+    # the field image and the branch polylines go back to it
+    ring = pv.Circle(radius=2.0, resolution=80)
+    ring.points[:, 2] = 3.5
+    alg = FitFilter()
+    alg.SetInputData(ring)
+    alg.Update()
+    assert alg.GetCurve().metadata["z"] == 3.5
+    assert alg.GetOutputDataObject(0).GetOrigin()[2] == 3.5
+    bounds = alg.GetOutputDataObject(1).GetBounds()
+    assert bounds[4] == bounds[5] == 3.5
+    # points off one plane are refused, through VTK's error channel
+    ring.points[5, 2] = 3.7
+    tilted = FitFilter()
+    tilted.SetInputData(ring)
+    errors = Errors(tilted)
+    assert not tilted.Update()
+    assert any("plane z = constant" in m and "3.7" in m for m in errors.messages)
