@@ -151,22 +151,29 @@ def _fit_group(args, index: int, group, extraction, metadata, picture):
     """The fit of one group of contours, and the outline(s) it was fitted to.
 
     A picture's single contour goes through
-    :func:`abff_vtk.fitting.pictures.fit_picture_contour` (simplified further
-    when its fit would keep an additional branch); anything else is fitted as given.
+    :func:`abff_vtk.fitting.pictures.fit_picture_contour`, all its contours as
+    one curve through :func:`~abff_vtk.fitting.pictures.fit_picture_curve`
+    (simplified further when the fit would keep an additional branch); points
+    are fitted as given.
     """
     from ..fitting import fit
     from ..fitting.options import fit_arguments
 
-    if picture is not None and extraction is not None and len(group) == 1:
-        from ..fitting.pictures import fit_picture_contour
+    if picture is not None and extraction is not None:
+        from ..fitting.pictures import fit_picture_contour, fit_picture_curve
 
         keywords = fit_keywords(args)
         for name in ("size", "tolerance", "max_size", "min_size"):
             keywords.pop(name)
-        fitted = fit_picture_contour(
-            extraction, index, tolerance_px=_tolerance_px(args), size=args.size,
-            tolerance=args.tolerance, max_size=args.max_size, **keywords,
-        )  # fmt: skip
+        sizes = dict(size=args.size, tolerance=args.tolerance, max_size=args.max_size)
+        if len(group) == 1:
+            fitted = fit_picture_contour(
+                extraction, index, tolerance_px=_tolerance_px(args), **sizes, **keywords
+            )
+        else:  # --one-curve: the group is every contour of the extraction
+            fitted = fit_picture_curve(
+                extraction, tolerance_px=_tolerance_px(args), **sizes, **keywords
+            )
         return fitted.result, list(fitted.points)
     arguments = fit_arguments(
         metadata=metadata, **fit_keywords(args, picture=picture, contours=group)

@@ -324,3 +324,78 @@ def simplify_contour(
             )  # fmt: skip
         )
     return tuple(out)
+
+
+def simplify_picture(result, width: float, *, mode: str = "open-close") -> tuple:
+    """Every contour of a result traced again after removing parts and gaps up to ``width``.
+
+    What :func:`simplify_contour` does for one contour, for all of them at once:
+    the regions of the result's outer boundaries (their holes kept) are
+    simplified together and traced again, for a curve fitted to all of them.
+
+    Parameters
+    ----------
+    result : ExtractionResult
+        From :func:`~abff_vtk.extraction.extract_contours` (or a file or slice
+        reader built on it), which keeps the field it traced.
+    width : float
+        Pixels, at least the extraction's own ``min_width``.
+    mode : {"open-close", "close-open", "close"}
+        See :func:`open_close`.
+
+    Returns
+    -------
+    tuple of Contour
+        Outer boundaries by decreasing area, each followed by its holes (holes
+        only when the result has any), each with at least the result's minimum
+        area; empty when nothing is that wide.
+
+    Raises
+    ------
+    InputError
+        A ``width`` that is not a number of pixels, or a result that keeps no field.
+
+    Examples
+    --------
+    Two squares joined by a two-pixel-wide bar: at ``width=2`` the bar goes, and
+    a curve fitted to them has two branches.
+
+    >>> import numpy as np
+    >>> from abff_vtk.extraction import extract_contours
+    >>> from abff_vtk.extraction.simplify import simplify_picture
+    >>> mask = np.zeros((16, 26), np.uint8)
+    >>> mask[2:14, 2:11] = mask[2:14, 15:24] = 255
+    >>> mask[7:9, 11:15] = 255
+    >>> found = extract_contours(mask, contours="all", min_width=0)
+    >>> len(found), len(simplify_picture(found, 2.0))
+    (1, 2)
+    """
+    from .contours import extract_contours
+
+    field = getattr(result, "field", None)
+    if field is None:
+        raise InputError(
+            "this extraction result keeps no picture field: extract the contours with "
+            "extract_contours or contours_from_file"
+        )
+    width = check_min_width(width)
+    inside = np.zeros(field.values.shape, bool)
+    for index, contour in enumerate(result):
+        if not contour.is_hole:
+            inside |= contour_region(result, index) > 0
+    g = np.asarray(field.values, dtype=float) - field.level
+    scale = float(np.max(np.abs(g))) or 1.0
+    if field.binary:
+        g = np.where(g > 0, scale, -scale)
+    values = np.where(inside, g, -scale)  # holes inside the regions keep their values
+    values = simplify_field(values, 0.0, width, mode=mode)
+    try:
+        found = extract_contours(
+            values, level=0.0, invert=False, contours="all",
+            holes=any(c.is_hole for c in result), min_area=result.min_area, min_width=0.0,
+            mask_smoothing=field.mask_smoothing if field.binary else 0,
+            pixel_spacing=field.scale, origin=field.offset,
+        )  # fmt: skip
+    except ExtractionError:
+        return ()
+    return tuple(found)

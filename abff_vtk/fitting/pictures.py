@@ -61,6 +61,7 @@ __all__ = [
     "tolerance_px_arg",
     "picture_keywords",
     "fit_picture_contour",
+    "fit_picture_curve",
 ]
 
 #: Default fidelity tolerance of a picture's contours, in pixels: parts and gaps up to
@@ -344,6 +345,110 @@ def fit_picture_contour(
             f"{what} {width:g} px wide were {done} this contour (the tolerance "
             f"{tolerance_px:g} px allows {2 * tolerance_px:g} px), {outcome}; "
             f"{len(points)} outline(s) left"
+        )
+    report = dataclasses.replace(result.report, notes=(*result.report.notes, note))
+    return PictureFit(FitResult(result.curve, report), points, width)
+
+
+def fit_picture_curve(
+    extraction: ExtractionResult,
+    *,
+    tolerance_px: float = DEFAULT_TOLERANCE_PX,
+    size: SizeLike | None = None,
+    tolerance: float | None = None,
+    max_size: int | None = None,
+    min_size: int | None = None,
+    **options: Any,
+) -> PictureFit:
+    """Fit every contour of an extraction result as one curve, simplifying until no branch is additional.
+
+    What :func:`fit_picture_contour` does for one contour, for all of them in
+    one curve (``abff-vtk fit IMAGE --one-curve``, :class:`FitFilter` on an
+    image): a fit that keeps an additional branch is fitted again to the
+    whole picture simplified at :data:`WIDTH_STEPS` pixels more
+    (:func:`~abff_vtk.extraction.simplify.simplify_picture`), expecting one
+    branch per outline left, until none is additional; the note says how wide.
+
+    Parameters and the rest are those of :func:`fit_picture_contour`.
+
+    Examples
+    --------
+    Two discs joined by a one-pixel neck, and a third disc: one curve, no additional branch.
+
+    >>> import numpy as np
+    >>> from abff_vtk.extraction import extract_contours
+    >>> from abff_vtk.fitting.pictures import fit_picture_curve
+    >>> y, x = np.mgrid[0:60, 0:170]
+    >>> mask = (np.hypot(x - 30, y - 30) < 22) | (np.hypot(x - 90, y - 30) < 22)
+    >>> mask |= (abs(y - 30) <= 1) & (x > 40) & (x < 80)
+    >>> mask |= np.hypot(x - 145, y - 30) < 18
+    >>> found = extract_contours(mask.astype(np.uint8) * 255, contours="all")
+    >>> branches = fit_picture_curve(found).result.report.branches
+    >>> branches.additional, branches.count == branches.expected
+    (0, True)
+    """
+    from .api import fit
+    from .options import fit_arguments
+
+    tolerance_px = check_tolerance_px(tolerance_px)
+    metadata = extraction.metadata()
+    anti_aliased = bool(getattr(extraction, "anti_aliased", False))
+
+    def fitted(contours) -> FitResult:
+        keywords = picture_keywords(
+            contours, pixel_spacing=tuple(extraction.pixel_spacing),
+            order=options.get("order", 3), size=size, tolerance=tolerance,
+            max_size=max_size, min_size=min_size, tolerance_px=tolerance_px,
+            anti_aliased=anti_aliased,
+        )  # fmt: skip
+        arguments = fit_arguments(metadata=metadata, **keywords, **options)
+        return fit(list(contours) if len(contours) > 1 else contours[0], **arguments)
+
+    traced = tuple(np.asarray(c.points) for c in extraction)
+    first = fitted(traced)
+    base = float(getattr(extraction, "min_width", 0.0))
+    if _ok(first) or getattr(extraction, "field", None) is None:
+        return PictureFit(first, traced, base)
+    from ..extraction.simplify import MAX_MIN_WIDTH, MODES, simplify_picture
+
+    best = (first, traced, base, None)
+    for step in WIDTH_STEPS:
+        width = min(base + step, MAX_MIN_WIDTH)
+        for mode in MODES:
+            pieces = simplify_picture(extraction, width, mode=mode)
+            if not pieces:
+                continue
+            points = tuple(np.asarray(p.points) for p in pieces)
+            try:
+                result = fitted(points)
+            except AbffError:  # this simplification cannot be fitted: the others may be
+                continue
+            if _off(result) < _off(best[0]):
+                best = (result, points, width, mode)
+            if _ok(result):
+                break
+        if _ok(best[0]):
+            break
+    result, points, width, mode = best
+    if width == base:
+        note = (
+            f"parts and gaps up to {base + WIDTH_STEPS[-1]:g} px wide were removed in turn, "
+            "and none of these fits came closer to the expected branches: fitted as traced"
+        )
+    else:
+        what = "gaps up to" if mode == "close" else "parts and gaps up to"
+        done = "bridged in" if mode == "close" else "removed from"
+        branches = result.report.branches
+        outcome = (
+            "so that the curve has no additional branch"
+            if _ok(result)
+            else f"which came closest to the expected branches: {branches.count} for "
+            f"{branches.expected}"
+        )
+        note = (
+            f"{what} {width:g} px wide were {done} the picture (the tolerance "
+            f"{tolerance_px:g} px allows {2 * tolerance_px:g} px), {outcome}; "
+            f"{len(points)} outline(s) left of {len(traced)}"
         )
     report = dataclasses.replace(result.report, notes=(*result.report.notes, note))
     return PictureFit(FitResult(result.curve, report), points, width)

@@ -245,7 +245,8 @@ class ImageDataAccessor(_CurveReader):
             One curve: a single contour is fitted (and simplified further when
             its fit would keep an additional branch, see
             :func:`abff_vtk.fitting.pictures.fit_picture_contour`); several
-            (holes, ``contours="all"``) are fitted together.
+            (holes, ``contours="all"``) are fitted together, and simplified
+            further the same way (:func:`~abff_vtk.fitting.pictures.fit_picture_curve`).
 
         Raises
         ------
@@ -255,9 +256,8 @@ class ImageDataAccessor(_CurveReader):
         ExtractionError
             No contour at the level.
         """
-        from ..fitting.api import fit
-        from ..fitting.options import check_fit_options, fit_arguments
-        from ..fitting.pictures import check_tolerance_px, fit_picture_contour, picture_keywords
+        from ..fitting.options import check_fit_options
+        from ..fitting.pictures import check_tolerance_px, fit_picture_contour, fit_picture_curve
 
         tolerance_px = check_tolerance_px(tolerance_px)
         checked = check_fit_options(
@@ -273,14 +273,9 @@ class ImageDataAccessor(_CurveReader):
         )  # fmt: skip
         if len(found) == 1:
             fitted = fit_picture_contour(found, 0, tolerance_px=tolerance_px, size=size, **keywords)
-            return _in_image_frame(fitted.result, self._mesh)
-        points = [np.asarray(c.points, dtype=float) for c in found]
-        sizes = picture_keywords(
-            points, pixel_spacing=found.pixel_spacing, order=keywords["order"], size=size,
-            tolerance_px=tolerance_px, anti_aliased=found.anti_aliased,
-        )  # fmt: skip
-        arguments = fit_arguments(metadata=found.metadata(), **sizes, **keywords)
-        return _in_image_frame(fit(points, **arguments), self._mesh)
+        else:
+            fitted = fit_picture_curve(found, tolerance_px=tolerance_px, size=size, **keywords)
+        return _in_image_frame(fitted.result, self._mesh)
 
 
 # --------------------------------------------------------------- PolyData

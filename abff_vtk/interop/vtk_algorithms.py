@@ -795,8 +795,7 @@ class FitFilter(_CurveOutputs):
 
     def _fit_image(self, data) -> tuple[Any, list[np.ndarray]]:
         """An image's contours fitted as ``abff-vtk fit IMAGE --one-curve`` fits them."""
-        from ..fitting.api import fit
-        from ..fitting.pictures import fit_picture_contour, picture_keywords
+        from ..fitting.pictures import fit_picture_contour, fit_picture_curve
 
         found = _image_contours(data, **self._extraction_options())
         options = self._fit_options()
@@ -809,14 +808,9 @@ class FitFilter(_CurveOutputs):
             fitted = fit_picture_contour(
                 found, 0, tolerance_px=self._tolerance_px, **sizes, **options
             )
-            return _in_vtk_frame(fitted.result), list(fitted.points)
-        contours = [np.asarray(c.points, dtype=float) for c in found]
-        keywords = picture_keywords(
-            contours, pixel_spacing=found.pixel_spacing, order=self._order,
-            tolerance_px=self._tolerance_px, anti_aliased=found.anti_aliased, **sizes,
-        )  # fmt: skip
-        arguments = fit_arguments(metadata=found.metadata(), **keywords, **options)
-        return _in_vtk_frame(fit(contours, **arguments)), contours
+        else:
+            fitted = fit_picture_curve(found, tolerance_px=self._tolerance_px, **sizes, **options)
+        return _in_vtk_frame(fitted.result), list(fitted.points)
 
     def _execute(self, inInfo, outInfo) -> None:
         data = vtkDataObject.GetData(inInfo[0], 0)

@@ -178,3 +178,45 @@ def test_non_square_pixels_get_knot_cells_square_in_pixels():
     assert tall.report.branches.ok and square.report.branches.ok
     # no farther from its outline than on square pixels (world units = pixels there)
     assert tall.report.error.rms < square.report.error.rms
+
+
+def _discs_and_neck(ring: bool = False) -> np.ndarray:
+    """Two discs joined by a two-pixel neck, and a third disc (a ring when ``ring``)."""
+    y, x = np.mgrid[0:60, 0:170]
+    mask = (np.hypot(x - 30, y - 30) < 22) | (np.hypot(x - 90, y - 30) < 22)
+    mask |= (y >= 30) & (y < 32) & (x > 40) & (x < 80)
+    third = np.hypot(x - 145, y - 30)
+    mask |= (third < 18) & (third > 7) if ring else third < 18
+    return mask.astype(np.uint8) * 255
+
+
+def test_one_curve_of_a_picture_is_simplified_until_no_branch_is_additional():
+    from abff_vtk import fit
+    from abff_vtk.fitting.pictures import fit_picture_curve
+
+    found = extract_contours(_discs_and_neck(), contours="all")
+    traced = [np.asarray(c.points) for c in found]
+    # at 13 x 13 the neck cannot be held: fitted as traced it breaks into an extra branch
+    assert fit(traced, size=13).report.branches.additional >= 1
+    fitted = fit_picture_curve(found, size=13)
+    branches = fitted.result.report.branches
+    assert branches.additional == 0 and branches.count == branches.expected == 3
+    assert len(fitted.points) == 3 and fitted.min_width > found.min_width
+    assert "removed from the picture" in fitted.result.report.notes[-1]
+    # a picture whose fit has no additional branch is fitted as traced, without a note
+    plain = fit_picture_curve(found)
+    assert plain.result.report.branches.ok and len(plain.points) == 2
+    assert plain.min_width == found.min_width
+
+
+def test_simplifying_a_whole_picture_keeps_its_holes():
+    from abff_vtk.extraction.simplify import simplify_picture
+
+    found = extract_contours(_discs_and_neck(ring=True), contours="all")
+    assert [c.is_hole for c in found] == [False, False, True]
+    pieces = simplify_picture(found, 3.0)
+    assert [c.is_hole for c in pieces] == [False, False, False, True]  # neck cut, hole kept
+    assert abs(pieces[-1].area - found[-1].area) < 0.02 * found[-1].area
+    # without holes in the result, none are traced again
+    outer = extract_contours(_discs_and_neck(ring=True), contours="all", holes=False)
+    assert not any(c.is_hole for c in simplify_picture(outer, 3.0))

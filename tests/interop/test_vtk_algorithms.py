@@ -1027,3 +1027,24 @@ def test_fit_filter_keeps_the_plane_of_its_points():
     errors = Errors(tilted)
     assert not tilted.Update()
     assert any("plane z = constant" in m and "3.7" in m for m in errors.messages)
+
+
+def test_several_contours_of_an_image_are_simplified_as_the_command_line_does(tmp_path):
+    # two discs joined by a two-pixel neck and a third disc, one curve on 13 x 13: the
+    # neck breaks; the filter and `fit --one-curve` both cut it, the same way
+    y, x = np.mgrid[0:60, 0:170]
+    mask = (np.hypot(x - 30, y - 30) < 22) | (np.hypot(x - 90, y - 30) < 22)
+    mask |= (y >= 30) & (y < 32) & (x > 40) & (x < 80)
+    mask |= np.hypot(x - 145, y - 30) < 18
+    array = mask.astype(np.uint8) * 255
+    (expected,) = cli_curves(tmp_path, array, "--all-contours", "--one-curve", "--size", "13")
+    fit_filter = FitFilter()
+    fit_filter.SetInputData(picture(array))
+    fit_filter.SetContours("all")
+    fit_filter.SetSize(13)
+    assert fit_filter.Update(), fit_filter.last_error
+    result = fit_filter.GetResult()
+    assert np.array_equal(result.curve.coefficients, expected.coefficients)
+    branches = result.report.branches
+    assert branches.additional == 0 and branches.count == branches.expected == 3
+    assert any("removed from the picture" in n for n in result.report.notes)
