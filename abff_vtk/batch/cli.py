@@ -70,7 +70,7 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, fit_arguments: bool 
 
     As with ``abff-vtk fit``, the contours of pictures (images and volume
     slices) get the picture's defaults (``--size auto`` from 17 up to one knot
-    interval per 4 pixels of the contour's extent, an RMS tolerance of half
+    interval per 3 pixels of the contour's extent, an RMS tolerance of half
     ``--tolerance-px``; a contour whose fit would keep an additional branch is
     simplified further), points files those of :func:`abff_vtk.fit` (17 x 17).
 
@@ -204,7 +204,7 @@ def add_batch_arguments(parser: argparse.ArgumentParser, *, fit_arguments: bool 
             type=int,
             default=None,
             help="with --size auto: largest grid side tried (default: 65 for points files; for "
-            "a picture's contour, one knot interval per 4 pixels of its extent, at least 17)",
+            "a picture's contour, one knot interval per 3 pixels of its extent, at least 17)",
         )
         fitting.add_argument(
             "--strict",

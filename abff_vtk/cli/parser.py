@@ -53,7 +53,7 @@ def _add_fit_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--max-size", type=int, default=None,
         help="with --size auto: largest m or n (default: 65 for points files; for a "
-        "picture's contour, one knot interval per 4 pixels of its extent, at least 17)",
+        "picture's contour, one knot interval per 3 pixels of its extent, at least 17)",
     )  # fmt: skip
     group.add_argument(
         "--strategy",

@@ -158,7 +158,7 @@ def contours_from_file(
     >>> cv2.imwrite(path, image)
     True
     >>> result = contours_from_file(path, num_points=64)
-    >>> len(result[0]), result.source.endswith("disc.png'")
+    >>> len(result[0]), result.source == path
     (64, True)
     """
     pixel_limit = _limit(max_pixels, "max_pixels")

@@ -168,7 +168,7 @@ def picture_keywords(
     >>> from abff_vtk.fitting.pictures import picture_keywords
     >>> t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     >>> picture_keywords([np.c_[200 * np.cos(t), 50 * np.sin(t)]])
-    {'size': 'auto', 'tolerance': 0.25, 'max_size': 122, 'min_size': 17, 'max_deviation': 0.5, 'cell_aspect': 1.0}
+    {'size': 'auto', 'tolerance': 0.25, 'max_size': 162, 'min_size': 17, 'max_deviation': 0.5, 'cell_aspect': 1.0}
     >>> picture_keywords([np.c_[200 * np.cos(t), 50 * np.sin(t)]], anti_aliased=True)['max_deviation']
     0.2
     """

@@ -133,9 +133,11 @@ def size_for_spacing(
     return (max(m, 2 * order - 1), max(n, 2 * order - 1))
 
 
-#: Pixels per knot interval at the finest grid the size search tries on a picture's contour.
+#: Pixels per knot interval at the finest grid the size search tries on a picture's contour
+#: (chosen with ``python benchmarks/real_images.py``: more curves come within the fidelity
+#: tolerance of their outline at 3 than at 4, see the closing notes of issue 14).
 #: (And the default RMS tolerance of that search, in pixels: :data:`PICTURE_TOLERANCE`.)
-PIXELS_PER_KNOT = 4.0
+PIXELS_PER_KNOT = 3.0
 
 #: Default RMS tolerance of the command line's size search on a picture's contour, in pixels:
 #: thresholded outlines carry about this much pixel noise, which no grid should chase.
@@ -148,8 +150,8 @@ PICTURE_MIN_SIZE = 17
 #: Pixels per knot interval that :func:`pixel_max_size` allows on a small contour ...
 FINE_PIXELS_PER_KNOT = 1.5
 
-#: ... up to this grid side (a contour of about 40 pixels), where fits cost milliseconds.
-SMALL_PICTURE_SIZE = 33
+#: ... up to this grid side (a contour of about 120 pixels), where fits cost tenths of a second.
+SMALL_PICTURE_SIZE = 97
 
 
 def pixel_max_size(
@@ -165,11 +167,11 @@ def pixel_max_size(
     few pixels (the horse's legs need about five), and finer grids cost
     more than they resolve in a pixel outline, so the cap follows the
     contours' extent in pixels (with the domain margin):
-    ``ceil(extent * (1 + 2 margin) / 4) + K - 1``,
+    ``ceil(extent * (1 + 2 margin) / 3) + K - 1``,
     at least :data:`PICTURE_MIN_SIZE` and at most the largest grid side.  A
     small contour may go finer, to a knot interval per
     :data:`FINE_PIXELS_PER_KNOT` pixels up to :data:`SMALL_PICTURE_SIZE`: its
-    fits cost milliseconds, and a 17 x 17 grid on a 30-pixel coin is two
+    fits cost little, and a 17 x 17 grid on a 30-pixel coin is two
     pixels per knot, coarser than its outline's corners.
 
     Examples
@@ -177,9 +179,9 @@ def pixel_max_size(
     >>> import numpy as np
     >>> t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     >>> pixel_max_size([np.c_[200 * np.cos(t), 50 * np.sin(t)]])   # 400 x 100 pixels
-    122
+    162
     >>> pixel_max_size([np.c_[2 * np.cos(t), np.sin(t)]], pixel_spacing=(0.01, 0.01))
-    122
+    162
     >>> pixel_max_size([np.c_[10 * np.cos(t), 10 * np.sin(t)]])   # a 20-pixel disc
     18
     """

@@ -228,7 +228,7 @@ class ImageDataAccessor(_CurveReader):
             As :func:`abff_vtk.fit`.
         size : int, (m, n), "MxN", AutoSize or "auto", optional
             The grid; by default the picture's size search (``"auto"`` from
-            17 x 17 up to one knot interval per 4 pixels of the contours'
+            17 x 17 up to one knot interval per 3 pixels of the contours'
             extent, to an RMS distance of half ``tolerance_px`` pixels).
         invert, contours, min_area, holes, min_width :
             The extraction's options, as ``abff-vtk fit IMAGE`` takes them

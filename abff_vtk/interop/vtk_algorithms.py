@@ -479,7 +479,7 @@ class FitFilter(_CurveOutputs):
 
         An integer from ``2K - 1`` (for the order ``K``) to 1025; ``None``
         (default): for image input :func:`~abff_vtk.fitting.sizing.pixel_max_size`
-        of the contours (one knot interval per 4 pixels of their extent, at
+        of the contours (one knot interval per 3 pixels of their extent, at
         least 17), for ``vtkPolyData`` 65.  No effect on a fixed size.
         """
         if max_size is not None:

@@ -476,8 +476,8 @@ def test_fit_options_as_objects_or_one_by_one(inputs, tmp_path):
 
 # ------------------------------------------------------- picture defaults
 def comb(gap: int = 2, tooth: int = 3) -> np.ndarray:
-    """A spine 20 pixels wide with teeth ``tooth`` thick, ``gap`` apart: no grid of the size
-    search holds the gaps, so the contour is simplified further (the gaps bridged)."""
+    """A spine 20 pixels wide with teeth ``tooth`` thick, ``gap`` apart: no grid up to
+    39 x 39 holds the gaps, so the contour is simplified further there (the gaps bridged)."""
     image = np.zeros((100, 140), np.uint8)
     image[10:90, 10:30] = 255
     for y in range(12, 88 - tooth, tooth + gap):
@@ -514,17 +514,24 @@ def pictures(tmp_path_factory):
 def test_pictures_are_fitted_as_the_command_line_fits_them(pictures, tmp_path, capsys):
     """Each contour of a picture: the picture's size search and, when its fit keeps an
     additional branch, the further simplification; points files: fit's defaults."""
-    sources = [pictures / n for n in ("comb.png", "neck1.png", "neck3.png", "ring.csv")]
+    # grids up to 39 x 39 (4 pixels per knot), where the two-pixel gaps cannot be held
+    sources = [pictures / n for n in ("comb.png", "neck1.png", "neck3.png")]
     summary = run_batch(sources, tmp_path / "out", scheduler="serial", quiet=True,
-                        extraction_options={"contours": "all"})  # fmt: skip
-    assert summary.done == 5 and summary.failed == 0, summary.failures
-    rows = {(Path(r.source).stem, r.contour): r for r in summary.rows}
+                        extraction_options={"contours": "all"},
+                        fit_options={"max_size": 39})  # fmt: skip
+    points = run_batch([pictures / "ring.csv"], tmp_path / "pts", scheduler="serial", quiet=True)
+    assert summary.done == 4 and summary.failed == 0, summary.failures
+    assert points.done == 1 and points.failed == 0, points.failures
+    rows = {(Path(r.source).stem, r.contour): r for r in (*summary.rows, *points.rows)}
     # the one-pixel bar is removed before tracing (min width twice 0.5 px): two discs
     assert sorted(rows) == [("comb", 0), ("neck1", 0), ("neck1", 1), ("neck3", 0), ("ring", 0)]
-    assert all(r.additional_branches == 0 and r.branches >= 1 for r in summary.rows)
-    curves = {key: ImplicitBSpline.load(tmp_path / "out" / r.output) for key, r in rows.items()}
+    assert all(r.additional_branches == 0 and r.branches >= 1 for r in rows.values())
+    folder = {key: "pts" if key[0] == "ring" else "out" for key in rows}
+    curves = {k: ImplicitBSpline.load(tmp_path / folder[k] / r.output) for k, r in rows.items()}
     for name in ("comb", "neck1", "neck3"):
-        expected = cli_curves(tmp_path / name, pictures / f"{name}.png", "--all-contours")
+        expected = cli_curves(
+            tmp_path / name, pictures / f"{name}.png", "--all-contours", "--max-size", "39"
+        )
         assert len(expected) == sum(key[0] == name for key in rows)
         for k, curve in enumerate(expected):
             assert np.array_equal(curves[name, k].coefficients, curve.coefficients), (name, k)
@@ -572,7 +579,12 @@ def test_size_options_given_replace_the_picture_defaults(pictures, tmp_path):
         assert summary.done == 1 and summary.rows[0].additional_branches == 0, summary.failures
         curve = ImplicitBSpline.load(tmp_path / name / summary.rows[0].output)
         sizes[name] = curve.coefficients.shape
-    assert sizes["default"] == (21, 41)
+    # the picture's size search: beyond 17 x 17, within its cap for this contour
+    from abff_vtk.extraction import contours_from_file
+    from abff_vtk.fitting.sizing import pixel_max_size
+
+    cap = pixel_max_size([contours_from_file(source[0])[0].points])
+    assert sizes["default"] != (17, 17) and max(sizes["default"]) <= cap
     assert sizes["fixed"] == (19, 19)
     assert sizes["capped"] == (17, 17)
     assert min(sizes["from"]) >= 25

@@ -61,11 +61,11 @@ def test_a_one_pixel_neck_is_cut_by_default_and_kept_with_min_width_0(tmp_path, 
     assert code == 0
     one = json.loads(out)  # one contour traced: the neck is kept
     assert isinstance(one, dict) and one["additional"] == 0
-    # and fitted, neck and all, within the tolerance (from the algebraic start; the
-    # distance-field start alone could not hold it and cut it, in that contour's region)
+    # and fitted, neck and all, within the tolerance; on grids up to 38 x 38 the
+    # distance-field start alone cannot hold it and cuts it, in that contour's region
     assert one["expected"] == 1 and one["max"] <= 0.5 and one["certified"]
     code, out, _ = run(capsys, "fit", png, "-o", tmp_path / "d.json", "--json", "--min-width",
-                       "0", "--start", "distance")  # fmt: skip
+                       "0", "--start", "distance", "--max-size", "38")  # fmt: skip
     cut = json.loads(out)
     assert cut["expected"] == 2 and any("px wide were" in n for n in cut["notes"])
     # --tolerance-px sets the width too: 2 x 0.25 px keeps the neck

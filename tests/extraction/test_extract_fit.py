@@ -133,11 +133,11 @@ def test_points_files_keep_17_and_pictures_get_a_pixel_cap():
     keywords = fit_keywords(args, picture=picture, contours=[big])
     assert (keywords["size"], keywords["min_size"], keywords["tolerance"]) == ("auto", 17, 0.25)
     assert fit_keywords(args)["min_size"] is None
-    assert keywords["max_size"] == pixel_max_size([big]) == 152  # 500 * 1.2 / 4 + 2
+    assert keywords["max_size"] == pixel_max_size([big]) == 202  # 500 * 1.2 / 3 + 2
     # world units: the same contour in millimetres at 0.5 mm per pixel gives the same cap
     world = {"coordinates": "world", "pixel_spacing": [0.5, 0.5]}
     assert fit_keywords(args, picture=world, contours=[big * 0.5])["tolerance"] == 0.125
-    assert fit_keywords(args, picture=world, contours=[big * 0.5])["max_size"] == 152
+    assert fit_keywords(args, picture=world, contours=[big * 0.5])["max_size"] == 202
     # a given size or cap is kept
     args = build_parser().parse_args(["fit", "p.png", "-o", "c.json", "--size", "21"])
     assert fit_keywords(args, picture=picture, contours=[big])["size"] == "21"

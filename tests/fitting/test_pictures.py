@@ -130,14 +130,15 @@ def noisy_disc(seed: int) -> np.ndarray:
 
 
 def test_pixel_noise_no_grid_follows_is_simplified_away_and_said():
+    # grids up to 33 x 33 (2 pixels per knot): none follows the noise
     found = extract_contours(noisy_disc(1), level=0.0)
-    traced = fit_picture_contour(found, 0, tolerance=DEFAULT_TOLERANCE_PX / 2)
+    traced = fit_picture_contour(found, 0, tolerance=DEFAULT_TOLERANCE_PX / 2, max_size=33)
     # asked for an RMS tolerance alone, the search keeps the outline as traced ...
     assert np.array_equal(traced.points[0], found[0].points)
     assert traced.min_width == found.min_width
     assert traced.result.report.error.max > DEFAULT_TOLERANCE_PX
     # ... by default the spurs and dents a pixel or two wide are removed, and the note says so
-    fitted = fit_picture_contour(found, 0)
+    fitted = fit_picture_contour(found, 0, max_size=33)
     report = fitted.result.report
     assert report.branches.ok and report.branches.expected == 1 and len(fitted.points) == 1
     assert fitted.min_width > found.min_width
