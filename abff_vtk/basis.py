@@ -14,8 +14,12 @@ fitting methods and the measures.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.sparse as sp
+
+if TYPE_CHECKING:
+    import scipy.sparse
 
 __all__ = [
     "SUPPORTED_ORDERS",
@@ -137,8 +141,10 @@ def _collocation_entries(x, knots, order, derivative):
 
 def collocation_matrix(
     x: np.ndarray, knots: np.ndarray, order: int, derivative: int = 0
-) -> sp.csr_matrix:
+) -> scipy.sparse.csr_matrix:
     """Sparse matrix ``A[j, t] = N_t^{(derivative)}(x_j)`` on uniform knots."""
+    import scipy.sparse as sp  # here: a fit need not import SciPy's sparse package
+
     first, values, count = _collocation_entries(x, knots, order, derivative)
     rows = np.repeat(np.arange(first.size), order)
     cols = (first[:, None] + np.arange(order)).ravel()
@@ -236,11 +242,27 @@ def banded_least_squares(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             band[width - 1 - offset] += np.bincount(
                 cols[:, i + offset], weights=vals[:, i] * vals[:, i + offset], minlength=n
             )
-    design = sp.csr_matrix(
-        (vals.ravel(), cols.ravel(), np.arange(0, rows * width + 1, width)), shape=(rows, n)
-    )
-    rhs = design.T @ np.asarray(b, dtype=float)  # sparse times dense: no BLAS
-    return solveh_banded(band, rhs, check_finite=False)
+    return solveh_banded(band, _transpose_times(cols, vals, b, n), check_finite=False)
+
+
+def _transpose_times(cols: np.ndarray, vals: np.ndarray, b, n: int) -> np.ndarray:
+    """``a^T b`` for the ``a`` whose row ``r`` holds ``vals[r]`` at columns ``cols[r]``.
+
+    Summed by runs of equal columns (``numpy.add.reduceat``), neither through BLAS,
+    whose threads cost more than they save on these thin products, nor through
+    SciPy's sparse package, which a fit then need not import.
+    """
+    b = np.asarray(b, dtype=float)
+    rhs = np.zeros((n, *b.shape[1:]))
+    column = (-1, *([1] * (b.ndim - 1)))
+    for i in range(cols.shape[1]):
+        c = cols[:, i]
+        order = np.argsort(c, kind="stable")
+        sorted_cols = c[order]
+        starts = np.flatnonzero(np.r_[True, sorted_cols[1:] != sorted_cols[:-1]])
+        terms = vals[order, i].reshape(column) * b[order]
+        rhs[sorted_cols[starts]] += np.add.reduceat(terms, starts, axis=0)
+    return rhs
 
 
 def tensor_least_squares(ay: np.ndarray, ax: np.ndarray, values: np.ndarray) -> np.ndarray:

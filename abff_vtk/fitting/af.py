@@ -26,15 +26,20 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Sequence
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..basis import gram_matrix, knot_spans, local_basis, uniform_knots
 from ..points import outward_normals
 from ._kernels.algebraic import banded_solve, point_terms
 from .layout import GridLayout
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+# SciPy's sparse package is imported where a wide grid or w2 = 0 needs it, not with the
+# module: a fit in banded form (and every ABFF fit) does without it.
 
 __all__ = ["algebraic_fits", "fit_algebraic", "point_design", "thin_plate_energy"]
 
@@ -53,6 +58,8 @@ BANDED_MAX_WIDTH = 48
 
 def point_design(points: np.ndarray, layout: GridLayout):
     """Sparse matrices of ``f``, ``f_x`` and ``f_y`` at the points (``N x mn``)."""
+    import scipy.sparse as sp
+
     m, n = layout.size
     k = layout.order
     hx, hy = layout.spacing
@@ -80,6 +87,8 @@ def _unit_thin_plate_terms(order: int, m: int, n: int) -> tuple[sp.csr_matrix, .
     depend on the order and the grid size only (cached: the size search and
     the algebraic start solve on the same grids again and again).
     """
+    import scipy.sparse as sp
+
     unit_x = uniform_knots(0.0, float(n - order + 1), n, order)
     unit_y = uniform_knots(0.0, float(m - order + 1), m, order)
     gx = [sp.csr_matrix(gram_matrix(unit_x, order, d)) for d in range(3)]
@@ -174,6 +183,9 @@ def _solve_normal_equations(h: sp.spmatrix, rhs: np.ndarray) -> np.ndarray:
     made it unpredictable on busy cores (up to 0.5 s for a 17 x 17 grid while
     two other processes kept both cores busy), so it is not used.
     """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
     return np.asarray(spla.spsolve(sp.csc_matrix(h), rhs, permc_spec="MMD_AT_PLUS_A"))
 
 

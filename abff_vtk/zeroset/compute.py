@@ -7,10 +7,7 @@ and why the result does not depend on the batching).
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
-import scipy.sparse as sp
 from numba import njit
 
 from ..basis import local_basis
@@ -61,7 +58,7 @@ def zero_set(curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7) 
     m, n = curve.shape
     # f at the knot vertices: sparse products (K non-zeros a row), which call no
     # multithreaded BLAS (a dense product of 156 x 156 grids stalls on busy cores)
-    kv = (_knot_values(n, k) @ (_knot_values(m, k) @ coef).T).T >= 0
+    kv = _at_knots(_at_knots(coef, k).T, k).T >= 0
     x0, _, y0, _ = curve.domain
     m0, conv = _constants(k)
     maps = _level_maps(k, min_level, max(min_level, max_level))
@@ -79,18 +76,20 @@ def zero_set(curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7) 
     return ZeroSet(tuple(comps), tuple(closed), unresolved == 0, top_level, unresolved)
 
 
-@lru_cache(maxsize=32)
-def _knot_values(count: int, order: int) -> sp.csr_matrix:
-    """``A[v, t] = N_t`` at the ``v``-th knot of the domain (uniform knots), sparse."""
+def _at_knots(coef: np.ndarray, order: int) -> np.ndarray:
+    """The spline's 1-D values at the knots of the domain along axis 0 (uniform knots).
+
+    Row ``v`` is ``sum_t N_t(0) coef[v + t]`` at the start of interval ``v``, the last
+    row ``sum_t N_t(1) coef[v + t]`` at the end of the last one: a band of ``order``
+    coefficients per knot, summed in that order.
+    """
+    count = coef.shape[0]
     intervals = count - order + 1
-    a = np.zeros((intervals + 1, count))
-    a[:intervals, :] = 0.0
-    first = local_basis(0.0, order)
-    last = local_basis(1.0, order)
-    for v in range(intervals):
-        a[v, v : v + order] = first
-    a[intervals, intervals - 1 : intervals - 1 + order] = last
-    return sp.csr_matrix(a)
+    first, last = local_basis(0.0, order), local_basis(1.0, order)
+    out = np.empty((intervals + 1, *coef.shape[1:]))
+    out[:intervals] = sum(first[t] * coef[t : t + intervals] for t in range(order))
+    out[intervals] = sum(last[t] * coef[intervals - 1 + t] for t in range(order))
+    return out
 
 
 # ----------------------------------------------------------------- compiled driver
