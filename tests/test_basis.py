@@ -278,3 +278,21 @@ def test_banded_least_squares_agrees_with_lapack_on_wide_collocation(order):
     ay = collocation_array(ys, knots, order)
     c = rng.normal(size=(n, n))
     assert np.allclose(tensor_least_squares(ay, a, ay @ c @ a.T), c, atol=1e-8)
+
+
+@pytest.mark.parametrize("shape", [(), (3,)])
+def test_banded_least_squares_takes_rows_in_any_order_and_one_or_many_right_sides(shape):
+    # the right-hand side a^T b is summed by runs of equal columns: rows out of order
+    # (unsorted points), repeated columns and a 1-D b must give LAPACK's solution
+    from abff_vtk.basis import banded_least_squares
+
+    rng = np.random.default_rng(11)
+    n, order = 40, 3
+    knots = uniform_knots(0.0, 1.0, n, order)
+    xs = rng.permutation(np.r_[rng.random(150), np.full(5, 0.5)])
+    a = collocation_array(xs, knots, order)
+    b = rng.normal(size=(len(xs), *shape))
+    reference = np.linalg.lstsq(a, b, rcond=None)[0]
+    got = banded_least_squares(a, b)
+    assert got.shape == reference.shape
+    assert np.abs(got - reference).max() <= 1e-9 * np.abs(reference).max()

@@ -11,7 +11,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from abff_vtk import ImplicitBSpline, ZeroSet, fit, zero_set
-from abff_vtk.basis import UNIFORM_BASIS, local_basis
+from abff_vtk.basis import UNIFORM_BASIS, local_basis, uniform_knots
 from abff_vtk.errors import InputError
 from abff_vtk.shapes import load_shape
 from abff_vtk.zeroset import bernstein_maps, cells, crossings
@@ -612,3 +612,21 @@ def test_bernstein_maps_are_exact(order, level):
 )
 def test_clear_of_zero_margin(values, positive, clear):
     assert crossings._clear_of_zero(np.array(values), positive) == clear
+
+
+@pytest.mark.parametrize("order", [3, 4])
+def test_the_values_at_the_knots_are_the_splines(order):
+    # the signs that seed the trace are those of f at the knots, every knot
+    from abff_vtk.zeroset.compute import _at_knots
+
+    rng = np.random.default_rng(3)
+    curve = ImplicitBSpline(order, uniform_knots(0.0, 2.0, 9, order),
+                            uniform_knots(-1.0, 1.0, 7, order), rng.normal(size=(7, 9)))  # fmt: skip
+    k = order
+    xs = curve.knots_x[k - 1 : curve.knots_x.size - k + 1]
+    ys = curve.knots_y[k - 1 : curve.knots_y.size - k + 1]
+    values = _at_knots(_at_knots(curve.coefficients, k).T, k).T
+    X, Y = np.meshgrid(xs, ys)
+    assert values.shape == X.shape
+    f = curve(np.column_stack([X.ravel(), Y.ravel()])).reshape(X.shape)
+    assert np.allclose(values, f, rtol=0, atol=1e-12)
