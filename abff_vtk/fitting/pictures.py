@@ -278,7 +278,7 @@ def fit_picture_contour(
     base = float(getattr(extraction, "min_width", 0.0))
     if getattr(extraction, "field", None) is None:
         return PictureFit(first, (contour,), base)
-    from ..extraction.simplify import MAX_MIN_WIDTH, MODES, contour_region, simplify_contour
+    from ..extraction.simplify import contour_region, simplify_contour
 
     if _ok(first):
         # the largest distance the search aimed at; None when the user set the tolerance
@@ -300,54 +300,11 @@ def fit_picture_contour(
 
     region = contour_region(extraction, int(index))  # the same at every width: once
 
-    best = (first, (contour,), base, None)
-    gone = None
-    for step in WIDTH_STEPS:
-        width = min(base + step, MAX_MIN_WIDTH)
-        left = False
-        for mode in MODES:
-            pieces = simplify_contour(extraction, int(index), width, mode=mode, region=region)
-            if not pieces:
-                gone = (
-                    f"nothing of this contour is wider than {width:g} px: it was fitted as "
-                    f"traced, with its additional branch(es)"
-                )
-                continue
-            left = True
-            points = tuple(np.asarray(p.points) for p in pieces)
-            try:
-                result = fitted(list(points))
-            except AbffError:  # this simplification cannot be fitted: the others may be
-                continue
-            if _off(result) < _off(best[0]):
-                best = (result, points, width, mode)
-            if _ok(result):
-                break
-        if _ok(best[0]) or not left:
-            break
-    result, points, width, mode = best
-    if width == base:
-        note = gone or (
-            f"parts and gaps up to {base + WIDTH_STEPS[-1]:g} px wide were removed in turn, "
-            "and none of these fits came closer to the expected branches: fitted as traced"
-        )
-    else:
-        what = "gaps up to" if mode == "close" else "parts and gaps up to"
-        done = "bridged in" if mode == "close" else "removed from"
-        branches = result.report.branches
-        outcome = (
-            "so that the curve has no additional branch"
-            if _ok(result)
-            else f"which came closest to the expected branches: {branches.count} for "
-            f"{branches.expected}"
-        )
-        note = (
-            f"{what} {width:g} px wide were {done} this contour (the tolerance "
-            f"{tolerance_px:g} px allows {2 * tolerance_px:g} px), {outcome}; "
-            f"{len(points)} outline(s) left"
-        )
-    report = dataclasses.replace(result.report, notes=(*result.report.notes, note))
-    return PictureFit(FitResult(result.curve, report), points, width)
+    def pieces_at(width: float, mode: str) -> tuple:
+        return simplify_contour(extraction, int(index), width, mode=mode, region=region)
+
+    return _simplified_until_ok(first, (contour,), base, pieces_at, fitted, tolerance_px,
+                                "this contour")  # fmt: skip
 
 
 def fit_picture_curve(
@@ -409,15 +366,41 @@ def fit_picture_curve(
     base = float(getattr(extraction, "min_width", 0.0))
     if _ok(first) or getattr(extraction, "field", None) is None:
         return PictureFit(first, traced, base)
-    from ..extraction.simplify import MAX_MIN_WIDTH, MODES, simplify_picture
+    from ..extraction.simplify import simplify_picture
+
+    def pieces_at(width: float, mode: str) -> tuple:
+        return simplify_picture(extraction, width, mode=mode)
+
+    return _simplified_until_ok(first, traced, base, pieces_at, fitted, tolerance_px,
+                                "the picture")  # fmt: skip
+
+
+def _simplified_until_ok(first, traced, base, pieces_at, fitted, tolerance_px, what_of):
+    """The fit of ``traced`` simplified at :data:`WIDTH_STEPS` pixels more until no branch is additional.
+
+    ``first`` is the fit of ``traced`` (it keeps an additional branch);
+    ``pieces_at(width, mode)`` the outlines left at a width, ``fitted(points)``
+    their fit; ``what_of`` names what is simplified in the note ("this contour",
+    "the picture").  Widths grow, and at each the modes of
+    :data:`~abff_vtk.extraction.simplify.MODES` are tried in turn, until a fit has
+    no additional branch; the fit closest to the expected branches is kept.
+    """
+    from ..extraction.simplify import MAX_MIN_WIDTH, MODES
 
     best = (first, traced, base, None)
+    gone = None
     for step in WIDTH_STEPS:
         width = min(base + step, MAX_MIN_WIDTH)
+        left = False
         for mode in MODES:
-            pieces = simplify_picture(extraction, width, mode=mode)
+            pieces = pieces_at(width, mode)
             if not pieces:
+                gone = (
+                    f"nothing of {what_of} is wider than {width:g} px: it was fitted as "
+                    f"traced, with its additional branch(es)"
+                )
                 continue
+            left = True
             points = tuple(np.asarray(p.points) for p in pieces)
             try:
                 result = fitted(points)
@@ -427,11 +410,11 @@ def fit_picture_curve(
                 best = (result, points, width, mode)
             if _ok(result):
                 break
-        if _ok(best[0]):
+        if _ok(best[0]) or not left:
             break
     result, points, width, mode = best
     if width == base:
-        note = (
+        note = gone or (
             f"parts and gaps up to {base + WIDTH_STEPS[-1]:g} px wide were removed in turn, "
             "and none of these fits came closer to the expected branches: fitted as traced"
         )
@@ -446,9 +429,9 @@ def fit_picture_curve(
             f"{branches.expected}"
         )
         note = (
-            f"{what} {width:g} px wide were {done} the picture (the tolerance "
+            f"{what} {width:g} px wide were {done} {what_of} (the tolerance "
             f"{tolerance_px:g} px allows {2 * tolerance_px:g} px), {outcome}; "
-            f"{len(points)} outline(s) left of {len(traced)}"
+            f"{len(points)} outline(s) left"
         )
     report = dataclasses.replace(result.report, notes=(*result.report.notes, note))
     return PictureFit(FitResult(result.curve, report), points, width)
