@@ -33,6 +33,7 @@ from ..errors import AbffError
 from .parser import build_parser
 from .status import EXIT_BRANCHES as EXIT_BRANCHES  # re-exported
 from .status import EXIT_ERROR, EXIT_USAGE, _UsageError
+from .words import cli_words
 
 __all__ = ["main", "build_parser"]
 
@@ -111,9 +112,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()  # a closed pipe fails here, not at exit
         return code
     except _UsageError as exc:
-        (parser or build_parser()).error(str(exc))  # exits with status 2
+        (parser or build_parser()).error(cli_words(str(exc)))  # exits with status 2
     except AbffError as exc:
-        print(f"abff-vtk: error: {exc}", file=sys.stderr)
+        print(f"abff-vtk: error: {cli_words(str(exc))}", file=sys.stderr)
         return EXIT_ERROR
     except BrokenPipeError:  # the reader went away (abff-vtk shape | head -1)
         _silence_stdout()

@@ -26,6 +26,7 @@ from .outputs import (
 )
 from .status import EXIT_BRANCHES, EXIT_ERROR, _UsageError
 from .summary import _print_summary, _report_extraction, _summary
+from .words import cli_words
 
 
 def fit_keywords(args: argparse.Namespace, *, picture=None, contours=()) -> dict:
@@ -217,7 +218,8 @@ def _cmd_fit(args) -> int:
                 if len(groups) == 1:
                     raise
                 # one contour that cannot be fitted: said, and the others are still fitted
-                print(f"abff-vtk: error: {label} was not fitted: {exc}", file=sys.stderr)
+                print(f"abff-vtk: error: {label} was not fitted: {cli_words(str(exc))}",
+                      file=sys.stderr)  # fmt: skip
                 failed.append(label)
                 summaries.append({"contour": label, "points": len(np.concatenate(group)),
                                   "error": str(exc), "output": None, "outputs": []})  # fmt: skip

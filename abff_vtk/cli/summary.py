@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from .words import cli_words
+
 
 def _report_extraction(path: str, result, *, quiet: bool = False) -> None:
     """One line: what was kept, dropped below the minimum area, and skipped.
@@ -74,4 +76,4 @@ def _print_summary(s: dict) -> None:
         f"grid {s['size'][0]}x{s['size'][1]}"
     )
     for note in s["notes"]:
-        print(f"  note: {note}")
+        print(f"  note: {cli_words(note)}")

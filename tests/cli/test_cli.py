@@ -175,6 +175,23 @@ def test_bad_size_option_is_a_usage_error_before_the_input_is_read(tmp_path, cap
         assert info.value.code == 2 and words in err and "does not exist" not in err
 
 
+def test_messages_spell_the_options_as_the_command_line_does(shape_csv, tmp_path, capsys):
+    # the library says max_size and size='auto'; the command line's user typed --max-size
+    with pytest.raises(SystemExit) as info:
+        main(["fit", str(shape_csv), "-o", str(tmp_path / "c.json"), "--size", "auto",
+              "--max-size", "3"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and "--max-size must be at least 5" in err
+    assert "max_size" not in err and "size='auto'" not in err and "--size auto" in err
+    # a note of the fit, too: a grid too coarse for the shape
+    vers1 = tmp_path / "vers1.csv"
+    assert main(["shape", "vers1", "-o", str(vers1)]) == 0
+    assert main(["fit", str(vers1), "-o", str(tmp_path / "d.json"), "--size", "5",
+                 "--method", "dff"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "too coarse" in out and "(or use --size auto)" in out and "size='auto'" not in out
+
+
 def test_argparse_rejects_order_5(shape_csv, tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         main(["fit", str(shape_csv), "-o", str(tmp_path / "c.json"), "--order", "5"])
