@@ -246,22 +246,23 @@ def banded_least_squares(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _transpose_times(cols: np.ndarray, vals: np.ndarray, b, n: int) -> np.ndarray:
-    """``a^T b`` for the ``a`` whose row ``r`` holds ``vals[r]`` at columns ``cols[r]``.
+    """``a^T b`` for the ``a`` whose row ``r`` holds ``vals[r]`` at the consecutive columns
+    ``cols[r]`` (``cols[r, 0] + i``).
 
-    Summed by runs of equal columns (``numpy.add.reduceat``), neither through BLAS,
-    whose threads cost more than they save on these thin products, nor through
-    SciPy's sparse package, which a fit then need not import.
+    Summed by runs of rows with the same first column (``numpy.add.reduceat``),
+    neither through BLAS, whose threads cost more than they save on these thin
+    products, nor through SciPy's sparse package, which a fit then need not import.
     """
     b = np.asarray(b, dtype=float)
     rhs = np.zeros((n, *b.shape[1:]))
+    order = np.argsort(cols[:, 0], kind="stable")  # the same for every i: columns are consecutive
+    first = cols[order, 0]
+    starts = np.flatnonzero(np.r_[True, first[1:] != first[:-1]])
+    rows = b[order]
     column = (-1, *([1] * (b.ndim - 1)))
     for i in range(cols.shape[1]):
-        c = cols[:, i]
-        order = np.argsort(c, kind="stable")
-        sorted_cols = c[order]
-        starts = np.flatnonzero(np.r_[True, sorted_cols[1:] != sorted_cols[:-1]])
-        terms = vals[order, i].reshape(column) * b[order]
-        rhs[sorted_cols[starts]] += np.add.reduceat(terms, starts, axis=0)
+        terms = vals[order, i].reshape(column) * rows
+        rhs[first[starts] + i] += np.add.reduceat(terms, starts, axis=0)
     return rhs
 
 

@@ -219,14 +219,20 @@ def _region_field(field: PictureField, loop_pixels: np.ndarray, hole: bool) -> n
     return np.where(region, np.maximum(g, eps), np.minimum(g, -eps))
 
 
-def _checked(result, index):
-    """The result's field and contour ``index``, or an :class:`InputError` saying what is wrong."""
+def _field_of(result) -> PictureField:
+    """The field a result traced, or an :class:`InputError` when it keeps none."""
     field = getattr(result, "field", None)
     if field is None:
         raise InputError(
             "this extraction result keeps no picture field: extract the contours with "
             "extract_contours or contours_from_file"
         )
+    return field
+
+
+def _checked(result, index):
+    """The result's field and contour ``index``, or an :class:`InputError` saying what is wrong."""
+    field = _field_of(result)
     if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
         raise InputError(f"index must be an integer, got {index!r}")
     if not 0 <= int(index) < len(result):
@@ -372,12 +378,7 @@ def simplify_picture(result, width: float, *, mode: str = "open-close") -> tuple
     """
     from .contours import extract_contours
 
-    field = getattr(result, "field", None)
-    if field is None:
-        raise InputError(
-            "this extraction result keeps no picture field: extract the contours with "
-            "extract_contours or contours_from_file"
-        )
+    field = _field_of(result)
     width = check_min_width(width)
     inside = np.zeros(field.values.shape, bool)
     for index, contour in enumerate(result):

@@ -245,7 +245,6 @@ def fit_picture_contour(
     >>> report.branches.additional, report.branches.expected >= 1
     (0, True)
     """
-    from .api import fit
     from .options import fit_arguments
 
     tolerance_px = check_tolerance_px(tolerance_px)
@@ -254,24 +253,8 @@ def fit_picture_contour(
     if not 0 <= int(index) < len(extraction):
         raise InputError(f"index {index} is out of range for {len(extraction)} contour(s)")
     metadata = extraction.metadata()
-    spacing = tuple(extraction.pixel_spacing)
-    order = options.get("order", 3)
-
-    anti_aliased = bool(getattr(extraction, "anti_aliased", False))
-
-    def keywords_of(contours, smallest=min_size) -> dict:
-        return picture_keywords(
-            contours, pixel_spacing=spacing, order=order, size=size, tolerance=tolerance,
-            max_size=max_size, min_size=smallest, tolerance_px=tolerance_px,
-            anti_aliased=anti_aliased,
-        )  # fmt: skip
-
-    def fitted(contours, smallest=min_size) -> FitResult:
-        keywords = keywords_of(contours, smallest)
-        if smallest is not None:  # never above the cap of these contours
-            keywords["min_size"] = min(smallest, keywords["max_size"])
-        arguments = fit_arguments(metadata=metadata, **keywords, **options)
-        return fit(list(contours) if len(contours) > 1 else contours[0], **arguments)
+    sizes = dict(size=size, tolerance=tolerance, max_size=max_size, min_size=min_size)
+    keywords_of, fitted = _fitters(extraction, tolerance_px, sizes, options)
 
     contour = np.asarray(extraction[int(index)].points)
     first = fitted([contour])
@@ -344,22 +327,9 @@ def fit_picture_curve(
     >>> branches.additional, branches.count == branches.expected
     (0, True)
     """
-    from .api import fit
-    from .options import fit_arguments
-
     tolerance_px = check_tolerance_px(tolerance_px)
-    metadata = extraction.metadata()
-    anti_aliased = bool(getattr(extraction, "anti_aliased", False))
-
-    def fitted(contours) -> FitResult:
-        keywords = picture_keywords(
-            contours, pixel_spacing=tuple(extraction.pixel_spacing),
-            order=options.get("order", 3), size=size, tolerance=tolerance,
-            max_size=max_size, min_size=min_size, tolerance_px=tolerance_px,
-            anti_aliased=anti_aliased,
-        )  # fmt: skip
-        arguments = fit_arguments(metadata=metadata, **keywords, **options)
-        return fit(list(contours) if len(contours) > 1 else contours[0], **arguments)
+    sizes = dict(size=size, tolerance=tolerance, max_size=max_size, min_size=min_size)
+    _, fitted = _fitters(extraction, tolerance_px, sizes, options)
 
     traced = tuple(np.asarray(c.points) for c in extraction)
     first = fitted(traced)
@@ -373,6 +343,32 @@ def fit_picture_curve(
 
     return _simplified_until_ok(first, traced, base, pieces_at, fitted, tolerance_px,
                                 "the picture")  # fmt: skip
+
+
+def _fitters(extraction, tolerance_px: float, sizes: dict, options: dict):
+    """``keywords_of(contours)`` and ``fitted(contours)``: contours of ``extraction`` fitted
+    with the picture's size keywords (:func:`picture_keywords`; ``sizes`` the ones given)."""
+    from .api import fit
+    from .options import fit_arguments
+
+    metadata = extraction.metadata()
+    spacing = tuple(extraction.pixel_spacing)
+    anti_aliased = bool(getattr(extraction, "anti_aliased", False))
+
+    def keywords_of(contours) -> dict:
+        return picture_keywords(
+            contours, pixel_spacing=spacing, order=options.get("order", 3),
+            tolerance_px=tolerance_px, anti_aliased=anti_aliased, **sizes,
+        )  # fmt: skip
+
+    def fitted(contours) -> FitResult:
+        keywords = keywords_of(contours)
+        if sizes["min_size"] is not None:  # never above the cap of these contours
+            keywords["min_size"] = min(sizes["min_size"], keywords["max_size"])
+        arguments = fit_arguments(metadata=metadata, **keywords, **options)
+        return fit(list(contours) if len(contours) > 1 else contours[0], **arguments)
+
+    return keywords_of, fitted
 
 
 def _simplified_until_ok(first, traced, base, pieces_at, fitted, tolerance_px, what_of):

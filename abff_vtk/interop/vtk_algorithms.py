@@ -865,24 +865,13 @@ class FitFilter(_CurveOutputs):
 
 
 def _plane_of(z: np.ndarray, contours: list[np.ndarray]) -> float:
-    """The plane ``z = constant`` of a PolyData's points (mid-range), by the rule of
-    :func:`abff_vtk.fit` for ``(x, y, z)`` points (:data:`~abff_vtk.points.PLANAR_TOLERANCE`
-    of the x-y extent, plus the rounding of ``z`` in its precision); other points are refused.
-    """
-    from ..points import PLANAR_TOLERANCE, Frame
+    """The plane ``z = constant`` of a PolyData's points, by :func:`abff_vtk.fit`'s rule for
+    ``(x, y, z)`` points (:data:`~abff_vtk.points.PLANAR_TOLERANCE` of the x-y extent, plus
+    the rounding of ``z``); points off one plane are refused with its message."""
+    from ..points import _Heights, _plane_z, _ulp
 
-    low, high = float(z.min()), float(z.max())
-    largest = max(abs(low), abs(high))
-    allowed = PLANAR_TOLERANCE * Frame.of(contours).scale + 4.0 * float(
-        np.spacing(z.dtype.type(largest))
-    )
-    if high - low > allowed:
-        raise InputError(
-            f"FitFilter fits curves in a plane z = constant, but the input's points have z "
-            f"from {low:.6g} to {high:.6g}: project them onto one plane first (for "
-            "instance vtkCutter with a vtkPlane), or set every z to the same value"
-        )
-    return 0.5 * low + 0.5 * high
+    heights = _Heights(float(z.min()), float(z.max()), float(np.max(np.abs(z))), _ulp(z))
+    return _plane_z(contours, [heights], [])
 
 
 def _in_vtk_frame(result):
