@@ -1,14 +1,18 @@
-"""The compiled (numba) kernels as a whole: are they cached, and compiling them all once.
+"""numba's JIT of the kernels as a whole: are they cached, and compiling them all once.
 
-Every kernel is compiled with ``cache=True``: numba keeps the machine code in a
+When the ahead-of-time extension is not used (:mod:`abff_vtk._native`: not
+built, built for other sources or another processor, or
+``ABFF_VTK_KERNELS=jit``), the kernels run under numba's JIT.  Every kernel is
+compiled with ``cache=True``: numba keeps the machine code in a
 ``__pycache__`` folder beside each kernel module (or under ``NUMBA_CACHE_DIR``
 when that is set), keyed by the source's hash, numba's version and this
 processor.  Compiling them all takes about a minute here, so
 
-- ``pip install .`` compiles them while it builds the wheel
-  (``setup.py`` runs ``python -m abff_vtk._compile`` on the built copy; set
-  ``ABFF_VTK_NO_PRECOMPILE=1`` to skip it) and the wheel carries the cache:
-  the first run of the installed package loads the kernels instead;
+- ``pip install .`` compiles them while it builds the wheel (``setup.py`` runs
+  :func:`warm_up` on the built copy, through ``python -m abff_vtk._aot_build``,
+  which then builds the extension; set ``ABFF_VTK_NO_PRECOMPILE=1`` to skip
+  both) and the wheel carries the cache: the first run of the installed
+  package loads the kernels instead;
 - :func:`kernels_cached` tells, without compiling anything, whether this
   process will find them, so that the command line says that it compiles
   (:func:`compile_notice`) before a run that would otherwise be silent for
@@ -31,11 +35,11 @@ COMPILE_SECONDS = 60
 #: in ``fitting._kernels.algebraic``, are left out: a default fit of points need
 #: not call them, and a cold cache compiles them in a few seconds.)
 _ENTRY_KERNELS = (
-    ("abff_vtk.distance", "_nearest_kernel"),
+    ("abff_vtk._distance_kernel", "nearest_on_boxes"),
     ("abff_vtk._footpoint_kernel", "newton_footpoints"),
     ("abff_vtk.fitting._kernels.sweep_round", "sweep_round"),
     ("abff_vtk.fitting._kernels.topology", "breaks_topology"),
-    ("abff_vtk.zeroset.compute", "_trace"),
+    ("abff_vtk.zeroset.tracing", "trace"),
 )
 
 
@@ -74,19 +78,29 @@ def kernels_cached() -> bool | None:
 
 
 def compile_notice() -> str | None:
-    """The line to print before a run that will compile the kernels, or None when cached."""
+    """The line to print before a run that will compile the kernels, or None when cached.
+
+    None without looking at numba's cache when the compiled extension is used
+    (:mod:`abff_vtk._native`): then nothing compiles, and numba is not imported.
+    """
+    from ._native import kernel_status
+
+    if kernel_status() == "compiled extension":
+        return None
     if kernels_cached() is False:
         return f"compiling the fitting kernels, once, about {COMPILE_SECONDS} s"
     return None
 
 
 def warm_up() -> None:
-    """Compile (or load) every kernel that ``abff-vtk demo`` and a default fit use.
+    """Compile (or load) every kernel, with every signature a fit gives it.
 
     The demo's fit with its measures (DFF start, calibration, branch
-    certificate, geometric error, zero set), and the AF and DFF methods.
+    certificate, geometric error, zero set), the AF and DFF methods, order 4,
+    point rounds (``local``, ``paper``), a wide grid and a size search: what
+    the extension of :mod:`abff_vtk._aot_build` exports.
     """
-    from .fitting import fit
+    from .fitting import ABFFOptions, fit
     from .shapes import load_shape
     from .zeroset import zero_set
 
@@ -95,6 +109,12 @@ def warm_up() -> None:
     zero_set(result.curve)
     for method in ("af", "dff"):
         fit(points, method)
+    # and what other options reach: order 4, point rounds, wide grids, a size search
+    fit(points, order=4)
+    fit(points, options=ABFFOptions(strategy="local"))
+    fit(points, options=ABFFOptions(strategy="paper"))
+    fit(points, "af", size=65)
+    fit(points, size="auto")
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._footpoint_kernel import newton_footpoints
+from ._native import kernel
 from .basis import UNIFORM_BASIS
 from .distance import nearest_on_segments
 from .errors import InputError
@@ -137,7 +137,7 @@ def _newton_footpoints(
     Returns the footpoints, whether each converged, and ``|f|`` and ``|grad f|`` there.
     """
     out = np.empty((len(pts), 5))
-    newton_footpoints(
+    kernel("newton_footpoints")(
         np.ascontiguousarray(curve.coefficients, dtype=float), curve.order,
         (float(curve.knots_x[0]), float(curve.knots_y[0])),
         (float(curve.spacing[0]), float(curve.spacing[1])),

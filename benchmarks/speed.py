@@ -211,7 +211,7 @@ def first_call_lines() -> list[str]:
     """The cost of numba's compilation: a fresh process with a cold, then a warm cache."""
     rows = []
     with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, ABFF_VTK_KERNELS="jit")
         for label in ("cold cache (compiles every kernel)", "warm cache (loads them)"):
             out = subprocess.run(
                 [sys.executable, "-c", _FIRST_CALL], env=env, check=True,
@@ -221,9 +221,9 @@ def first_call_lines() -> list[str]:
     lines = [
         "## The first call",
         "",
-        "The calibration, zero set and distance kernels are numba-compiled with "
-        "`cache=True`. A fresh process (cache in a new folder, so the first row "
-        "compiles), fitting cncv1 with the default twice:",
+        "Under numba's JIT (`ABFF_VTK_KERNELS=jit`) the calibration, zero set and "
+        "distance kernels are compiled with `cache=True`. A fresh process (cache in a "
+        "new folder, so the first row compiles), fitting cncv1 with the default twice:",
         "",
         "| process | import (s) | first fit (s) | second fit (s) |",
         "|---|---:|---:|---:|",
@@ -244,57 +244,84 @@ def _wall(command, env=None) -> tuple[float, str]:
 
 
 def startup_lines(repeats: int, targets: dict | None = None) -> list[str]:
-    """The first run of ``abff-vtk demo`` (cold and with the installed cache) and one CLI fit."""
+    """The first run of ``abff-vtk demo`` and one CLI fit: the kernel extension, then the JIT.
+
+    The extension is the one ``python -m abff_vtk._aot_build`` builds beside the
+    modules (``pip install .`` builds it into the installed package); the JIT rows
+    set ``ABFF_VTK_KERNELS=jit``, with numba's cache beside the modules (as
+    ``pip install .`` also fills it) or, for *cold*, a new empty one.
+    """
+    from abff_vtk._native import kernel_status
+
+    status = kernel_status()
     cli = [sys.executable, "-m", "abff_vtk.cli"]
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "ABFF_VTK_KERNELS")}
+    jit = dict(env, ABFF_VTK_KERNELS="jit")
     with tempfile.TemporaryDirectory() as tmp:
         cold, said = _wall([*cli, "demo", "-o", os.path.join(tmp, "cold")],
-                           env=dict(env, NUMBA_CACHE_DIR=os.path.join(tmp, "cache")))  # fmt: skip
+                           env=dict(jit, NUMBA_CACHE_DIR=os.path.join(tmp, "cache")))  # fmt: skip
         told = "compiling the fitting kernels" in said
         signatures = sum(name.endswith(".nbc") for _, _, names in os.walk(os.path.join(tmp, "cache"))
                          for name in names)  # fmt: skip
-        # the cache beside the modules: the one `pip install .` builds into the wheel
-        _wall([*cli, "demo", "-o", os.path.join(tmp, "fill")], env=env)
-        cached = [_wall([*cli, "demo", "-o", os.path.join(tmp, f"d{i}")], env=env)
-                  for i in range(repeats)]  # fmt: skip
         t = np.linspace(0, 2 * np.pi, 300, endpoint=False)
         r = 1 + 0.2 * np.cos(5 * t)
         points = os.path.join(tmp, "c300.txt")
         np.savetxt(points, np.c_[r * np.cos(t), r * np.sin(t)])
         fit_command = [*cli, "fit", points, "-o", os.path.join(tmp, "c300.json")]
-        _wall(fit_command, env=env)
-        fits = [_wall(fit_command, env=env)[0] for _ in range(repeats)]
-        imports = [_wall([sys.executable, "-c", "import abff_vtk.cli"], env=env)[0]
-                   for _ in range(repeats)]  # fmt: skip
-        bare = [_wall([sys.executable, "-c", "pass"], env=env)[0] for _ in range(repeats)]
-    first = statistics.median(w for w, _ in cached)
-    quiet = not any("compiling" in e for _, e in cached)
-    fit_s, import_s = statistics.median(fits), statistics.median(imports) - statistics.median(bare)
-    print(f"first run {first:.2f} s (cold {cold:.1f} s), CLI fit {fit_s:.2f} s", file=sys.stderr)
+        runs = {}
+        for label, run_env in (("extension", env), ("jit", jit)):
+            _wall([*cli, "demo", "-o", os.path.join(tmp, f"fill-{label}")], env=run_env)
+            demos = [_wall([*cli, "demo", "-o", os.path.join(tmp, f"{label}{i}")], env=run_env)
+                     for i in range(repeats)]  # fmt: skip
+            _wall(fit_command, env=run_env)
+            fits = [_wall(fit_command, env=run_env)[0] for _ in range(repeats)]
+            imports = [_wall([sys.executable, "-c", "import abff_vtk.cli"], env=run_env)[0]
+                       for _ in range(repeats)]  # fmt: skip
+            runs[label] = (demos, fits, imports)
+        bare = statistics.median(
+            _wall([sys.executable, "-c", "pass"], env=env)[0] for _ in range(repeats)
+        )
+    figures = {
+        label: (statistics.median(w for w, _ in demos), statistics.median(fits),
+                statistics.median(imports) - bare, not any("compiling" in e for _, e in demos))
+        for label, (demos, fits, imports) in runs.items()
+    }  # fmt: skip
+    first, fit_s, import_s, quiet = figures["extension"]
+    jit_first, jit_fit, _, jit_quiet = figures["jit"]
+    built = status == "compiled extension"
+    print(f"kernels: {status}; first run {first:.2f} s (JIT {jit_first:.2f}, cold {cold:.1f} s), "
+          f"CLI fit {fit_s:.2f} s (JIT {jit_fit:.2f})", file=sys.stderr)  # fmt: skip
     if targets is not None:
         targets["first `abff-vtk demo` of an installed package (s)"] = (
             first, f"<= {FIRST_RUN_TARGET:g}",
         )  # fmt: skip
         targets["one CLI fit of a 300-point file, compiled (s)"] = (fit_s, f"<= {CLI_FIT_TARGET:g}")
+    extension = "the kernel extension" if built else f"NO kernel extension ({status})"
     return [
         "## The first run and one command-line fit",
         "",
         "Whole processes, wall time (`python -m abff_vtk.cli`, as the `abff-vtk` script); "
-        f"medians of {repeats} runs.  The kernels are numba-compiled with `cache=True`; "
-        "`pip install .` compiles them into the wheel (`setup.py`), so an installed "
-        "package's first run loads them.  *Cold* is a run with a new, empty "
-        "`NUMBA_CACHE_DIR`: what the first run costs when no cache fits (another "
-        "processor or numba version, an editable install) and about what the install spends.",
+        f"medians of {repeats} runs.  `pip install .` compiles the kernels twice into the "
+        "package (`setup.py`): ahead of time into an extension module (numba's `pycc`, "
+        "`python -m abff_vtk._aot_build`), which a process uses without importing numba "
+        "when it fits this processor and these sources, and into numba's JIT cache, which "
+        "a process loads otherwise.  This run uses them in the source tree; *JIT* sets "
+        "`ABFF_VTK_KERNELS=jit`, *cold* also a new, empty `NUMBA_CACHE_DIR`: what the first "
+        "run costs when neither fits (another processor or numba version, an editable "
+        "install) and about what the install spends on the JIT cache.",
         "",
         "| figure | seconds | target |",
         "|---|---:|---:|",
-        f"| first `abff-vtk demo` with the installed cache | {first:.2f} | <= {FIRST_RUN_TARGET:g} |",
-        f"| first `abff-vtk demo`, cold cache ({signatures} compiled signatures"
+        f"| first `abff-vtk demo`, {extension} | {first:.2f} | <= {FIRST_RUN_TARGET:g} |",
+        f"| first `abff-vtk demo`, JIT from its cache | {jit_first:.2f} | |",
+        f"| first `abff-vtk demo`, JIT cold ({signatures} compiled signatures"
         f"{', said so on stderr' if told else ', NOT said on stderr'}) | {cold:.1f} | |",
-        f"| `abff-vtk fit` of a 300-point file, compiled | {fit_s:.2f} | <= {CLI_FIT_TARGET:g} |",
-        f"| of it: `import abff_vtk.cli` | {import_s:.2f} | |",
+        f"| `abff-vtk fit` of a 300-point file, {extension} | {fit_s:.2f} | <= {CLI_FIT_TARGET:g} |",
+        f"| `abff-vtk fit` of a 300-point file, JIT from its cache | {jit_fit:.2f} | |",
+        f"| `import abff_vtk.cli` (either: it imports no kernel) | {import_s:.2f} | |",
         "",
-        f"A warm run prints {'nothing' if quiet else 'the compile notice (a bug)'} about compiling.",
+        f"A run from the extension prints {'nothing' if quiet else 'the compile notice (a bug)'} "
+        f"about compiling, and one from the JIT cache {'nothing' if jit_quiet else 'the notice (a bug)'}.",
         "",
     ]
 

@@ -30,9 +30,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .._native import kernel
 from ..basis import gram_matrix, knot_spans, local_basis, uniform_knots
 from ..points import outward_normals
-from ._kernels.algebraic import banded_solve, point_terms
 from .layout import GridLayout
 
 if TYPE_CHECKING:
@@ -165,7 +165,7 @@ def _point_band(points: np.ndarray, normals: np.ndarray, layout: GridLayout, ome
     w = 2 * k - 1
     normal = np.zeros((m * n, w * w))
     rhs = np.zeros(m * n)
-    point_terms(
+    kernel("point_terms")(
         fy0.astype(np.int64), fx0.astype(np.int64), local_basis(ty, k), local_basis(tx, k),
         local_basis(ty, k, 1) / hy, local_basis(tx, k, 1) / hx, n, k, float(omega1),
         np.ascontiguousarray(normals, dtype=float), normal, rhs,
@@ -235,7 +235,7 @@ def algebraic_fits(
     for omega2 in tensions:
         if banded and omega2 > 0:
             energy = _thin_plate_band(layout) if energy is None else energy
-            coef = banded_solve(normal + omega2 * energy, rhs, m, n, layout.order)
+            coef = kernel("banded_solve")(normal + omega2 * energy, rhs, m, n, layout.order)
         elif banded:  # no energy: coefficients the points do not reach make it singular
             if sparse is None:
                 a, dx, dy = point_design(points, layout)

@@ -21,10 +21,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._native import kernel
 from ._kernels import bundles
-from ._kernels.bundles import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, SKIPPED, TRIED
-from ._kernels.evaluation import mean_errors, projected_error
-from ._kernels.exact import next_exact_damping
+from ._kernels.bundles import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, SKIPPED, SWEEP, TRIED
 from ._kernels.inputs import (
     GRADIENT_FLOOR,
     PointTable,
@@ -33,9 +32,8 @@ from ._kernels.inputs import (
     point_settings,
     sweep_settings,
 )
-from ._kernels.point_round import point_round
-from ._kernels.sweep_round import SWEEP, sweep_round
 from .layout import GridLayout
+from .selection import PLUGIN_CODE_BASE, method_code
 from .strategy import Strategy
 
 __all__ = [
@@ -46,6 +44,30 @@ __all__ = [
     "distance_error",
     "gradient_scale",
 ]
+
+mean_errors = kernel("mean_errors")
+projected_error = kernel("projected_error")
+point_round = kernel("point_round")
+sweep_round = kernel("sweep_round")
+
+#: Exact sweep steps (Levenberg–Marquardt): the damping falls by this factor after
+#: a whole exact step, rises by its inverse after a cut-back one, and stays
+#: above the floor; an exact step that fails at the strategy's damping ends them.
+EXACT_DAMPING_FACTOR = 0.1
+EXACT_DAMPING_FLOOR = 1e-8
+
+
+def next_exact_damping(damping: float, taken: bool, whole: bool, start: float) -> float:
+    """Levenberg–Marquardt: lower after a whole exact step, higher after a cut-back one.
+
+    An exact step that was not taken at all at the ``start`` damping ends them (0).
+    """
+    if taken and whole:
+        return max(damping * EXACT_DAMPING_FACTOR, EXACT_DAMPING_FLOOR)
+    if taken or damping < start:
+        return min(damping / EXACT_DAMPING_FACTOR, start)
+    return 0.0
+
 
 _NO_LIMIT = np.iinfo(np.int64).max
 #: Coefficient sets frozen at most per round before the round is undone.
@@ -217,7 +239,7 @@ def calibrate(
     ``strategy.exact_steps`` sweep rounds try exact model steps first
     (:mod:`abff_vtk.fitting._kernels.exact`), with a damping that falls after a
     whole step and rises after a cut-back one
-    (:func:`~abff_vtk.fitting._kernels.exact.next_exact_damping`); a cycle
+    (:func:`next_exact_damping`); a cycle
     of exact steps that lowers neither error by ``strategy.exact_stop_ratio`` ends the
     calibration (``stop_reason="converged"``).
     """
@@ -343,7 +365,9 @@ class Calibration:
         self.cycle_quiet = False
         self.probe_grid.ready[0] = False
         settings = point_settings(s, r, self.distance_residuals, limit)
-        point_round(
+        # a plugin's selection method runs in numba's object mode, which only the JIT has
+        plugin = method_code(s.selection[r]) >= PLUGIN_CODE_BASE
+        (point_round.jit if plugin else point_round)(
             self.coef, self.ref_sign, self.m, self.n, self.k, table.coords, table.basis,
             self.jet, table.incidence, table.greville, settings, self.samples, self.rng,
             self.frozen, stats, self.stop_sel,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from ..errors import InputError
-from ._kernels.sweep_round import SWEEP
+from ._kernels.bundles import SWEEP
 from .selection import SELECTION_METHODS, is_known_method
 
 __all__ = [

@@ -31,21 +31,24 @@ with no crossing on its edges, is empty at every level.
 
 The package's modules, each used only by those after it:
 
-* :mod:`.bernstein`: exact Bernstein subdivision maps, the Bernstein-to-power
-  matrix and the fused multiply-add the nets are accumulated with;
+* :mod:`.bernstein`: exact Bernstein subdivision maps and the Bernstein-to-power
+  matrix;
+* :mod:`.fused`: the fused multiply-add the nets are accumulated with;
 * :mod:`.crossings`: edge polynomials, root brackets, the batched bisection and
   the crossing points (knot edges and inner sub-cell edges);
 * :mod:`.cells`: knot-cell and sub-cell nets, the clear-of-zero test of a knot
   cell, sub-cell kinds and the refinement from level to level;
 * :mod:`.chains`: arcs paired per sub-cell, components walked along their
-  chains, touching pieces merged;
+  chains;
+* :mod:`.merging`: touching pieces merged;
+* :mod:`.tracing`: the compiled trace, all of the above in one call;
 * :mod:`.result`: the :class:`ZeroSet` result;
 * :mod:`.compute`: :func:`zero_set`, driving the compiled kernels.
 """
 
 from .bernstein import bernstein_maps as bernstein_maps
-from .chains import MERGE_TOLERANCE as MERGE_TOLERANCE
 from .compute import zero_set
+from .merging import MERGE_TOLERANCE as MERGE_TOLERANCE
 from .refine import refine_polyline
 from .result import ZeroSet
 

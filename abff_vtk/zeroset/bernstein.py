@@ -5,7 +5,7 @@ their Bernstein coefficients on each of ``P`` equal sub-intervals; they are
 computed in integer arithmetic and rounded once (:func:`bernstein_maps`), so
 they do not depend on a linear solver or on the machine.  The nets and power
 forms built from them are accumulated as chains of fused multiply-adds
-(:func:`_fma`) in a fixed order.
+(:func:`abff_vtk.zeroset.fused.fma`) in a fixed order.
 """
 
 from __future__ import annotations
@@ -15,9 +15,6 @@ from functools import lru_cache
 from math import comb, factorial
 
 import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic
 
 
 @lru_cache(maxsize=32)
@@ -106,22 +103,3 @@ def _constants(order: int) -> tuple[np.ndarray, np.ndarray]:
     conv = _power_matrix(order - 1)
     conv.setflags(write=False)
     return bernstein_maps(order, 1)[0], conv
-
-
-@intrinsic
-def _fma(typingctx, a, b, c):
-    """``a * b + c`` with a single rounding (LLVM's ``fma``).
-
-    The Bernstein nets and power forms are accumulated as chains of fused
-    multiply-adds in a fixed order, the order of the BLAS kernels behind
-    numpy's ``einsum`` / ``@`` on FMA hardware, so they are reproducible bit for
-    bit.
-    """
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context, builder, signature, args):
-        dbl = ir.DoubleType()
-        fn = builder.module.declare_intrinsic("llvm.fma", [dbl], ir.FunctionType(dbl, [dbl] * 3))
-        return builder.call(fn, args)
-
-    return sig, codegen

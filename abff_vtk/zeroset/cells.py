@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .bernstein import _fma
 from .crossings import _COEF, _copy_rows, _grow, _inner_crossings, _knot_positions
+from .fused import fma as _fma
 
 _EMPTY, _GRAPH_X, _GRAPH_Y, _UNRESOLVED = 0, 1, 2, 3
 _TINY = float(np.finfo(float).tiny)

@@ -1,21 +1,19 @@
 """The :func:`zero_set` driver: knot-vertex signs, then the compiled trace of the kernels.
 
-:func:`_trace` runs the kernels of :mod:`.crossings`, :mod:`.cells` and
-:mod:`.chains` in one fixed order (see :mod:`abff_vtk.zeroset` for the method
-and why the result does not depend on the batching).
+:func:`abff_vtk.zeroset.tracing.trace` runs the kernels of :mod:`.crossings`,
+:mod:`.cells` and :mod:`.chains` in one fixed order (see :mod:`abff_vtk.zeroset`
+for the method and why the result does not depend on the batching).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from .._native import kernel
 from ..basis import local_basis
 from ..spline import ImplicitBSpline
 from .bernstein import _constants, _level_maps
-from .cells import _knot_cell_nets, _refine, _undecided_cells
-from .chains import MERGE_TOLERANCE, _component_chains, _merge_touching, _pair_and_join
-from .crossings import _bisect, _knot_edges, _task_points
+from .merging import MERGE_TOLERANCE, merge_touching
 from .result import ZeroSet
 
 __all__ = ["MERGE_TOLERANCE", "zero_set"]
@@ -52,7 +50,8 @@ def zero_set(curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7) 
     """
     k = curve.order
     coef = curve.coefficients
-    ci, cj = _undecided_cells(coef, k)
+    coef = np.ascontiguousarray(coef)
+    ci, cj = kernel("undecided_cells")(coef, k)
     if ci.size == 0:
         return ZeroSet((), (), True, min_level, 0)
     m, n = curve.shape
@@ -62,7 +61,7 @@ def zero_set(curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7) 
     x0, _, y0, _ = curve.domain
     m0, conv = _constants(k)
     maps = _level_maps(k, min_level, max(min_level, max_level))
-    xy, nodes, bounds, closed, unresolved, top_level = _trace(
+    xy, nodes, bounds, closed, unresolved, top_level = kernel("trace")(
         coef, ci, cj, kv, m0, conv, maps, min_level, max_level, (x0, y0), curve.spacing
     )
     if xy.shape[0] == 0:
@@ -72,7 +71,7 @@ def zero_set(curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7) 
     # A branch that touches a knot edge tangentially is a double root there, located
     # only to about sqrt(eps) of the spacing (1.5e-8): its two halves must merge
     # whatever the rounding, so the tolerance sits well above that.
-    comps, closed = _merge_touching(comps, closed.tolist(), MERGE_TOLERANCE * max(curve.spacing))
+    comps, closed = merge_touching(comps, closed.tolist(), MERGE_TOLERANCE * max(curve.spacing))
     return ZeroSet(tuple(comps), tuple(closed), unresolved == 0, top_level, unresolved)
 
 
@@ -90,29 +89,3 @@ def _at_knots(coef: np.ndarray, order: int) -> np.ndarray:
     out[:intervals] = sum(first[t] * coef[t : t + intervals] for t in range(order))
     out[intervals] = sum(last[t] * coef[intervals - 1 + t] for t in range(order))
     return out
-
-
-# ----------------------------------------------------------------- compiled driver
-@njit(cache=True)
-def _trace(coef, ci, cj, kv, m0, conv, maps, first_level, max_level, origin, spacing):
-    """Crossings of the undecided cells ``(ci, cj)``, joined into ordered components.
-
-    Returns the crossings ``xy``, their order along the components
-    (``nodes[bounds[c]:bounds[c + 1]]`` is component ``c``), whether each
-    component is closed, the unresolved sub-cell count and the last level used.
-    """
-    # --- knot-edge crossings, shared by the cells on both sides
-    nets0 = _knot_cell_nets(coef, ci, cj, m0)
-    # (np.bool_, np.int64: plain, not literal, types keep each helper to one compilation)
-    h_xy, h_edges, cell_h = _knot_edges(nets0, ci, cj, kv, np.bool_(False), conv, origin, spacing)
-    v_xy, v_edges, cell_v = _knot_edges(nets0, ci, cj, kv, np.bool_(True), conv, origin, spacing)
-    # --- refine every undecided knot cell until resolved or at the floor
-    knot = (nets0, kv, h_edges, v_edges, cell_h, cell_v)
-    tasks, ranges, axis, unresolved, level = _refine(
-        coef, ci, cj, knot, maps, first_level, max_level, conv, origin, spacing
-    )
-    xy = _task_points(h_xy, v_xy, tasks, _bisect(tasks))
-    # --- arcs per sub-cell, joined into components
-    adjacency, labels = _pair_and_join(xy, ranges, axis)
-    nodes, bounds, closed = _component_chains(adjacency, labels)
-    return xy, nodes, bounds, closed, unresolved, level

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .bernstein import _fma
+from .fused import fma as _fma
 
 # columns of a bisection task (one sign change of one edge polynomial): the
 # bracket, the sign at its low end, where the root lands (point = BASE + (OFF +

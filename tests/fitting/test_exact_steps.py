@@ -13,12 +13,10 @@ from abff_vtk.fitting._kernels.bundles import Jet, KnotFrame, Model
 from abff_vtk.fitting._kernels.dense import cholesky_solve
 from abff_vtk.fitting._kernels.evaluation import projected_error
 from abff_vtk.fitting._kernels.exact import (
-    EXACT_DAMPING_FLOOR,
     active_couplings,
     envelope_factor,
     envelope_substitute,
     exact_start,
-    next_exact_damping,
 )
 from abff_vtk.fitting._kernels.inputs import GRADIENT_FLOOR
 from abff_vtk.fitting._kernels.topology import (
@@ -27,7 +25,7 @@ from abff_vtk.fitting._kernels.topology import (
     grid_components,
     is_simple,
 )
-from abff_vtk.fitting.calibration import calibrate
+from abff_vtk.fitting.calibration import EXACT_DAMPING_FLOOR, calibrate, next_exact_damping
 from abff_vtk.fitting.dff import fit_distance_field
 from abff_vtk.fitting.layout import GridLayout
 from abff_vtk.fitting.strategy import GEOMETRIC_STRATEGY, SWEEPS_STRATEGY

@@ -7,7 +7,8 @@ import pytest
 
 from abff_vtk import ImplicitBSpline, InputError
 from abff_vtk.basis import greville_abscissae, knot_spans, local_basis
-from abff_vtk.fitting.selection import SELECTION_METHODS, greville_value, method_code, select
+from abff_vtk.fitting._kernels.select import greville_value, select
+from abff_vtk.fitting.selection import SELECTION_METHODS, method_code
 
 COS_FAN = np.cos(np.pi / 4)
 
@@ -133,8 +134,8 @@ def test_1o_is_outside_and_1i_inside_the_curve_on_the_curve(setting):
         if abs(c([p])[0]) > 0.05:
             continue
         total += 1
-        (so, to), = setting.run("1O", k)
-        (si, ti), = setting.run("1I", k)
+        ((so, to),) = setting.run("1O", k)
+        ((si, ti),) = setting.run("1I", k)
         outside += c([[setting.gvx[to], setting.gvy[so]]])[0] > 0
         inside += c([[setting.gvx[ti], setting.gvy[si]]])[0] < 0
     assert total > 20

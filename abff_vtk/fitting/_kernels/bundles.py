@@ -19,6 +19,9 @@ import numpy as np
 #: ``max_attempts`` (sweep rounds; a point round tries one change per attempt).
 ATTEMPTED, ACCEPTED, DISCARDED, MODIFIED, SKIPPED, TRIED = range(6)
 
+#: Name of the sweep round in a strategy's ``selection``.
+SWEEP = "SWEEP"
+
 
 class PointBasis(NamedTuple):
     """The ``K x K`` basis functions that are non-zero at each raw point."""

@@ -46,23 +46,6 @@ MAX_HOLDS = 64
 #: An exact step is tried only if the objective falls by at least this share of
 #: what the model predicts (the trust-region ratio).
 MIN_AGREEMENT = 0.75
-#: Exact sweep steps (Levenberg–Marquardt): the damping falls by this factor after
-#: a whole exact step, rises by its inverse after a cut-back one, and stays
-#: above the floor; an exact step that fails at the strategy's damping ends them.
-EXACT_DAMPING_FACTOR = 0.1
-EXACT_DAMPING_FLOOR = 1e-8
-
-
-def next_exact_damping(damping: float, taken: bool, whole: bool, start: float) -> float:
-    """Levenberg–Marquardt: lower after a whole exact step, higher after a cut-back one.
-
-    An exact step that was not taken at all at the ``start`` damping ends them (0).
-    """
-    if taken and whole:
-        return max(damping * EXACT_DAMPING_FACTOR, EXACT_DAMPING_FLOOR)
-    if taken or damping < start:
-        return min(damping / EXACT_DAMPING_FACTOR, start)
-    return 0.0
 
 
 @njit(cache=True)

@@ -14,6 +14,7 @@ from functools import cached_property
 
 import numpy as np
 
+from ..._native import kernel
 from ...basis import UNIFORM_BASIS, greville_abscissae, knot_spans, local_basis
 from ..layout import GridLayout
 from ..selection import method_code
@@ -30,8 +31,6 @@ from .bundles import (
     Sampling,
     SweepSettings,
 )
-from .evaluation import point_jet
-from .topology import grid_components, sample_grid, sample_rows
 
 #: |grad f| below this (normalised frame) is floored in residuals ``f / |grad f|``.
 GRADIENT_FLOOR = 1e-2
@@ -92,7 +91,7 @@ class PointTable:
     def jet(self, coef: np.ndarray, m: int, n: int, k: int) -> Jet:
         """``f`` and ``grad f`` at the points (compiled, one pass)."""
         jet = Jet(*(np.empty(len(self.coords.x)) for _ in range(3)))
-        point_jet(np.ascontiguousarray(coef, dtype=float).ravel(), n, k, self.basis, jet)
+        kernel("point_jet")(np.ascontiguousarray(coef, dtype=float).ravel(), n, k, self.basis, jet)
         return jet
 
 
@@ -117,20 +116,20 @@ class SignRegions:
         #: the knot interval and node of every probe row and column
         self.sampling = Sampling(
             local_basis(np.linspace(0.0, 1.0, self.per + 1), k),
-            *sample_rows(m, k, self.per),
-            *sample_rows(n, k, self.per),
+            *kernel("sample_rows")(m, k, self.per),
+            *kernel("sample_rows")(n, k, self.per),
         )
         self.shape = (m, n)
         self.order = k
 
     def __call__(self, coef: np.ndarray) -> tuple[int, int]:
         m, n = self.shape
-        grid = sample_grid(
+        grid = kernel("sample_grid")(
             np.ascontiguousarray(coef, dtype=float).ravel(), m, n, self.order, self.sampling
         )
         # 8-connected f > 0 against 4-connected f <= 0: the dual pair of digital
         # topology, so a curve passing between diagonal nodes does not flicker
-        positive, other = grid_components(grid)
+        positive, other = kernel("grid_components")(grid)
         return int(positive), int(other)
 
     def grid(self) -> ProbeGrid:

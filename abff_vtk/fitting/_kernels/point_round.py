@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..selection import select
 from .bundles import ACCEPTED, ATTEMPTED, DISCARDED, MODIFIED, SKIPPED
 from .dense import cholesky_solve
+from .select import select
 from .topology import components, patch_values
 
 #: Step halvings tried before a step on distance residuals that does not help is dropped.

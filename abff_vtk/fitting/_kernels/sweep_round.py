@@ -62,8 +62,6 @@ from .topology import (
     sample_grid,
 )
 
-#: Name of the sweep round in a strategy's ``selection``.
-SWEEP = "SWEEP"
 #: Step halvings tried before a model step that does not lower the objective is dropped.
 LINE_SEARCH = 6
 #: Times a round solves its model again around coefficients the guard refused to change.
