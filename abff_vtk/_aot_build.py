@@ -10,7 +10,7 @@ copy of the package; FOLDER defaults to the package itself):
 3. writes the manifest ``_aot.json`` beside it only when that succeeded: the
    exported names and their argument specs (which :mod:`abff_vtk._native`
    matches each call against), the SHA-256 of every module of the package, the
-   processor's feature flags and numba's version.
+   processor's feature flags, and numba's and NumPy's versions.
 
 A variant numba cannot export (a signature type with no spec) is left out;
 its calls go to the JIT.  Needs numba and a C compiler; the package runs
@@ -24,6 +24,8 @@ import json
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 from ._native import ENTRIES, MANIFEST, cpu_features, source_hashes
 
@@ -86,6 +88,7 @@ def build(folder: Path | None = None) -> Path:
     features = cpu_features()
     manifest = {
         "numba": numba.__version__,
+        "numpy": np.__version__,
         "cpu_features": sorted(features) if features is not None else None,
         "sources": source_hashes(),
         "exports": exports,

@@ -13,6 +13,7 @@ without importing numba:
 - its manifest (``_aot.json``) names the SHA-256 of every kernel source it was
   compiled from, and the package's modules beside it still have those hashes (an edited
   kernel is never run from a stale build);
+- it was compiled against a NumPy of the same major version as this one;
 - this processor has every feature of the one it was compiled for (it is
   compiled for the build machine's processor, as numba's JIT does, because
   generic x86-64 code is about 20 % slower here);
@@ -100,6 +101,8 @@ def unusable_because(manifest: dict) -> str | None:
     """Why an extension with this manifest must not run here, or None when it may."""
     if manifest.get("sources") != source_hashes():
         return "built from other sources than these (not used)"
+    if str(manifest.get("numpy", "")).split(".")[0] != np.__version__.split(".")[0]:
+        return f"built against NumPy {manifest.get('numpy')}, not {np.__version__} (not used)"
     built_for = manifest.get("cpu_features")
     here = cpu_features()
     if built_for is None or here is None or not set(built_for) <= here:

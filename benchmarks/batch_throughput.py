@@ -233,7 +233,7 @@ def main(argv=None) -> int:
         "",
         "Overhead per item = (wall time x workers - time the workers spent on units) / items: "
         "it includes the workers' start-up (spawning Python, importing abff-vtk, loading "
-        "numba's cache), task transport, and the calling process's handling of results and "
+        "the kernels), task transport, and the calling process's handling of results and "
         "writing of files.",
         "",
         *overhead_table(overhead_rows, args.slices),

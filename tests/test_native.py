@@ -59,10 +59,10 @@ def test_scalar_and_tuple_specs():
     assert not _matches(pair, (0.0,)) and not _matches(pair, [0.0, 1.0])
 
 
-def test_a_manifest_of_other_sources_or_another_processor_is_not_used():
+def test_a_manifest_of_other_sources_numpy_or_processor_is_not_used():
     sources = _native.source_hashes()
     here = _native.cpu_features()
-    ok = {"sources": sources, "cpu_features": sorted(here or ())}
+    ok = {"sources": sources, "cpu_features": sorted(here or ()), "numpy": np.__version__}
     if here is not None:
         assert unusable_because(ok) is None
     edited = dict(sources)
@@ -70,6 +70,8 @@ def test_a_manifest_of_other_sources_or_another_processor_is_not_used():
     assert "other sources" in unusable_because({**ok, "sources": edited})
     assert "another processor" in unusable_because({**ok, "cpu_features": ["no-such-feature"]})
     assert "another processor" in unusable_because({**ok, "cpu_features": None})
+    other = f"{int(np.__version__.split('.')[0]) + 1}.0.0"
+    assert "NumPy" in unusable_because({**ok, "numpy": other})
 
 
 def test_every_entry_names_a_kernel_of_its_module():
