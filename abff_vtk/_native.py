@@ -39,7 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ENTRIES", "kernel", "kernel_sources", "kernel_status", "unusable_because"]
+__all__ = [
+    "ENTRIES", "exported_functions", "kernel", "kernel_sources", "kernel_status",
+    "unusable_because",
+]  # fmt: skip
 
 #: The kernels Python calls directly: name -> (module, function).  Kernels they
 #: call are compiled into them and need no entry.
@@ -112,7 +115,7 @@ def unusable_because(manifest: dict) -> str | None:
 
 @cache
 def _extension() -> tuple[object | None, dict, str]:
-    """(module, {entry: [(function name, specs)]}, status) of the extension, or (None, {}, why)."""
+    """(module, {entry: [(function, specs)]}, status) of the extension, or (None, {}, why)."""
     if os.environ.get("ABFF_VTK_KERNELS", "").lower() == "jit":
         return None, {}, "ABFF_VTK_KERNELS=jit"
     try:
@@ -126,11 +129,24 @@ def _extension() -> tuple[object | None, dict, str]:
         module = importlib.import_module(EXTENSION)
     except ImportError as exc:
         return None, {}, f"not importable ({exc})"
-    exports = {
-        name: [(exported, tuple(_decode(s) for s in args)) for exported, args in variants]
-        for name, variants in manifest["exports"].items()
-    }
+    try:
+        exports = exported_functions(module, manifest)
+    except (AttributeError, KeyError, TypeError, IndexError, ValueError) as exc:
+        return None, {}, f"its manifest does not match the module ({exc!r}; not used)"
     return module, exports, "compiled extension"
+
+
+def exported_functions(module, manifest: dict) -> dict[str, list]:
+    """``{entry: [(function, specs)]}``: the manifest's exports looked up in ``module``.
+
+    Raises ``AttributeError`` when the module lacks one, ``KeyError`` or
+    ``TypeError`` when the manifest is malformed.
+    """
+    return {
+        name: [(getattr(module, exported), tuple(_decode(s) for s in args))
+               for exported, args in variants]
+        for name, variants in manifest["exports"].items()
+    }  # fmt: skip
 
 
 def kernel_status() -> str:
@@ -201,10 +217,7 @@ class _Kernel:
     def __call__(self, *args):
         variants = self._variants
         if variants is None:
-            module, exports, _ = _extension()
-            variants = self._variants = [
-                (getattr(module, exported), spec) for exported, spec in exports.get(self.name, ())
-            ]
+            variants = self._variants = _extension()[1].get(self.name, ())
         for function, spec in variants:
             if len(spec) == len(args) and all(
                 _matches(s, a) for s, a in zip(spec, args, strict=True)

@@ -74,6 +74,20 @@ def test_a_manifest_of_other_sources_numpy_or_processor_is_not_used():
     assert "NumPy" in unusable_because({**ok, "numpy": other})
 
 
+def test_a_manifest_that_names_what_the_module_lacks_is_refused():
+    from types import SimpleNamespace
+
+    from abff_vtk._native import exported_functions
+
+    module = SimpleNamespace(trace_0=len)
+    manifest = {"exports": {"trace": [["trace_0", [["int"]]]]}}
+    assert exported_functions(module, manifest) == {"trace": [(len, (("int",),))]}
+    with pytest.raises(AttributeError):
+        exported_functions(module, {"exports": {"trace": [["trace_1", [["int"]]]]}})
+    with pytest.raises(KeyError):
+        exported_functions(module, {})
+
+
 def test_every_entry_names_a_kernel_of_its_module():
     numba = pytest.importorskip("numba")
     import importlib
