@@ -80,13 +80,15 @@ def test_the_light_parser_reads_what_the_whole_one_reads(argv, points_file):
 
 
 def test_a_cold_cache_is_told_and_compiles_nothing(tmp_path):
+    """Under numba's JIT (the kernel extension, when built, compiles nothing to tell)."""
     code = ("from abff_vtk._compile import compile_notice, _ENTRY_KERNELS\n"
             "import importlib\n"
             "print(compile_notice())\n"
             "print(sum(len(getattr(importlib.import_module(m), n).signatures)"
             " for m, n in _ENTRY_KERNELS))")  # fmt: skip
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
-                          env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}, check=True)  # fmt: skip
+                          env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path),
+                               "ABFF_VTK_KERNELS": "jit"}, check=True)  # fmt: skip
     notice, compiled = done.stdout.splitlines()[-2:]
     assert notice.startswith("compiling the fitting kernels, once, about ")
     assert compiled == "0"
@@ -94,8 +96,11 @@ def test_a_cold_cache_is_told_and_compiles_nothing(tmp_path):
 
 @pytest.mark.slow
 def test_the_compile_notice_appears_with_a_cold_cache_only(tmp_path, points_file):
-    """Two runs of ``abff-vtk fit`` with one new cache folder: the first says it compiles."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    """Two runs of ``abff-vtk fit`` with one new cache folder: the first says it compiles.
+
+    Under numba's JIT; with the kernel extension nothing compiles (tests/test_native.py).
+    """
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "ABFF_VTK_KERNELS": "jit"}
     command = [sys.executable, "-m", "abff_vtk.cli", "fit", str(points_file), "-o",
                str(tmp_path / "c.json"), "--size", "9"]  # fmt: skip
     first, second = (subprocess.run(command, capture_output=True, text=True, timeout=1200,
