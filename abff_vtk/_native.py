@@ -179,12 +179,17 @@ def _decode(spec):
 def _matches(spec, value) -> bool:
     kind = spec[0]
     if kind == "array":
-        if type(value) is not np.ndarray or value.dtype != spec[1] or value.ndim != spec[2]:
+        if type(value) is not np.ndarray or value.ndim != spec[2]:
             return False
-        if spec[3] == "C" and not value.flags.c_contiguous:
+        dtype = value.dtype
+        if dtype is not spec[1] and dtype != spec[1]:
             return False
-        if spec[3] == "F" and not value.flags.f_contiguous:
-            return False
+        layout = spec[3]
+        if layout != "A":
+            flags = value.flags
+            if not (flags.c_contiguous if layout == "C" else flags.f_contiguous):
+                return False
+            return spec[4] or flags.writeable
         return spec[4] or value.flags.writeable
     if kind == "int":
         return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
@@ -193,23 +198,33 @@ def _matches(spec, value) -> bool:
     if kind == "bool":
         return isinstance(value, (bool, np.bool_))
     if kind == "tuple":
-        return (
-            isinstance(value, tuple)
-            and len(value) == len(spec[1])
-            and all(_matches(s, v) for s, v in zip(spec[1], value, strict=True))
-        )
+        items = spec[1]
+        if not isinstance(value, tuple) or len(value) != len(items):
+            return False
+        for item, part in zip(items, value):  # noqa: B905 (lengths checked)
+            if not _matches(item, part):
+                return False
+        return True
     return False
 
 
 class _Kernel:
-    """One entry: the extension's function for matching arguments, numba's otherwise."""
+    """One entry: the extension's function for matching arguments, numba's otherwise.
 
-    __slots__ = ("name", "_variants", "_jit")
+    The bundles (named tuples of arrays) a calibration passes are the same
+    objects round after round, so the tuple arguments of the last call that
+    matched a variant are kept and an identical object is not checked again:
+    a tuple cannot change what it holds (an array in it changing its own
+    dtype or shape in place would not be seen; no code here does that).
+    """
+
+    __slots__ = ("name", "_variants", "_jit", "_seen")
 
     def __init__(self, name: str):
         self.name = name
         self._variants = None
         self._jit = None
+        self._seen = {}
 
     def __repr__(self) -> str:
         return f"<abff_vtk kernel {self.name!r} ({kernel_status()})>"
@@ -218,12 +233,20 @@ class _Kernel:
         variants = self._variants
         if variants is None:
             variants = self._variants = _extension()[1].get(self.name, ())
-        for function, spec in variants:
-            if len(spec) == len(args) and all(
-                _matches(s, a) for s, a in zip(spec, args, strict=True)
-            ):
+        for index, (function, spec) in enumerate(variants):
+            if len(spec) == len(args) and self._fits(index, spec, args):
                 return function(*args)
         return self.jit(*args)
+
+    def _fits(self, index: int, spec: tuple, args: tuple) -> bool:
+        seen = self._seen.get(index, ())
+        for position, (item, value) in enumerate(zip(spec, args)):  # noqa: B905
+            if item[0] == "tuple" and position < len(seen) and value is seen[position]:
+                continue
+            if not _matches(item, value):
+                return False
+        self._seen[index] = tuple(v if type(v) is not np.ndarray else None for v in args)
+        return True
 
     @property
     def jit(self):

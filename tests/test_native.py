@@ -59,6 +59,18 @@ def test_scalar_and_tuple_specs():
     assert not _matches(pair, (0.0,)) and not _matches(pair, [0.0, 1.0])
 
 
+def test_a_bundle_seen_before_is_not_checked_again_but_a_new_one_is():
+    from abff_vtk._native import _Kernel
+
+    spec = (_spec("tuple", [["array", "float64", 1, "C", False]]), _spec("int"))
+    probe = _Kernel("trace")
+    bundle = (np.zeros(3),)
+    assert probe._fits(0, spec, (bundle, 1))
+    assert probe._fits(0, spec, (bundle, 2))  # the same object: its check is kept
+    assert not probe._fits(0, spec, ((np.zeros(3, dtype=np.int64),), 1))  # a new one is checked
+    assert not probe._fits(0, spec, (bundle, 1.5))  # scalars always are
+
+
 def test_a_manifest_of_other_sources_numpy_or_processor_is_not_used():
     sources = _native.source_hashes()
     here = _native.cpu_features()
