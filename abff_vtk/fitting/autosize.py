@@ -90,8 +90,9 @@ def fit_auto(
     algebraic start of :mod:`abff_vtk.fitting.starts` when
     ``options.start`` allows it) has the right number of components are
     skipped (a thin part can vanish at one size and break up at the next); the
-    first fit whose RMS distance meets ``size.tolerance`` is returned, else
-    the most precise one with the right topology (or, failing that, the
+    first fit with a certified branch count whose RMS distance meets
+    ``size.tolerance`` is returned, else the most precise one with the right
+    topology, certified counts before sampled ones (or, failing that, the
     last), with a note.  The search stops at ``size.max_size``, after
     :data:`MAX_TRIES` sizes, when the next size would bring the work over
     :data:`WORK_LIMIT` coefficients, after :data:`TIME_LIMIT` seconds, or
@@ -151,11 +152,10 @@ def fit_auto(
             start=None if method == "af" else start, starts=starts, **kwargs,
         )  # fmt: skip
         last = result
-        ok = result.report.branches is not None and result.report.branches.ok
-        score = _score(result, tolerance, size.max_deviation)
-        if ok and (best is None or score < _score(best, tolerance, size.max_deviation)):
+        rank = _rank(result, tolerance, size.max_deviation)
+        if rank is not None and (best is None or rank < _rank(best, tolerance, size.max_deviation)):
             best = result
-        if ok and score <= 1.0:
+        if rank is not None and not rank[0] and rank[1] <= 1.0:  # certified, on target
             return _with_notes(result, tried, ())
     limit = f"up to {max(s[0] for s in tried)} x {max(s[1] for s in tried)}"
     why = f" (the search stopped {stopped})" if stopped else ""
@@ -180,6 +180,14 @@ def fit_auto(
             note += "; the fit from it has the expected branches nonetheless"
         return _with_notes(result, tried, (note,))
     chosen = best or last
+    if best is not None and _score(best, tolerance, size.max_deviation) <= 1.0:
+        # on target, but no size that was gave a certified branch count
+        note = (
+            f"the branch count of every fit {limit} that met the tolerance is sampled, "
+            f"not certified{why}: this one ({best.report.size[0]} x {best.report.size[1]}) "
+            "is the most precise"
+        )
+        return _with_notes(best, tried, (note,))
     rms = chosen.report.error.rms if chosen.report.error else float("nan")
     worst = chosen.report.error.max if chosen.report.error else float("nan")
     m, n = chosen.report.size
@@ -195,6 +203,28 @@ def fit_auto(
         asked += " was not reached"
     note = f"{asked} {limit}{why}: the closest was {m} x {n}, with {got}"
     return _with_notes(chosen, tried, (note,))
+
+
+def _rank(result, tolerance: float, max_deviation: float | None) -> tuple[bool, float] | None:
+    """How a fit with the expected branches ranks: certified first, then by :func:`_score`.
+
+    None for a fit whose branches are not the expected ones (it never ranks).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as NS
+    >>> def fitted(count, certified, rms):
+    ...     branches = NS(ok=count == 1, certified=certified)
+    ...     return NS(report=NS(branches=branches, error=NS(rms=rms, max=rms)))
+    >>> _rank(fitted(1, True, 0.5), 1.0, None) < _rank(fitted(1, False, 0.1), 1.0, None)
+    True
+    >>> _rank(fitted(2, True, 0.1), 1.0, None) is None
+    True
+    """
+    branches = result.report.branches
+    if branches is None or not branches.ok:
+        return None
+    return (not branches.certified, _score(result, tolerance, max_deviation))
 
 
 def _score(result, tolerance: float, max_deviation: float | None) -> float:
