@@ -16,7 +16,7 @@ without importing numba:
 - it was compiled against a NumPy of the same major version as this one;
 - this processor has every feature of the one it was compiled for (it is
   compiled for the build machine's processor, as numba's JIT does, because
-  generic x86-64 code is about 20 % slower here);
+  generic x86-64 code ran the slow shapes slower in a trial here);
 - ``ABFF_VTK_KERNELS`` is not ``jit``.
 
 An extension function checks nothing about its arguments (an ``int64`` array
