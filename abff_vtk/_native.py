@@ -122,6 +122,8 @@ def _extension() -> tuple[object | None, dict, str]:
         manifest = json.loads(MANIFEST.read_text())
     except (OSError, ValueError):
         return None, {}, "not built (numba's JIT compiles the kernels)"
+    if not isinstance(manifest, dict):
+        return None, {}, "its manifest is not a JSON object (not used)"
     why = unusable_because(manifest)
     if why is not None:
         return None, {}, why
