@@ -186,13 +186,10 @@ def _matches(spec, value) -> bool:
         dtype = value.dtype
         if dtype is not spec[1] and dtype != spec[1]:
             return False
-        layout = spec[3]
-        if layout != "A":
-            flags = value.flags
-            if not (flags.c_contiguous if layout == "C" else flags.f_contiguous):
-                return False
-            return spec[4] or flags.writeable
-        return spec[4] or value.flags.writeable
+        flags, layout = value.flags, spec[3]
+        if layout == "C" and not flags.c_contiguous or layout == "F" and not flags.f_contiguous:
+            return False
+        return spec[4] or flags.writeable
     if kind == "int":
         return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
     if kind == "float":
@@ -247,7 +244,7 @@ class _Kernel:
                 continue
             if not _matches(item, value):
                 return False
-        self._seen[index] = tuple(v if type(v) is not np.ndarray else None for v in args)
+        self._seen[index] = tuple(v if isinstance(v, tuple) else None for v in args)
         return True
 
     @property

@@ -49,13 +49,12 @@ def zero_set(curve: ImplicitBSpline, *, min_level: int = 2, max_level: int = 7) 
     (2, True)
     """
     k = curve.order
-    coef = curve.coefficients
-    coef = np.ascontiguousarray(coef)
+    coef = np.ascontiguousarray(curve.coefficients)  # the trace kernel takes C order
     ci, cj = kernel("undecided_cells")(coef, k)
     if ci.size == 0:
         return ZeroSet((), (), True, min_level, 0)
     m, n = curve.shape
-    # f at the knot vertices: sparse products (K non-zeros a row), which call no
+    # f at the knot vertices: bands of K coefficients summed along each axis, no
     # multithreaded BLAS (a dense product of 156 x 156 grids stalls on busy cores)
     kv = _at_knots(_at_knots(coef, k).T, k).T >= 0
     x0, _, y0, _ = curve.domain
