@@ -24,6 +24,7 @@ normalised frame (the points' bounding box has size 1).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterable, Iterator, Sequence
 from functools import lru_cache
 from typing import TYPE_CHECKING
@@ -32,6 +33,7 @@ import numpy as np
 
 from .._native import kernel
 from ..basis import gram_matrix, knot_spans, local_basis, uniform_knots
+from ..errors import FitError
 from ..points import outward_normals
 from .layout import GridLayout
 
@@ -182,11 +184,24 @@ def _solve_normal_equations(h: sp.spmatrix, rhs: np.ndarray) -> np.ndarray:
     banded Cholesky was faster still with one BLAS thread, but its threads
     made it unpredictable on busy cores (up to 0.5 s for a 17 x 17 grid while
     two other processes kept both cores busy), so it is not used.
+
+    A singular ``h`` (``w2 = 0`` leaves the coefficients no point reaches free)
+    raises :class:`~abff_vtk.errors.FitError` instead of SciPy's warning and NaNs.
     """
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    return np.asarray(spla.spsolve(sp.csc_matrix(h), rhs, permc_spec="MMD_AT_PLUS_A"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", spla.MatrixRankWarning)
+        try:
+            solved = spla.spsolve(sp.csc_matrix(h), rhs, permc_spec="MMD_AT_PLUS_A")
+        except spla.MatrixRankWarning:
+            raise FitError(
+                "the af fit's normal equations are singular: coefficients that no "
+                "point reaches are free without the thin-plate term; give omega2 > 0 "
+                "(default 1e-6) or a smaller grid"
+            ) from None
+    return np.asarray(solved)
 
 
 def algebraic_fits(

@@ -114,14 +114,15 @@ def test_normalize_sums_changes_the_result_as_documented():
     assert np.sum((a @ divided.ravel()) ** 2) > np.sum((a @ plain.ravel()) ** 2)
 
 
-@pytest.mark.filterwarnings("ignore::scipy.sparse.linalg.MatrixRankWarning")
+@pytest.mark.filterwarnings("error::scipy.sparse.linalg.MatrixRankWarning")
 def test_af_without_smoothing_is_refused_clearly(make_circle):
     # omega2 = 0 leaves the coefficients no point touches undetermined: a clear
-    # error, not a curve of NaNs
+    # error, not a curve of NaNs, nor SciPy's warning
     from abff_vtk import FitError
 
-    with pytest.raises(FitError, match="af"):
+    with pytest.raises(FitError, match="af") as refused:
         fit(make_circle(100), method="af", options=AFOptions(omega2=0.0))
+    assert "singular" in str(refused.value) and "omega2" in str(refused.value)
 
 
 def test_af_sign_convention_and_circle_fit(make_circle):
